@@ -1,0 +1,1 @@
+"""qftrack detection package."""

@@ -1,0 +1,1 @@
+"""qftrack learning package."""
