@@ -17,13 +17,15 @@ import sys
 
 __all__ = ["main", "build_parser"]
 
-# (module, description) of every package's command module, in the order of --help.
+# Every package's command module, in the order of --help.
 COMMAND_MODULES = (
-    "recordings.cli",   # info, simulate
-    "odometry.cli",     # odometry
-    "detection.cli",    # detect, rules
-    "learning.cli",     # examples, learn, experiment
-    "tracker.app_cli",  # track, evaluate, plot
+    "recordings.cli",            # info
+    "recordings.simulate.cli",   # simulate
+    "odometry.cli",              # odometry
+    "detection.cli",             # detect
+    "detection.rules_cli",       # rules show / rules plot
+    "learning.cli",              # examples, learn, experiment
+    "tracker.app_cli",           # track, evaluate, plot
 )
 
 
