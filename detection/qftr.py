@@ -1,24 +1,112 @@
 """The QFTR model (paper §4, Eq. 9–14, 25–26; DESIGN §5).
 
-Starting point written by the lead: the rule representation shared by the classifier and
-the genetic algorithm. The QFTR helper owns this module and extends it.
-
 A rule base is a struct of arrays, :class:`RuleArrays`, one row per rule (the chromosome of
 paper Fig. 6). Trapezoids are ``(a, b, c, d)`` with ``a <= b <= c <= d`` (degenerate edges
 allowed). ``window`` is the window half-size gene ``w`` (an index into the pattern's window
 axis). ``q_tau`` follows DESIGN §5: 0 = existential (Eq. 13), 1 = universal (Eq. 14),
-anything between = the proportional quantifier with ``q = q_tau``. ``f_tau`` is a trapezoid on
-the lag axis ``λ = 1..Λ``. ``cls`` holds class codes (``recordings.CLASS_CODES``: 1 = mp,
-2 = sp). ``confidence`` is Eq. 21's confidence, the weight δ of method W.
+anything between = the proportional quantifier with ``q = q_tau`` (Eq. 12). ``f_tau`` is a
+trapezoid on the lag axis ``λ = 1..Λ``. ``cls`` holds class codes (``recordings.CLASS_CODES``:
+1 = mp, 2 = sp). ``confidence`` is Eq. 21's confidence, the weight δ of method W.
+
+The degree of fulfilment (DOF) of rule ``r`` on segment ``i`` is (DESIGN §5)::
+
+    DOF = min(μ_gap(gap), μ_nPoints(nPoints), μ_width(width), DOF_τ)
+    FS(λ) = μ_Qs( mean_h μ_Fs(P[w, λ, h]) )                                   (Eq. 11)
+    DOF_τ = μ_Qτ( Σ_λ min(FS(λ), μ_Fτ(λ)) / Σ_λ μ_Fτ(λ) )      0 < q_tau < 1  (Eq. 12)
+    DOF_τ = max_λ min(FS(λ), μ_Fτ(λ))                           q_tau = 0     (Eq. 13)
+    DOF_τ = min_λ max(FS(λ), 1 − μ_Fτ(λ))                       q_tau = 1     (Eq. 14)
+
+the λ ranging over the support of F_τ.
+
+**Decision (missing lags):** a lag whose pattern values are not all finite over the points
+of the segment (the reference grid does not exist yet: the first frames of a run) is outside
+the support of F_τ for that segment: it is left out of the sums of Eq. 12, the max of Eq. 13
+and the min of Eq. 14. When no lag of the support remains, DOF_τ = 0 for all three
+quantifiers (no evidence of motion; in particular the universal quantifier is *not* vacuously
+true on an empty support).
+
+Three implementations share these semantics:
+
+* :func:`dof_matrix` — vectorized over many rules and many segments (the classifier and the
+  genetic algorithm). The cheap propositions (gap, nPoints, width) are evaluated first, the
+  temporal one only on the (rule, segment) pairs where they are non-zero; the mean membership
+  of a trapezoid over a segment's points comes from sorted values and prefix sums
+  (:func:`prepare_batch`, computed once per batch and reusable).
+* :func:`dof_reference` — plain loops straight from the equations, the oracle of the tests.
+* :func:`rule_dof` — one rule on one segment (also plain loops).
+
+Inference (Eq. 25–26, DESIGN §5) is :func:`infer` (vectorized) / :func:`infer_reference`
+(loops); :class:`QFTRClassifier` wraps a rule base for the :class:`~detection.PeopleDetector`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["RuleArrays"]
+from detection.patterns import SegmentBatch
+
+__all__ = [
+    "SLOPE",
+    "SO",
+    "MP",
+    "SP",
+    "CLASS_LABELS",
+    "Rule",
+    "RuleArrays",
+    "PreparedBatch",
+    "Classification",
+    "QFTRClassifier",
+    "trapezoid",
+    "proportional",
+    "prepare_batch",
+    "dof_matrix",
+    "update_dof_matrix",
+    "infer",
+    "rule_dof",
+    "filtered_signal",
+    "temporal_dof",
+    "dof_reference",
+    "infer_reference",
+]
+
+SLOPE = 0.2
+"""Fixed slope s of the proportional quantifiers (DESIGN §5 decision, paper Fig. 4c)."""
+
+SO, MP, SP = 0, 1, 2
+"""Class codes (``recordings.model.CLASS_CODES``)."""
+
+CLASS_LABELS = {SO: "static object", MP: "moving person", SP: "static person"}
+
+_TRAPEZOIDS = ("gap", "n_points", "width", "f_s", "f_tau")
+_SCALARS = ("window", "q_s", "q_tau", "cls", "confidence")
+
+# Below this edge width the prefix-sum formula loses precision (eps / width); such pairs are
+# evaluated point by point instead.
+_NARROW_EDGE = 1e-4
+
+
+# --------------------------------------------------------------------------------------------
+# Rules
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Rule:
+    """One QFTR (paper Fig. 3, the chromosome of Fig. 6) in readable form."""
+
+    gap: tuple[float, float, float, float]
+    n_points: tuple[float, float, float, float]
+    width: tuple[float, float, float, float]
+    window: int
+    f_s: tuple[float, float, float, float]
+    q_s: float
+    q_tau: float
+    f_tau: tuple[float, float, float, float]
+    cls: int = MP
+    confidence: float = 1.0
 
 
 @dataclass(eq=False)
@@ -38,3 +126,547 @@ class RuleArrays:
 
     def __len__(self) -> int:
         return int(self.cls.shape[0])
+
+    @staticmethod
+    def empty() -> "RuleArrays":
+        """A rule base without rules (everything is classified ``so``)."""
+        return RuleArrays.from_rules([])
+
+    @staticmethod
+    def from_rules(rules: Sequence[Rule]) -> "RuleArrays":
+        """Stack :class:`Rule` records into arrays."""
+        def trap(name: str) -> np.ndarray:
+            return np.array([getattr(r, name) for r in rules], dtype=np.float64).reshape(-1, 4)
+
+        def vec(name: str, dtype: type) -> np.ndarray:
+            return np.array([getattr(r, name) for r in rules], dtype=dtype).reshape(-1)
+
+        return RuleArrays(gap=trap("gap"), n_points=trap("n_points"), width=trap("width"),
+                          window=vec("window", np.int64), f_s=trap("f_s"), q_s=vec("q_s", float),
+                          q_tau=vec("q_tau", float), f_tau=trap("f_tau"),
+                          cls=vec("cls", np.int64), confidence=vec("confidence", float))
+
+    def rule(self, i: int) -> Rule:
+        """Row ``i`` as a :class:`Rule`."""
+        def t(a: np.ndarray) -> tuple[float, float, float, float]:
+            return (float(a[i, 0]), float(a[i, 1]), float(a[i, 2]), float(a[i, 3]))
+
+        return Rule(gap=t(self.gap), n_points=t(self.n_points), width=t(self.width),
+                    window=int(self.window[i]), f_s=t(self.f_s), q_s=float(self.q_s[i]),
+                    q_tau=float(self.q_tau[i]), f_tau=t(self.f_tau), cls=int(self.cls[i]),
+                    confidence=float(self.confidence[i]))
+
+    def rules(self) -> list[Rule]:
+        """All rows as :class:`Rule` records."""
+        return [self.rule(i) for i in range(len(self))]
+
+    def take(self, rows: np.ndarray | Sequence[int]) -> "RuleArrays":
+        """The rule base of the given rows (indices or boolean mask), as copies."""
+        idx = np.asarray(rows)
+        return RuleArrays(**{f.name: np.array(getattr(self, f.name)[idx]) for f in fields(self)})
+
+    def copy(self) -> "RuleArrays":
+        return RuleArrays(**{f.name: np.array(getattr(self, f.name)) for f in fields(self)})
+
+    @staticmethod
+    def concatenate(parts: Sequence["RuleArrays"]) -> "RuleArrays":
+        """Stack rule bases row-wise."""
+        if not parts:
+            return RuleArrays.empty()
+        return RuleArrays(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                             for f in fields(RuleArrays)})
+
+    def problems(self, windows: int | None = None) -> list[tuple[int, str, str]]:
+        """Every invalid value as ``(rule index, field, message)``; empty when valid.
+
+        ``windows`` is the number of window half-sizes available (``W + 1``); when given,
+        ``window`` must lie in ``0..windows-1``.
+        """
+        R = len(self)
+        out: list[tuple[int, str, str]] = []
+        for name in _TRAPEZOIDS:
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != (R, 4):
+                out.append((-1, name, f"shape {arr.shape}, expected ({R}, 4)"))
+        for name in _SCALARS:
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != (R,):
+                out.append((-1, name, f"shape {arr.shape}, expected ({R},)"))
+        if out:
+            return out
+        for i in range(R):
+            for name in _TRAPEZOIDS:
+                arr = getattr(self, name)
+                a, b, c, d = (float(v) for v in arr[i])
+                if not all(math.isfinite(v) for v in (a, b, c, d)):
+                    out.append((i, name, f"trapezoid {_fmt4(arr[i])} has a non-finite value"))
+                elif not a <= b <= c <= d:
+                    out.append((i, name, f"trapezoid {_fmt4(arr[i])} out of order "
+                                         "(need a <= b <= c <= d)"))
+            w = int(self.window[i])
+            if w < 0 or (windows is not None and w >= windows):
+                top = "" if windows is None else f"..{windows - 1}"
+                out.append((i, "window", f"window {w} out of range 0{top}"))
+            for name in ("q_s", "q_tau", "confidence"):
+                v = float(getattr(self, name)[i])
+                if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                    out.append((i, name, f"{v!r} not in [0, 1]"))
+            if int(self.cls[i]) not in (MP, SP):
+                out.append((i, "cls", f"class code {int(self.cls[i])} is not mp (1) or sp (2)"))
+        return out
+
+
+def _fmt4(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(x):g}" for x in v) + ")"
+
+
+# --------------------------------------------------------------------------------------------
+# Membership functions and quantifiers
+# --------------------------------------------------------------------------------------------
+
+def trapezoid(x: np.ndarray | float, a: Any, b: Any, c: Any, d: Any) -> np.ndarray:
+    """Trapezoidal membership μ(x; a, b, c, d), broadcasting (DESIGN §5).
+
+    μ = 1 on ``b <= x <= c``, ``(x − a)/(b − a)`` on ``a < x < b``, ``(d − x)/(d − c)`` on
+    ``c < x < d``, 0 elsewhere (NaN included). Degenerate edges are allowed: with ``a == b``
+    the left edge is vertical and μ = 1 from ``b`` on (μ(b) = 1); likewise ``c == d``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rise = (x - a) / np.subtract(b, a)
+        fall = (np.asarray(d) - x) / np.subtract(d, c)
+    return np.where((x >= b) & (x <= c), 1.0,
+                    np.where((x > a) & (x < b), rise,
+                             np.where((x > c) & (x < d), fall, 0.0)))
+
+
+def proportional(p: np.ndarray | float, q: Any, slope: float = SLOPE) -> np.ndarray:
+    """Proportional quantifier μ_Q(p) with parameter q and fixed slope s (paper Fig. 4c).
+
+    0 for ``p <= q − s``, 1 for ``p >= q``, linear between.
+    """
+    return np.clip((np.asarray(p, dtype=np.float64) - (np.asarray(q) - slope)) / slope, 0.0, 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Vectorized evaluation
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class PreparedBatch:
+    """A :class:`SegmentBatch` with the sorted per-(segment, window, lag) point values and
+    their prefix sums, computed once and reused by every :func:`dof_matrix` call.
+
+    ``sorted_values`` is ``(n·(W+1)·Λ, H)``: the segment's points at that window and lag in
+    increasing order, ``+inf`` past the segment's last point (and in place of NaN);
+    ``prefix`` is ``(rows, H+1)``, the running sums of the finite sorted values;
+    ``available`` is ``(n, W+1, Λ)``: the lag has a finite value at every point.
+    """
+
+    batch: SegmentBatch
+    sorted_values: np.ndarray
+    prefix: np.ndarray
+    available: np.ndarray
+    n_points: np.ndarray  # (n,) float64, at least 1 (0-point segments are never available)
+
+    def __len__(self) -> int:
+        return len(self.batch)
+
+
+def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
+    """Sort each segment's pattern values and build prefix sums (DESIGN §6 speed notes)."""
+    if isinstance(batch, PreparedBatch):
+        return batch
+    P = np.asarray(batch.pnew, dtype=np.float64)
+    n, W1, L, H = P.shape
+    npts = np.asarray(batch.n_points, dtype=np.int64)
+    inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
+    finite = np.isfinite(P)
+    available = np.all(finite | ~inside[:, None, None, :], axis=3) & (npts > 0)[:, None, None]
+    vals = np.where(finite & inside[:, None, None, :], P, np.inf)
+    vals = np.sort(vals.reshape(n * W1 * L, H), axis=1)
+    prefix = np.zeros((n * W1 * L, H + 1))
+    np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
+    return PreparedBatch(batch=batch, sorted_values=vals, prefix=prefix, available=available,
+                         n_points=np.maximum(npts, 1).astype(np.float64))
+
+
+def _count(flat: np.ndarray, H: int, rows: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
+    """Per row of sorted values: how many are ``< t`` (strict) or ``<= t`` (vectorized
+    bisection, exact comparisons; ``flat`` is the sorted ``(rows, H)`` array raveled)."""
+    lo = np.zeros(rows.shape, dtype=np.int64)
+    if H == 0:
+        return lo
+    hi = np.full(rows.shape, H, dtype=np.int64)
+    base = rows * H
+    for _ in range(max(1, int(H).bit_length())):
+        mid = (lo + hi) >> 1
+        v = flat[base + np.minimum(mid, H - 1)]
+        right = (v < t) if strict else (v <= t)
+        active = lo < hi
+        lo = np.where(active & right, mid + 1, lo)
+        hi = np.where(active & ~right, mid, hi)
+    return lo
+
+
+def _mean_membership(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
+                     seg: np.ndarray) -> np.ndarray:
+    """mean_h μ_Fs(P[i, w, λ, h]) for the ``rows`` (K, Λ) of sorted values, ``trap`` (K, 4)."""
+    flat = pb.sorted_values.reshape(-1)
+    H = pb.sorted_values.shape[1]
+    a, b, c, d = (trap[:, k:k + 1] for k in range(4))
+    a_, b_, c_, d_ = (np.broadcast_to(v, rows.shape) for v in (a, b, c, d))
+    le_a = _count(flat, H, rows, a_, strict=False)
+    lt_b = _count(flat, H, rows, b_, strict=True)
+    le_c = _count(flat, H, rows, c_, strict=False)
+    lt_d = _count(flat, H, rows, d_, strict=True)
+    pre = pb.prefix.reshape(-1)
+    base = rows * (H + 1)
+    n_plateau = np.maximum(le_c - lt_b, 0)
+    n_rise = np.maximum(lt_b - le_a, 0)
+    n_fall = np.maximum(lt_d - le_c, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s_rise = pre[base + np.maximum(lt_b, le_a)] - pre[base + le_a]
+        s_fall = pre[base + np.maximum(lt_d, le_c)] - pre[base + le_c]
+        rise = np.where(n_rise > 0, (s_rise - a * n_rise) / (b - a), 0.0)
+        fall = np.where(n_fall > 0, (d * n_fall - s_fall) / (d - c), 0.0)
+    total = n_plateau + np.clip(rise, 0.0, n_rise) + np.clip(fall, 0.0, n_fall)
+    return total / pb.n_points[seg][:, None]
+
+
+def _mean_membership_direct(pb: PreparedBatch, seg: np.ndarray, win: np.ndarray,
+                            trap: np.ndarray) -> np.ndarray:
+    """The same mean, point by point (used for very narrow F_s edges)."""
+    P = pb.batch.pnew[seg, win]  # (K, Λ, H)
+    H = P.shape[2]
+    inside = np.arange(H)[None, :] < pb.batch.n_points[seg][:, None]
+    mu = trapezoid(P, *(trap[:, k, None, None] for k in range(4)))
+    mu = np.where(inside[:, None, :], mu, 0.0)
+    return mu.sum(axis=2) / pb.n_points[seg][:, None]
+
+
+def _temporal(fs: np.ndarray, m: np.ndarray, q_tau: np.ndarray, slope: float) -> np.ndarray:
+    """DOF_τ of Eq. 12–14 for K pairs: ``fs`` (K, Λ) the filtered signal, ``m`` (K, Λ) μ_Fτ
+    already zero outside the available support, ``q_tau`` (K,)."""
+    msum = m.sum(axis=1)
+    inter = np.minimum(fs, m)
+    exist = inter.max(axis=1, initial=0.0)
+    univ = np.where(m > 0, np.maximum(fs, 1.0 - m), 1.0).min(axis=1, initial=1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        prop = proportional(inter.sum(axis=1) / msum, q_tau, slope)
+    out = np.where(q_tau <= 0.0, exist, np.where(q_tau >= 1.0, univ, prop))
+    return np.where(msum > 0, out, 0.0)
+
+
+def _check(rules: RuleArrays, batch: SegmentBatch) -> None:
+    if len(rules) and (int(rules.window.min()) < 0 or int(rules.window.max()) >= batch.windows):
+        bad = int(np.flatnonzero((rules.window < 0) | (rules.window >= batch.windows))[0])
+        raise ValueError(f"rule {bad}: window {int(rules.window[bad])} out of range "
+                         f"0..{batch.windows - 1} of the batch's patterns")
+
+
+def dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch, *,
+               rows: np.ndarray | Sequence[int] | None = None, slope: float = SLOPE,
+               chunk: int = 32768) -> np.ndarray:
+    """Degree of fulfilment of every rule on every segment (Eq. 10–14), vectorized.
+
+    Parameters
+    ----------
+    rules : RuleArrays
+        R rules.
+    batch : SegmentBatch or PreparedBatch
+        n segments; pass :func:`prepare_batch`'s result to reuse the sorted values across
+        calls (the genetic algorithm evaluates the same examples every generation).
+    rows : indices or boolean mask, optional
+        Evaluate only these rules (the result then has one row per selected rule).
+    slope : float
+        Slope s of the proportional quantifiers.
+    chunk : int
+        Pairs evaluated at once in the temporal proposition (bounds memory).
+
+    Returns
+    -------
+    (R, n) float64 in [0, 1].
+    """
+    pb = prepare_batch(batch)
+    if rows is not None:
+        rules = rules.take(rows)
+    _check(rules, pb.batch)
+    b = pb.batch
+    R, n = len(rules), len(b)
+    # cheap propositions (5)-(7), (R, n)
+    cheap = trapezoid(b.gap[None, :], *(rules.gap[:, k, None] for k in range(4)))
+    np.minimum(cheap, trapezoid(b.n_points[None, :].astype(np.float64),
+                                *(rules.n_points[:, k, None] for k in range(4))), out=cheap)
+    np.minimum(cheap, trapezoid(b.width[None, :], *(rules.width[:, k, None] for k in range(4))),
+               out=cheap)
+    out = np.zeros((R, n))
+    r_idx, s_idx = np.nonzero(cheap > 0)
+    if r_idx.size == 0:
+        return out
+    L = b.lags
+    W1 = b.windows
+    lags = np.arange(1, L + 1, dtype=np.float64)
+    mu_tau = trapezoid(lags[None, :], *(rules.f_tau[:, k, None] for k in range(4)))  # (R, Λ)
+    narrow_rule = (((rules.f_s[:, 1] - rules.f_s[:, 0]) > 0)
+                   & ((rules.f_s[:, 1] - rules.f_s[:, 0]) < _NARROW_EDGE)) | \
+                  (((rules.f_s[:, 3] - rules.f_s[:, 2]) > 0)
+                   & ((rules.f_s[:, 3] - rules.f_s[:, 2]) < _NARROW_EDGE))
+    for start in range(0, r_idx.size, chunk):
+        r = r_idx[start:start + chunk]
+        s = s_idx[start:start + chunk]
+        w = rules.window[r]
+        row = ((s * W1 + w) * L)[:, None] + np.arange(L)[None, :]  # (K, Λ)
+        mean = _mean_membership(pb, row, rules.f_s[r], s)
+        nr = narrow_rule[r]
+        if nr.any():
+            mean[nr] = _mean_membership_direct(pb, s[nr], w[nr], rules.f_s[r][nr])
+        fs = proportional(mean, rules.q_s[r][:, None], slope)  # Eq. 11
+        m = mu_tau[r] * pb.available[s, w]
+        dof_t = _temporal(fs, m, rules.q_tau[r], slope)
+        out[r, s] = np.minimum(cheap[r, s], dof_t)
+    return out
+
+
+def update_dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch,
+                      cached: np.ndarray, stale: np.ndarray | Sequence[int], *,
+                      slope: float = SLOPE) -> np.ndarray:
+    """:func:`dof_matrix` reusing cached rows: rows ``stale`` (indices or boolean mask) are
+    recomputed, every other row is copied from ``cached`` (R, n). Returns a new array."""
+    cached = np.asarray(cached, dtype=np.float64)
+    if cached.shape != (len(rules), len(batch)):
+        raise ValueError(f"cached DOF matrix has shape {cached.shape}, expected "
+                         f"{(len(rules), len(batch))}")
+    out = cached.copy()
+    idx = np.asarray(stale)
+    if idx.dtype == bool:
+        idx = np.flatnonzero(idx)
+    if idx.size:
+        out[idx] = dof_matrix(rules, batch, rows=idx, slope=slope)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Inference (Eq. 25–26)
+# --------------------------------------------------------------------------------------------
+
+def _check_method(weights: str, aggregation: str) -> None:
+    if weights not in ("N", "W"):
+        raise ValueError(f"weights must be 'N' or 'W', not {weights!r}")
+    if aggregation not in ("M", "A"):
+        raise ValueError(f"aggregation must be 'M' or 'A', not {aggregation!r}")
+
+
+def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
+          aggregation: str = "M") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rule base inference (Eq. 25–26, DESIGN §5), vectorized over segments.
+
+    φ_i = DOF_i · δ_i with δ_i = 1 (``weights="N"``) or confidence_i (``"W"``); ψ_C = max
+    (``aggregation="M"``) or sum (``"A"``) of φ over the rules of class C; the class is
+    argmax ψ; ``so`` when every ψ is 0. Ties between mp and sp go to the class whose best
+    single rule has the higher φ, a remaining tie to mp.
+
+    Returns
+    -------
+    cls : (n,) int64 class codes (0 so, 1 mp, 2 sp)
+    dof_best : (n,) float64, the DOF of the rule with the highest φ of the chosen class
+        (the first such rule; 0 for so)
+    psi : (n, 3) float64, ψ per class code (column 0, so, is always 0)
+    """
+    _check_method(weights, aggregation)
+    dof = np.asarray(dof, dtype=np.float64)
+    R = len(rules)
+    if dof.ndim != 2 or dof.shape[0] != R:
+        raise ValueError(f"DOF matrix has shape {dof.shape}, expected ({R}, n)")
+    n = dof.shape[1]
+    delta = np.ones(R) if weights == "N" else np.asarray(rules.confidence, dtype=np.float64)
+    phi = dof * delta[:, None]
+    psi = np.zeros((n, 3))
+    best_phi = np.zeros((n, 3))
+    best_dof = np.zeros((n, 3))
+    for c in (MP, SP):
+        idx = np.flatnonzero(rules.cls == c)
+        if idx.size == 0:
+            continue
+        sub = phi[idx]
+        psi[:, c] = sub.max(axis=0) if aggregation == "M" else sub.sum(axis=0)
+        j = np.argmax(sub, axis=0)
+        best_phi[:, c] = sub[j, np.arange(n)]
+        best_dof[:, c] = dof[idx[j], np.arange(n)]
+    pm, ps = psi[:, MP], psi[:, SP]
+    mp_wins = (pm > ps) | ((pm == ps) & (best_phi[:, MP] >= best_phi[:, SP]))
+    cls = np.where(mp_wins, MP, SP)
+    cls = np.where((pm > 0) | (ps > 0), cls, SO).astype(np.int64)
+    dof_best = np.where(cls == MP, best_dof[:, MP], np.where(cls == SP, best_dof[:, SP], 0.0))
+    return cls, dof_best, psi
+
+
+@dataclass(frozen=True)
+class Classification:
+    """The classifier's output for n segments."""
+
+    cls: np.ndarray  # (n,) int class codes (0 so, 1 mp, 2 sp)
+    dof: np.ndarray  # (n,) DOF of the best rule of the chosen class (0 for so)
+    psi: np.ndarray  # (n, 3) soundness degree ψ per class code
+
+
+@dataclass(eq=False)
+class QFTRClassifier:
+    """A rule base with its inference method: segments in, class / DOF / ψ out.
+
+    ``rules`` is a :class:`RuleArrays` or a :class:`detection.rules.RuleBase` (whose method
+    options are used unless ``weights`` / ``aggregation`` are given). Defaults: weights
+    ``"W"``, aggregation ``"A"`` (the paper's best method, TAW).
+    """
+
+    rules: Any
+    weights: str | None = None
+    aggregation: str | None = None
+    slope: float | None = None
+    rule_arrays: RuleArrays = field(init=False)
+
+    def __post_init__(self) -> None:
+        base = self.rules
+        if isinstance(base, RuleArrays):
+            arrays, w, a, s = base, "W", "A", SLOPE
+        else:  # a RuleBase (duck-typed to keep the import one-way)
+            arrays, w, a, s = base.rules, base.weights, base.aggregation, base.slope
+        self.rule_arrays = arrays
+        self.weights = self.weights or w
+        self.aggregation = self.aggregation or a
+        self.slope = float(self.slope if self.slope is not None else s)
+        _check_method(self.weights, self.aggregation)
+
+    def dof_matrix(self, batch: SegmentBatch | PreparedBatch) -> np.ndarray:
+        """(R, n) DOF of every rule on every segment of ``batch``."""
+        return dof_matrix(self.rule_arrays, batch, slope=float(self.slope))  # type: ignore[arg-type]
+
+    def classify(self, batch: SegmentBatch | PreparedBatch) -> Classification:
+        """Classify every segment of ``batch`` (Eq. 25–26)."""
+        dof = self.dof_matrix(batch)
+        cls, best, psi = infer(dof, self.rule_arrays, str(self.weights), str(self.aggregation))
+        return Classification(cls=cls, dof=best, psi=psi)
+
+
+# --------------------------------------------------------------------------------------------
+# Reference implementation: plain loops straight from the equations (the tests' oracle)
+# --------------------------------------------------------------------------------------------
+
+def _mu(x: float, t: Sequence[float]) -> float:
+    a, b, c, d = (float(v) for v in t)
+    if not math.isfinite(x):
+        return 0.0
+    if b <= x <= c:
+        return 1.0
+    if a < x < b:
+        return (x - a) / (b - a)
+    if c < x < d:
+        return (d - x) / (d - c)
+    return 0.0
+
+
+def _q(p: float, q: float, slope: float) -> float:
+    if p <= q - slope:
+        return 0.0
+    if p >= q:
+        return 1.0
+    return (p - (q - slope)) / slope
+
+
+def filtered_signal(values: Sequence[float], f_s: Sequence[float], q_s: float,
+                    slope: float = SLOPE) -> float:
+    """FS(t_p) of Eq. 11 for the points' values at one lag (all points weighted 1)."""
+    num = 0.0
+    den = 0.0
+    for v in values:
+        num += min(_mu(float(v), f_s), 1.0)  # μ_Fs(P) ∧ μ_F_segment(h), μ_F_segment = 1
+        den += 1.0
+    return _q(num / den, q_s, slope)
+
+
+def temporal_dof(fs: Sequence[float], f_tau: Sequence[float], q_tau: float,
+                 available: Sequence[bool] | None = None, slope: float = SLOPE) -> float:
+    """DOF of the quantified temporal proposition (Eq. 12, 13 or 14 by the q_tau gene);
+    ``fs[j]`` is FS at lag λ = j + 1; unavailable lags are outside the support."""
+    support = [j for j in range(len(fs))
+               if _mu(j + 1.0, f_tau) > 0 and (available is None or available[j])]
+    if not support:
+        return 0.0
+    if q_tau <= 0.0:  # Eq. 13, existential
+        best = 0.0
+        for j in support:
+            best = max(best, min(fs[j], _mu(j + 1.0, f_tau)))
+        return best
+    if q_tau >= 1.0:  # Eq. 14, universal
+        worst = 1.0
+        for j in support:
+            worst = min(worst, max(fs[j], 1.0 - _mu(j + 1.0, f_tau)))
+        return worst
+    num = 0.0
+    den = 0.0
+    for j in support:  # Eq. 12
+        num += min(fs[j], _mu(j + 1.0, f_tau))
+        den += _mu(j + 1.0, f_tau)
+    return _q(num / den, q_tau, slope)
+
+
+def rule_dof(rule: Rule, gap: float, n_points: int, width: float, pattern: np.ndarray,
+             slope: float = SLOPE) -> float:
+    """DOF of one rule on one segment (loops): ``pattern`` is ``P[w, λ, h]`` of the segment
+    (its first ``n_points`` points are used)."""
+    cheap = min(_mu(gap, rule.gap), _mu(float(n_points), rule.n_points), _mu(width, rule.width))
+    if cheap <= 0.0:
+        return 0.0
+    lags = pattern.shape[1]
+    fs: list[float] = []
+    available: list[bool] = []
+    for j in range(lags):
+        values = [float(pattern[rule.window, j, h]) for h in range(int(n_points))]
+        ok = len(values) > 0 and all(math.isfinite(v) for v in values)
+        available.append(ok)
+        fs.append(filtered_signal(values, rule.f_s, rule.q_s, slope) if ok else 0.0)
+    return min(cheap, temporal_dof(fs, rule.f_tau, rule.q_tau, available, slope))
+
+
+def dof_reference(rules: RuleArrays, batch: SegmentBatch, slope: float = SLOPE) -> np.ndarray:
+    """(R, n) DOF matrix by plain loops over rules and segments (oracle of :func:`dof_matrix`)."""
+    out = np.zeros((len(rules), len(batch)))
+    for r in range(len(rules)):
+        rule = rules.rule(r)
+        for i in range(len(batch)):
+            out[r, i] = rule_dof(rule, float(batch.gap[i]), int(batch.n_points[i]),
+                                 float(batch.width[i]), batch.pnew[i], slope)
+    return out
+
+
+def infer_reference(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
+                    aggregation: str = "M") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`infer` by plain loops (Eq. 25–26 and DESIGN §5's tie rule)."""
+    R, n = dof.shape
+    cls = np.zeros(n, dtype=np.int64)
+    best = np.zeros(n)
+    psi = np.zeros((n, 3))
+    for i in range(n):
+        top_phi = {MP: 0.0, SP: 0.0}
+        top_dof = {MP: 0.0, SP: 0.0}
+        for r in range(R):
+            c = int(rules.cls[r])
+            delta = 1.0 if weights == "N" else float(rules.confidence[r])
+            phi = float(dof[r, i]) * delta  # Eq. 25
+            if aggregation == "M":  # Eq. 26
+                psi[i, c] = max(psi[i, c], phi)
+            else:
+                psi[i, c] += phi
+            if phi > top_phi[c]:
+                top_phi[c] = phi
+                top_dof[c] = float(dof[r, i])
+        if psi[i, MP] == 0.0 and psi[i, SP] == 0.0:
+            cls[i] = SO
+        elif psi[i, MP] > psi[i, SP]:
+            cls[i] = MP
+        elif psi[i, SP] > psi[i, MP]:
+            cls[i] = SP
+        else:
+            cls[i] = MP if top_phi[MP] >= top_phi[SP] else SP
+        best[i] = top_dof[cls[i]] if cls[i] != SO else 0.0
+    return cls, best, psi
