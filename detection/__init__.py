@@ -1,1 +1,17 @@
-"""qftrack detection package."""
+"""The detection front end (paper §3–4; DESIGN §4–5).
+
+Segments of the merged scan, their features, occupancy grids in the world frame over time,
+the probability of new (Eq. 1–3) and the :class:`PeopleDetector` that runs them per frame;
+the QFTR model and classifier live in :mod:`detection.qftr` and :mod:`detection.rules`.
+"""
+
+from detection.config import DetectionConfig
+from detection.detector import CandidateBatch, Detections, PeopleDetector, Segment
+from detection.errors import DetectionError
+from detection.patterns import SegmentBatch
+from detection.truth import segment_true_class, segment_true_classes
+
+__all__ = [
+    "CandidateBatch", "DetectionConfig", "DetectionError", "Detections", "PeopleDetector",
+    "Segment", "SegmentBatch", "segment_true_class", "segment_true_classes",
+]

@@ -1,0 +1,204 @@
+"""The per-frame detection front end (paper §3; DESIGN §4): :class:`PeopleDetector`.
+
+``PeopleDetector.detect(frame, pose)`` reads like the method: merge the scans, segment at
+range jumps, compute the segment features, add the scan to the occupancy grids (world frame,
+robot pose from odometry), pick the candidate segments (coarse size prefilter), compute their
+P_new patterns (Eq. 1–3) and summary values (Eq. 16–17), and hand the batch to the classifier
+when one is plugged in (``classifier.classify(batch) -> Classification(cls, dof, psi)``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from recordings.model import CLASS_NAMES, Frame, MergedScan, transform_points
+
+from detection.config import DetectionConfig
+from detection.errors import DetectionError
+from detection.features import SegmentFeatures, segment_features
+from detection.grid import OccupancyGrids
+from detection.patterns import SegmentBatch
+from detection.pnew import pnew_summary, segment_patterns
+from detection.segmentation import Segments, segment_scan
+from detection.truth import segment_true_classes
+
+__all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment"]
+
+
+@dataclass(frozen=True, eq=False)
+class CandidateBatch(SegmentBatch):
+    """A :class:`SegmentBatch` of one frame's candidates; row ``k`` is segment
+    ``candidate_index[k]`` of :attr:`Detections.segments`."""
+
+    candidate_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+@dataclass
+class Segment:
+    """One segment of a frame with its features, P_new summary and classes."""
+
+    index: int
+    first_beam: int  # index into frame.merged(); > last_beam when the segment wraps
+    last_beam: int
+    n_points: int
+    width: float  # m
+    gap: float  # m
+    centroid_world: tuple[float, float]
+    leg_centre_world: tuple[float, float]
+    average_pnew: float  # Eq. 16 at the default window; NaN when not a candidate / no lag yet
+    t_pnew: float  # Eq. 17 (lag λ in 1..Λ); NaN likewise
+    is_candidate: bool
+    true_class: str | None = None  # 'mp' / 'sp' / 'so' from ground truth
+    pred_class: str | None = None  # from the classifier; None without one
+    dof: float = math.nan  # the winning rule's degree of fulfilment
+
+
+@dataclass
+class Detections:
+    """The output of :meth:`PeopleDetector.detect` for one frame."""
+
+    frame_index: int
+    stamp: float
+    pose: tuple[float, float, float]
+    segments: list[Segment]
+    batch: CandidateBatch
+    candidate_index: np.ndarray  # (n,) rows of batch -> segment indices
+    segmentation: Segments
+    flags: tuple[str, ...] = ()
+
+    def legs(self) -> list[Segment]:
+        """The segments classified as legs (pred_class ``mp`` or ``sp``)."""
+        return [s for s in self.segments if s.pred_class in ("mp", "sp")]
+
+    def beam_mask(self, classes: tuple[str, ...] = ("mp", "sp"), *, truth: bool = False) -> np.ndarray:
+        """Bool mask over the merged scan's beams of the segments of the given classes
+        (predicted, or true with ``truth=True``): e.g. the ``exclude`` of odometry."""
+        mask = np.zeros(self.segmentation.n_beams, bool)
+        for s in self.segments:
+            if (s.true_class if truth else s.pred_class) in classes:
+                mask[self.segmentation.beams_of(s.index)] = True
+        return mask
+
+
+class Classifier(Protocol):
+    def classify(self, batch: SegmentBatch) -> Any: ...
+
+
+class PeopleDetector:
+    """Segments, features, occupancy grids and P_new patterns, frame by frame (paper §3).
+
+    Parameters
+    ----------
+    config
+        :class:`DetectionConfig` (defaults when None).
+    classifier
+        Anything with ``classify(batch) -> Classification(cls, dof, psi)`` (e.g.
+        ``detection.qftr.QFTRClassifier``); None leaves ``pred_class`` None.
+    """
+
+    def __init__(self, config: DetectionConfig | None = None, classifier: Classifier | None = None) -> None:
+        self.config = config or DetectionConfig()
+        self.classifier = classifier
+        self.grids = OccupancyGrids(self.config)
+        self._last_stamp: float | None = None
+
+    def reset(self) -> None:
+        """Forget the grids (start of a new run)."""
+        self.grids.reset()
+        self._last_stamp = None
+
+    def detect(self, frame: Frame, pose: tuple[float, float, float]) -> Detections:
+        """Detect the candidate leg segments of one frame; ``pose`` = robot pose in the world."""
+        c = self.config
+        pose = _check_pose(frame, pose)
+        scan = frame.merged()
+        flags: list[str] = []
+        # 1. segmentation of the merged scan at range jumps (paper §3)
+        segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps, jump_threshold=c.jump_threshold)
+        # 2. features nPoints, width, gap, centroid, leg centre (robot frame)
+        feats = segment_features(segs, scan.xy, scan.ranges, wraps=scan.wraps,
+                                 leg_radius=(c.leg_radius_min, c.leg_radius_max))
+        # 3. occupancy grids: add this scan in the world frame
+        if self._last_stamp is not None and frame.stamp < self._last_stamp:
+            flags.append("time_backwards")
+            self.grids.reset()
+        hits_world, origins_world = _beams_world(frame, scan, pose)
+        if self.grids.update(pose, origins_world, hits_world):
+            flags.append("grid_reset")
+        self._last_stamp = frame.stamp
+        if not scan.valid.any():
+            flags.append("no_valid_beam")
+        # 4. candidates: coarse size prefilter, inside the grid window
+        point_world = transform_points(pose, scan.xy[segs.beams]) if len(segs) else np.zeros((0, 2))
+        point_cells = self.grids.local_cells(point_world)
+        inside = self.grids.inside(point_cells, margin=c.windows)
+        seg_inside = np.logical_and.reduceat(inside, segs.offsets[:-1]) if len(segs) else np.zeros(0, bool)
+        cand = (seg_inside & (feats.width <= c.candidate_max_width)
+                & (feats.n_points >= c.candidate_min_points)
+                & (feats.n_points <= c.candidate_max_points))
+        cand_idx = np.flatnonzero(cand).astype(np.int64)
+        # 5. P_new patterns of the candidates (Eq. 1–3) and their summaries (Eq. 16–17)
+        owner_cand = np.repeat(cand, feats.n_points)
+        pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx], c.windows)
+        batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
+                               feats.width[cand_idx], pnew, cand_idx)
+        avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
+        # 6. classification (next issue's QFTR rule base) when plugged in
+        pred: list[str | None] = [None] * len(cand_idx)
+        dof = np.full(len(cand_idx), np.nan)
+        if self.classifier is not None and len(cand_idx):
+            result = self.classifier.classify(batch)
+            codes = np.asarray(result.cls)
+            pred = [CLASS_NAMES.get(int(k)) for k in codes]
+            dof = np.asarray(result.dof, dtype=np.float64)
+        # 7. the records
+        true = segment_true_classes(frame, scan, segs, feats.leg_centre)
+        segments = _records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
+        return Detections(frame.index, frame.stamp, pose, segments, batch, cand_idx, segs, tuple(flags))
+
+
+def _check_pose(frame: Frame, pose: Any) -> tuple[float, float, float]:
+    try:
+        x, y, th = (float(v) for v in pose)
+    except (TypeError, ValueError) as exc:
+        raise DetectionError(f"frame {frame.index}: field 'pose': need (x, y, theta), got {pose!r}") from exc
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        raise DetectionError(f"frame {frame.index}: field 'pose': not finite: {pose!r}")
+    return (x, y, th)
+
+
+def _beams_world(frame: Frame, scan: MergedScan, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """World end points and laser origins of the valid beams."""
+    v = scan.valid
+    hits = transform_points(pose, scan.xy[v])
+    mounts = np.array([sc.mount[:2] for sc in frame.scans], dtype=np.float64).reshape(-1, 2)
+    if mounts.shape[0] == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    origins = transform_points(pose, mounts)[scan.source[v]]
+    return hits, origins
+
+
+def _records(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, float],
+             cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
+             pred: list[str | None], dof: np.ndarray, true: list[str | None]) -> list[Segment]:
+    M = len(segs)
+    if M == 0:
+        return []
+    cw = transform_points(pose, feats.centroid).tolist()
+    lw = transform_points(pose, feats.leg_centre).tolist()
+    avg_all = np.full(M, np.nan)
+    lag_all = np.full(M, np.nan)
+    dof_all = np.full(M, np.nan)
+    avg_all[cand_idx], lag_all[cand_idx], dof_all[cand_idx] = avg, lag, dof
+    pred_all: list[str | None] = [None] * M
+    for k, m in enumerate(cand_idx.tolist()):
+        pred_all[m] = pred[k]
+    first, last, n = segs.first_beam.tolist(), segs.last_beam.tolist(), feats.n_points.tolist()
+    width, gap, is_c = feats.width.tolist(), feats.gap.tolist(), cand.tolist()
+    avg_l, lag_l, dof_l = avg_all.tolist(), lag_all.tolist(), dof_all.tolist()
+    return [Segment(m, first[m], last[m], n[m], width[m], gap[m], tuple(cw[m]), tuple(lw[m]),
+                    avg_l[m], lag_l[m], is_c[m], true[m], pred_all[m], dof_l[m]) for m in range(M)]

@@ -1,0 +1,11 @@
+"""Errors of the detection front end (DESIGN §4, §9)."""
+
+from __future__ import annotations
+
+from recordings.errors import QftrackError
+
+__all__ = ["DetectionError"]
+
+
+class DetectionError(QftrackError):
+    """Bad input to the detection front end: a scan, a pose, a grid query or a config value."""

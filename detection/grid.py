@@ -1,0 +1,275 @@
+"""Occupancy grids in the world frame over time (paper §3, DESIGN §4).
+
+:class:`OccupancyGrids` keeps a log-odds occupancy grid in a square window around the robot
+and the grids of the last Λ frames (a ring buffer of Λ + 1 arrays sharing one origin), so that
+memory stays bounded on arbitrarily long runs of a moving robot. ``P_occ(t)`` is the grid
+after the scan at ``t``; ``P_occ(t − λΔ)`` the grid ``λ`` frames earlier.
+
+Inverse sensor model, applied once per cell per scan: every cell a beam crosses before the
+hit (sample points every half cell from the laser up to ``free_margin`` short of the hit)
+gets ``log(p_free / (1 − p_free))``; the hit cell gets ``log(p_occ / (1 − p_occ))`` (a cell both
+crossed and hit in one scan counts as hit). Log-odds are clamped to
+``[logit(p_min), logit(p_max)]``. Beams without a return leave the grid unchanged.
+
+Cells are addressed by integer world indices ``(i, j) = floor((x, y) / cell_size)``; the array
+element ``[i − i0, j − j0]`` holds cell ``(i, j)`` where ``(i0, j0)`` is the window origin. When
+the robot moves farther than ``recenter_distance`` from the window's centre, the window (and
+every stored grid) shifts by whole cells; cells that enter it are unknown (P = 0.5).
+A pose jump larger than ``max_translation`` / ``max_rotation`` between consecutive frames
+resets the grids (the world would otherwise smear): :meth:`OccupancyGrids.update` returns
+``True`` and the detector flags the frame ``"grid_reset"``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from detection.config import DetectionConfig
+from detection.errors import DetectionError
+
+__all__ = ["OccupancyGrids", "beam_cells", "logit", "sigmoid"]
+
+
+def logit(p: float) -> float:
+    return math.log(p / (1.0 - p))
+
+
+def sigmoid(l: np.ndarray) -> np.ndarray:
+    """Probability of occupancy from log-odds."""
+    return 1.0 / (1.0 + np.exp(-l))
+
+
+def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_margin: float,
+               grid_origin: tuple[int, int], n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices of the cells crossed (free) and hit (occupied) by each beam.
+
+    Samples lie at ``k·cell_size/2``, ``k = 0..⌈(r − free_margin)/(cell_size/2)⌉ − 1`` from the
+    beam origin; the free set excludes each beam's own hit cell (other beams' hit cells are
+    removed by the update, where hits win). Cells outside the window are dropped.
+
+    Parameters
+    ----------
+    origins, hits : (n, 2) float
+        World coordinates of each beam's laser origin and end point.
+    grid_origin : (i0, j0)
+        World cell index of array element [0, 0].
+    n_cells : int
+        Side of the square window in cells.
+
+    Returns
+    -------
+    (free, occupied) : int64 arrays of flat indices ``(i − i0) * n_cells + (j − j0)``,
+        possibly with repetitions.
+    """
+    step = 0.5 * cell_size
+    d = hits - origins
+    r = np.hypot(d[:, 0], d[:, 1])
+    i0, j0 = grid_origin
+    hit_ij = np.floor(hits / cell_size).astype(np.int64) - (i0, j0)
+    inside = ((hit_ij >= 0) & (hit_ij < n_cells)).all(axis=1)
+    occupied = hit_ij[inside, 0] * n_cells + hit_ij[inside, 1]
+    hit_flat = hit_ij[:, 0] * n_cells + hit_ij[:, 1]
+    counts = np.ceil(np.maximum(r - free_margin, 0.0) / step).astype(np.int64)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, np.int64), occupied
+    owner = np.repeat(np.arange(r.shape[0]), counts)
+    starts = np.cumsum(counts) - counts
+    k = np.arange(total, dtype=np.int64) - np.repeat(starts, counts)
+    unit = d / np.where(r > 0, r, 1.0)[:, None]
+    s = k * step
+    px = origins[owner, 0] + s * unit[owner, 0]
+    py = origins[owner, 1] + s * unit[owner, 1]
+    ci = np.floor(px / cell_size).astype(np.int64) - i0
+    cj = np.floor(py / cell_size).astype(np.int64) - j0
+    keep = (ci >= 0) & (ci < n_cells) & (cj >= 0) & (cj < n_cells)
+    flat = ci * n_cells + cj
+    keep &= flat != hit_flat[owner]
+    return flat[keep], occupied
+
+
+class OccupancyGrids:
+    """The log-odds grid of the current frame and of the last Λ frames (bounded window).
+
+    Parameters
+    ----------
+    config
+        Uses ``cell_size``, ``grid_size``, ``lags``, ``recenter_distance``, ``p_occ``,
+        ``p_free``, ``p_min``, ``p_max``, ``free_margin``, ``max_translation``, ``max_rotation``.
+    """
+
+    def __init__(self, config: DetectionConfig | None = None) -> None:
+        self.config = config or DetectionConfig()
+        c = self.config
+        self.cell_size = float(c.cell_size)
+        self.n_cells = c.grid_cells
+        self.lags = int(c.lags)
+        self.l_occ = logit(c.p_occ)
+        self.l_free = logit(c.p_free)
+        self.l_min = logit(c.p_min)
+        self.l_max = logit(c.p_max)
+        self._ring = np.zeros((self.lags + 1, self.n_cells, self.n_cells), np.float32)
+        self.reset()
+
+    # -- state -----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget every grid (all cells unknown); the next update starts a new history."""
+        self._ring.fill(0.0)
+        self._slot = 0
+        self._count = 0  # grids stored since the last reset (current included)
+        self._pose: tuple[float, float, float] | None = None
+        self.origin = (0, 0)
+        self.last_free = np.zeros(0, np.int64)
+        self.last_occupied = np.zeros(0, np.int64)
+
+    @property
+    def available_lags(self) -> int:
+        """How many past grids exist (0 right after a reset), at most Λ."""
+        return max(0, min(self._count - 1, self.lags))
+
+    @property
+    def pose(self) -> tuple[float, float, float] | None:
+        return self._pose
+
+    def slot(self, lag: int) -> int:
+        """Ring index of the grid ``lag`` frames back (0 = current)."""
+        if not isinstance(lag, (int, np.integer)) or lag < 0 or lag > self.available_lags:
+            raise DetectionError(f"occupancy grid: field 'lag': {lag!r} not available "
+                                 f"(0..{self.available_lags} since the last reset)")
+        if self._count == 0:
+            raise DetectionError("occupancy grid: no scan has been added yet")
+        return (self._slot - int(lag)) % (self.lags + 1)
+
+    def logodds(self, lag: int = 0) -> np.ndarray:
+        """The log-odds array (read-only view) of the grid ``lag`` frames back."""
+        view = self._ring[self.slot(lag)].view()
+        view.flags.writeable = False
+        return view
+
+    def probability(self, lag: int = 0) -> np.ndarray:
+        """P_occ of every cell of the window, ``lag`` frames back (a new array)."""
+        return sigmoid(self.logodds(lag).astype(np.float64))
+
+    @property
+    def ring(self) -> np.ndarray:
+        """The raw ring buffer (Λ + 1, N, N) of log-odds; index it with :meth:`slot`."""
+        return self._ring
+
+    # -- coordinates -----------------------------------------------------------------------
+    def extent(self) -> tuple[float, float, float, float]:
+        """World (x_min, x_max, y_min, y_max) of the window."""
+        i0, j0 = self.origin
+        c, n = self.cell_size, self.n_cells
+        return i0 * c, (i0 + n) * c, j0 * c, (j0 + n) * c
+
+    def local_cells(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) array indices of the cells holding world points ``xy`` (may be outside)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return np.floor(xy / self.cell_size).astype(np.int64) - self.origin
+
+    def inside(self, cells: np.ndarray, margin: int = 0) -> np.ndarray:
+        """Mask of local cells at least ``margin`` cells inside the window."""
+        cells = np.asarray(cells).reshape(-1, 2)
+        return ((cells >= margin) & (cells < self.n_cells - margin)).all(axis=1)
+
+    def occupancy_at(self, xy: np.ndarray, lag: int = 0) -> np.ndarray:
+        """P_occ at world points ``xy`` (n, 2), ``lag`` frames back.
+
+        Raises
+        ------
+        DetectionError
+            When a point lies outside the grid window.
+        """
+        cells = self.local_cells(xy)
+        ok = self.inside(cells)
+        if not ok.all():
+            bad = np.asarray(xy, dtype=np.float64).reshape(-1, 2)[~ok][0]
+            x0, x1, y0, y1 = self.extent()
+            raise DetectionError(
+                f"occupancy grid: field 'xy': point ({bad[0]:.2f}, {bad[1]:.2f}) is outside the "
+                f"grid window x [{x0:.2f}, {x1:.2f}), y [{y0:.2f}, {y1:.2f})")
+        g = self.logodds(lag)
+        return sigmoid(g[cells[:, 0], cells[:, 1]].astype(np.float64))
+
+    # -- update ----------------------------------------------------------------------------
+    def is_jump(self, pose: tuple[float, float, float]) -> bool:
+        """Whether ``pose`` is too far from the previous pose to continue the grids."""
+        if self._pose is None:
+            return False
+        dx, dy = pose[0] - self._pose[0], pose[1] - self._pose[1]
+        dth = (pose[2] - self._pose[2] + math.pi) % (2 * math.pi) - math.pi
+        return (math.hypot(dx, dy) > self.config.max_translation
+                or abs(dth) > self.config.max_rotation)
+
+    def _recenter(self, x: float, y: float) -> None:
+        n = self.n_cells
+        ci = int(math.floor(x / self.cell_size)) - n // 2
+        cj = int(math.floor(y / self.cell_size)) - n // 2
+        if self._count == 0:
+            self.origin = (ci, cj)
+            return
+        i0, j0 = self.origin
+        cx = (i0 + n / 2) * self.cell_size
+        cy = (j0 + n / 2) * self.cell_size
+        if math.hypot(x - cx, y - cy) <= self.config.recenter_distance:
+            return
+        di, dj = ci - i0, cj - j0
+        if abs(di) >= n or abs(dj) >= n:
+            self._ring.fill(0.0)
+        else:
+            old = self._ring.copy()
+            self._ring.fill(0.0)
+            src_i = slice(max(di, 0), n + min(di, 0))
+            dst_i = slice(max(-di, 0), n + min(-di, 0))
+            src_j = slice(max(dj, 0), n + min(dj, 0))
+            dst_j = slice(max(-dj, 0), n + min(-dj, 0))
+            self._ring[:, dst_i, dst_j] = old[:, src_i, src_j]
+        self.origin = (ci, cj)
+
+    def update(self, pose: tuple[float, float, float], origins: np.ndarray,
+               hits: np.ndarray) -> bool:
+        """Add one scan: world beam origins and end points (valid beams only), robot pose.
+
+        Returns
+        -------
+        bool
+            True when the pose jumped and the grids were reset first.
+        """
+        x, y, th = (float(v) for v in pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise DetectionError(f"occupancy grid: field 'pose': not finite: {pose!r}")
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+        hits = np.asarray(hits, dtype=np.float64).reshape(-1, 2)
+        if origins.shape != hits.shape:
+            raise DetectionError(f"occupancy grid: field 'hits': shape {hits.shape} does not "
+                                 f"match field 'origins' {origins.shape}")
+        if not (np.isfinite(origins).all() and np.isfinite(hits).all()):
+            raise DetectionError("occupancy grid: field 'hits': non-finite beam end points")
+        jumped = self.is_jump((x, y, th))
+        if jumped:
+            self.reset()
+        self._recenter(x, y)
+        new = (self._slot + 1) % (self.lags + 1) if self._count else 0
+        if self._count:
+            self._ring[new] = self._ring[self._slot]
+        self._slot = new
+        self._count += 1
+        self._pose = (x, y, th)
+        free, occ = beam_cells(origins, hits, self.cell_size, self.config.free_margin,
+                               self.origin, self.n_cells)
+        flat = self._ring[new].reshape(-1)
+        before = flat[occ]
+        flat[free] += np.float32(self.l_free)  # repeated indices count once
+        flat[free] = np.maximum(flat[free], np.float32(self.l_min))
+        flat[occ] = np.minimum(before + np.float32(self.l_occ), np.float32(self.l_max))
+        self.last_free, self.last_occupied = free, occ
+        return jumped
+
+    def scan_probability(self) -> np.ndarray:
+        """The grid of the last scan alone (paper Fig. 2a): p_free, p_occ or 0.5 (unknown)."""
+        out = np.full(self.n_cells * self.n_cells, 0.5)
+        out[self.last_free] = self.config.p_free
+        out[self.last_occupied] = self.config.p_occ
+        return out.reshape(self.n_cells, self.n_cells)

@@ -1,0 +1,128 @@
+"""The probability that an object is new (paper Eq. 1–3, 16–17; DESIGN §4).
+
+Eq. 2 takes, for every cell (i, j), the minimum over a (2w+1)² window of
+``P_occ^{ij}(t) · (1 − P_occ^{i+k, j+l}(t'))``; since the first factor does not depend on
+(k, l) this equals ``P_occ^{ij}(t) · (1 − max_{k,l} P_occ^{i+k, j+l}(t'))`` (Eq. 1 is w = 0).
+The front end needs the value only at the cells of candidate segments' points (Eq. 3), so
+:func:`pnew_at_cells` gathers one (2W+1)² patch of every past grid around each distinct
+cell, takes the nested maxima for w = 0..W and combines them with the current grid.
+:func:`pnew_grid` evaluates Eq. 2 over a whole grid (plots) with
+``scipy.ndimage.maximum_filter``.
+
+Cells outside the stored window count as unknown (P_occ = 0.5) in the max-filter of
+:func:`pnew_grid`; :func:`pnew_at_cells` requires every cell to lie at least W cells inside.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import maximum_filter
+
+from detection.errors import DetectionError
+from detection.grid import OccupancyGrids, sigmoid
+
+__all__ = ["pnew_grid", "pnew_at_cells", "segment_patterns", "pnew_summary"]
+
+
+def pnew_grid(p_now: np.ndarray, p_ref: np.ndarray, w: int) -> np.ndarray:
+    """Eq. 2 on a whole grid: ``P_new(t, t', w)`` for every cell (probabilities in, out)."""
+    if p_now.shape != p_ref.shape or p_now.ndim != 2:
+        raise DetectionError(f"pnew_grid: grids of shapes {p_now.shape} and {p_ref.shape}")
+    if w < 0:
+        raise DetectionError(f"pnew_grid: field 'w' must be >= 0, got {w}")
+    m = maximum_filter(p_ref, size=2 * w + 1, mode="constant", cval=0.5) if w else p_ref
+    return p_now * (1.0 - m)
+
+
+def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.ndarray:
+    """Eq. 2 at the given local cells for every lag λ = 1..Λ and window w = 0..W.
+
+    Parameters
+    ----------
+    grids
+        The occupancy grids, current grid included.
+    cells : (n, 2) int
+        Local array indices, each at least ``windows`` cells inside the window.
+    windows
+        W, the largest window half-size.
+
+    Returns
+    -------
+    (n, W + 1, Λ) float64
+        ``P_new`` per cell, window and lag; NaN for lags whose grid does not exist yet.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    W, L = int(windows), grids.lags
+    n = cells.shape[0]
+    out = np.full((n, W + 1, L), np.nan)
+    if n == 0:
+        return out
+    if not grids.inside(cells, margin=W).all():
+        raise DetectionError(f"pnew_at_cells: field 'cells': a cell lies within {W} cells of "
+                             f"the grid window's border or outside it")
+    ring = grids.ring
+    p_now = sigmoid(ring[grids.slot(0), cells[:, 0], cells[:, 1]].astype(np.float64))
+    A = grids.available_lags
+    if A == 0:
+        return out
+    slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
+    views = sliding_window_view(ring, (2 * W + 1, 2 * W + 1), axis=(1, 2))
+    patch = views[slots[:, None], cells[None, :, 0] - W, cells[None, :, 1] - W]  # (A, n, k, k)
+    for w in range(W + 1):
+        sub = patch[:, :, W - w:W + w + 1, W - w:W + w + 1]
+        m = sub.max(axis=(2, 3)).astype(np.float64)  # max log-odds = max probability
+        out[:, w, :A] = (p_now[None, :] * (1.0 - sigmoid(m))).T
+    return out
+
+
+def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndarray,
+                     windows: int) -> np.ndarray:
+    """The spatio-temporal patterns ``P[i, w, λ−1, h]`` of candidate segments (Eq. 3).
+
+    Parameters
+    ----------
+    cells : (sum n_points, 2) int
+        Local cell of every point of every candidate, segments concatenated in order.
+    n_points : (n,) int
+        Points per candidate.
+
+    Returns
+    -------
+    (n, W + 1, Λ, H) float64 with H = max(n_points), NaN-padded (``SegmentBatch.pnew``).
+    """
+    n_points = np.asarray(n_points, dtype=np.int64)
+    n, W, L = n_points.shape[0], int(windows), grids.lags
+    H = int(n_points.max()) if n else 0
+    out = np.full((n, W + 1, L, H), np.nan)
+    if n == 0:
+        return out
+    flat = cells[:, 0] * grids.n_cells + cells[:, 1]
+    uniq, inverse = np.unique(flat, return_inverse=True)
+    ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
+    values = pnew_at_cells(grids, ucells, W)[inverse]  # (sum n_points, W+1, Λ)
+    owner = np.repeat(np.arange(n), n_points)
+    h = np.arange(flat.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
+    out[owner, :, :, h] = values
+    return out
+
+
+def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """average_pnew (Eq. 16) and t_pnew (Eq. 17) at window half-size ``window``.
+
+    ``average_pnew = max_λ Σ_h P[w, λ, h] / nPoints``; ``t_pnew`` is the maximising lag λ
+    (1..Λ; the smallest on ties). Both are NaN when no lag is available yet.
+    """
+    n = pnew.shape[0]
+    avg = np.full(n, np.nan)
+    lag = np.full(n, np.nan)
+    if n == 0:
+        return avg, lag
+    sums = np.nansum(pnew[:, window], axis=2)  # (n, Λ), NaN padding ignored
+    have = ~np.isnan(pnew[:, window, :, 0])  # lags with a reference grid
+    sums = np.where(have, sums, -np.inf)
+    best = np.argmax(sums, axis=1)
+    ok = have.any(axis=1)
+    avg[ok] = sums[ok, best[ok]] / np.asarray(n_points)[ok]
+    lag[ok] = best[ok] + 1
+    return avg, lag

@@ -1,0 +1,108 @@
+"""Segmentation of a merged scan at range jumps (paper §3, DESIGN §4).
+
+The merged scan (:class:`recordings.model.MergedScan`) is walked in bearing order. Two
+consecutive beams ``i`` and ``i + 1`` belong to the same segment when both are valid and
+their ranges differ by at most the jump threshold; an invalid beam ends a segment. When the
+scan covers the whole circle (``wraps``) the last and the first beam are neighbours too, so
+a segment may run across the end of the array: its ``first_beam`` is then larger than its
+``last_beam``.
+
+Segments are returned as a struct of arrays, :class:`Segments`; ``beams`` holds the beam
+indices of all segments concatenated (segment ``m`` is ``beams[offsets[m]:offsets[m+1]]``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from detection.errors import DetectionError
+
+__all__ = ["Segments", "segment_scan"]
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """The segments S_1..S_M of one scan (paper §3: Ξ(t))."""
+
+    first_beam: np.ndarray  # (M,) int64, index into the merged scan
+    last_beam: np.ndarray  # (M,) int64 (< first_beam when the segment wraps)
+    n_points: np.ndarray  # (M,) int64, nPoints = |S_m|
+    beams: np.ndarray  # (sum n_points,) int64, beam indices of every segment in order
+    offsets: np.ndarray  # (M + 1,) int64, segment m is beams[offsets[m]:offsets[m + 1]]
+    n_beams: int  # beams of the merged scan
+
+    def __len__(self) -> int:
+        return int(self.n_points.shape[0])
+
+    def beams_of(self, m: int) -> np.ndarray:
+        """Beam indices of segment ``m`` in scan order."""
+        return self.beams[self.offsets[m]:self.offsets[m + 1]]
+
+    def owner(self) -> np.ndarray:
+        """(sum n_points,) the segment index of every entry of ``beams``."""
+        return np.repeat(np.arange(len(self), dtype=np.int64), self.n_points)
+
+
+def _empty(n: int) -> Segments:
+    z = np.zeros(0, np.int64)
+    return Segments(z, z, z, z, np.zeros(1, np.int64), n)
+
+
+def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
+                 jump_threshold: float) -> Segments:
+    """Split a scan into segments at range jumps and invalid beams (paper §3).
+
+    Parameters
+    ----------
+    ranges : (n,) float
+        Distances from the robot origin, in bearing order (NaN allowed where invalid).
+    valid : (n,) bool
+        Beams with a return.
+    wraps : bool
+        The beams cover the full circle: beam ``n - 1`` neighbours beam ``0``.
+    jump_threshold : float
+        A new segment starts where ``|r[i+1] - r[i]|`` exceeds this (m).
+
+    Returns
+    -------
+    Segments
+        In scan order; a wrapping segment (if any) is the last one.
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    v = np.asarray(valid, dtype=bool)
+    if r.ndim != 1 or v.shape != r.shape:
+        raise DetectionError(f"segment_scan: field 'ranges' has shape {r.shape}, "
+                             f"field 'valid' {v.shape}: need two equal 1-D arrays")
+    if not (np.isfinite(jump_threshold) and jump_threshold > 0):
+        raise DetectionError(f"segment_scan: field 'jump_threshold' must be > 0, got {jump_threshold!r}")
+    n = r.shape[0]
+    if n == 0 or not v.any():
+        return _empty(n)
+    rv = np.where(v, r, 0.0)
+    if not np.isfinite(rv).all():
+        raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a non-finite range")
+    # link[i]: beams i and i+1 are in the same segment (i = 0..n-2)
+    link = v[:-1] & v[1:] & (np.abs(rv[1:] - rv[:-1]) <= jump_threshold)
+    wrap_link = bool(wraps and n > 1 and v[-1] and v[0] and abs(rv[0] - rv[-1]) <= jump_threshold)
+    if wrap_link and link.all():  # one closed ring of beams: a single segment
+        beams = np.arange(n, dtype=np.int64)
+        return Segments(np.array([0]), np.array([n - 1]), np.array([n]), beams,
+                        np.array([0, n]), n)
+    # run starts: valid beams not linked to their predecessor
+    start = v.copy()
+    start[1:] &= ~link
+    end = v.copy()
+    end[:-1] &= ~link
+    first = np.flatnonzero(start).astype(np.int64)
+    last = np.flatnonzero(end).astype(np.int64)
+    if wrap_link:  # join the run ending at n-1 with the run starting at 0 (K >= 2 runs)
+        first = np.concatenate([first[1:-1], first[-1:]])
+        last = np.concatenate([last[1:-1], last[:1]])
+    n_points = np.where(last >= first, last - first + 1, last + n - first + 1).astype(np.int64)
+    offsets = np.zeros(len(first) + 1, np.int64)
+    np.cumsum(n_points, out=offsets[1:])
+    owner_start = np.repeat(first - offsets[:-1], n_points)
+    beams = (owner_start + np.arange(offsets[-1], dtype=np.int64)) % n
+    return Segments(first, last, n_points, beams, offsets, n)
