@@ -267,6 +267,22 @@ class OccupancyGrids:
         self.last_free, self.last_occupied = free, occ
         return jumped
 
+    def push_logodds(self, logodds: np.ndarray) -> None:
+        """Store a whole log-odds grid (N × N, current window) as the newest frame's grid.
+
+        For replaying stored grids and for tests; values are clamped like an update's.
+        """
+        g = np.asarray(logodds, dtype=np.float32)
+        if g.shape != (self.n_cells, self.n_cells):
+            raise DetectionError(f"occupancy grid: field 'logodds': shape {g.shape}, need "
+                                 f"({self.n_cells}, {self.n_cells})")
+        new = (self._slot + 1) % (self.lags + 1) if self._count else 0
+        self._ring[new] = np.clip(g, self.l_min, self.l_max)
+        self._slot = new
+        self._count += 1
+        self.last_free = np.zeros(0, np.int64)
+        self.last_occupied = np.zeros(0, np.int64)
+
     def scan_probability(self) -> np.ndarray:
         """The grid of the last scan alone (paper Fig. 2a): p_free, p_occ or 0.5 (unknown)."""
         out = np.full(self.n_cells * self.n_cells, 0.5)
