@@ -1,4 +1,32 @@
-"""qftrack's tracker: legs fused into person tracks, and the application (pipeline, CLI)."""
+"""qftrack's tracker: legs fused into person tracks, and the application (pipeline, CLI).
+
+The tracking core (DESIGN §7): :class:`MultiTargetTracker` fed with
+:class:`LegMeasurement` per frame, configured by :class:`TrackerConfig`, returning
+:class:`Track` snapshots; metrics in :mod:`tracker.metrics`; the oracle detector in
+:mod:`tracker.oracle`. The names are imported lazily so that ``qftrack --help`` (which
+reads ``__version__``) does not load scipy and filterpy.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
-__all__ = ["__version__"]
+__all__ = ["__version__", "LegMeasurement", "MultiTargetTracker", "PersonCandidate", "Track",
+           "TrackerConfig", "TrackerError"]
+
+_LAZY = {
+    "LegMeasurement": "tracker.types",
+    "PersonCandidate": "tracker.types",
+    "Track": "tracker.types",
+    "TrackerConfig": "tracker.config",
+    "TrackerError": "tracker.errors",
+    "MultiTargetTracker": "tracker.tracker",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'tracker' has no attribute {name!r}")

@@ -1,0 +1,143 @@
+"""Tracker configuration (DESIGN §7): one dataclass, validated in ``__post_init__``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Mapping
+
+from tracker.errors import TrackerError
+
+__all__ = ["TrackerConfig"]
+
+_CHOICES = {
+    "association": ("jpda", "gnn"),
+    "motion_model": ("imm", "cv"),
+    "on_time_reversal": ("refuse", "reset"),
+    "on_invalid_measurement": ("drop", "raise"),
+}
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every parameter of :class:`tracker.MultiTargetTracker` (SI units, world frame).
+
+    Legs → person candidates
+        ``pairing_distance``: legs closer than this are paired (optimal pairing);
+        ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
+        measured by a pair of legs / by a lone leg.
+    Motion
+        ``motion_model``: ``'imm'`` (constant velocity + near-constant position) or
+        ``'cv'``; ``accel_sigma``: white-noise acceleration (m/s²) of the CV model
+        (``Q_discrete_white_noise``); ``static_sigma``: position random walk (m/√s) of
+        the static model; ``mode_switch_rate``: IMM mode switches per second;
+        ``initial_speed_sigma``: velocity standard deviation (m/s) of a new track.
+    Association
+        ``association``: ``'jpda'`` or ``'gnn'``; ``gate_probability``: P_G, the χ² gate
+        is its quantile with 2 degrees of freedom; ``p_detect``: P_D;
+        ``clutter_density``: false candidates per m²; ``max_cluster_events``: joint events
+        enumerated exactly inside a cluster, beyond which loopy belief propagation
+        approximates the marginals.
+    Management
+        ``confirm_hits`` of ``confirm_window`` frames confirm a track (M of N);
+        ``max_misses`` consecutive misses delete a confirmed track,
+        ``max_misses_occluded`` when it is occluded by a closer track (needs the sensor
+        position), ``tentative_max_misses`` a tentative one; ``max_position_sigma``
+        (m): deleted when the position standard deviation grows past it;
+        ``hit_probability``: a JPDA frame counts as a hit when 1 − β₀ reaches it;
+        ``initiation_threshold``: a candidate starts a track when the association
+        probabilities of existing tracks to it sum below this;
+        ``duplicate_distance``: a tentative track closer than this to an older track dies;
+        ``occluder_radius`` (m): half-width of the shadow a person or candidate casts
+        (occlusion-aware coasting).
+    Moving / static
+        ``vote_weight``: log-odds per unit of leg class vote; ``vote_memory``: time
+        constant (s) of the vote log-odds; ``vote_clip``: bound of the vote log-odds;
+        ``imm_weight``: weight of the IMM mode log-odds; ``static_speed`` (m/s): with the
+        CV-only model, the speed at which the motion evidence is even.
+    Bad input
+        ``on_time_reversal``: ``'refuse'`` (raise, tracks untouched) or ``'reset'``
+        (drop all tracks, ids keep counting); ``on_invalid_measurement``: ``'drop'``
+        (flag and skip) or ``'raise'``.
+    """
+
+    pairing_distance: float = 0.7
+    pair_sigma: float = 0.1
+    lone_sigma: float = 0.2
+    motion_model: str = "imm"
+    accel_sigma: float = 1.5
+    static_sigma: float = 0.05
+    mode_switch_rate: float = 0.5
+    initial_speed_sigma: float = 1.0
+    association: str = "jpda"
+    gate_probability: float = 0.999
+    p_detect: float = 0.9
+    clutter_density: float = 0.01
+    max_cluster_events: int = 20000
+    confirm_hits: int = 3
+    confirm_window: int = 5
+    max_misses: int = 15
+    max_misses_occluded: int = 40
+    tentative_max_misses: int = 2
+    max_position_sigma: float = 1.5
+    hit_probability: float = 0.5
+    initiation_threshold: float = 0.5
+    duplicate_distance: float = 0.3
+    occluder_radius: float = 0.3
+    static_speed: float = 0.25
+    vote_weight: float = 1.0
+    vote_memory: float = 0.5
+    vote_clip: float = 4.0
+    imm_weight: float = 1.0
+    on_time_reversal: str = "refuse"
+    on_invalid_measurement: str = "drop"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _CHOICES:
+                if value not in _CHOICES[f.name]:
+                    raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not one "
+                                       f"of {', '.join(_CHOICES[f.name])}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not a "
+                                   "finite number")
+        positive = ("pairing_distance", "pair_sigma", "lone_sigma", "accel_sigma", "static_sigma",
+                    "initial_speed_sigma", "clutter_density", "max_position_sigma",
+                    "vote_memory", "duplicate_distance", "occluder_radius", "static_speed")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
+                                   f"got {getattr(self, name)!r}")
+        for name in ("gate_probability", "p_detect", "hit_probability"):
+            v = getattr(self, name)
+            if not 0 < v < 1 and not (name != "gate_probability" and v == 1):
+                raise TrackerError(f"tracker config: field {name!r}: must be in (0, 1), got {v!r}")
+        for name in ("confirm_hits", "confirm_window", "max_misses", "max_misses_occluded",
+                     "tentative_max_misses", "max_cluster_events"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise TrackerError(f"tracker config: field {name!r}: must be an integer >= 1, "
+                                   f"got {v!r}")
+        if self.confirm_hits > self.confirm_window:
+            raise TrackerError("tracker config: field 'confirm_hits': more hits "
+                               f"({self.confirm_hits}) than frames in the window "
+                               f"({self.confirm_window})")
+        for name in ("mode_switch_rate", "vote_weight", "vote_clip", "imm_weight",
+                     "initiation_threshold"):
+            if getattr(self, name) < 0:
+                raise TrackerError(f"tracker config: field {name!r}: must be >= 0")
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], source: str = "tracker config") -> "TrackerConfig":
+        """Build from a mapping (e.g. the ``[tracker]`` table of a TOML file); unknown keys fail."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise TrackerError(f"{source}: unknown field(s) {', '.join(map(repr, unknown))}")
+        return cls(**dict(values))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

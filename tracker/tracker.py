@@ -1,0 +1,227 @@
+"""The multi-target person tracker (DESIGN §7).
+
+:meth:`MultiTargetTracker.step` reads like Stone Soup's ``MultiTargetTracker.__next__``:
+legs → candidates, predict → gate → associate → update or coast → delete → initiate.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from tracker.association import association_weights, gnn, jpda
+from tracker.config import TrackerConfig
+from tracker.errors import TrackerError
+from tracker.gating import Gate, gate, gate_threshold
+from tracker.legs import person_candidates
+from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
+                                occluded, record_frame)
+from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
+
+__all__ = ["MultiTargetTracker"]
+
+
+class MultiTargetTracker:
+    """Tracks people from leg measurements, frame by frame, in the world frame.
+
+    Parameters
+    ----------
+    config : TrackerConfig, optional
+        All parameters (defaults work for people walking in laser scans at ~10 Hz).
+
+    Attributes
+    ----------
+    events : list of str
+        What happened in the last step beyond the tracks themselves: dropped
+        measurements, deleted tracks and why, a reset.
+    """
+
+    def __init__(self, config: TrackerConfig | None = None):
+        self.config = config or TrackerConfig()
+        self._threshold = gate_threshold(self.config.gate_probability)
+        self._tracks: list[TrackState] = []
+        self._next_id = 1
+        self._stamp: float | None = None
+        self.events: list[str] = []
+
+    # -- the method ---------------------------------------------------------------------------
+    def step(self, measurements: Sequence[LegMeasurement], stamp: float, *,
+             sensor: tuple[float, float] | None = None) -> list[Track]:
+        """Advance to ``stamp`` with this frame's legs; return every live track.
+
+        ``sensor`` (optional) is the laser position in the world frame: with it a missed
+        track shadowed by a closer person coasts longer (occlusion-aware coasting).
+        """
+        self.events = []
+        legs, dt = self._check(measurements, stamp)      # validate at the boundary
+        candidates = person_candidates(legs, self.config.pairing_distance,
+                                       self.config.pair_sigma, self.config.lone_sigma)
+        for track in self._tracks:                       # predict to this stamp
+            track.motion.predict(dt)
+        g = self._gate(candidates)                       # Mahalanobis χ² gate
+        beta, beta0, assigned = self._associate(g)       # JPDA marginals or GNN pairs
+        for t, track in enumerate(self._tracks):         # update or coast
+            self._update(track, t, candidates, legs, g, beta, beta0, assigned, dt, stamp)
+        self._delete(candidates, sensor)                 # misses, covariance, duplicates
+        self._initiate(candidates, legs, beta, assigned, stamp)  # unexplained candidates
+        self._stamp = stamp
+        return self.tracks()
+
+    # -- stages -------------------------------------------------------------------------------
+    def _check(self, measurements: Sequence[LegMeasurement], stamp: float) -> tuple[list[LegMeasurement], float]:
+        try:
+            stamp = float(stamp)
+        except (TypeError, ValueError):
+            raise TrackerError(f"tracker: field 'stamp': {stamp!r} is not a number") from None
+        if not math.isfinite(stamp):
+            raise TrackerError(f"tracker: field 'stamp': {stamp!r} is not finite")
+        legs = []
+        for i, m in enumerate(measurements):
+            if not isinstance(m, LegMeasurement):
+                raise TrackerError(f"tracker: stamp {stamp}: measurement {i}: "
+                                   f"{type(m).__name__} is not a LegMeasurement")
+            if m.cls not in LEG_CLASSES:
+                raise TrackerError(f"tracker: stamp {stamp}: measurement {i}, field 'cls': "
+                                   f"{m.cls!r} is not 'mp', 'sp' or None")
+            bad = [name for name in ("x", "y", "score")
+                   if not isinstance(getattr(m, name), (int, float, np.floating, np.integer))
+                   or not math.isfinite(getattr(m, name))]
+            if not bad and m.score < 0:
+                bad = ["score"]
+            if bad:
+                msg = (f"tracker: stamp {stamp}: measurement {i}, field {bad[0]!r}: "
+                       f"{getattr(m, bad[0])!r} is not a finite (non-negative) number")
+                if self.config.on_invalid_measurement == "raise":
+                    raise TrackerError(msg)
+                self.events.append("dropped " + msg)
+                continue
+            legs.append(m)
+        dt = 0.0
+        if self._stamp is not None:
+            dt = stamp - self._stamp
+            if dt <= 0:
+                msg = (f"tracker: field 'stamp': {stamp} does not come after the previous "
+                       f"stamp {self._stamp}")
+                if self.config.on_time_reversal == "refuse":
+                    raise TrackerError(msg + " (tracks left unchanged)")
+                self.reset()
+                self.events.append("reset: " + msg)
+                dt = 0.0
+        return legs, dt
+
+    def _gate(self, candidates: list[PersonCandidate]) -> Gate:
+        T = len(self._tracks)
+        x = np.array([t.motion.x for t in self._tracks]).reshape(T, 4)
+        P = np.array([t.motion.P for t in self._tracks]).reshape(T, 4, 4)
+        z = np.array([c.z for c in candidates]).reshape(-1, 2)
+        R = np.array([c.R for c in candidates]).reshape(-1, 2, 2)
+        return gate(x, P, z, R, self._threshold)
+
+    def _associate(self, g: Gate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self.config
+        w, w0 = association_weights(g.loglik, g.inside, c.p_detect, c.gate_probability,
+                                    c.clutter_density)
+        T, M = w.shape
+        if c.association == "gnn":
+            assigned = gnn(w, w0)
+            beta = np.zeros((T, M))
+            hit = assigned >= 0
+            beta[np.flatnonzero(hit), assigned[hit]] = 1.0
+            return beta, 1.0 - hit.astype(float), assigned
+        result = jpda(w, w0, c.max_cluster_events)
+        if result.approximate_clusters:
+            self.events.append(f"jpda: {result.approximate_clusters} cluster(s) approximated "
+                               "by belief propagation")
+        return result.beta, result.beta0, np.full(T, -1, dtype=np.intp)
+
+    def _update(self, track: TrackState, t: int, candidates: list[PersonCandidate],
+                legs: list[LegMeasurement], g: Gate, beta: np.ndarray, beta0: np.ndarray,
+                assigned: np.ndarray, dt: float, stamp: float) -> None:
+        c = self.config
+        track.stamp = stamp
+        track.flags = []
+        if c.association == "gnn":
+            j = int(assigned[t])
+            hit = j >= 0
+            if hit:
+                track.motion.update(candidates[j].z, candidates[j].R)
+                used = [j]
+                vm, vs = candidates[j].votes_moving, candidates[j].votes_static
+            else:
+                used, vm, vs = [], 0.0, 0.0
+        else:
+            js = np.flatnonzero(beta[t] > 1e-9)
+            b = beta[t, js]
+            if len(js):
+                track.motion.update_pda(np.array([candidates[j].z for j in js]),
+                                        np.array([candidates[j].R for j in js]),
+                                        float(beta0[t]), b, g.loglik[t, js])
+            else:
+                track.motion.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
+            hit = 1.0 - float(beta0[t]) >= c.hit_probability
+            used = [int(js[np.argmax(b)])] if hit else []
+            vm = float(sum(bj * candidates[j].votes_moving for j, bj in zip(js, b)))
+            vs = float(sum(bj * candidates[j].votes_static for j, bj in zip(js, b)))
+        track.legs = tuple(legs[i] for j in used for i in candidates[j].legs)
+        record_frame(track, hit, c)
+        fuse_votes(track, dt, vm, vs, c)
+
+    def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None) -> None:
+        c = self.config
+        if sensor is not None and self._tracks:
+            pos = np.array([t.motion.x[:2] for t in self._tracks])
+            others = np.concatenate([pos.reshape(-1, 2)] + [c_.z.reshape(1, 2) for c_ in candidates])
+            shadow = occluded(pos, others, sensor, c.occluder_radius)
+            for t, s in zip(self._tracks, shadow):
+                t.occluded = bool(s) and t.misses > 0
+        else:
+            for t in self._tracks:
+                t.occluded = False
+        keep = []
+        dup = duplicates(self._tracks, c)
+        for i, track in enumerate(self._tracks):
+            reason = "duplicate of an older track" if i in dup else deletion_reason(track, c)
+            if reason is None:
+                keep.append(track)
+            else:
+                self.events.append(f"deleted track {track.id}: {reason}")
+        self._tracks = keep
+
+    def _initiate(self, candidates: list[PersonCandidate], legs: list[LegMeasurement],
+                  beta: np.ndarray, assigned: np.ndarray, stamp: float) -> None:
+        c = self.config
+        if not candidates:
+            return
+        if c.association == "gnn":
+            explained = np.zeros(len(candidates))
+            taken = assigned[assigned >= 0]
+            explained[taken] = 1.0
+        else:
+            explained = beta.sum(axis=0) if beta.size else np.zeros(len(candidates))
+        for j, cand in enumerate(candidates):
+            if explained[j] >= c.initiation_threshold:
+                continue
+            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.duplicate_distance for t in self._tracks):
+                continue
+            track = initiate(cand, tuple(legs[i] for i in cand.legs), stamp, self._next_id, c)
+            self._next_id += 1
+            self._tracks.append(track)
+
+    # -- state --------------------------------------------------------------------------------
+    def tracks(self) -> list[Track]:
+        """Snapshots of every live track (tentative ones included; see ``Track.confirmed``)."""
+        out = [t.snapshot() for t in self._tracks]
+        for t in self._tracks:
+            t.motion.repaired = False
+        return out
+
+    def reset(self) -> None:
+        """Forget every track and the last stamp; identities keep counting (never reused)."""
+        self._tracks = []
+        self._stamp = None
+
+    @property
+    def stamp(self) -> float | None:
+        return self._stamp
