@@ -1,0 +1,426 @@
+"""Simulated people: walking gait, groups that merge and split, static people with sway.
+
+The crowd is a small social-force simulation (Helbing-style exponential repulsion from
+walls, furniture, other people and the robot) stepped at ``dt`` ≤ 0.05 s:
+
+* **Walkers** are organised in groups. A group's *leader* walks towards a waypoint drawn in
+  the free space with a clear straight line of sight, and picks a new one on arrival (or
+  when stuck). *Followers* hold a formation slot relative to their leader (rows of up to
+  three abreast, 0.65 m apart, rows 0.8 m behind each other). Regrouping events (a Poisson
+  process of mean interval ``regroup_interval``) either *merge* two groups (both leaders
+  meet halfway, then one group joins the other; never above ``max_group`` people) or *split*
+  a group (its last members leave with a new leader and waypoint). A walker's speed is kept
+  in [``min_walk_speed``, ``max_walk_speed``].
+* **Static people** stand at a fixed spot facing a random direction, feet apart, and sway
+  (two slow sinusoids of ~1.5 cm amplitude: speed < 0.06 m/s).
+
+**Moving** (the truth flag): a person is moving when the speed of its body centre is above
+:data:`MOVING_SPEED` = 0.1 m/s. By construction walkers never go slower than 0.3 m/s and
+static people never faster than 0.06 m/s, so the flag is never ambiguous.
+
+**Legs** (two circles of radius ``leg_radius``): placed at ±``hip`` (≈ 0.1 m) beside the body
+centre, perpendicular to the heading, and for walkers offset along the heading by
+``±(L/2)·sin φ`` (the legs swing alternately), where ``L = v / f`` is the step length and the
+phase advances as ``dφ/dt = π f``, with the step frequency ``f = step_hz·sqrt(v / 1.2)``
+(1.8 steps/s, L ≈ 0.67 m at 1.2 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from recordings.simulate.world import World
+
+__all__ = ["MOVING_SPEED", "CrowdParams", "Crowd", "simulate_crowd"]
+
+MOVING_SPEED = 0.1  # m/s: a person faster than this is "moving" (mp), else static (sp)
+
+BODY_RADIUS = 0.22  # m, used for avoidance
+MIN_CLEARANCE = 0.2  # m, hard limit from the centre of a person to an obstacle surface
+ROBOT_RADIUS = 0.35  # m
+SLOT_LATERAL = 0.65
+SLOT_BEHIND = 0.8
+
+
+@dataclass(frozen=True)
+class CrowdParams:
+    """Parameters of the crowd (see the module docstring)."""
+
+    group_sizes: tuple[int, ...] = (1, 1, 1)
+    n_static: int = 0
+    walk_speed: float = 1.0
+    walk_speed_sd: float = 0.15
+    min_walk_speed: float = 0.3
+    max_walk_speed: float = 1.9
+    step_hz: float = 1.8
+    leg_radius: tuple[float, float] = (0.05, 0.08)
+    max_group: int = 6
+    regroup_interval: float = 0.0  # s; 0 = groups never change
+    sway: float = 0.015  # m
+    static_min_robot_distance: float = 1.0
+    static_max_robot_distance: float = math.inf
+    min_waypoint_distance: float = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class Crowd:
+    """Trajectories of every person, sampled at the frames (map frame).
+
+    Attributes
+    ----------
+    pos : (T, P, 2) body centres.
+    vel : (T, P, 2) velocities (m/s).
+    heading : (T, P) body heading (rad).
+    moving : (T, P) bool, speed > MOVING_SPEED.
+    legs : (T, P, 2, 2) leg centres (person, leg 0/1, xy).
+    leg_radius : (P,) leg radius of each person.
+    hip : (P,) lateral half-distance between the legs.
+    walking : (P,) bool, True for walkers, False for static people.
+    leader : (T, P) int, the leader of each walker's group (itself when leading), -1 static.
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    heading: np.ndarray
+    moving: np.ndarray
+    legs: np.ndarray
+    leg_radius: np.ndarray
+    hip: np.ndarray
+    walking: np.ndarray
+    leader: np.ndarray
+
+    @property
+    def persons(self) -> int:
+        return int(self.walking.shape[0])
+
+    def group_sizes(self, t: int) -> dict[int, int]:
+        """Sizes of the walking groups at frame ``t`` (by leader id)."""
+        lead = self.leader[t]
+        ids, counts = np.unique(lead[lead >= 0], return_counts=True)
+        return {int(i): int(c) for i, c in zip(ids, counts)}
+
+
+def _slot(rank: int) -> tuple[float, float]:
+    """Formation offset (ahead, left) of the member of rank ``rank`` (0 = leader)."""
+    row, col = divmod(rank, 3)
+    lateral = (0.0, SLOT_LATERAL, -SLOT_LATERAL)[col]
+    return -SLOT_BEHIND * row, lateral
+
+
+class _Crowd:
+    """The stepping state of :func:`simulate_crowd`."""
+
+    def __init__(self, world: World, params: CrowdParams, rng: np.random.Generator,
+                 robot_xy: np.ndarray, dt: float) -> None:
+        self.world = world
+        self.p = params
+        self.rng = rng
+        self.dt = dt
+        self.robot_xy = robot_xy
+        sizes = [int(s) for s in params.group_sizes if int(s) > 0]
+        self.n_walk = sum(sizes)
+        self.P = self.n_walk + params.n_static
+        P = self.P
+        self.walking = np.zeros(P, dtype=bool)
+        self.walking[: self.n_walk] = True
+        self.leg_radius = rng.uniform(params.leg_radius[0], params.leg_radius[1], P)
+        self.hip = rng.uniform(0.08, 0.12, P)
+        self.pos = np.zeros((P, 2))
+        self.vel = np.zeros((P, 2))
+        self.phase = rng.uniform(0, 2 * math.pi, P)
+        self.leader = np.full(P, -1, dtype=np.int64)
+        self.members: dict[int, list[int]] = {}  # leader -> followers in rank order
+        self.target = np.zeros((P, 2))
+        self.pref = np.clip(rng.normal(params.walk_speed, params.walk_speed_sd, P),
+                            max(params.min_walk_speed, 0.5), params.max_walk_speed)
+        self.best_dist = np.full(P, np.inf)
+        self.best_time = np.zeros(P)
+        self.pending: list[tuple[int, int, np.ndarray, float]] = []
+        self.next_event = (rng.exponential(params.regroup_interval)
+                           if params.regroup_interval > 0 else math.inf)
+        # static people
+        self.anchor = np.zeros((P, 2))
+        self.facing = rng.uniform(-math.pi, math.pi, P)
+        self.stance = rng.uniform(-0.08, 0.08, P)  # one foot slightly ahead
+        self.sway_f = rng.uniform(0.1, 0.35, (P, 2))
+        self.sway_ph = rng.uniform(0, 2 * math.pi, (P, 2))
+        self._place(sizes)
+
+    # ---- placement -------------------------------------------------------------------
+    def _far_from_people(self, xy: np.ndarray, placed: list[np.ndarray], gap: float) -> np.ndarray:
+        if not placed:
+            return np.ones(len(xy), dtype=bool)
+        q = np.asarray(placed)
+        d = np.hypot(xy[:, None, 0] - q[None, :, 0], xy[:, None, 1] - q[None, :, 1])
+        return d.min(axis=1) >= gap
+
+    def _robot_dist(self, xy: np.ndarray) -> np.ndarray:
+        r = self.robot_xy[:: max(1, len(self.robot_xy) // 200)]
+        d = np.hypot(xy[:, None, 0] - r[None, :, 0], xy[:, None, 1] - r[None, :, 1])
+        return d.min(axis=1)
+
+    def _sample(self, n: int, clearance: float, placed: list[np.ndarray], gap: float,
+                robot_min: float, robot_max: float = math.inf) -> np.ndarray:
+        best = None
+        for _ in range(60):
+            c = self.world.sample_free(self.rng, 64)
+            d, _ = self.world.nearest(c)
+            rd = self._robot_dist(c)
+            ok = (d >= clearance) & self._far_from_people(c, placed, gap) & (rd >= robot_min) & (rd <= robot_max)
+            idx = np.flatnonzero(ok)
+            if idx.size:
+                return c[idx[0]]
+            if best is None:
+                best = c[int(np.argmax(d))]
+        return best  # crowded world: the most open spot seen
+
+    def _place(self, sizes: list[int]) -> None:
+        placed: list[np.ndarray] = []
+        k = 0
+        for size in sizes:
+            lead = k
+            xy = self._sample(1, 0.9 if size > 1 else 0.5, placed, 1.6, 1.2)
+            heading = self.rng.uniform(-math.pi, math.pi)
+            c, s = math.cos(heading), math.sin(heading)
+            self.members[lead] = []
+            for rank in range(size):
+                i = lead + rank
+                ax, lat = _slot(rank)
+                p = xy + np.array([c * ax - s * lat, s * ax + c * lat])
+                d, _ = self.world.nearest(p[None, :])
+                if d[0] < 0.3 or not self._far_from_people(p[None, :], placed, 0.5)[0]:
+                    p = self._sample(1, 0.3, placed, 0.55, 1.0)
+                self.pos[i] = p
+                self.vel[i] = self.pref[lead] * np.array([c, s])
+                self.leader[i] = lead
+                if rank:
+                    self.members[lead].append(i)
+                placed.append(p)
+            self.target[lead] = self._waypoint(self.pos[lead])
+            k += size
+        for i in range(self.n_walk, self.P):
+            self.anchor[i] = self._sample(1, 0.45, placed, 0.8, self.p.static_min_robot_distance,
+                                          self.p.static_max_robot_distance)
+            self.pos[i] = self.anchor[i]
+            placed.append(self.anchor[i])
+
+    def _waypoint(self, frm: np.ndarray) -> np.ndarray:
+        cand = self.world.sample_free(self.rng, 40)
+        d, _ = self.world.nearest(cand)
+        far = np.hypot(*(cand - frm).T) >= self.p.min_waypoint_distance
+        order = np.argsort(-(d >= 0.6).astype(float) - far.astype(float), kind="stable")
+        best, best_c = None, -math.inf
+        for j in order[:12]:
+            if d[j] < 0.4:
+                continue
+            lc = self.world.line_clearance(frm, cand[j])
+            if lc >= 0.4 and far[j]:
+                return cand[j]
+            if lc > best_c:
+                best, best_c = cand[j], lc
+        return best if best is not None else cand[int(np.argmax(d))]
+
+    # ---- regrouping ------------------------------------------------------------------
+    def _leaders(self) -> list[int]:
+        return sorted(self.members)
+
+    def _busy(self) -> set[int]:
+        return {a for a, _, _, _ in self.pending} | {b for _, b, _, _ in self.pending}
+
+    def _regroup(self, t: float) -> None:
+        busy = self._busy()
+        leaders = [g for g in self._leaders() if g not in busy]
+        splits = [g for g in leaders if self.members[g]]
+        merges = []
+        for ia, a in enumerate(leaders):
+            for b in leaders[ia + 1:]:
+                if len(self.members[a]) + len(self.members[b]) + 2 <= self.p.max_group:
+                    merges.append((float(np.hypot(*(self.pos[a] - self.pos[b]))), a, b))
+        do_merge = bool(merges) and (not splits or self.rng.random() < 0.5)
+        if do_merge:
+            merges.sort()
+            _, a, b = merges[0]
+            meet = 0.5 * (self.pos[a] + self.pos[b])
+            d, _ = self.world.nearest(meet[None, :])
+            if d[0] < 0.6 or min(self.world.line_clearance(self.pos[a], meet),
+                                 self.world.line_clearance(self.pos[b], meet)) < 0.3:
+                meet = self.pos[a].copy()
+            self.pending.append((a, b, meet, t))
+        elif splits:
+            g = splits[int(self.rng.integers(len(splits)))]
+            m = self.members[g]
+            k = int(self.rng.integers(1, len(m) + 1))
+            leaving = m[len(m) - k:]
+            self.members[g] = m[: len(m) - k]
+            new = leaving[0]
+            self.members[new] = leaving[1:]
+            for i in leaving:
+                self.leader[i] = new
+            self.target[new] = self._waypoint(self.pos[new])
+            self.target[g] = self._waypoint(self.pos[g])
+            self.best_dist[[g, new]] = np.inf
+            self.best_time[[g, new]] = t
+
+    def _merge_progress(self, t: float) -> None:
+        keep = []
+        for a, b, meet, t0 in self.pending:
+            if float(np.hypot(*(self.pos[a] - self.pos[b]))) < 2.5:
+                joined = [b] + self.members.pop(b)
+                self.members[a].extend(joined)
+                for i in joined:
+                    self.leader[i] = a
+                self.target[a] = self._waypoint(self.pos[a])
+                self.best_dist[a] = np.inf
+                self.best_time[a] = t
+            elif t - t0 < 25.0:
+                keep.append((a, b, meet, t0))
+        self.pending = keep
+
+    # ---- stepping --------------------------------------------------------------------
+    def step(self, t: float, k: int) -> None:
+        p, dt = self.p, self.dt
+        if t >= self.next_event:
+            self._regroup(t)
+            self.next_event = t + self.rng.exponential(p.regroup_interval)
+        if self.pending:
+            self._merge_progress(t)
+        W = self.n_walk
+        pos, vel = self.pos, self.vel
+        # static people: anchor + sway
+        if W < self.P:
+            s = slice(W, self.P)
+            w = 2 * math.pi * self.sway_f[s]
+            arg = w * t + self.sway_ph[s]
+            pos[s] = self.anchor[s] + p.sway * np.sin(arg)
+            vel[s] = p.sway * w * np.cos(arg)
+        if W == 0:
+            return
+        meet_of = {}
+        for a, b, meet, _ in self.pending:
+            meet_of[a] = meet
+            meet_of[b] = meet
+        v_des = np.zeros((W, 2))
+        for g in self._leaders():
+            tgt = meet_of.get(g, self.target[g])
+            dvec = tgt - pos[g]
+            dist = float(np.hypot(*dvec))
+            if g not in meet_of:
+                if dist < 0.8 or t - self.best_time[g] > 5.0:
+                    self.target[g] = self._waypoint(pos[g])
+                    self.best_dist[g] = np.inf
+                    self.best_time[g] = t
+                    dvec = self.target[g] - pos[g]
+                    dist = float(np.hypot(*dvec))
+                if dist < self.best_dist[g] - 0.3:
+                    self.best_dist[g] = dist
+                    self.best_time[g] = t
+            v_des[g] = self.pref[g] * dvec / max(dist, 1e-6)
+            sp = float(np.hypot(*vel[g]))
+            h = math.atan2(vel[g][1], vel[g][0]) if sp > 1e-6 else 0.0
+            c, s_ = math.cos(h), math.sin(h)
+            for rank, i in enumerate(self.members[g], start=1):
+                ax, lat = _slot(rank)
+                slot = pos[g] + np.array([c * ax - s_ * lat, s_ * ax + c * lat])
+                v_des[i] = vel[g] + 1.2 * (slot - pos[i])
+        # forces
+        force = self.world.repulsion(pos[:W], BODY_RADIUS, 1.2, 0.15)
+        diff = pos[:W, None, :] - pos[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        dist[np.arange(W), np.arange(W)] = np.inf
+        mag = 1.0 * np.exp(-(dist - 2 * BODY_RADIUS) / 0.12)
+        force += np.einsum("ij,ijk->ik", mag / np.maximum(dist, 1e-6), diff)
+        r = self.robot_xy[k]
+        rv = pos[:W] - r
+        rd = np.hypot(rv[:, 0], rv[:, 1])
+        force += (1.5 * np.exp(-(rd - BODY_RADIUS - ROBOT_RADIUS) / 0.2) / np.maximum(rd, 1e-6))[:, None] * rv
+        new_v = vel[:W] + (v_des + force - vel[:W]) * min(1.0, dt / 0.4)
+        sp = np.hypot(new_v[:, 0], new_v[:, 1])
+        old_sp = np.hypot(vel[:W, 0], vel[:W, 1])
+        direction = np.where(sp[:, None] > 1e-6, new_v / np.maximum(sp, 1e-9)[:, None],
+                             vel[:W] / np.maximum(old_sp, 1e-9)[:, None])
+        sp = np.clip(sp, p.min_walk_speed, p.max_walk_speed)
+        vel[:W] = direction * sp[:, None]
+        pos[:W] += vel[:W] * dt
+        self._constrain(r)
+        f = p.step_hz * np.sqrt(sp / 1.2)
+        self.phase[:W] += math.pi * np.clip(f, 0.8, 2.4) * dt
+
+    def _constrain(self, robot: np.ndarray) -> None:
+        """Hard limits: out of obstacles, off the robot, not inside another person."""
+        W = self.n_walk
+        pos = self.pos
+        d, n = self.world.nearest(pos[:W])
+        bad = d < MIN_CLEARANCE
+        if bad.any():
+            pos[:W][bad] += n[bad] * (MIN_CLEARANCE - d[bad])[:, None]
+        rv = pos[:W] - robot
+        rd = np.hypot(rv[:, 0], rv[:, 1])
+        lim = ROBOT_RADIUS + 0.25
+        near = rd < lim
+        if near.any():
+            pos[:W][near] += (rv[near] / np.maximum(rd[near], 1e-6)[:, None]) * (lim - rd[near])[:, None]
+        diff = pos[:W, None, :] - pos[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        dist[np.arange(W), np.arange(W)] = np.inf
+        lim_p = 0.4
+        i, j = np.nonzero(dist < lim_p)
+        for a, b in zip(i, j):
+            dv = pos[a] - pos[b]
+            dd = max(float(np.hypot(*dv)), 1e-6)
+            if dd >= lim_p:
+                continue
+            share = 0.5 if b < W else 1.0
+            pos[a] += dv / dd * (lim_p - dd) * share
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Leg centres (P, 2, 2) and headings (P,) of the current state."""
+        P, W = self.P, self.n_walk
+        heading = self.facing.copy()
+        sp = np.hypot(self.vel[:W, 0], self.vel[:W, 1])
+        heading[:W] = np.arctan2(self.vel[:W, 1], self.vel[:W, 0])
+        c, s = np.cos(heading), np.sin(heading)
+        fwd = np.column_stack((c, s))
+        left = np.column_stack((-s, c))
+        along = np.zeros(P)
+        f = self.p.step_hz * np.sqrt(sp / 1.2)
+        L = np.minimum(sp / np.clip(f, 0.8, 2.4), 0.85)
+        along[:W] = 0.5 * L * np.sin(self.phase[:W])
+        along[W:] = self.stance[W:]
+        legs = np.empty((P, 2, 2))
+        legs[:, 0] = self.pos + left * self.hip[:, None] + fwd * along[:, None]
+        legs[:, 1] = self.pos - left * self.hip[:, None] - fwd * along[:, None]
+        return legs, heading
+
+
+def simulate_crowd(world: World, params: CrowdParams, rng: np.random.Generator,
+                   robot_xy: np.ndarray, dt: float, substeps: int) -> Crowd:
+    """Run the crowd for ``len(robot_xy)`` steps of ``dt``, sampling every ``substeps``.
+
+    ``robot_xy`` (S, 2) is the robot position at every step (people avoid it); the frames
+    are the steps ``0, substeps, 2·substeps, …`` (S must be ``(T - 1)·substeps + 1``).
+    """
+    sim = _Crowd(world, params, rng, robot_xy, dt)
+    S = robot_xy.shape[0]
+    T = (S - 1) // substeps + 1
+    P = sim.P
+    pos = np.empty((T, P, 2))
+    vel = np.empty((T, P, 2))
+    heading = np.empty((T, P))
+    legs = np.empty((T, P, 2, 2))
+    leader = np.empty((T, P), dtype=np.int64)
+    sim.step(0.0, 0)
+    for k in range(S):
+        if k:
+            sim.step(k * dt, k)
+        if k % substeps == 0:
+            t = k // substeps
+            pos[t] = sim.pos
+            vel[t] = sim.vel
+            legs[t], heading[t] = sim.legs()
+            leader[t] = sim.leader
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    return Crowd(pos, vel, heading, speed > MOVING_SPEED, legs, sim.leg_radius, sim.hip,
+                 sim.walking, leader)
