@@ -1,0 +1,148 @@
+"""``qftrack examples``, ``qftrack learn`` and ``qftrack experiment``."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("examples", help="build a learning example set from labelled runs",
+                       description="Run the detector over labelled runs and save the example "
+                                   "set (paper Eq. 15-18): one example per mp/sp leg segment, "
+                                   "the so segments of the same frames as negatives. RUN is a "
+                                   "recorded run, neg:PATH (a run without people: every "
+                                   "segment is a negative) or sim:SCENARIO[:SEED[:DURATION]].")
+    p.add_argument("runs", nargs="+", metavar="RUN")
+    p.add_argument("--out", required=True, help="output file (.npz)")
+    p.add_argument("--odometry", default="auto", choices=("auto", "truth", "wheel", "kiss", "none"),
+                   help="robot poses for the occupancy grids (default: truth when known, "
+                        "else wheel odometry, else a stationary robot)")
+    p.add_argument("--max-frames", type=int, default=None, help="frames per run at most")
+    p.add_argument("--config", default=None, help="TOML file with a [detection] table")
+    p.set_defaults(func=_examples)
+
+    p = sub.add_parser("learn", help="learn a QFTR rule base with the genetic algorithm",
+                       description="Learn a rule base from example sets (paper §5) and save it "
+                                   "as a rule file, with a plot of the GA's progress.")
+    p.add_argument("examples", nargs="+", metavar="EXAMPLES")
+    p.add_argument("--method", default="TAW+S", help="T|U, M|A, N|W, optional +S (default TAW+S)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=None, help="maxIterations (default 100)")
+    p.add_argument("--population", type=int, default=None, help="pop_maxSize (default 200)")
+    p.add_argument("--config", default=None, help="TOML file with a [learning] table")
+    p.add_argument("--out", required=True, help="rule file (.json)")
+    p.add_argument("--plot", default=None, help="progress plot (default: OUT with .progress.png)")
+    p.add_argument("--no-plot", action="store_true")
+    p.set_defaults(func=_learn)
+
+    p = sub.add_parser("experiment", help="k-fold × runs cross-validation of the methods",
+                       description="The paper's protocol (§6): k folds (contiguous blocks of "
+                                   "time) × r runs per method; writes DIR/results.jsonl "
+                                   "(resumable), DIR/table.md and DIR/table.csv.")
+    p.add_argument("examples", nargs="+", metavar="EXAMPLES")
+    p.add_argument("--folds", type=int, default=5)
+    p.add_argument("--runs", type=int, default=10)
+    p.add_argument("--methods", default="all", help="'all' or a comma list, e.g. TAW,TAW+S")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: the number of CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the tasks on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument("--population", type=int, default=None)
+    p.add_argument("--config", default=None, help="TOML file with a [learning] table")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_experiment)
+
+
+def _learning_config(args: argparse.Namespace) -> Any:
+    from learning.config import LearningConfig
+
+    cfg = LearningConfig.from_toml(args.config) if args.config else LearningConfig()
+    from learning.errors import LearningError
+    for name in ("iterations", "population"):
+        v = getattr(args, name)
+        if v is not None and v < (1 if name == "iterations" else 2):
+            raise LearningError(f"--{name} {v}: too small")
+    return cfg.replace(max_iterations=args.iterations, population=args.population)
+
+
+def _examples(args: argparse.Namespace) -> int:
+    from learning.examples import build_examples, save_examples
+
+    det_cfg = None
+    if args.config:
+        from detection import DetectionConfig
+        import tomllib
+        try:
+            data = tomllib.loads(Path(args.config).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            from learning.errors import LearningError
+            raise LearningError(f"{args.config}: cannot read TOML: {exc}") from exc
+        det_cfg = DetectionConfig(**data.get("detection", {}))
+    from tqdm import tqdm
+    with tqdm(unit="frame", desc="examples") as bar:
+        ex = build_examples(args.runs, detection_config=det_cfg, odometry=args.odometry,
+                            max_frames=args.max_frames, progress=bar.update)
+    ex.provenance["command"] = "qftrack " + shlex.join(sys.argv[1:])
+    path = save_examples(args.out, ex)
+    counts = ex.class_counts()
+    print(f"{path}: {ex.n_ex} examples (mp {counts['mp']}, sp {counts['sp']}) and "
+          f"{counts['so']} negatives from {len(ex.provenance['sources'])} run(s)")
+    return 0
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from detection.rules import save_rules
+    from learning.examples import load_many
+    from learning.ga import QFTRLearner
+    from tracker import __version__
+
+    cfg = _learning_config(args)
+    ex = load_many(args.examples)
+    from tqdm import tqdm
+    with tqdm(total=cfg.max_iterations + 1, unit="it", desc=f"learn {args.method}") as bar:
+        learner = QFTRLearner(args.method, config=cfg, random_state=args.seed).fit(
+            ex, callback=lambda entry: bar.update(1))
+    base = learner.rules_
+    base.provenance.update({"command": "qftrack " + shlex.join(sys.argv[1:]),
+                            "seed": args.seed, "version": f"qftrack {__version__}",
+                            "examples": [str(p) for p in args.examples]})
+    path = save_rules(args.out, base)
+    print(f"{path}: {len(base)} rules ({learner.method_.name}), training %correct "
+          f"{100 * learner.fitness_pop_:.2f} on {ex.n_ex} examples, GA {learner.ga_seconds_:.1f} s")
+    if not args.no_plot:
+        from learning.plots import plot_progress
+        plot = Path(args.plot) if args.plot else Path(args.out).with_suffix(".progress.png")
+        plot_progress(learner.history_, plot, title=f"{learner.method_.name}, seed {args.seed}")
+        print(f"{plot}: GA progress")
+    return 0
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    import os
+
+    from learning.experiment import ExperimentSpec, expand_methods, run_experiment
+
+    cfg = _learning_config(args)
+    spec = ExperimentSpec(tuple(str(p) for p in args.examples), folds=args.folds,
+                          runs=args.runs, methods=expand_methods(args.methods),
+                          seed=args.seed, config=cfg)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        from learning.errors import LearningError
+        raise LearningError(f"--workers {workers}: must be at least 1")
+    records = run_experiment(spec, args.out, workers=workers, scheduler=args.scheduler,
+                             progress=not args.no_progress)
+    out = Path(args.out)
+    print((out / "table.md").read_text(), end="")
+    print(f"{out / 'results.jsonl'}: {len(records)} records; tables in {out / 'table.md'}, "
+          f"{out / 'table.csv'}")
+    return 0

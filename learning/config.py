@@ -1,0 +1,115 @@
+"""Configuration of the genetic algorithm (paper §5–§6, DESIGN §6).
+
+The defaults are the paper's parameters (§6): maxIterations 100, pop_maxSize 200, p_c 0.9,
+α 1 (PCBLX), ν 5 (Eq. 20), maxRestarts 2 and radius_nbhood 1 (Fig. 8). The precisions
+``prec_*`` are the smallest meaningful change of each variable (§5.1); they set the width of
+the triangles that seed the examples population.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from learning.errors import LearningError
+
+__all__ = ["LearningConfig", "METHODS", "parse_method", "Method"]
+
+
+@dataclass(frozen=True)
+class LearningConfig:
+    """Parameters of the GA and the rule subset selection."""
+
+    max_iterations: int = 100  # maxIterations
+    population: int = 200  # pop_maxSize
+    p_crossover: float = 0.9  # p_c
+    alpha: float = 1.0  # PCBLX α
+    nu: float = 5.0  # ν of Eq. 20
+    max_restarts: int = 2  # ILS maxRestarts (Fig. 8)
+    radius_nbhood: int = 1  # ILS neighbourhood radius (Hamming)
+    ils_flips: int = 3  # positions flipped by ILS mutate() (Decision, the paper is silent)
+    # precisions prec_i (§5.1) of the chromosome's variables
+    prec_gap: float = 0.05  # m
+    prec_n_points: float = 1.0  # points
+    prec_width: float = 0.03  # m
+    prec_pnew: float = 0.15  # F_s axis, [0, 1]
+    prec_lag: float = 1.0  # F_τ axis, lags
+    w0: int = 3  # window of the summary values (DESIGN §6 Decision)
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("max_iterations", self.max_iterations >= 1),
+            ("population", self.population >= 2),
+            ("p_crossover", 0.0 <= self.p_crossover <= 1.0),
+            ("alpha", 0.0 <= self.alpha <= 1.0),
+            ("nu", self.nu > 0),
+            ("max_restarts", self.max_restarts >= 0),
+            ("radius_nbhood", self.radius_nbhood in (1, 2)),
+            ("ils_flips", self.ils_flips >= 1),
+            ("prec_gap", self.prec_gap > 0), ("prec_n_points", self.prec_n_points > 0),
+            ("prec_width", self.prec_width > 0), ("prec_pnew", self.prec_pnew > 0),
+            ("prec_lag", self.prec_lag > 0), ("w0", self.w0 >= 0),
+        ]
+        for name, ok in checks:
+            if not ok:
+                raise LearningError(f"LearningConfig: field {name!r} has a bad value "
+                                    f"{getattr(self, name)!r}")
+
+    def replace(self, **changes: Any) -> "LearningConfig":
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> "LearningConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise LearningError(f"{source}: unknown learning option(s) {unknown}")
+        return cls(**data)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "LearningConfig":
+        """Read the ``[learning]`` table (or the whole file) of a TOML file."""
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise LearningError(f"{path}: cannot read TOML: {exc}") from exc
+        return cls.from_dict(data.get("learning", data), source=str(path))
+
+
+@dataclass(frozen=True)
+class Method:
+    """One of the paper's 16 methods, e.g. ``TAW+S``."""
+
+    selection: str  # "T" binary tournament | "U" uniform
+    aggregation: str  # "M" maximum | "A" addition
+    weights: str  # "N" none | "W" confidence
+    subset: bool  # +S: rule subset selection with ILS
+
+    @property
+    def name(self) -> str:
+        return f"{self.selection}{self.aggregation}{self.weights}" + ("+S" if self.subset else "")
+
+    @property
+    def inference(self) -> str:
+        """The inference part ``MN``, ``MW``, ``AN`` or ``AW``."""
+        return self.aggregation + self.weights
+
+
+METHODS = tuple(f"{s}{a}{w}{x}" for x in ("", "+S") for s in "TU" for a in "MA" for w in "NW")
+
+
+def parse_method(text: str) -> Method:
+    """Parse ``TAW``, ``TAW+S`` (spaces ignored, case-insensitive)."""
+    t = text.replace(" ", "").upper()
+    subset = t.endswith("+S")
+    core = t[:-2] if subset else t
+    if len(core) != 3 or core[0] not in "TU" or core[1] not in "MA" or core[2] not in "NW":
+        raise LearningError(f"method {text!r}: expected selection T|U, aggregation M|A, "
+                            f"weights N|W and optional +S, e.g. 'TAW+S'")
+    return Method(core[0], core[1], core[2], subset)
