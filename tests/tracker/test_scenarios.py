@@ -95,3 +95,21 @@ def test_ids_are_never_reused():
     later = tracker.step(Person(3, line(5, 5, 0, 0)).legs(0.0), t0)
     assert [tr.id for tr in later] == [2]
     assert hist[-1][2][0].id == 1
+
+
+@pytest.mark.parametrize("sensor", [(0.0, 0.0), None])
+def test_occlusion_aware_coasting(sensor):
+    """A person walks behind a standing one for 2.5 s (25 frames, more than ``max_misses``):
+    with the sensor position the shadow is known and the track coasts through it."""
+    people = [Person(1, lambda t: (2.0, 0.0, False)),
+              Person(2, line(4.0, -2.0, 0.0, 0.4), hidden=lambda t: 3.5 <= t < 6.0)]
+    tracker = MultiTargetTracker()
+    hist = run(people, 100, tracker, sensor=sensor)
+    ids = identities(hist)
+    assert ids[1] == {1}
+    if sensor is not None:
+        assert ids[2] == {2}
+        flagged = [tr for t, _, tracks in hist if 4.0 < t < 5.9 for tr in tracks if tr.id == 2]
+        assert flagged and all("occluded" in tr.flags for tr in flagged)
+    else:
+        assert len(ids[2]) == 2 and 2 in ids[2]  # deleted in the shadow, a new id after

@@ -39,7 +39,7 @@ class Person:
 
 
 def run(people: list[Person], n_frames: int, tracker: MultiTargetTracker,
-        with_class: bool = True) -> list[tuple[float, dict[int, tuple[float, float, bool]], list[Track]]]:
+        with_class: bool = True, sensor: tuple[float, float] | None = None) -> list[tuple[float, dict[int, tuple[float, float, bool]], list[Track]]]:
     """Feed the tracker; return per frame (stamp, truth {id: (x, y, moving)}, tracks)."""
     out = []
     for k in range(n_frames):
@@ -50,7 +50,7 @@ def run(people: list[Person], n_frames: int, tracker: MultiTargetTracker,
             truth[p.id] = p.path(t)
             if not p.hidden(t):
                 legs += p.legs(t, with_class)
-        tracks = tracker.step(legs, t)
+        tracks = tracker.step(legs, t, sensor=sensor)
         out.append((t, truth, tracks))
     return out
 
