@@ -1,0 +1,211 @@
+"""The one configuration of a qftrack run: every package's config dataclass nested in :class:`Config`.
+
+Loaded from TOML (stdlib ``tomllib``) with one table per package::
+
+    [pipeline]
+    odometry = "kiss"
+    association = "jpda"
+
+    [detection]
+    cell_size = 0.05
+
+Unknown tables or keys are errors that name the file and the key; values are converted to the
+field's type and then validated by each dataclass's ``__post_init__``. :func:`dump_config` writes
+the full configuration (defaults included) back as TOML, next to a run's outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from recordings.errors import QftrackError
+
+__all__ = ["ConfigError", "PipelineConfig", "Config", "load_config", "dump_config", "config_from_dict"]
+
+
+class ConfigError(QftrackError):
+    """A configuration file or value is invalid."""
+
+
+@dataclass
+class PipelineConfig:
+    """Choices of the end-to-end pipeline (``qftrack track``)."""
+
+    odometry: str = "kiss"  # kiss | wheel | truth
+    detector: str = "qftr"  # qftr | truth
+    association: str = "jpda"  # jpda | gnn
+    rules: str = ""  # rule file; "" = the default rule base shipped with the package
+    mask_people: bool = True  # leave the previous frame's leg detections out of registration
+    match_radius: float = 0.5  # m, CLEAR MOT match radius of the metrics
+    truth_topic: str = ""  # bag topic holding ground truth ("" = the reader's choice)
+
+    def __post_init__(self) -> None:
+        if self.odometry not in ("kiss", "wheel", "truth"):
+            raise ConfigError(f"pipeline.odometry must be kiss, wheel or truth, not {self.odometry!r}")
+        if self.detector not in ("qftr", "truth"):
+            raise ConfigError(f"pipeline.detector must be qftr or truth, not {self.detector!r}")
+        if self.association not in ("jpda", "gnn"):
+            raise ConfigError(f"pipeline.association must be jpda or gnn, not {self.association!r}")
+        if not (self.match_radius > 0 and math.isfinite(self.match_radius)):
+            raise ConfigError(f"pipeline.match_radius must be a positive number, not {self.match_radius!r}")
+
+
+def _package_configs() -> dict[str, type]:
+    """The config dataclass of each package that has one (imported lazily)."""
+    out: dict[str, type] = {}
+    for key, module, name in (("odometry", "odometry", "OdometryConfig"),
+                              ("detection", "detection", "DetectionConfig"),
+                              ("tracker", "tracker.config", "TrackerConfig"),
+                              ("learning", "learning", "LearningConfig")):
+        try:
+            mod = __import__(module, fromlist=[name])
+            out[key] = getattr(mod, name)
+        except (ImportError, AttributeError):
+            continue
+    return out
+
+
+@dataclass
+class Config:
+    """Every setting of a run. Package sections hold that package's config dataclass."""
+
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    sections: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for key, cls in _package_configs().items():
+            self.sections.setdefault(key, cls())
+
+    def __getattr__(self, name: str) -> Any:
+        sections = self.__dict__.get("sections", {})
+        if name in sections:
+            return sections[name]
+        raise AttributeError(name)
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin is typing.Union or str(origin) == "types.UnionType":
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(value, args[0], where)
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        args = typing.get_args(tp)
+        inner = args[0] if args else Any
+        seq = [_convert(v, inner, where) for v in value]
+        return tuple(seq) if origin is tuple else seq
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a table, got {value!r}")
+        return _build(tp, value, where)
+    return value
+
+
+def _build(cls: type, table: dict[str, Any], where: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)} "
+                          f"(known: {', '.join(sorted(names))})")
+    kwargs = {k: _convert(v, hints.get(k, Any), f"{where}.{k}") for k, v in table.items()}
+    try:
+        return cls(**kwargs)
+    except QftrackError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
+    """Build a :class:`Config` from nested dicts (the parsed TOML)."""
+    known = _package_configs()
+    unknown = sorted(set(data) - set(known) - {"pipeline"})
+    if unknown:
+        raise ConfigError(f"{source}: unknown table(s) {', '.join(unknown)} "
+                          f"(known: pipeline, {', '.join(sorted(known))})")
+    pipeline = _build(PipelineConfig, data.get("pipeline", {}), f"{source}: [pipeline]")
+    sections = {key: _build(cls, data.get(key, {}), f"{source}: [{key}]") for key, cls in known.items()}
+    return Config(pipeline=pipeline, sections=sections)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a TOML configuration file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file") from None
+    return config_from_dict(data, str(path))
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        if isinstance(v, float) and not math.isfinite(v):
+            return "inf" if v > 0 else ("-inf" if v < 0 else "nan")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if v is None:
+        return '""'
+    raise ConfigError(f"cannot write {v!r} as TOML")
+
+
+def _dump_table(name: str, obj: Any, lines: list[str]) -> None:
+    scalars, tables = [], []
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        (tables if dataclasses.is_dataclass(v) else scalars).append((f.name, v))
+    lines.append(f"[{name}]")
+    lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars)
+    lines.append("")
+    for k, v in tables:
+        _dump_table(f"{name}.{k}", v, lines)
+
+
+def dump_config(config: Config) -> str:
+    """The full configuration as TOML text (readable back by :func:`load_config`)."""
+    lines: list[str] = ["# qftrack configuration (every setting, defaults included)", ""]
+    _dump_table("pipeline", config.pipeline, lines)
+    for key, section in config.sections.items():
+        _dump_table(key, section, lines)
+    return "\n".join(lines)
