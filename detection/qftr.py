@@ -233,11 +233,16 @@ def trapezoid(x: np.ndarray | float, a: Any, b: Any, c: Any, d: Any) -> np.ndarr
     """
     x = np.asarray(x, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
+        # the same expressions as the piecewise definition: (x − a)/(b − a) is exactly 1 at
+        # x = b and >= 1 beyond (IEEE subtraction and division are monotone), < 0 left of a;
+        # a vertical edge gives ±inf, clipped; 0/0 only at a vertical edge's own point
         rise = (x - a) / np.subtract(b, a)
-        fall = (np.asarray(d) - x) / np.subtract(d, c)
-    return np.where((x >= b) & (x <= c), 1.0,
-                    np.where((x > a) & (x < b), rise,
-                             np.where((x > c) & (x < d), fall, 0.0)))
+        fall = (np.subtract(d, x)) / np.subtract(d, c)
+        mu = np.clip(np.fmin(rise, fall), 0.0, 1.0)
+    nan = np.isnan(mu)
+    if nan.any():  # x NaN (→ 0) or x = a = b = c = d (a crisp point, → 1)
+        mu = np.where(nan, (x == b) & (x == c), mu)
+    return mu
 
 
 def proportional(p: np.ndarray | float, q: Any, slope: float = SLOPE) -> np.ndarray:
@@ -257,9 +262,10 @@ class PreparedBatch:
     """A :class:`SegmentBatch` with the sorted per-(segment, window, lag) point values and
     their prefix sums, computed once and reused by every :func:`dof_matrix` call.
 
-    ``sorted_values`` is ``(n·(W+1)·Λ, H)``: the segment's points at that window and lag in
-    increasing order, ``+inf`` past the segment's last point (and in place of NaN);
-    ``prefix`` is ``(rows, H+1)``, the running sums of the finite sorted values;
+    ``sorted_values`` is ``(n·(W+1)·Λ, Hp)``: the segment's points at that window and lag in
+    increasing order, ``+inf`` past the segment's last point (and in place of NaN), ``Hp``
+    the power of two above the batch's point axis H; ``prefix`` is ``(rows, Hp+1)``, the
+    running sums of the finite sorted values;
     ``available`` is ``(n, W+1, Λ)``: the lag has a finite value at every point.
     """
 
@@ -283,45 +289,49 @@ def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
     inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
     finite = np.isfinite(P)
     available = np.all(finite | ~inside[:, None, None, :], axis=3) & (npts > 0)[:, None, None]
-    vals = np.where(finite & inside[:, None, None, :], P, np.inf)
-    vals = np.sort(vals.reshape(n * W1 * L, H), axis=1)
-    prefix = np.zeros((n * W1 * L, H + 1))
+    # rows padded with +inf to a power of two > H: the branchless search of _count needs it
+    Hp = 1 << int(H).bit_length()
+    vals = np.full((n * W1 * L, Hp), np.inf)
+    vals[:, :H] = np.where(finite & inside[:, None, None, :], P, np.inf).reshape(n * W1 * L, H)
+    vals.sort(axis=1)
+    prefix = np.zeros((n * W1 * L, Hp + 1))
     np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
     return PreparedBatch(batch=batch, sorted_values=vals, prefix=prefix, available=available,
                          n_points=np.maximum(npts, 1).astype(np.float64))
 
 
-def _count(flat: np.ndarray, H: int, rows: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
-    """Per row of sorted values: how many are ``< t`` (strict) or ``<= t`` (vectorized
-    bisection, exact comparisons; ``flat`` is the sorted ``(rows, H)`` array raveled)."""
-    lo = np.zeros(rows.shape, dtype=np.int64)
-    if H == 0:
-        return lo
-    hi = np.full(rows.shape, H, dtype=np.int64)
-    base = rows * H
-    for _ in range(max(1, int(H).bit_length())):
-        mid = (lo + hi) >> 1
-        v = flat[base + np.minimum(mid, H - 1)]
-        right = (v < t) if strict else (v <= t)
-        active = lo < hi
-        lo = np.where(active & right, mid + 1, lo)
-        hi = np.where(active & ~right, mid, hi)
-    return lo
+def _count(flat: np.ndarray, Hp: int, base: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
+    """Per row of sorted values: how many are ``< t`` (strict) or ``<= t``.
+
+    Branchless binary search, exact comparisons, vectorized over rows: ``flat`` is the sorted
+    ``(rows, Hp)`` array raveled, ``Hp`` a power of two, the last value of every row ``+inf``
+    (so the count is at most ``Hp − 1``); ``base`` the rows' offsets into ``flat``.
+    """
+    pos = base.copy()
+    step = Hp >> 1
+    less = np.less if strict else np.less_equal
+    while step:
+        hit = less(flat[pos + (step - 1)], t)
+        np.add(pos, step, out=pos, where=hit)
+        step >>= 1
+    pos -= base
+    return pos
 
 
 def _mean_membership(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
                      seg: np.ndarray) -> np.ndarray:
-    """mean_h μ_Fs(P[i, w, λ, h]) for the ``rows`` (K, Λ) of sorted values, ``trap`` (K, 4)."""
+    """mean_h μ_Fs(P[i, w, λ, h]) for the ``rows`` (N,) of sorted values, ``trap`` (N, 4),
+    ``seg`` (N,) the segment of each row."""
     flat = pb.sorted_values.reshape(-1)
-    H = pb.sorted_values.shape[1]
-    a, b, c, d = (trap[:, k:k + 1] for k in range(4))
-    a_, b_, c_, d_ = (np.broadcast_to(v, rows.shape) for v in (a, b, c, d))
-    le_a = _count(flat, H, rows, a_, strict=False)
-    lt_b = _count(flat, H, rows, b_, strict=True)
-    le_c = _count(flat, H, rows, c_, strict=False)
-    lt_d = _count(flat, H, rows, d_, strict=True)
+    Hp = pb.sorted_values.shape[1]
+    a, b, c, d = trap[:, 0], trap[:, 1], trap[:, 2], trap[:, 3]
+    base = rows * Hp
+    le_a = _count(flat, Hp, base, a, strict=False)
+    lt_b = _count(flat, Hp, base, b, strict=True)
+    le_c = _count(flat, Hp, base, c, strict=False)
+    lt_d = _count(flat, Hp, base, d, strict=True)
     pre = pb.prefix.reshape(-1)
-    base = rows * (H + 1)
+    base = rows * (Hp + 1)
     n_plateau = np.maximum(le_c - lt_b, 0)
     n_rise = np.maximum(lt_b - le_a, 0)
     n_fall = np.maximum(lt_d - le_c, 0)
@@ -331,18 +341,15 @@ def _mean_membership(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
         rise = np.where(n_rise > 0, (s_rise - a * n_rise) / (b - a), 0.0)
         fall = np.where(n_fall > 0, (d * n_fall - s_fall) / (d - c), 0.0)
     total = n_plateau + np.clip(rise, 0.0, n_rise) + np.clip(fall, 0.0, n_fall)
-    return total / pb.n_points[seg][:, None]
+    return total / pb.n_points[seg]
 
 
-def _mean_membership_direct(pb: PreparedBatch, seg: np.ndarray, win: np.ndarray,
-                            trap: np.ndarray) -> np.ndarray:
+def _mean_membership_direct(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
+                            seg: np.ndarray) -> np.ndarray:
     """The same mean, point by point (used for very narrow F_s edges)."""
-    P = pb.batch.pnew[seg, win]  # (K, Λ, H)
-    H = P.shape[2]
-    inside = np.arange(H)[None, :] < pb.batch.n_points[seg][:, None]
-    mu = trapezoid(P, *(trap[:, k, None, None] for k in range(4)))
-    mu = np.where(inside[:, None, :], mu, 0.0)
-    return mu.sum(axis=2) / pb.n_points[seg][:, None]
+    vals = pb.sorted_values[rows]  # (N, Hp), +inf padding has μ = 0
+    mu = trapezoid(vals, *(trap[:, k, None] for k in range(4)))
+    return mu.sum(axis=1) / pb.n_points[seg]
 
 
 def _temporal(fs: np.ndarray, m: np.ndarray, q_tau: np.ndarray, slope: float) -> np.ndarray:
@@ -394,14 +401,18 @@ def dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch, *,
     _check(rules, pb.batch)
     b = pb.batch
     R, n = len(rules), len(b)
-    # cheap propositions (5)-(7), (R, n)
-    cheap = trapezoid(b.gap[None, :], *(rules.gap[:, k, None] for k in range(4)))
-    np.minimum(cheap, trapezoid(b.n_points[None, :].astype(np.float64),
-                                *(rules.n_points[:, k, None] for k in range(4))), out=cheap)
-    np.minimum(cheap, trapezoid(b.width[None, :], *(rules.width[:, k, None] for k in range(4))),
-               out=cheap)
+    # cheap propositions (5)-(7): gap on every pair, nPoints and width only where the
+    # previous ones are non-zero; pairs in segment-major order (memory locality below)
+    mu_gap = trapezoid(b.gap[:, None], *(rules.gap[None, :, k] for k in range(4)))  # (n, R)
+    s_idx, r_idx = np.nonzero(mu_gap > 0)
+    cheap = mu_gap[s_idx, r_idx]
+    for feature, name in ((b.n_points.astype(np.float64), "n_points"), (b.width, "width")):
+        t = getattr(rules, name)[r_idx]
+        np.minimum(cheap, trapezoid(feature[s_idx], t[:, 0], t[:, 1], t[:, 2], t[:, 3]),
+                   out=cheap)
+        keep = cheap > 0
+        s_idx, r_idx, cheap = s_idx[keep], r_idx[keep], cheap[keep]
     out = np.zeros((R, n))
-    r_idx, s_idx = np.nonzero(cheap > 0)
     if r_idx.size == 0:
         return out
     L = b.lags
@@ -416,15 +427,19 @@ def dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch, *,
         r = r_idx[start:start + chunk]
         s = s_idx[start:start + chunk]
         w = rules.window[r]
-        row = ((s * W1 + w) * L)[:, None] + np.arange(L)[None, :]  # (K, Λ)
-        mean = _mean_membership(pb, row, rules.f_s[r], s)
-        nr = narrow_rule[r]
+        m = mu_tau[r] * pb.available[s, w]  # μ_Fτ on the available support, (K, Λ)
+        # FS is needed only on the support (Eq. 12–14 never read it elsewhere)
+        k, j = np.nonzero(m > 0)
+        rows = (s[k] * W1 + w[k]) * L + j
+        trap = rules.f_s[r[k]]
+        mean = _mean_membership(pb, rows, trap, s[k])
+        nr = narrow_rule[r[k]]
         if nr.any():
-            mean[nr] = _mean_membership_direct(pb, s[nr], w[nr], rules.f_s[r][nr])
-        fs = proportional(mean, rules.q_s[r][:, None], slope)  # Eq. 11
-        m = mu_tau[r] * pb.available[s, w]
+            mean[nr] = _mean_membership_direct(pb, rows[nr], trap[nr], s[k][nr])
+        fs = np.zeros(m.shape)
+        fs[k, j] = proportional(mean, rules.q_s[r[k]], slope)  # Eq. 11
         dof_t = _temporal(fs, m, rules.q_tau[r], slope)
-        out[r, s] = np.minimum(cheap[r, s], dof_t)
+        out[r, s] = np.minimum(cheap[start:start + chunk], dof_t)
     return out
 
 
