@@ -256,6 +256,7 @@ class TruthEvent:
     seq: int
     truth: FrameTruth
     flags: tuple[str, ...] | None = None  # frame flags carried by qftrack's own truth topic
+    has_odometry: bool | None = None  # qftrack's truth topic: whether the frame had odometry
 
 
 @dataclass
@@ -397,6 +398,8 @@ class FrameAssembler:
                 sc = best[2]
                 scans.append(sc if shift == 0 else replace(sc, stamp=best[1] + shift))
         odom = self._odometry(t, odom_t, odom_p)
+        if truth_evs and truth_evs[-1].has_odometry is False:
+            odom = None  # written without odometry: do not interpolate one
         flags: tuple[str, ...] = ("no_odometry",) if odom is None else ()
         truth = None
         if truth_evs:

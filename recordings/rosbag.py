@@ -67,7 +67,8 @@ _MSGS = {
         "bool has_beam_class\n"
         "bool has_beam_object\n"
         "qftrack_msgs/BeamTruth[] beams\n"
-        "string[] flags\n"),
+        "string[] flags\n"
+        "bool has_odometry\n"),
 }
 
 _TYPESTORES: dict[int, Any] = {}
@@ -556,9 +557,8 @@ class BagRun:
         t = self._time(msg, bag_ns)
         if self.truth_type == QFTRACK_TRUTH_TYPE:
             flags = tuple(msg.flags)
-            if not msg.has_truth:
-                return TruthEvent(t, k, None, flags)  # type: ignore[arg-type]
-            return TruthEvent(t, k, _truth_from_msg(msg), flags)
+            truth = _truth_from_msg(msg) if msg.has_truth else None
+            return TruthEvent(t, k, truth, flags, bool(msg.has_odometry))  # type: ignore[arg-type]
         frame_id = msg.header.frame_id if self._truth_has_header else ""
         frame = self._truth_frame_name(frame_id)
         if self.truth_type == POSEARRAY_TYPE:
@@ -742,7 +742,7 @@ class _BagWriter:
             has_robot_pose=rp is not None,
             robot_pose=np.asarray(rp if rp is not None else (0.0, 0.0, 0.0), dtype=np.float64),
             has_beam_class=bc is not None, has_beam_object=bo is not None, beams=beams,
-            flags=list(frame.flags))
+            flags=list(frame.flags), has_odometry=frame.odometry is not None)
 
     def close(self) -> None:
         self.writer.close()

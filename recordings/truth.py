@@ -265,8 +265,8 @@ def infer_leg_motion(frames: Iterable[Frame], window_s: float = 0.5, speed: floa
                 dist = np.hypot(gxy[:, 0] - xy[k, 0], gxy[:, 1] - xy[k, 1])
                 m = int(np.argmin(dist))
                 if dist[m] <= gate:
-                    v = dist[m] / abs(g.stamp - t)
-                    moving = bool(moving) or v > speed
+                    v = float(dist[m]) / abs(g.stamp - t)
+                    moving = bool(moving) or bool(v > speed)
             legs.append(replace(leg, moving=moving))
         return replace(f, truth=replace(f.truth, legs=tuple(legs)))
 
