@@ -188,9 +188,9 @@ class CarmenRun:
             o = 9 + n
             nrem = num(fields, o, lineno, "num_remissions")
             o += 1 + int(nrem)
-            if len(fields) != o + 15:
+            if len(fields) != o + 14:
                 raise RecordingError(f"{where(self.path, line=lineno, field='ranges')}: {len(fields)} "
-                                     f"fields, expected {o + 15} for {n} readings and "
+                                     f"fields, expected {o + 14} for {n} readings and "
                                      f"{int(nrem)} remissions")
             lp = (num(fields, o, lineno, "laser_pose_x"), num(fields, o + 1, lineno, "laser_pose_y"),
                   num(fields, o + 2, lineno, "laser_pose_theta"))
