@@ -14,6 +14,8 @@ Sensor effects, applied in this order to the exact ranges:
 3. **Dropouts**: each remaining return is lost with probability ``dropout_prob``
    (range NaN, an "erroneous measurement" in ROS REP 117).
 4. Beams that hit nothing within ``range_max`` return ``+inf`` (REP 117 "no return").
+5. Ranges (and the beam angles and range limits) are rounded to float32, the precision of
+   ``sensor_msgs/LaserScan``, so that a run written to a bag reads back identical.
 
 Truth per beam: the class code (``CLASS_CODES``: ``mp`` 1 for a leg of a moving person,
 ``sp`` 2 for a leg of a static person, ``so`` 0 for anything else, ``NO_RETURN`` -1 where
@@ -51,7 +53,12 @@ class LaserSpec:
     @property
     def wraps(self) -> bool:
         """True when the last beam and the first are neighbours (a full circle)."""
-        return abs(self.angle_increment) * self.beams >= 2 * math.pi - 1e-9
+        return abs(self.angle_increment) * self.beams >= 2 * math.pi - 1e-6
+
+
+def _f32(v: float) -> float:
+    """The nearest float32 value (scans are float32 in ROS: written runs read back identical)."""
+    return float(np.float32(v))
 
 
 def default_lasers(kind: str, resolution_deg: float = 0.5, range_max: float = 30.0,
@@ -62,17 +69,16 @@ def default_lasers(kind: str, resolution_deg: float = 0.5, range_max: float = 30
     resolution_deg`` beams). ``"dual"``: a front laser at (+offset, 0, 0) and a rear laser at
     (-offset, 0, π), each covering ``fov_deg`` (like the paper's Pioneer with two lasers).
     """
-    inc = math.radians(resolution_deg)
+    inc = _f32(math.radians(resolution_deg))
+    rmin, rmax = _f32(0.05), _f32(range_max)
     if kind == "360":
         n = int(round(360.0 / resolution_deg))
-        return (LaserSpec(n, -math.pi, 2 * math.pi / n, 0.05, range_max),)
+        return (LaserSpec(n, _f32(-math.pi), _f32(2 * math.pi / n), rmin, rmax),)
     if kind == "dual":
         n = int(round(fov_deg / resolution_deg)) + 1
-        amin = -math.radians(fov_deg) / 2
-        return (LaserSpec(n, amin, inc, 0.05, range_max, (offset, 0.0, 0.0), "laser_front",
-                          "/scan_front"),
-                LaserSpec(n, amin, inc, 0.05, range_max, (-offset, 0.0, math.pi), "laser_rear",
-                          "/scan_rear"))
+        amin = _f32(-math.radians(fov_deg) / 2)
+        return (LaserSpec(n, amin, inc, rmin, rmax, (offset, 0.0, 0.0), "laser_front", "/scan_front"),
+                LaserSpec(n, amin, inc, rmin, rmax, (-offset, 0.0, math.pi), "laser_rear", "/scan_rear"))
     raise ValueError(f"unknown laser set-up {kind!r} (expected '360' or 'dual')")
 
 
@@ -211,6 +217,7 @@ def render_scan(spec: LaserSpec, laser_pose: tuple[float, float, float], circles
         dropout = returned & (rng.random(B) < dropout_prob)
         ranges[dropout] = np.nan
     ranges[~returned] = np.inf
+    ranges = ranges.astype(np.float32).astype(np.float64)
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(ranges) & (ranges >= spec.range_min) & (ranges <= spec.range_max)
     cls[~valid] = NO_RETURN

@@ -113,12 +113,14 @@ class SimRun:
                            _wrap(crowd.heading + T_wm[2]), crowd.moving, _apply(T_wm, crowd.legs),
                            crowd.leg_radius, crowd.hip, crowd.walking, crowd.leader)
         self.odometry = wheel_odometry(self.robot_poses, rparams, rng_odom)
-        self.stamps = p.start_stamp + np.arange(n_frames) * frame_dt
+        # stamps on whole nanoseconds, as sec + nanosec * 1e-9 (what a ROS bag reads back)
+        ns = int(round(p.start_stamp * 1e9)) + np.round(np.arange(n_frames) * (1e9 / p.rate_hz)).astype(np.int64)
+        self.stamps = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000) * 1e-9
         self.lasers: tuple[LaserSpec, ...] = default_lasers(p.lasers, p.resolution_deg, p.range_max)
         self.path = f"sim:{self.scenario}?seed={self.seed}"
         self.info = RunInfo(
             path=self.path, format="simulated",
-            lasers=[LaserInfo(l.topic, l.frame_id, l.beams, math.degrees(abs(l.angle_increment) * l.beams))
+            lasers=[LaserInfo(l.topic, l.frame_id, l.beams, round(math.degrees(abs(l.angle_increment) * l.beams), 4))
                     for l in self.lasers],
             frames=n_frames, start=float(self.stamps[0]), end=float(self.stamps[-1]),
             has_odometry=True, has_truth=True, truth_kind="beams",

@@ -177,7 +177,7 @@ def test_default_laser_is_720_beams_over_360_degrees_at_10_hz():
     f = run.frame(5)
     assert isinstance(f, Frame)
     assert f.scans[0].beams == 720
-    assert abs(f.scans[0].angle_increment - math.radians(0.5)) < 1e-12
+    assert abs(f.scans[0].angle_increment - math.radians(0.5)) < 1e-8
     assert f.merged().wraps
     assert abs(run.info.rate_hz - 10.0) < 1e-9
     assert run.info.lasers[0].beams == 720 and abs(run.info.lasers[0].fov_deg - 360) < 1e-9
