@@ -1,0 +1,268 @@
+"""``qftrack track``, ``qftrack evaluate``, ``qftrack plot``: the application commands.
+
+A thin layer: parse, validate, open the run, call :mod:`tracker.pipeline`,
+:mod:`tracker.evaluation` and :mod:`tracker.plots`. Heavy imports happen inside the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _run_options(args: argparse.Namespace) -> dict:
+    opts: dict = {}
+    if getattr(args, "scan_topic", None):
+        opts["scan_topics"] = args.scan_topic
+    if getattr(args, "truth_topic", None):
+        opts["truth_topic"] = args.truth_topic
+    if getattr(args, "truth_csv", None):
+        opts["truth_csv"] = args.truth_csv
+    return opts
+
+
+def _config(args: argparse.Namespace):
+    import dataclasses
+
+    from tracker.settings import Config, load_config
+
+    config = load_config(args.config) if args.config else Config()
+    changes = {k: v for k, v in (("rules", args.rules), ("odometry", args.odometry),
+                                 ("detector", args.detector), ("association", args.association))
+               if v is not None}
+    if args.truth_topic:
+        changes["truth_topic"] = args.truth_topic
+    if changes:
+        config.pipeline = dataclasses.replace(config.pipeline, **changes)
+    return config
+
+
+def cmd_track(args: argparse.Namespace) -> int:
+    from recordings import open_run
+    from tracker.pipeline import PipelineError, run_pipeline, sample_run_path
+
+    run_path = Path(args.run) if args.run else sample_run_path()
+    if not args.run and not run_path.is_file():
+        raise PipelineError(f"{run_path}: the sample run is missing from this installation")
+    config = _config(args)
+    if config.pipeline.odometry == "truth" or config.pipeline.detector == "truth":
+        pass  # checked per frame: a clear error names the first frame without truth
+    out = Path(args.out)
+    renderer = None
+    with open_run(run_path, **_run_options(args)) as run:
+        if (config.pipeline.detector == "truth" or config.pipeline.odometry == "truth") and not run.info.has_truth:
+            raise PipelineError(f"{run_path}: has no ground truth, needed by "
+                                f"--detector truth / --odometry truth")
+        if args.plots or args.animate:
+            from tracker.plots import FrameRenderer
+            renderer = FrameRenderer(run_path.name, animate=args.animate)
+        try:
+            summary = run_pipeline(run, out, config, overwrite=args.overwrite,
+                                   progress=not args.quiet and sys.stderr.isatty(),
+                                   on_frame=renderer, max_frames=args.max_frames)
+        finally:
+            pass
+    print(f"{summary.frames} frames of {run_path.name} in {summary.seconds:.1f} s "
+          f"({summary.frames / max(summary.seconds, 1e-9):.1f} frames/s) -> {out}")
+    if summary.metrics:
+        from tracker.evaluation import format_metrics
+        print(format_metrics(summary.metrics))
+    if renderer is not None:
+        _write_plots(renderer, out, summary, args.animate)
+    return 0
+
+
+def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
+    from tracker.plots import plot_frame, plot_map, plot_metrics_over_time, save_animation, _pyplot
+
+    plt = _pyplot()
+    written = []
+    if renderer.best is not None:
+        result, trails = renderer.best
+        fig = plot_frame(result.frame, result.pose,
+                         result.detections.segments if result.detections else [], result.tracks,
+                         trails=trails, run_name=renderer.run_name)
+        fig.savefig(out / "frame.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        written.append("frame.png")
+    fig = plot_map(renderer.map, renderer.full_trails, renderer.moving(), run_name=renderer.run_name)
+    fig.savefig(out / "map.png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    written.append("map.png")
+    series = _metric_series(out)
+    if series is not None:
+        stamps, values = series
+        fig = plot_metrics_over_time(stamps, values, run_name=renderer.run_name)
+        fig.savefig(out / "metrics.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        written.append("metrics.png")
+    if animate and renderer.images:
+        path = save_animation(renderer.images, out / "tracks.gif")
+        written.append(path.name)
+    print("plots: " + ", ".join(str(out / w) for w in written))
+
+
+def _metric_series(out: Path):
+    """Cumulative precision / recall of leg segments over time from segments.csv (when it has
+    true classes)."""
+    import csv
+
+    path = out / "segments.csv"
+    stamps, prec, rec = [], [], []
+    tp = fp = fn = 0
+    last = None
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            if not r["true_class"]:
+                continue
+            if last is not None and r["frame"] != last[0]:
+                stamps.append(last[1])
+                prec.append(tp / (tp + fp) if tp + fp else math.nan)
+                rec.append(tp / (tp + fn) if tp + fn else math.nan)
+            last = (r["frame"], float(r["stamp"]))
+            t = r["true_class"] in ("mp", "sp")
+            p = r["pred_class"] in ("mp", "sp")
+            tp += t and p
+            fp += p and not t
+            fn += t and not p
+    if not stamps:
+        return None
+    return stamps, {"precision (legs)": prec, "recall (legs)": rec}
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from recordings import open_run
+    from tracker.evaluation import evaluate_outputs, format_metrics
+
+    opts = {}
+    if args.truth_topic:
+        opts["truth_topic"] = args.truth_topic
+    with open_run(args.truth, **opts) as run:
+        if not run.info.has_truth:
+            from tracker.evaluation import EvaluationError
+            raise EvaluationError(f"{args.truth}: has no ground truth (try --truth-topic)")
+        metrics = evaluate_outputs(args.dir, run, match_radius=args.radius,
+                                   sector=tuple(args.sector) if args.sector else None)
+    target = Path(args.json) if args.json else Path(args.dir) / "metrics.json"
+    target.write_text(json.dumps(metrics, indent=2) + "\n")
+    print(format_metrics(metrics))
+    print(f"-> {target}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    import csv
+    from collections import defaultdict
+
+    import numpy as np
+
+    from recordings import open_run
+    from tracker.evaluation import EvaluationError
+    from tracker.plots import _pyplot, plot_frame
+
+    out_dir = Path(args.dir)
+    run_path = args.run
+    if run_path is None:
+        cfg = out_dir / "config.toml"
+        if cfg.is_file():
+            for line in cfg.read_text().splitlines():
+                if line.startswith("# run: "):
+                    run_path = line[len("# run: "):].strip()
+                    break
+    if not run_path:
+        raise EvaluationError(f"{out_dir}: config.toml does not name the run; give --run")
+
+    class Row:
+        def __init__(self, **kw):
+            self.__dict__.update(kw)
+
+    segments, tracks = [], []
+    trails: dict[int, list] = defaultdict(list)
+    pose = None
+    for name in ("poses.csv", "segments.csv", "tracks.csv"):
+        if not (out_dir / name).is_file():
+            raise EvaluationError(f"{out_dir / name}: missing (is this a qftrack output folder?)")
+    with open(out_dir / "poses.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            if int(r["frame"]) == args.frame:
+                pose = (float(r["x"]), float(r["y"]), float(r["theta"]))
+    if pose is None:
+        raise EvaluationError(f"{out_dir / 'poses.csv'}: no frame {args.frame}")
+    with open(out_dir / "segments.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            if int(r["frame"]) == args.frame:
+                segments.append(Row(first_beam=int(r["first_beam"]), last_beam=int(r["last_beam"]),
+                                    pred_class=r["pred_class"] or None))
+    with open(out_dir / "tracks.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            fr = int(r["frame"])
+            if fr > args.frame:
+                break
+            if r["confirmed"] == "1" and fr > args.frame - 50:
+                trails[int(r["track"])].append((float(r["x"]), float(r["y"])))
+            if fr == args.frame:
+                cov = np.array([[float(r["cov_xx"]), float(r["cov_xy"])],
+                                [float(r["cov_xy"]), float(r["cov_yy"])]])
+                tracks.append(Row(id=int(r["track"]), x=float(r["x"]), y=float(r["y"]), covariance=cov,
+                                  moving=r["state"] == "moving", confirmed=r["confirmed"] == "1"))
+    with open_run(run_path) as run:
+        frame = next((fr for fr in run if fr.index == args.frame), None)
+    if frame is None:
+        raise EvaluationError(f"{run_path}: no frame {args.frame}")
+    plt = _pyplot()
+    fig = plot_frame(frame, pose, segments, tracks, trails=dict(trails), run_name=Path(run_path).name,
+                     extent=args.extent)
+    fig.savefig(args.out, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    print(f"-> {args.out}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("track", help="run the whole pipeline on a recorded run: tracks, metrics, plots",
+                       description="Odometry → detection (QFTR) → tracking on a recorded run. Without "
+                                   "RUN, the sample run shipped with the package.")
+    p.add_argument("run", nargs="?", help="recorded run (.npz, .bag, ROS2 folder, CARMEN log)")
+    p.add_argument("--rules", help="rule file (default: the rule base shipped with the package)")
+    p.add_argument("--odometry", choices=("kiss", "wheel", "truth"), help="pose source (default kiss)")
+    p.add_argument("--detector", choices=("qftr", "truth"),
+                   help="qftr (default) or truth: the legs the ground truth says are visible (oracle)")
+    p.add_argument("--association", choices=("jpda", "gnn"), help="data association (default jpda)")
+    p.add_argument("--config", help="TOML configuration file (tables pipeline, odometry, detection, tracker)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--plots", action="store_true", help="write frame.png, map.png, metrics.png")
+    p.add_argument("--animate", action="store_true", help="write tracks.gif (MP4 needs ffmpeg)")
+    p.add_argument("--overwrite", action="store_true", help="replace results already in --out")
+    p.add_argument("--scan-topic", action="append", help="laser topic(s) of a bag (default: all)")
+    p.add_argument("--truth-topic", help="bag topic holding ground truth")
+    p.add_argument("--truth-csv", help="ground truth from a CSV annotation file")
+    p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_track)
+
+    e = sub.add_parser("evaluate", help="score an output folder against ground truth",
+                       description="CLEAR MOT, IDF1, %%correct, precision/recall and state accuracy "
+                                   "of the outputs in DIR against the ground truth of a run.")
+    e.add_argument("dir", help="output folder of qftrack track")
+    e.add_argument("--truth", required=True, help="run holding the ground truth")
+    e.add_argument("--truth-topic", help="bag topic holding ground truth")
+    e.add_argument("--radius", type=float, default=0.5, help="match radius (m), default 0.5")
+    e.add_argument("--sector", type=float, nargs=2, metavar=("MIN_DEG", "MAX_DEG"),
+                   help="score only this bearing sector of the laser's field of view")
+    e.add_argument("--json", help="where to write the metrics (default DIR/metrics.json)")
+    e.set_defaults(func=cmd_evaluate)
+
+    q = sub.add_parser("plot", help="plot one frame of an output folder",
+                       description="Scan points by class, segments, tracks with ids, ellipses and "
+                                   "trails, the robot, for frame N of an output folder.")
+    q.add_argument("dir", help="output folder of qftrack track")
+    q.add_argument("--frame", type=int, required=True, help="frame index")
+    q.add_argument("--out", required=True, help="PNG file to write")
+    q.add_argument("--run", help="the recorded run (default: the one named in DIR/config.toml)")
+    q.add_argument("--extent", type=float, default=8.0, help="half-size of the view (m)")
+    q.set_defaults(func=cmd_plot)

@@ -1,0 +1,298 @@
+"""Scoring a pipeline's outputs against ground truth (DESIGN §7): ``qftrack evaluate``.
+
+Two ways in, one set of figures (the keys of ``metrics.json``):
+
+* :class:`StreamingEvaluator` — fed by :func:`tracker.pipeline.run_pipeline` frame by frame;
+* :func:`evaluate_outputs` — reads an output folder (``tracks.csv``, ``segments.csv``,
+  ``poses.csv``) and any ground truth run, optionally restricted to a bearing sector of the
+  laser's field of view, scoring only the frames the ground truth spans.
+
+Keys: ``mota``, ``motp_m``, ``idf1``, ``id_switches``, ``precision``, ``recall``,
+``percent_correct``, ``state_accuracy`` (plus ``ospa``, ``gospa``, false positives, misses,
+mostly tracked / lost, and the detection confusion matrix). Tracking figures compare confirmed
+tracks with the true persons (CLEAR MOT at ``match_radius``); detection figures compare segment
+classes with the segments' true classes (the paper's %correct, Eq. 27, and leg precision /
+recall).
+
+Truth in the simulator's world frame is brought into the estimated world frame by the fixed
+transform that aligns the first frame (estimate ∘ truth⁻¹); truth in the robot or a laser frame
+is placed with the estimated pose of its frame.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from recordings.errors import QftrackError
+from recordings.model import Frame, PersonTruth, transform_points
+
+__all__ = ["EvaluationError", "StreamingEvaluator", "evaluate_outputs", "format_metrics",
+           "METRIC_KEYS"]
+
+METRIC_KEYS = ("mota", "motp_m", "idf1", "id_switches", "precision", "recall", "percent_correct",
+               "state_accuracy")
+
+
+class EvaluationError(QftrackError):
+    """Outputs or ground truth cannot be evaluated."""
+
+
+Pose = tuple[float, float, float]
+
+
+def _truth_to_world(frame: Frame, pose: Pose, align: Pose | None, xy: np.ndarray) -> np.ndarray:
+    """Points (k, 2) in the frame of ``frame.truth`` → the estimated world frame."""
+    from recordings.truth import frame_pose
+
+    name = frame.truth.frame
+    if name == "world":
+        return transform_points(align, xy) if align is not None else xy
+    # the truth frame's pose in the robot frame, then the estimated robot pose
+    local = frame_pose(frame, name) if name != "robot" else (0.0, 0.0, 0.0)
+    return transform_points(pose, transform_points(local, xy))
+
+
+def _persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonTruth]:
+    """True persons of ``frame`` in the estimated world frame (persons from legs when only legs
+    are annotated: the mean of the legs of each person id)."""
+    truth = frame.truth
+    if truth is None:
+        return []
+    persons = list(truth.persons)
+    if not persons and truth.legs:
+        groups: dict[int, list[Any]] = defaultdict(list)
+        for leg in truth.legs:
+            groups[leg.person_id].append(leg)
+        persons = [PersonTruth(pid, float(np.mean([l.x for l in legs])), float(np.mean([l.y for l in legs])),
+                               legs[0].moving) for pid, legs in groups.items()]
+    if not persons:
+        return []
+    xy = _truth_to_world(frame, pose, align, np.array([(p.x, p.y) for p in persons], dtype=np.float64))
+    return [PersonTruth(p.id, float(q[0]), float(q[1]), p.moving) for p, q in zip(persons, xy)]
+
+
+class StreamingEvaluator:
+    """Tracking + detection figures accumulated frame by frame."""
+
+    def __init__(self, match_radius: float = 0.5, sector: tuple[float, float] | None = None) -> None:
+        from tracker.metrics import TrackingEvaluator
+        from tracker.pipeline import DetectionScorer
+
+        self.match_radius = match_radius
+        self.sector = sector
+        self.tracking = TrackingEvaluator(match_radius=match_radius)
+        self.detection = DetectionScorer()
+
+    @property
+    def frames(self) -> int:
+        return self.tracking.frames
+
+    def add(self, result: Any, align: Pose | None) -> None:
+        """Add one :class:`tracker.pipeline.FrameResult`."""
+        truth = _persons_world(result.frame, result.pose, align)
+        tracks = list(result.tracks)
+        segments = result.detections.segments if result.detections is not None else []
+        self.add_frame(result.frame, result.pose, truth, tracks, segments)
+
+    def add_frame(self, frame: Frame, pose: Pose, truth: list[PersonTruth], tracks: list[Any],
+                  segments: Iterable[Any]) -> None:
+        if self.sector is not None:
+            keep = _sector_filter(frame, pose, self.sector)
+            truth = [p for p in truth if keep(p.x, p.y)]
+            tracks = [t for t in tracks if keep(t.x, t.y)]
+            segments = [s for s in segments if keep(*s.centroid_world)]
+        self.tracking.add_frame(truth, tracks)
+        self.detection.add(segments)
+
+    def metrics(self) -> dict[str, Any]:
+        m = self.tracking.summary()
+        d = self.detection.as_dict()
+        return {
+            "mota": m.mota, "motp_m": m.motp, "idf1": m.idf1, "id_switches": m.id_switches,
+            "precision": d["precision"], "recall": d["recall"],
+            "percent_correct": d["percent_correct"], "state_accuracy": m.state_accuracy,
+            "ospa": m.ospa, "gospa": m.gospa, "false_positives": m.false_positives,
+            "misses": m.misses, "objects": m.objects, "mostly_tracked": m.mostly_tracked,
+            "partially_tracked": m.partially_tracked, "mostly_lost": m.mostly_lost,
+            "state_matches": m.state_matches, "match_radius_m": m.match_radius,
+            "scored_frames": m.frames, "detection": d,
+        }
+
+
+def _sector_filter(frame: Frame, pose: Pose, sector: tuple[float, float]):
+    """A predicate on world points: inside the bearing sector (deg) of the first laser."""
+    mount = frame.scans[0].mount if frame.scans else (0.0, 0.0, 0.0)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    lx = pose[0] + c * mount[0] - s * mount[1]
+    ly = pose[1] + s * mount[0] + c * mount[1]
+    lth = pose[2] + mount[2]
+    lo, hi = math.radians(sector[0]), math.radians(sector[1])
+
+    def keep(x: float, y: float) -> bool:
+        b = math.atan2(y - ly, x - lx) - lth
+        b = math.atan2(math.sin(b), math.cos(b))
+        return lo <= b <= hi
+
+    return keep
+
+
+@dataclass
+class _Row:
+    """A track or segment read back from an output CSV (duck-types what the scorers read)."""
+
+    id: int
+    x: float
+    y: float
+    moving: bool
+    confirmed: bool
+
+
+@dataclass
+class _SegmentRow:
+    index: int
+    first_beam: int
+    last_beam: int
+    centroid_world: tuple[float, float]
+    pred_class: str | None
+    true_class: str | None
+
+
+def _float(v: str) -> float:
+    return float(v) if v not in ("", None) else math.nan
+
+
+def _read_csv(path: Path, required: tuple[str, ...]) -> list[dict[str, str]]:
+    if not path.is_file():
+        raise EvaluationError(f"{path}: missing (is this a qftrack output folder?)")
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in required if c not in (reader.fieldnames or [])]
+        if missing:
+            raise EvaluationError(f"{path}: line 1, field(s) {', '.join(missing)}: missing columns")
+        return list(reader)
+
+
+def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float = 0.5,
+                     sector: tuple[float, float] | None = None,
+                     truth_radius: float = 0.15) -> dict[str, Any]:
+    """Score the outputs in ``out_dir`` against the ground truth of ``truth_run`` (an open run).
+
+    Frames are matched by index; only frames from the first to the last annotated frame are
+    scored. Segment true classes come from the truth run (beam truth when it has it, else the
+    proximity of the segment to a true leg within ``truth_radius`` + the leg radius).
+    """
+    out_dir = Path(out_dir)
+    poses = {int(r["frame"]): (float(r["x"]), float(r["y"]), float(r["theta"]))
+             for r in _read_csv(out_dir / "poses.csv", ("frame", "x", "y", "theta"))}
+    tracks: dict[int, list[_Row]] = defaultdict(list)
+    for k, r in enumerate(_read_csv(out_dir / "tracks.csv", ("frame", "track", "x", "y", "state",
+                                                             "confirmed")), start=2):
+        try:
+            tracks[int(r["frame"])].append(_Row(int(r["track"]), float(r["x"]), float(r["y"]),
+                                                r["state"] == "moving", r["confirmed"] == "1"))
+        except ValueError as exc:
+            raise EvaluationError(f"{out_dir / 'tracks.csv'}: line {k}: {exc}") from None
+    segments: dict[int, list[_SegmentRow]] = defaultdict(list)
+    for k, r in enumerate(_read_csv(out_dir / "segments.csv", ("frame", "segment", "first_beam",
+                                                               "last_beam", "x", "y", "pred_class")),
+                          start=2):
+        try:
+            segments[int(r["frame"])].append(_SegmentRow(
+                int(r["segment"]), int(r["first_beam"]), int(r["last_beam"]),
+                (_float(r["x"]), _float(r["y"])), r["pred_class"] or None, None))
+        except ValueError as exc:
+            raise EvaluationError(f"{out_dir / 'segments.csv'}: line {k}: {exc}") from None
+    if not poses:
+        raise EvaluationError(f"{out_dir / 'poses.csv'}: no frame")
+
+    frames = [f for f in truth_run if f.truth is not None and f.index in poses]
+    if not frames:
+        raise EvaluationError(f"{truth_run.path}: no annotated frame matches a frame of {out_dir} "
+                              f"({len(poses)} frames there)")
+    first, last = frames[0].index, frames[-1].index
+    ev = StreamingEvaluator(match_radius=match_radius, sector=sector)
+    align: Pose | None = None
+    by_index = {f.index: f for f in frames}
+    for idx in range(first, last + 1):
+        frame = by_index.get(idx)
+        if frame is None or idx not in poses:
+            continue
+        pose = poses[idx]
+        if align is None and frame.truth.robot_pose is not None and frame.truth.frame == "world":
+            align = _compose(pose, _inverse(frame.truth.robot_pose))
+        segs = segments.get(idx, [])
+        _label_segments(frame, pose, segs, align, truth_radius)
+        ev.add_frame(frame, pose, _persons_world(frame, pose, align), tracks.get(idx, []), segs)
+    out = ev.metrics()
+    out["first_frame"], out["last_frame"] = first, last
+    return out
+
+
+def _label_segments(frame: Frame, pose: Pose, segs: list[_SegmentRow], align: Pose | None,
+                    radius: float) -> None:
+    from recordings.truth import segment_true_class
+
+    merged = frame.merged()
+    if merged.beam_class is not None:
+        n = len(merged)
+        for s in segs:
+            if s.first_beam <= s.last_beam:
+                beams = np.arange(s.first_beam, s.last_beam + 1)
+            else:  # wraps around the end of a 360° scan
+                beams = np.concatenate((np.arange(s.first_beam, n), np.arange(0, s.last_beam + 1)))
+            s.true_class = segment_true_class(merged.beam_class[beams % n])
+        return
+    legs = [l for l in frame.truth.legs if l.visible]
+    items = legs or list(frame.truth.persons)
+    if not items:
+        for s in segs:
+            s.true_class = "so"
+        return
+    xy = _truth_to_world(frame, pose, align, np.array([(it.x, it.y) for it in items], dtype=np.float64))
+    # a leg matches within radius + its radius; a person (no legs annotated) within 0.25 m more
+    extra = np.array([(getattr(it, "radius", None) or 0.0) if legs else 0.25 for it in items])
+    reach = radius + extra
+    for s in segs:
+        d = np.hypot(xy[:, 0] - s.centroid_world[0], xy[:, 1] - s.centroid_world[1])
+        k = int(np.argmin(d))
+        if d[k] <= reach[k]:
+            moving = items[k].moving
+            s.true_class = None if moving is None else ("mp" if moving else "sp")
+        else:
+            s.true_class = "so"
+
+
+def _compose(a: Pose, b: Pose) -> Pose:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+            math.atan2(math.sin(a[2] + b[2]), math.cos(a[2] + b[2])))
+
+
+def _inverse(a: Pose) -> Pose:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
+
+
+def format_metrics(metrics: dict[str, Any]) -> str:
+    """The headline figures as an aligned text table."""
+    rows = [("MOTA", metrics.get("mota")), ("MOTP (m)", metrics.get("motp_m")),
+            ("IDF1", metrics.get("idf1")), ("ID switches", metrics.get("id_switches")),
+            ("precision (legs)", metrics.get("precision")), ("recall (legs)", metrics.get("recall")),
+            ("%correct (Eq. 27)", metrics.get("percent_correct")),
+            ("state accuracy", metrics.get("state_accuracy")),
+            ("OSPA (m)", metrics.get("ospa")), ("GOSPA", metrics.get("gospa")),
+            ("scored frames", metrics.get("scored_frames"))]
+    lines = []
+    for name, v in rows:
+        if v is None:
+            continue
+        text = f"{v:.4f}" if isinstance(v, float) and math.isfinite(v) else str(v)
+        lines.append(f"{name:<20} {text}")
+    return "\n".join(lines)

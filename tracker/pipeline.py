@@ -1,0 +1,402 @@
+"""The end-to-end pipeline: recorded run → odometry → detection → tracker → outputs (DESIGN §1, §7).
+
+:class:`Pipeline.step` reads like the method, one frame at a time:
+
+1. **odometry** — register the scan (KISS-ICP with the wheel odometry as the guess), leaving out
+   the beams near the legs detected in the previous frame (moving people pull ICP off);
+2. **detection** — add the scan to the occupancy grids, segment it, compute P_new patterns and
+   classify the candidate segments with the QFTR rule base (or, with ``detector="truth"``, take
+   the legs the ground truth says are visible: the oracle detector);
+3. **tracking** — pair legs into person candidates and update the filterpy KF/IMM tracks with
+   JPDA or GNN association.
+
+:func:`run_pipeline` streams a whole run through it and writes the outputs as they are produced
+(``poses.csv``, ``segments.csv``, ``tracks.csv`` flushed every frame; ``config.toml`` first;
+``metrics.json`` at the end, also after Ctrl-C, over the frames done), so that an interrupted
+run keeps what it did. Memory stays bounded: nothing per frame is kept but the outputs' file
+handles, the grids' window and the tracker's state.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from recordings.errors import QftrackError
+from recordings.model import Frame, transform_points
+
+from tracker.settings import Config, ConfigError, dump_config
+
+__all__ = [
+    "OUTPUT_FILES", "FrameResult", "Pipeline", "PipelineError", "RunSummary", "run_pipeline",
+    "sample_run_path", "DetectionScorer",
+]
+
+OUTPUT_FILES = ("tracks.csv", "segments.csv", "poses.csv", "config.toml", "metrics.json")
+
+SEGMENT_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
+                   "width", "gap", "average_pnew", "t_pnew", "pred_class", "dof", "true_class")
+TRACK_COLUMNS = ("frame", "stamp", "track", "x", "y", "vx", "vy", "cov_xx", "cov_xy", "cov_yy",
+                 "state", "p_moving", "confirmed", "status", "legs")
+POSE_COLUMNS = ("frame", "stamp", "x", "y", "theta", "flags")
+
+
+class PipelineError(QftrackError):
+    """The pipeline cannot run with this input or configuration."""
+
+
+def sample_run_path() -> Path:
+    """The sample run shipped inside the package: a short simulated ``hall`` run with truth."""
+    return Path(__file__).resolve().parent / "data" / "sample_hall.npz"
+
+
+@dataclass
+class FrameResult:
+    """What one :meth:`Pipeline.step` produced."""
+
+    frame: Frame
+    pose: tuple[float, float, float]
+    pose_flags: tuple[str, ...]
+    detections: Any  # detection.Detections (None with the oracle detector)
+    measurements: list[Any]  # tracker.LegMeasurement
+    tracks: list[Any]  # tracker.Track
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.6g}"
+    if isinstance(v, (np.floating,)):
+        return _fmt(float(v))
+    return str(v)
+
+
+def _load_classifier(path: str, detection_config: Any) -> tuple[Any, Path]:
+    from detection.qftr import QFTRClassifier
+    from detection.rules import default_rules_path, load_rules
+
+    rules_path = Path(path) if path else default_rules_path()
+    rule_base = load_rules(rules_path)
+    if (rule_base.lags > detection_config.lags or rule_base.windows > detection_config.windows):
+        raise PipelineError(
+            f"{rules_path}: rules were made for Λ = {rule_base.lags} lags and W = "
+            f"{rule_base.windows} windows, the detector computes Λ = {detection_config.lags}, "
+            f"W = {detection_config.windows} (set [detection] lags / windows)")
+    return QFTRClassifier(rule_base), rules_path
+
+
+class Pipeline:
+    """Odometry → detection → tracking for one run, frame by frame.
+
+    Parameters
+    ----------
+    config
+        The full :class:`tracker.settings.Config` (defaults when None). ``config.pipeline``
+        chooses the odometry mode, the detector (``qftr`` or the ``truth`` oracle), the
+        association (``jpda`` / ``gnn``) and the rule file.
+    """
+
+    def __init__(self, config: Config | None = None) -> None:
+        from detection import DetectionConfig, PeopleDetector
+        from odometry import LaserOdometry, OdometryConfig
+        from tracker.config import TrackerConfig
+        from tracker.tracker import MultiTargetTracker
+
+        self.config = config = config or Config()
+        p = config.pipeline
+        det_cfg = config.sections.get("detection") or DetectionConfig()
+        odo_cfg = config.sections.get("odometry") or OdometryConfig()
+        trk_cfg = config.sections.get("tracker") or TrackerConfig()
+        if trk_cfg.association != p.association:
+            trk_cfg = dataclasses.replace(trk_cfg, association=p.association)
+            config.sections["tracker"] = trk_cfg
+        self.rules_path: Path | None = None
+        classifier = None
+        if p.detector == "qftr":
+            classifier, self.rules_path = _load_classifier(p.rules, det_cfg)
+        self.odometry = LaserOdometry(mode=p.odometry, config=odo_cfg)
+        self.detector = PeopleDetector(det_cfg, classifier)
+        self.tracker = MultiTargetTracker(trk_cfg)
+        self._exclude_xy = np.zeros((0, 2))  # world leg positions of the previous frame
+        self._mask_radius = 0.35
+        self._last_pose: tuple[float, float, float] | None = None
+        self._last_odom: tuple[float, float, float] | None = None
+
+    # -- one frame ---------------------------------------------------------------------------
+    def step(self, frame: Frame) -> FrameResult:
+        """Process one frame (the frames of a run in time order)."""
+        from tracker.oracle import truth_legs
+        from tracker.types import LegMeasurement
+
+        p = self.config.pipeline
+        # 1. odometry, people of the previous frame masked out of the registration
+        exclude = self._exclude_mask(frame) if p.mask_people else None
+        result = self.odometry.register(frame, exclude=exclude)
+        pose = (float(result.pose[0]), float(result.pose[1]), float(result.pose[2]))
+        # 2. detection: grids, segments, P_new, QFTR classes
+        detections = self.detector.detect(frame, pose)
+        if p.detector == "truth":
+            if frame.truth is None:
+                raise PipelineError(f"frame {frame.index}: --detector truth needs ground truth, "
+                                    "and this frame has none")
+            measurements = truth_legs(frame, pose if frame.truth.frame != "world" else None)
+            if frame.truth.frame == "world":
+                measurements = self._truth_world_to_estimate(frame, pose, measurements)
+        else:
+            measurements = [LegMeasurement(s.leg_centre_world[0], s.leg_centre_world[1],
+                                           s.pred_class, float(s.dof) if math.isfinite(s.dof) else 1.0,
+                                           segment=s)
+                            for s in detections.legs()]
+        # 3. tracking in the world frame
+        tracks = self.tracker.step(measurements, frame.stamp)
+        self._exclude_xy = np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2)
+        self._last_pose, self._last_odom = pose, frame.odometry
+        return FrameResult(frame, pose, tuple(result.flags), detections, measurements, tracks)
+
+    def _truth_world_to_estimate(self, frame: Frame, pose: tuple[float, float, float],
+                                 measurements: list[Any]) -> list[Any]:
+        """Bring simulator-world truth into the estimated world frame (anchored at frame 0)."""
+        align = self.alignment(frame, pose)
+        if align is None:
+            return measurements
+        xy = transform_points(align, np.array([(m.x, m.y) for m in measurements]).reshape(-1, 2))
+        return [dataclasses.replace(m, x=float(q[0]), y=float(q[1])) for m, q in zip(measurements, xy)]
+
+    _align: tuple[float, float, float] | None = None
+
+    def alignment(self, frame: Frame, pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
+        """The fixed transform from the truth's world frame to the estimated world frame,
+        fixed at the first frame with a true robot pose (estimate ∘ truth⁻¹)."""
+        if self._align is None and frame.truth is not None and frame.truth.robot_pose is not None:
+            self._align = _compose(pose, _inverse(frame.truth.robot_pose))
+        return self._align
+
+    def _predict(self, frame: Frame) -> tuple[float, float, float] | None:
+        """The robot pose of ``frame`` predicted from the last pose and the wheel increment."""
+        if self._last_pose is None:
+            return None
+        if frame.odometry is None or self._last_odom is None:
+            return self._last_pose
+        return _compose(self._last_pose, _compose(_inverse(self._last_odom), frame.odometry))
+
+    def _exclude_mask(self, frame: Frame) -> np.ndarray | None:
+        if not len(self._exclude_xy):
+            return None
+        predicted = self._predict(frame)
+        if predicted is None:
+            return None
+        scan = frame.merged()
+        if not len(scan):
+            return None
+        world = transform_points(tuple(predicted), np.nan_to_num(scan.xy, nan=1e9))
+        d2 = ((world[:, None, :] - self._exclude_xy[None, :, :]) ** 2).sum(-1).min(axis=1)
+        mask = (d2 <= self._mask_radius ** 2) & scan.valid
+        return mask if mask.any() else None
+
+
+def _compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+            math.atan2(math.sin(a[2] + b[2]), math.cos(a[2] + b[2])))
+
+
+def _inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
+
+
+class DetectionScorer:
+    """Detection figures over segments: the paper's %correct (Eq. 27) and leg precision/recall.
+
+    A segment whose true class is ``mp``/``sp`` is a positive example (n_ex); it counts a false
+    negative when predicted ``so`` and a false positive when predicted the other person class.
+    A true ``so`` segment predicted as a person counts a false positive (DESIGN §6).
+    Precision / recall are those of "is a person leg" over the segments.
+    """
+
+    def __init__(self) -> None:
+        self.n_ex = self.fp = self.fn = 0
+        self.tp_leg = self.fp_leg = self.fn_leg = 0
+        self.confusion = np.zeros((3, 3), dtype=np.int64)  # true × predicted, codes so mp sp
+
+    def add(self, segments: Iterable[Any]) -> None:
+        codes = {"so": 0, "mp": 1, "sp": 2, None: 0}
+        for s in segments:
+            t = s.true_class
+            if t is None:
+                continue
+            pred = s.pred_class if s.pred_class in ("mp", "sp") else "so"
+            self.confusion[codes[t], codes[pred]] += 1
+            person_t, person_p = t in ("mp", "sp"), pred in ("mp", "sp")
+            if person_t:
+                self.n_ex += 1
+                if pred == "so":
+                    self.fn += 1
+                elif pred != t:
+                    self.fp += 1
+            elif person_p:
+                self.fp += 1
+            self.tp_leg += person_t and person_p
+            self.fp_leg += person_p and not person_t
+            self.fn_leg += person_t and not person_p
+
+    def as_dict(self) -> dict[str, Any]:
+        def ratio(a: int, b: int) -> float:
+            return a / b if b else float("nan")
+        return {
+            "percent_correct": 100.0 * (1.0 - (self.fp + self.fn) / self.n_ex) if self.n_ex else float("nan"),
+            "precision": ratio(self.tp_leg, self.tp_leg + self.fp_leg),
+            "recall": ratio(self.tp_leg, self.tp_leg + self.fn_leg),
+            "n_ex": self.n_ex, "fp": self.fp, "fn": self.fn,
+            "confusion_so_mp_sp": self.confusion.tolist(),
+        }
+
+
+@dataclass
+class RunSummary:
+    """What :func:`run_pipeline` did."""
+
+    out_dir: Path
+    frames: int
+    seconds: float
+    interrupted: bool
+    metrics: dict[str, Any] | None = None
+    skipped: list[str] = field(default_factory=list)
+
+
+class _Outputs:
+    """The output files of a run, written row by row and flushed every frame."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.dir = out_dir
+        self._files = []
+        self.poses = self._open("poses.csv", POSE_COLUMNS)
+        self.segments = self._open("segments.csv", SEGMENT_COLUMNS)
+        self.tracks = self._open("tracks.csv", TRACK_COLUMNS)
+
+    def _open(self, name: str, header: tuple[str, ...]) -> Any:
+        f = open(self.dir / name, "w", newline="")
+        self._files.append(f)
+        w = csv.writer(f)
+        w.writerow(header)
+        return w
+
+    def write(self, r: FrameResult) -> None:
+        fr = r.frame
+        self.poses.writerow([fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}",
+                             f"{r.pose[2]:.6f}", ";".join(r.pose_flags + fr.flags)])
+        if r.detections is not None:
+            for s in r.detections.segments:
+                self.segments.writerow([fr.index, f"{fr.stamp:.6f}", s.index, s.first_beam, s.last_beam,
+                                        _fmt(s.centroid_world[0]), _fmt(s.centroid_world[1]), s.n_points,
+                                        _fmt(s.width), _fmt(s.gap), _fmt(s.average_pnew), _fmt(s.t_pnew),
+                                        s.pred_class or "", _fmt(s.dof), s.true_class or ""])
+        for t in r.tracks:
+            legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
+                            if getattr(m.segment, "index", None) is not None)
+            P = t.covariance
+            self.tracks.writerow([fr.index, f"{fr.stamp:.6f}", t.id, _fmt(t.x), _fmt(t.y), _fmt(t.vx),
+                                  _fmt(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])),
+                                  _fmt(float(P[1, 1])), "moving" if t.moving else "static",
+                                  _fmt(t.p_moving), _fmt(bool(t.confirmed)), t.status, legs])
+        for f in self._files:
+            f.flush()
+
+    def close(self) -> None:
+        for f in self._files:
+            f.close()
+
+
+def _prepare_out_dir(out_dir: Path, overwrite: bool) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise PipelineError(f"{out_dir}: exists and is not a folder")
+    existing = [n for n in OUTPUT_FILES if (out_dir / n).exists()]
+    if existing and not overwrite:
+        raise PipelineError(f"{out_dir}: already holds results ({', '.join(existing)}); "
+                            "use --overwrite to replace them")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for n in existing:
+        (out_dir / n).unlink()
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
+    os.replace(tmp, path)
+
+
+def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
+                 overwrite: bool = False, progress: bool = False,
+                 on_frame: Callable[[FrameResult], None] | None = None,
+                 max_frames: int | None = None) -> RunSummary:
+    """Stream ``run`` (an open :class:`recordings.Run`) through a :class:`Pipeline`.
+
+    Writes ``config.toml`` first, then ``poses.csv``, ``segments.csv`` and ``tracks.csv`` row by
+    row (flushed every frame), and ``metrics.json`` at the end when the run has ground truth —
+    also when interrupted (Ctrl-C re-raises after the outputs are closed and complete).
+    ``on_frame`` sees every :class:`FrameResult` (plots, animations).
+    """
+    from tracker.evaluation import StreamingEvaluator
+
+    out_dir = Path(out_dir)
+    _prepare_out_dir(out_dir, overwrite)
+    config = config or Config()
+    pipeline = Pipeline(config)
+    header = [f"# run: {run.path}"]
+    if pipeline.rules_path is not None:
+        header.append(f"# rules: {pipeline.rules_path}")
+    (out_dir / "config.toml").write_text("\n".join(header) + "\n" + dump_config(config))
+    outputs = _Outputs(out_dir)
+    evaluator: StreamingEvaluator | None = None
+    if run.info.has_truth:
+        evaluator = StreamingEvaluator(match_radius=config.pipeline.match_radius)
+    total = run.info.frames
+    if max_frames is not None:
+        total = min(total, max_frames) if total else max_frames
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
+    t0 = time.perf_counter()
+    n = 0
+    interrupted = False
+    try:
+        for frame in run:
+            if max_frames is not None and n >= max_frames:
+                break
+            r = pipeline.step(frame)
+            outputs.write(r)
+            if evaluator is not None and frame.truth is not None:
+                evaluator.add(r, pipeline.alignment(frame, r.pose))
+            if on_frame is not None:
+                on_frame(r)
+            n += 1
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        outputs.close()
+        if bar is not None:
+            bar.close()
+        metrics = None
+        if evaluator is not None and evaluator.frames:
+            metrics = evaluator.metrics()
+            metrics["frames"] = n
+            metrics["interrupted"] = interrupted
+            _write_json(out_dir / "metrics.json", metrics)
+        summary = RunSummary(out_dir, n, time.perf_counter() - t0, interrupted, metrics)
+    return summary
