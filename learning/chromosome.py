@@ -51,9 +51,10 @@ def domains_for(examples: ExampleSet, config: LearningConfig) -> Domains:
     b = examples.batch
     gap_hi = _finite_max(b.gap, 1.0) + config.prec_gap
     np_hi = _finite_max(b.n_points, 10.0) + config.prec_n_points
+    np_lo = max(float(np.min(b.n_points)) - config.prec_n_points, 0.0) if len(b) else 1.0
     w_hi = _finite_max(b.width, 1.0) + config.prec_width
     lags = float(b.lags)
-    lo = np.array([0.0] * 4 + [1.0] * 4 + [0.0] * 4 + [0.0] + [0.0] * 4 + [0.0, 0.0] + [1.0] * 4)
+    lo = np.array([0.0] * 4 + [np_lo] * 4 + [0.0] * 4 + [0.0] + [0.0] * 4 + [0.0, 0.0] + [1.0] * 4)
     hi = np.array([gap_hi] * 4 + [np_hi] * 4 + [w_hi] * 4 + [float(b.windows - 1)]
                   + [1.0] * 4 + [1.0, 1.0] + [lags] * 4)
     return Domains(lo, hi)

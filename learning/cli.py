@@ -24,6 +24,10 @@ def register(sub: Any) -> None:
                    help="robot poses for the occupancy grids (default: truth when known, "
                         "else wheel odometry, else a stationary robot)")
     p.add_argument("--max-frames", type=int, default=None, help="frames per run at most")
+    p.add_argument("--min-points", type=int, default=3,
+                   help="leave out segments with fewer points (default 3)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="keep the examples of every N-th frame (default 1: all)")
     p.add_argument("--config", default=None, help="TOML file with a [detection] table")
     p.set_defaults(func=_examples)
 
@@ -90,7 +94,9 @@ def _examples(args: argparse.Namespace) -> int:
     from tqdm import tqdm
     with tqdm(unit="frame", desc="examples") as bar:
         ex = build_examples(args.runs, detection_config=det_cfg, odometry=args.odometry,
-                            max_frames=args.max_frames, progress=bar.update)
+                            max_frames=args.max_frames, stride=args.stride,
+                            min_points=args.min_points,
+                            progress=bar.update)
     ex.provenance["command"] = "qftrack " + shlex.join(sys.argv[1:])
     path = save_examples(args.out, ex)
     counts = ex.class_counts()

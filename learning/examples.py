@@ -202,14 +202,22 @@ def save_examples(path: str | Path, examples: ExampleSet) -> Path:
     prov["windows"], prov["lags"] = examples.batch.windows, examples.batch.lags
     tmp = path.with_name(path.name + ".tmp.npz")
     b = examples.batch
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write(tmp, b, examples, prov)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise LearningError(f"{path}: cannot write example set: {exc}") from exc
+    return path
+
+
+def _write(tmp: Path, b: SegmentBatch, examples: ExampleSet, prov: dict[str, Any]) -> None:
     np.savez_compressed(tmp, gap=b.gap, n_points=b.n_points, width=b.width,
                         pnew=b.pnew.astype(np.float32), cls=examples.cls.astype(np.int8),
                         run=examples.run.astype(np.int32), frame=examples.frame.astype(np.int64),
                         stamp=examples.stamp, average_pnew=examples.average_pnew,
                         t_pnew=examples.t_pnew.astype(np.int16), q_s=examples.q_s,
                         provenance=np.array(json.dumps(prov, default=str)))
-    os.replace(tmp, path)
-    return path
 
 
 _FIELDS = ("gap", "n_points", "width", "pnew", "cls", "run", "frame", "stamp",
@@ -352,14 +360,25 @@ def _candidate_rows(det: Any) -> list[int]:
 
 def build_examples(sources: Iterable[Source | str], *, detection_config: Any = None,
                    odometry: str = "auto", w0: int = 3, max_frames: int | None = None,
-                   progress: Any = None) -> ExampleSet:
+                   stride: int = 1, min_points: int = 3, progress: Any = None) -> ExampleSet:
     """Run the detector over labelled runs and collect the example set (Eq. 15–18).
 
     Every candidate segment whose true class is ``mp``/``sp`` becomes an example, every
     ``so`` candidate a negative (all of them for ``negatives_only`` sources); segments
     without a known class and segments whose pattern has no lag at all (the first frame of
-    a run) are skipped.
+    a run) are skipped. ``stride`` keeps the examples of every stride-th frame only (the
+    detector still sees every frame, so the patterns are unchanged): consecutive frames are
+    near-duplicates, and a stride makes a set of a given size span more time.
+
+    **Decision** (``min_points``, default 3): segments with fewer points are neither examples
+    nor negatives. One or two returns carry no spatial pattern ("P_new is high in most of the
+    points") and no shape: a far leg seen by one beam is the same datum as a chair leg or a
+    wall fragment, so such rows only add an error floor (on the simulated office about a
+    third of the static-leg segments have one or two points). Learned rules then never cover
+    them (the nPoints domain starts at ``min_points``) and the detector calls them ``so``.
     """
+    if stride < 1:
+        raise LearningError(f"stride must be at least 1, got {stride}")
     from detection import DetectionConfig, PeopleDetector
 
     config = detection_config if detection_config is not None else DetectionConfig()
@@ -378,11 +397,17 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
                     break
                 n_frames += 1
                 det = detector.detect(frame, pose_of(frame))
+                if progress is not None:
+                    progress(1)
+                if (n_frames - 1) % stride:
+                    continue
                 rows = _candidate_rows(det)
                 if not rows:
                     continue
                 keep, codes = [], []
                 for b, i in enumerate(rows):
+                    if det.segments[i].n_points < min_points:
+                        continue
                     tc = "so" if src.negatives_only else det.segments[i].true_class
                     if tc not in _CODES:
                         continue
@@ -404,12 +429,11 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
                 cols["run"].extend([r] * m)
                 cols["frame"].extend([frame.index] * m)
                 cols["stamp"].extend([frame.stamp] * m)
-                if progress is not None:
-                    progress(1)
         finally:
             run.close()
         d = src.describe()
         d["frames"] = n_frames
+        d["stride"] = stride
         described.append(d)
     if not batches:
         raise LearningError("the runs gave no labelled candidate segments: the example set "
@@ -425,7 +449,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     from tracker import __version__
     prov = {"version": FORMAT_VERSION, "sources": described, "w0": w0,
             "windows": batch.windows, "lags": batch.lags, "detection": cfg,
-            "odometry": odometry, "skipped_no_lag": skipped,
+            "odometry": odometry, "skipped_no_lag": skipped, "min_points": min_points,
             "created_by": f"qftrack {__version__}"}
     return ExampleSet(batch, cls, np.asarray(cols["run"], np.int64),
                       np.asarray(cols["frame"], np.int64), np.asarray(cols["stamp"], float),
