@@ -31,7 +31,7 @@ import numpy as np
 
 from recordings.model import CLASS_CODES, NO_RETURN
 
-__all__ = ["LaserSpec", "ScanRender", "raycast", "render_scan", "default_lasers"]
+__all__ = ["LaserSpec", "ScanRender", "raycast", "raycast_uniform", "render_scan", "default_lasers"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,103 @@ def raycast(origin: np.ndarray, angles: np.ndarray, circles: np.ndarray,
     return best, hit
 
 
+def raycast_uniform(origin: np.ndarray, angle0: float, increment: float, beams: int,
+                    circles: np.ndarray, segments: np.ndarray,
+                    range_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`raycast` for evenly spaced beams ``angle0 + increment * i``, ``i < beams``.
+
+    Same results, much less work: each object is only intersected with the beams inside
+    the angle it subtends from ``origin`` (plus one beam of margin on each side), instead
+    of every beam with every object.
+    """
+    ox, oy = float(origin[0]), float(origin[1])
+    inc = float(increment)
+    n_circle = int(round(2 * math.pi / inc)) if inc > 0 else 0
+    if inc <= 0 or beams > n_circle:  # decreasing angles or more than a turn: the dense version
+        ang = angle0 + inc * np.arange(beams)
+        return raycast(origin, ang, circles, segments, range_max)
+    best = np.full(beams, np.inf)
+    hit = np.full(beams, -1, dtype=np.int64)
+    K = circles.shape[0]
+    M = segments.shape[0]
+    starts, widths, ids = [], [], []
+    if K:
+        vx = circles[:, 0] - ox
+        vy = circles[:, 1] - oy
+        d = np.hypot(vx, vy)
+        r = circles[:, 2]
+        keep = np.flatnonzero((d > r) & (d - r < range_max))
+        half = np.arcsin(np.minimum(1.0, r[keep] / d[keep]))
+        starts.append(np.arctan2(vy[keep], vx[keep]) - half)
+        widths.append(2 * half)
+        ids.append(keep)
+    if M:
+        ax = segments[:, 0] - ox
+        ay = segments[:, 1] - oy
+        bx = segments[:, 2] - ox
+        by = segments[:, 3] - oy
+        ex, ey = bx - ax, by - ay
+        ee = np.maximum(ex * ex + ey * ey, 1e-300)
+        u = np.clip(-(ax * ex + ay * ey) / ee, 0.0, 1.0)
+        dmin = np.hypot(ax + u * ex, ay + u * ey)
+        keep = np.flatnonzero(dmin < range_max)
+        pa = np.arctan2(ay[keep], ax[keep])
+        pb = np.arctan2(by[keep], bx[keep])
+        delta = np.mod(pb - pa + math.pi, 2 * math.pi) - math.pi
+        starts.append(np.where(delta >= 0, pa, pb))
+        widths.append(np.abs(delta))
+        ids.append(K + keep)
+    if not ids:
+        return best, hit
+    start = np.concatenate(starts)
+    width = np.concatenate(widths)
+    obj = np.concatenate(ids)
+    rel = np.mod(start - angle0, 2 * math.pi)
+    i0 = np.floor(rel / inc).astype(np.int64) - 1
+    i1 = np.ceil((rel + width) / inc).astype(np.int64) + 1
+    count = np.minimum(i1 - i0 + 1, n_circle)
+    total = int(count.sum())
+    if total == 0:
+        return best, hit
+    first = np.repeat(np.cumsum(count) - count, count)
+    pair_obj = np.repeat(obj, count)
+    beam = np.repeat(i0, count) + (np.arange(total) - first)
+    beam = np.mod(beam, n_circle)
+    ok = beam < beams
+    beam, pair_obj = beam[ok], pair_obj[ok]
+    a = angle0 + inc * beam.astype(np.float64)
+    dx, dy = np.cos(a), np.sin(a)
+    t = np.full(beam.shape[0], np.inf)
+    is_c = pair_obj < K
+    if K and is_c.any():
+        c = circles[pair_obj[is_c]]
+        fx, fy = ox - c[:, 0], oy - c[:, 1]
+        b = dx[is_c] * fx + dy[is_c] * fy
+        disc = b * b - (fx * fx + fy * fy - c[:, 2] ** 2)
+        with np.errstate(invalid="ignore"):
+            tc = -b - np.sqrt(disc)
+        t[is_c] = np.where((disc >= 0) & (tc > 1e-9), tc, np.inf)
+    is_s = ~is_c
+    if M and is_s.any():
+        sg = segments[pair_obj[is_s] - K]
+        px, py = sg[:, 0] - ox, sg[:, 1] - oy
+        ex, ey = sg[:, 2] - sg[:, 0], sg[:, 3] - sg[:, 1]
+        ddx, ddy = dx[is_s], dy[is_s]
+        denom = ddx * ey - ddy * ex
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts = (px * ey - py * ex) / denom
+            us = (px * ddy - py * ddx) / denom
+        good = (np.abs(denom) > 1e-12) & (ts > 1e-9) & (us >= 0.0) & (us <= 1.0)
+        t[is_s] = np.where(good, ts, np.inf)
+    np.minimum.at(best, beam, t)
+    win = np.isfinite(t) & (t == best[beam])
+    hit[beam[win]] = pair_obj[win]
+    far = best > range_max
+    best[far] = np.inf
+    hit[far] = -1
+    return best, hit
+
+
 @dataclass(frozen=True, eq=False)
 class ScanRender:
     """One rendered scan: final ranges, truth, and the exact ranges and effect masks."""
@@ -172,8 +269,8 @@ def render_scan(spec: LaserSpec, laser_pose: tuple[float, float, float], circles
     -1) and class code; segments are always static objects (``so``, -1).
     """
     x, y, th = laser_pose
-    angles = th + spec.angles()
-    exact, hit = raycast(np.array([x, y]), angles, circles, segments, spec.range_max)
+    exact, hit = raycast_uniform(np.array([x, y]), th + spec.angle_min, spec.angle_increment, spec.beams,
+                                 circles, segments, spec.range_max)
     B = spec.beams
     K = circles.shape[0]
     returned = hit >= 0

@@ -41,6 +41,7 @@ MOVING_SPEED = 0.1  # m/s: a person faster than this is "moving" (mp), else stat
 BODY_RADIUS = 0.22  # m, used for avoidance
 MIN_CLEARANCE = 0.2  # m, hard limit from the centre of a person to an obstacle surface
 ROBOT_RADIUS = 0.35  # m
+LEG_REACH = 0.55  # m, farthest a leg surface gets from the body centre (keeps legs off the lasers)
 SLOT_LATERAL = 0.65
 SLOT_BEHIND = 0.8
 
@@ -358,7 +359,7 @@ class _Crowd:
             pos[:W][bad] += n[bad] * (MIN_CLEARANCE - d[bad])[:, None]
         rv = pos[:W] - robot
         rd = np.hypot(rv[:, 0], rv[:, 1])
-        lim = ROBOT_RADIUS + 0.25
+        lim = ROBOT_RADIUS + LEG_REACH
         near = rd < lim
         if near.any():
             pos[:W][near] += (rv[near] / np.maximum(rd[near], 1e-6)[:, None]) * (lim - rd[near])[:, None]

@@ -9,7 +9,7 @@ import pytest
 
 from recordings.model import CLASS_CODES, NO_RETURN, Frame
 from recordings.simulate import SCENARIOS, SimulationError, raycast, simulate
-from recordings.simulate.laser import LaserSpec
+from recordings.simulate.laser import LaserSpec, raycast_uniform
 
 CLEAN = dict(range_noise=0.0, mixed_pixel_prob=0.0, dropout_prob=0.0)
 
@@ -268,6 +268,15 @@ def test_raycast_matches_a_loop_reference():
         r, w = ref(float(a))
         assert (math.isinf(r) and math.isinf(g)) or abs(r - g) < 1e-9
         assert w == h
+    # the beam-culling version used for rendering agrees, full circle or not, wrapping or not
+    for a0, inc, n in ((-math.pi, 2 * math.pi / 720, 720), (2.5, math.radians(0.5), 381),
+                       (-1.0, math.radians(1.0), 400), (0.3, math.radians(0.25), 1440)):
+        angles = a0 + inc * np.arange(n)
+        r_u, h_u = raycast_uniform(origin, a0, inc, n, circles, segs, 7.0)
+        for a, g, h in zip(angles, r_u, h_u):
+            r, w = ref(float(a))
+            assert (math.isinf(r) and math.isinf(g)) or abs(r - g) < 1e-9
+            assert w == h
 
 
 # ---- odometry --------------------------------------------------------------------------------
