@@ -19,10 +19,12 @@ walls, furniture, other people and the robot) stepped at ``dt`` ≤ 0.05 s:
 static people never faster than 0.06 m/s, so the flag is never ambiguous.
 
 **Legs** (two circles of radius ``leg_radius``): placed at ±``hip`` (≈ 0.1 m) beside the body
-centre, perpendicular to the heading, and for walkers offset along the heading by
-``±(L/2)·sin φ`` (the legs swing alternately), where ``L = v / f`` is the step length and the
-phase advances as ``dφ/dt = π f``, with the step frequency ``f = step_hz·sqrt(v / 1.2)``
-(1.8 steps/s, L ≈ 0.67 m at 1.2 m/s).
+centre, perpendicular to the heading, and for walkers offset along the heading by the gait
+(:func:`gait_offset`): the legs alternate (half a cycle apart) between stance (the foot
+stays planted on the floor while the body passes over it) and swing (the foot overtakes the
+body). ``L = v / f`` is the step length (the largest distance between the legs along the
+walking direction) and the phase advances as ``dφ/dt = π f``, one step per half cycle, with
+the step frequency ``f = step_hz·sqrt(v / 1.2)`` (1.8 steps/s and L ≈ 0.67 m at 1.2 m/s).
 """
 
 from __future__ import annotations
@@ -34,14 +36,14 @@ import numpy as np
 
 from recordings.simulate.world import World
 
-__all__ = ["MOVING_SPEED", "CrowdParams", "Crowd", "simulate_crowd"]
+__all__ = ["MOVING_SPEED", "CrowdParams", "Crowd", "gait_offset", "simulate_crowd"]
 
 MOVING_SPEED = 0.1  # m/s: a person faster than this is "moving" (mp), else static (sp)
 
 BODY_RADIUS = 0.22  # m, used for avoidance
 MIN_CLEARANCE = 0.2  # m, hard limit from the centre of a person to an obstacle surface
 ROBOT_RADIUS = 0.35  # m
-LEG_REACH = 0.55  # m, farthest a leg surface gets from the body centre (keeps legs off the lasers)
+LEG_REACH = 0.6  # m, farthest a leg surface gets from the body centre (keeps legs off the lasers)
 SLOT_LATERAL = 0.65
 SLOT_BEHIND = 0.8
 
@@ -385,15 +387,35 @@ class _Crowd:
         c, s = np.cos(heading), np.sin(heading)
         fwd = np.column_stack((c, s))
         left = np.column_stack((-s, c))
-        along = np.zeros(P)
-        f = self.p.step_hz * np.sqrt(sp / 1.2)
-        L = np.minimum(sp / np.clip(f, 0.8, 2.4), 0.85)
-        along[:W] = 0.5 * L * np.sin(self.phase[:W])
-        along[W:] = self.stance[W:]
+        along0 = np.zeros(P)
+        along1 = np.zeros(P)
+        f = np.clip(self.p.step_hz * np.sqrt(sp / 1.2), 0.8, 2.4)
+        L = sp / f
+        along0[:W] = gait_offset(self.phase[:W], L)
+        along1[:W] = gait_offset(self.phase[:W] + math.pi, L)
+        along0[W:] = self.stance[W:]
+        along1[W:] = -self.stance[W:]
         legs = np.empty((P, 2, 2))
-        legs[:, 0] = self.pos + left * self.hip[:, None] + fwd * along[:, None]
-        legs[:, 1] = self.pos - left * self.hip[:, None] - fwd * along[:, None]
+        legs[:, 0] = self.pos + left * self.hip[:, None] + fwd * along0[:, None]
+        legs[:, 1] = self.pos - left * self.hip[:, None] + fwd * along1[:, None]
         return legs, heading
+
+
+def gait_offset(phase: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Offset of a leg along the walking direction, relative to the body centre.
+
+    One step per half cycle of ``phase`` (rad). Stance (``phase mod 2π < π``): the foot is
+    planted, so relative to a body moving at ``v = step · f`` the offset goes linearly from
+    ``+step/2`` to ``-step/2``. Swing: the foot moves forward at ``2v (1 - cos 2πu)`` (zero at
+    lift-off and touch-down, 4v at mid-swing), ``u`` the swing fraction, which brings the
+    offset back to ``+step/2``: ``-step/2 + step·u - (step/π)·sin 2πu``.
+    """
+    psi = np.mod(phase, 2 * math.pi)
+    stance = psi < math.pi
+    u = np.where(stance, psi / math.pi, (psi - math.pi) / math.pi)
+    st = step * (0.5 - u)
+    sw = step * (-0.5 + u - np.sin(2 * math.pi * u) / math.pi)
+    return np.where(stance, st, sw)
 
 
 def simulate_crowd(world: World, params: CrowdParams, rng: np.random.Generator,

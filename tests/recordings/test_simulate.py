@@ -364,3 +364,32 @@ def test_bad_parameters_are_clear_errors(kwargs, match):
 def test_laser_spec_wraps():
     assert LaserSpec().wraps
     assert not LaserSpec(381, -math.radians(95), math.radians(0.5)).wraps
+
+
+# ---- gait ---------------------------------------------------------------------------------------
+def test_gait_stance_foot_is_planted_and_never_moves_backwards():
+    from recordings.simulate.people import gait_offset
+
+    v, f = 1.2, 1.8
+    L = v / f
+    t = np.linspace(0.0, 3 * 2 / f, 30001)  # three whole cycles
+    for shift in (0.0, math.pi):
+        foot = v * t + gait_offset(math.pi * f * t + shift, np.full_like(t, L))
+        speed = np.diff(foot) / np.diff(t)
+        assert speed.min() > -1e-6
+        assert abs(np.mean(speed) - v) < 0.02
+        assert (speed < 1e-6).mean() > 0.45  # planted about half of the time
+    # the two legs are half a cycle apart: largest distance along the walk = the step length
+    sep = np.abs(gait_offset(math.pi * f * t, np.full_like(t, L)) - gait_offset(math.pi * f * t + math.pi,
+                                                                             np.full_like(t, L)))
+    assert abs(sep.max() - L) < 0.05 * L
+
+
+def test_simulated_walkers_plant_one_leg_at_a_time():
+    run = simulate("hall", seed=3, duration=5, rate_hz=50)
+    legs = run.crowd.legs
+    leg_speed = np.hypot(*np.diff(legs, axis=0).transpose(3, 0, 1, 2)) * 50
+    body = np.hypot(*np.diff(run.crowd.pos, axis=0).transpose(2, 0, 1)) * 50
+    slow = leg_speed.min(axis=-1) / body
+    assert (slow < 0.3).mean() > 0.7
+    assert np.median(leg_speed.max(axis=-1) / body) > 1.5
