@@ -33,6 +33,11 @@ class DetectionConfig:
         W: the largest window half-size; patterns hold w = 0..W (Eq. 2, ``size_w``).
     default_window
         w0: the window of the summary values average_pnew / t_pnew (Eq. 16–17, DESIGN §6).
+        **Decision:** 1, not the 3 of DESIGN §6: with 5 cm cells a 7 × 7 window (±15 cm)
+        reaches the person's other leg (~0.2 m apart), so at w = 3 a walking leg's window
+        holds its partner's past occupancy and P_new falls (ROC AUC of average_pnew for mp vs
+        the rest on simulated office / hall: 0.87 / 0.91 at w0 = 3, 0.96 / 0.96 at w0 = 1;
+        ``benchmarks/bench_detection.py``). The patterns keep every w = 0..W.
     grid_size
         Side (m) of the square grid window kept around the robot (bounded memory).
     recenter_distance
@@ -40,6 +45,9 @@ class DetectionConfig:
         its centre.
     p_occ, p_free
         Inverse sensor model: probability of the hit cell / of the cells a beam crosses.
+        A hit is strong (0.99): one hit turns a free cell occupied, so a leg stepping into
+        free space has a high P_occ(t) and therefore a high P_new (Eq. 1), while a static
+        object newly seen (P_occ(t') = 0.5, unknown) gets about half of that.
     p_min, p_max
         Clamp of every cell's probability (keeps cells able to change, paper §3).
     free_margin
@@ -51,19 +59,22 @@ class DetectionConfig:
         The coarse size prefilter: only segments inside these bounds get a P_new pattern.
     leg_radius_min, leg_radius_max
         Bounds of the leg radius estimated from a segment's width (leg-centre estimate).
+    engine
+        ``"numpy"`` (vectorized), ``"numba"`` (compiled kernels, needs numba) or ``"auto"``
+        (numba when installed). Both give the same grids and patterns.
     """
 
     jump_threshold: float = 0.15
     cell_size: float = 0.05
     lags: int = 10
     windows: int = 4
-    default_window: int = 3
+    default_window: int = 1
     grid_size: float = 30.0
     recenter_distance: float = 3.0
-    p_occ: float = 0.92
+    p_occ: float = 0.99
     p_free: float = 0.27
-    p_min: float = 0.08
-    p_max: float = 0.92
+    p_min: float = 0.03
+    p_max: float = 0.97
     free_margin: float = 0.025
     max_translation: float = 1.0
     max_rotation: float = 0.8
@@ -72,6 +83,7 @@ class DetectionConfig:
     candidate_min_points: int = 1
     leg_radius_min: float = 0.03
     leg_radius_max: float = 0.10
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> DetectionError:
@@ -105,6 +117,12 @@ class DetectionConfig:
             raise bad("p_min", f"must be < 0.5 < p_max ({self.p_max})")
         if not self.p_free < 0.5 < self.p_occ:
             raise bad("p_free", f"must be < 0.5 < p_occ ({self.p_occ})")
+        if self.engine not in ("auto", "numpy", "numba"):
+            raise bad("engine", "must be 'auto', 'numpy' or 'numba'")
+        if self.engine == "numba":
+            from detection._kernels import AVAILABLE
+            if not AVAILABLE:
+                raise bad("engine", "needs numba, which is not installed")
         if self.leg_radius_min > self.leg_radius_max:
             raise bad("leg_radius_min", f"must be <= leg_radius_max ({self.leg_radius_max})")
         if self.grid_cells < 2 * self.windows + 3:
@@ -116,6 +134,14 @@ class DetectionConfig:
     def grid_cells(self) -> int:
         """Number of cells along each side of the grid window."""
         return int(round(self.grid_size / self.cell_size))
+
+    @property
+    def use_numba(self) -> bool:
+        """Whether the compiled kernels run (engine 'numba', or 'auto' with numba installed)."""
+        if self.engine == "numpy":
+            return False
+        from detection._kernels import AVAILABLE
+        return AVAILABLE
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from recordings.errors import where
 from recordings.model import CLASS_NAMES, Frame, MergedScan, transform_points
 
 from detection.config import DetectionConfig
@@ -112,7 +113,22 @@ class PeopleDetector:
         self._last_stamp = None
 
     def detect(self, frame: Frame, pose: tuple[float, float, float]) -> Detections:
-        """Detect the candidate leg segments of one frame; ``pose`` = robot pose in the world."""
+        """Detect the candidate leg segments of one frame; ``pose`` = robot pose in the world.
+
+        Raises
+        ------
+        DetectionError
+            Bad pose or scan, with the frame number in the message.
+        """
+        try:
+            return self._detect(frame, pose)
+        except DetectionError as exc:
+            msg = str(exc)
+            if f"frame {frame.index}" in msg:
+                raise
+            raise DetectionError(f"{where(None, frame=frame.index)}: {msg}") from exc
+
+    def _detect(self, frame: Frame, pose: tuple[float, float, float]) -> Detections:
         c = self.config
         pose = _check_pose(frame, pose)
         scan = frame.merged()
@@ -165,9 +181,10 @@ def _check_pose(frame: Frame, pose: Any) -> tuple[float, float, float]:
     try:
         x, y, th = (float(v) for v in pose)
     except (TypeError, ValueError) as exc:
-        raise DetectionError(f"frame {frame.index}: field 'pose': need (x, y, theta), got {pose!r}") from exc
+        raise DetectionError(f"{where(None, frame=frame.index, field='pose')}: need (x, y, theta), "
+                             f"got {pose!r}") from exc
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-        raise DetectionError(f"frame {frame.index}: field 'pose': not finite: {pose!r}")
+        raise DetectionError(f"{where(None, frame=frame.index, field='pose')}: not finite: {pose!r}")
     return (x, y, th)
 
 

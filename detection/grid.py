@@ -6,7 +6,7 @@ memory stays bounded on arbitrarily long runs of a moving robot. ``P_occ(t)`` is
 after the scan at ``t``; ``P_occ(t − λΔ)`` the grid ``λ`` frames earlier.
 
 Inverse sensor model, applied once per cell per scan: every cell a beam crosses before the
-hit (sample points every half cell from the laser up to ``free_margin`` short of the hit)
+hit (sample points every cell side from the laser up to ``free_margin`` short of the hit)
 gets ``log(p_free / (1 − p_free))``; the hit cell gets ``log(p_occ / (1 − p_occ))`` (a cell both
 crossed and hit in one scan counts as hit). Log-odds are clamped to
 ``[logit(p_min), logit(p_max)]``. Beams without a return leave the grid unchanged.
@@ -45,9 +45,9 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
                grid_origin: tuple[int, int], n_cells: int) -> tuple[np.ndarray, np.ndarray]:
     """Flat indices of the cells crossed (free) and hit (occupied) by each beam.
 
-    Samples lie at ``k·cell_size/2``, ``k = 0..⌈(r − free_margin)/(cell_size/2)⌉ − 1`` from the
-    beam origin; the free set excludes each beam's own hit cell (other beams' hit cells are
-    removed by the update, where hits win). Cells outside the window are dropped.
+    Samples lie at ``k·cell_size``, ``k = 0..⌈(r − free_margin)/cell_size⌉ − 1`` from the
+    beam origin (a beam of length r crosses about r / cell_size cells). The free list may hold
+    hit cells (the update lets hits win) and repetitions. Cells outside the window are dropped.
 
     Parameters
     ----------
@@ -60,34 +60,30 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
 
     Returns
     -------
-    (free, occupied) : int64 arrays of flat indices ``(i − i0) * n_cells + (j − j0)``,
-        possibly with repetitions.
+    (free, occupied) : int64 arrays of flat indices ``(i − i0) * n_cells + (j − j0)``.
     """
-    step = 0.5 * cell_size
-    d = hits - origins
-    r = np.hypot(d[:, 0], d[:, 1])
     i0, j0 = grid_origin
     hit_ij = np.floor(hits / cell_size).astype(np.int64) - (i0, j0)
     inside = ((hit_ij >= 0) & (hit_ij < n_cells)).all(axis=1)
     occupied = hit_ij[inside, 0] * n_cells + hit_ij[inside, 1]
-    hit_flat = hit_ij[:, 0] * n_cells + hit_ij[:, 1]
-    counts = np.ceil(np.maximum(r - free_margin, 0.0) / step).astype(np.int64)
+    d = hits - origins
+    r = np.hypot(d[:, 0], d[:, 1])
+    counts = np.ceil(np.maximum(r - free_margin, 0.0) / cell_size).astype(np.int64)
     total = int(counts.sum())
     if total == 0:
         return np.zeros(0, np.int64), occupied
-    owner = np.repeat(np.arange(r.shape[0]), counts)
+    # in cell units: sample k of beam b is at o_b / c − (i0, j0) + k · u_b
+    scale = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 0.0)
+    ux, uy = d[:, 0] * scale, d[:, 1] * scale
+    ox = origins[:, 0] / cell_size - i0
+    oy = origins[:, 1] / cell_size - j0
     starts = np.cumsum(counts) - counts
-    k = np.arange(total, dtype=np.int64) - np.repeat(starts, counts)
-    unit = d / np.where(r > 0, r, 1.0)[:, None]
-    s = k * step
-    px = origins[owner, 0] + s * unit[owner, 0]
-    py = origins[owner, 1] + s * unit[owner, 1]
-    ci = np.floor(px / cell_size).astype(np.int64) - i0
-    cj = np.floor(py / cell_size).astype(np.int64) - j0
-    keep = (ci >= 0) & (ci < n_cells) & (cj >= 0) & (cj < n_cells)
-    flat = ci * n_cells + cj
-    keep &= flat != hit_flat[owner]
-    return flat[keep], occupied
+    k = np.arange(total, dtype=np.float64) - np.repeat(starts.astype(np.float64), counts)
+    px = np.repeat(ox, counts) + k * np.repeat(ux, counts)
+    py = np.repeat(oy, counts) + k * np.repeat(uy, counts)
+    keep = (px >= 0) & (px < n_cells) & (py >= 0) & (py < n_cells)
+    free = px[keep].astype(np.int64) * n_cells + py[keep].astype(np.int64)
+    return free, occupied
 
 
 class OccupancyGrids:
@@ -111,6 +107,9 @@ class OccupancyGrids:
         self.l_min = logit(c.p_min)
         self.l_max = logit(c.p_max)
         self._ring = np.zeros((self.lags + 1, self.n_cells, self.n_cells), np.float32)
+        self._numba = c.use_numba
+        self._seen = np.zeros((self.n_cells, self.n_cells), np.int32) if self._numba else None
+        self._token = 0
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -121,8 +120,7 @@ class OccupancyGrids:
         self._count = 0  # grids stored since the last reset (current included)
         self._pose: tuple[float, float, float] | None = None
         self.origin = (0, 0)
-        self.last_free = np.zeros(0, np.int64)
-        self.last_occupied = np.zeros(0, np.int64)
+        self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
 
     @property
     def available_lags(self) -> int:
@@ -257,14 +255,26 @@ class OccupancyGrids:
         self._slot = new
         self._count += 1
         self._pose = (x, y, th)
-        free, occ = beam_cells(origins, hits, self.cell_size, self.config.free_margin,
-                               self.origin, self.n_cells)
-        flat = self._ring[new].reshape(-1)
-        before = flat[occ]
-        flat[free] += np.float32(self.l_free)  # repeated indices count once
-        flat[free] = np.maximum(flat[free], np.float32(self.l_min))
-        flat[occ] = np.minimum(before + np.float32(self.l_occ), np.float32(self.l_max))
-        self.last_free, self.last_occupied = free, occ
+        if self._numba:
+            from detection._kernels import trace_update
+            self._token += 1
+            if self._token >= 2 ** 31 - 1:
+                self._seen.fill(0)
+                self._token = 1
+            i0, j0 = self.origin
+            trace_update(self._ring[new], self._seen, np.int32(self._token), origins, hits,
+                         self.cell_size, float(self.config.free_margin), i0, j0,
+                         np.float32(self.l_free), np.float32(self.l_occ),
+                         np.float32(self.l_min), np.float32(self.l_max))
+        else:
+            free, occ = beam_cells(origins, hits, self.cell_size, self.config.free_margin,
+                                   self.origin, self.n_cells)
+            flat = self._ring[new].reshape(-1)
+            before = flat[occ]
+            # each crossed cell once (repeated indices write one value), then hits win
+            flat[free] = np.maximum(flat[free] + np.float32(self.l_free), np.float32(self.l_min))
+            flat[occ] = np.minimum(before + np.float32(self.l_occ), np.float32(self.l_max))
+        self._last_beams = (origins, hits)
         return jumped
 
     def push_logodds(self, logodds: np.ndarray) -> None:
@@ -280,12 +290,13 @@ class OccupancyGrids:
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
         self._slot = new
         self._count += 1
-        self.last_free = np.zeros(0, np.int64)
-        self.last_occupied = np.zeros(0, np.int64)
+        self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
 
     def scan_probability(self) -> np.ndarray:
         """The grid of the last scan alone (paper Fig. 2a): p_free, p_occ or 0.5 (unknown)."""
         out = np.full(self.n_cells * self.n_cells, 0.5)
-        out[self.last_free] = self.config.p_free
-        out[self.last_occupied] = self.config.p_occ
+        free, occ = beam_cells(*self._last_beams, self.cell_size, self.config.free_margin,
+                               self.origin, self.n_cells)
+        out[free] = self.config.p_free
+        out[occ] = self.config.p_occ
         return out.reshape(self.n_cells, self.n_cells)

@@ -40,6 +40,26 @@ def segment_true_class(beam_class: np.ndarray) -> str | None:
     return _NAMES[best] if counts[best] else None
 
 
+def _majority(beam_class: np.ndarray, segments: Segments) -> list[str | None]:
+    """Vectorized :func:`segment_true_class` for every segment."""
+    M = len(segments)
+    if M == 0:
+        return []
+    codes = beam_class[segments.beams].astype(np.int64)
+    known = codes != NO_RETURN
+    if not ((codes[known] >= 0) & (codes[known] <= 2)).all():
+        raise DetectionError(f"field 'beam_class': codes outside {sorted(CLASS_CODES.values())} "
+                             f"and {NO_RETURN}")
+    owner = segments.owner()
+    counts = np.zeros((M, 3), np.int64)
+    np.add.at(counts, (owner[known], codes[known]), 1)
+    order = np.array(_TIE_ORDER)
+    ranked = counts[:, order]  # columns in tie order: argmax takes the first maximum
+    best = order[np.argmax(ranked, axis=1)]
+    has = counts.sum(axis=1) > 0
+    return [_NAMES[int(b)] if h else None for b, h in zip(best, has)]
+
+
 def truth_legs_robot(frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """True leg (or person) positions of a frame in the robot frame.
 
@@ -93,8 +113,7 @@ def segment_true_classes(frame: Frame, merged: MergedScan, segments: Segments,
     """
     M = len(segments)
     if merged.beam_class is not None:
-        cls = np.asarray(merged.beam_class)
-        return [segment_true_class(cls[segments.beams_of(m)]) for m in range(M)]
+        return _majority(np.asarray(merged.beam_class), segments)
     if frame.truth is None:
         return [None] * M
     xy, radius, moving = truth_legs_robot(frame)

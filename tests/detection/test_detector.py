@@ -55,3 +55,66 @@ def test_first_frame_has_no_lags():
     d = _walk(PeopleDetector(), frames=1)[0]
     assert len(d.batch) > 0 and np.isnan(d.batch.pnew).all()
     assert all(math.isnan(s.average_pnew) for s in d.segments)
+
+
+def test_true_class_majority_vectorized_matches_per_segment():
+    from detection.segmentation import segment_scan
+    from detection.truth import _majority, segment_true_class
+    rng = np.random.default_rng(3)
+    r = rng.choice([1.0, 2.0, 3.0], 200)
+    s = segment_scan(r, np.ones(200, bool), wraps=True, jump_threshold=0.15)
+    cls = rng.choice([-1, 0, 1, 2], 200, p=[0.1, 0.4, 0.3, 0.2])
+    assert _majority(cls, s) == [segment_true_class(cls[s.beams_of(m)]) for m in range(len(s))]
+    assert segment_true_class(np.array([1, 2, 0])) == "mp"  # ties: mp, then sp, then so
+    assert segment_true_class(np.array([2, 0])) == "sp"
+    assert segment_true_class(np.array([-1, -1])) is None
+
+
+@pytest.mark.skipif(not __import__("detection._kernels", fromlist=["AVAILABLE"]).AVAILABLE,
+                    reason="numba not installed")
+def test_numpy_and_numba_engines_agree():
+    a = _walk(PeopleDetector(DetectionConfig(engine="numpy")), frames=12)[-1]
+    b = _walk(PeopleDetector(DetectionConfig(engine="numba")), frames=12)[-1]
+    assert a.batch.pnew.shape == b.batch.pnew.shape
+    np.testing.assert_allclose(a.batch.pnew, b.batch.pnew, atol=1e-6)
+    assert [s.average_pnew for s in a.segments] == pytest.approx(
+        [s.average_pnew for s in b.segments], abs=1e-6, nan_ok=True)
+
+
+def test_bad_input_no_valid_beam_pose_jump_and_bad_pose():
+    det = PeopleDetector()
+    f = scene_frame(0, (0.0, 0.0, 0.0), [], room=None)  # nothing in range: no valid beam
+    d = det.detect(f, (0.0, 0.0, 0.0))
+    assert d.segments == [] and len(d.batch) == 0 and "no_valid_beam" in d.flags
+    assert d.batch.pnew.shape[:3] == (0, 5, 10)
+    _walk(det, frames=5)
+    g_before = det.grids.available_lags
+    circles = [(1.0, 1.0, 0.06, 1, 1)]
+    jump = det.detect(scene_frame(6, (4.0, 0.0, 0.0), circles), (4.0, 0.0, 0.0))
+    assert g_before == 5 and "grid_reset" in jump.flags
+    assert det.grids.available_lags == 0
+    assert all(math.isnan(s.average_pnew) for s in jump.segments)  # no smeared history
+    with pytest.raises(DetectionError, match="frame 7, field 'pose'"):
+        det.detect(scene_frame(7, (4.0, 0.0, 0.0), circles), (math.inf, 0.0, 0.0))
+    with pytest.raises(DetectionError, match="field 'pose'"):
+        det.detect(scene_frame(7, (4.0, 0.0, 0.0), circles), None)
+
+
+def test_segment_outside_grid_window_is_not_a_candidate():
+    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.5)
+    det = PeopleDetector(cfg)
+    circles = [(1.0, 0.0, 0.06, 1, 1), (3.0, 3.0, 0.06, 2, 2)]  # second leg outside ±2 m
+    d = det.detect(scene_frame(0, (0.0, 0.0, 0.0), circles, room=None), (0.0, 0.0, 0.0))
+    by = {s.true_class: s for s in d.segments}
+    assert by["mp"].is_candidate and not by["sp"].is_candidate
+    assert math.isnan(by["sp"].average_pnew)
+
+
+def test_single_beam_segment_is_a_candidate():
+    det = PeopleDetector()
+    # a thin pole far away: one beam
+    f = scene_frame(0, (0.0, 0.0, 0.0), [(8.0, 0.0, 0.01, 2, 1)], room=None)
+    d = det.detect(f, (0.0, 0.0, 0.0))
+    assert [s.n_points for s in d.segments] == [1]
+    assert d.segments[0].is_candidate and d.segments[0].width == 0.0
+    assert d.batch.pnew.shape == (1, 5, 10, 1)

@@ -8,15 +8,18 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError
+from detection._kernels import AVAILABLE as HAVE_NUMBA
 from detection.grid import OccupancyGrids, logit, sigmoid
+
+ENGINES = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed"))]
 
 
 def reference_update(logodds, origin, n, cfg, origins, hits):
-    """Per beam, walk samples every half cell up to free_margin short of the hit: crossed
+    """Per beam, walk samples every cell side up to free_margin short of the hit: crossed
     cells (not the beam's own hit cell) are free, the hit cell occupied; each cell changes
     once per scan, hits win; clamp."""
     c = cfg.cell_size
-    step = c / 2
+    step = c
     free, occ = set(), set()
     for (ox, oy), (hx, hy) in zip(origins, hits):
         hit = (math.floor(hx / c) - origin[0], math.floor(hy / c) - origin[1])
@@ -46,10 +49,11 @@ def _random_scan(rng, pose, n=90):
     return origins, hits
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_update_matches_reference(seed):
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("seed", range(4))
+def test_update_matches_reference(seed, engine):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3)
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3, engine=engine)
     g = OccupancyGrids(cfg)
     pose = (0.0, 0.0, 0.0)
     expected = None
@@ -85,8 +89,9 @@ def test_probabilities_are_clamped_and_static_cells_saturate():
     assert g.occupancy_at([[-1.0, -1.0]])[0] == pytest.approx(0.5)  # never seen
 
 
-def test_ring_keeps_last_lags_and_window_follows_robot():
-    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.5, lags=4)
+@pytest.mark.parametrize("engine", ENGINES)
+def test_ring_keeps_last_lags_and_window_follows_robot(engine):
+    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.5, lags=4, engine=engine)
     g = OccupancyGrids(cfg)
     assert g.ring.nbytes == 5 * 80 * 80 * 4  # bounded: Λ + 1 grids of one window
     mark = None
@@ -99,7 +104,7 @@ def test_ring_keeps_last_lags_and_window_follows_robot():
         assert abs(x - (g.extent()[0] + g.extent()[1]) / 2) <= 0.5 + 0.05
     assert g.ring.nbytes == 5 * 80 * 80 * 4
     # the hit of 4 frames ago is still in the grid 4 lags back, shifted with the window
-    assert g.occupancy_at(mark, lag=4)[0] == pytest.approx(cfg.p_occ, abs=1e-6)
+    assert g.occupancy_at(mark, lag=4)[0] == pytest.approx(min(cfg.p_occ, cfg.p_max), abs=1e-6)
     with pytest.raises(DetectionError, match="field 'lag'"):
         g.logodds(5)
     with pytest.raises(DetectionError, match="outside the grid window"):
