@@ -219,7 +219,9 @@ class BagRun:
         from rosbags.typesys import Stores, get_typestore
 
         try:
-            self._reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS1_NOETIC))
+            # types for bags without embedded definitions: Noetic (ROS1) / Humble (ROS2)
+            store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+            self._reader = AnyReader([p], default_typestore=store)
             self._reader.open()
         except FileNotFoundError:
             raise RecordingError(f"{path}: no such file or folder") from None

@@ -38,6 +38,7 @@ from typing import Iterable, Iterator, Sequence
 import numpy as np
 
 from recordings.errors import RecordingError, where
+from recordings.readers import note
 from recordings.model import (CLASS_CODES, CLASS_NAMES, NO_RETURN, Frame, FrameTruth, LegTruth,
                               PersonTruth, Pose, RunInfo, transform_points)
 
@@ -452,7 +453,3 @@ class TruthCsvRun:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def note(info: RunInfo, text: str) -> None:
-    if text not in info.notes:
-        info.notes.append(text)
