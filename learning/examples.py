@@ -131,7 +131,8 @@ class ExampleSet:
         """Fold number (0..k-1) of every row: k contiguous blocks of time (DESIGN §6).
 
         Blocks hold about n_ex/k positives each and are cut at frame boundaries, so a
-        frame's negatives go with its positives.
+        frame's negatives go with its positives. A run without any positive (a recording of
+        negatives only) is cut into k time blocks of its own frames, one per fold.
         """
         if k < 2:
             raise LearningError(f"folds: k must be at least 2, got {k}")
@@ -145,6 +146,12 @@ class ExampleSet:
                                 f"{np.count_nonzero(pos_per_frame)} frames cannot make {k} folds")
         cum = np.cumsum(pos_per_frame) - pos_per_frame / 2.0  # centre of each frame
         fold_of_frame = np.minimum((cum / max(self.n_ex, 1) * k).astype(np.int64), k - 1)
+        frame_run = self.run[order][start]
+        for r in np.unique(frame_run):
+            in_run = frame_run == r
+            if pos_per_frame[in_run].sum() == 0:
+                m = int(np.count_nonzero(in_run))
+                fold_of_frame[in_run] = np.minimum(np.arange(m) * k // m, k - 1)
         out = np.empty(len(self), np.int64)
         out[order] = fold_of_frame[frame_of]
         return out
@@ -278,6 +285,7 @@ class Source:
     seed: int = 0
     duration: float | None = None
     negatives_only: bool = False  # every segment of the run is a static object
+    positives_only: bool = False  # keep the labelled legs only (unlabelled segments may be legs)
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"kind": self.kind, "path": self.path}
@@ -285,6 +293,8 @@ class Source:
             d.update(seed=self.seed, duration=self.duration)
         if self.negatives_only:
             d["negatives_only"] = True
+        if self.positives_only:
+            d["positives_only"] = True
         return d
 
 
@@ -292,7 +302,9 @@ def parse_source(text: str) -> Source:
     """Parse a RUN argument.
 
     ``path`` (a labelled recorded run), ``neg:path`` (a run without people: every segment
-    is a negative), ``sim:SCENARIO[:SEED[:DURATION]]`` (a simulated run).
+    is a negative), ``pos:path`` (a run whose labels cover only some legs, like the
+    leg_tracker positives: its legs are examples, its other segments are left out),
+    ``sim:SCENARIO[:SEED[:DURATION]]`` (a simulated run).
     """
     if text.startswith("sim:"):
         parts = text.split(":")
@@ -306,6 +318,8 @@ def parse_source(text: str) -> Source:
         return Source("sim", parts[1], seed, duration)
     if text.startswith("neg:"):
         return Source("file", text[4:], negatives_only=True)
+    if text.startswith("pos:"):
+        return Source("file", text[4:], positives_only=True)
     return Source("file", text)
 
 
@@ -409,7 +423,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
                     if det.segments[i].n_points < min_points:
                         continue
                     tc = "so" if src.negatives_only else det.segments[i].true_class
-                    if tc not in _CODES:
+                    if tc not in _CODES or (src.positives_only and tc == "so"):
                         continue
                     keep.append(b)
                     codes.append(_CODES[tc])

@@ -90,3 +90,14 @@ def test_bad_input(tmp_path):
         parse_source("sim:office:x")
     assert parse_source("sim:hall:3:20").seed == 3
     assert parse_source("neg:/a/b.bag").negatives_only
+
+
+def test_negative_only_runs_are_spread_over_every_fold():
+    a = synthetic_examples(40, 20, 30, seed=6, frames=30)
+    b = synthetic_examples(0, 0, 50, seed=7, frames=25)
+    both = ExampleSet.concatenate([a, b])
+    folds = both.folds(5)
+    neg_run = both.run == 1
+    assert sorted(set(folds[neg_run].tolist())) == [0, 1, 2, 3, 4]
+    order = np.flatnonzero(neg_run)[np.argsort(both.frame[neg_run], kind="stable")]
+    assert np.all(np.diff(folds[order]) >= 0)

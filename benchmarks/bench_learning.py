@@ -1,0 +1,170 @@
+"""Benchmark of the learning stage (issue 6): the paper's 5-fold × 10-run protocol.
+
+    nice python benchmarks/bench_learning.py [--out DIR] [--workers 2] [--runs 10]
+        [--folds 5] [--iterations 100] [--population 200] [--datasets office,hall,legs]
+
+Datasets (built once into DIR, then reused):
+
+* ``office`` — simulated office shaped like the paper's uscCoie (≈1100 examples of both
+  classes): ``sim:office:1:9.5`` (seed 1, 9.5 s), ground-truth poses (the robot is static).
+* ``hall`` — simulated hall shaped like uFrei (≈1350 examples, moving people only):
+  ``sim:hall:1``, every 4th frame, drifting wheel odometry for the grids.
+* ``legs`` — the real leg_tracker data: the labelled legs of ``positive_*.bag`` and every
+  segment of ``negative_2.bag`` as negatives.
+
+Prints the examples counts, the time of one GA run with the paper's parameters on office,
+the full tables (Markdown, the layout of the paper's Tables 3–4), whether the paper's
+findings hold (W beats N, T beats U, +S cuts #R), the test %correct of TAW against the
+paper's bars, and the wall time of each protocol. Experiments resume: re-running the script
+with the same arguments redoes nothing finished.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from learning.config import METHODS, LearningConfig  # noqa: E402
+from learning.examples import build_examples, load_examples, save_examples  # noqa: E402
+from learning.experiment import ExperimentSpec, run_experiment, summarize, table_markdown  # noqa: E402
+from learning.ga import QFTRLearner  # noqa: E402
+
+DATA = Path(os.environ.get("QFTRACK_DATA", ROOT.parent / "shared" / "data"))
+LEGS = DATA / "leg_tracker"
+PAPER = {"office": 85.20, "hall": 80.72}  # TAW test %correct, Tables 3 and 4
+
+
+def dataset_sources(name: str) -> tuple[list[str], dict]:
+    if name == "office":
+        return ["sim:office:1:9.5"], {"odometry": "auto"}
+    if name == "hall":
+        return ["sim:hall:1"], {"odometry": "wheel", "stride": 4}
+    if name == "legs":
+        pos = [f"pos:{p}" for p in sorted(LEGS.glob("positive_*_extracted.bag"))]
+        return pos + [f"neg:{LEGS / 'negative_2.bag'}"], {"odometry": "none"}
+    raise SystemExit(f"unknown dataset {name!r}")
+
+
+def get_dataset(name: str, out: Path) -> Path:
+    path = out / f"{name}.npz"
+    if not path.exists():
+        sources, kw = dataset_sources(name)
+        t0 = time.perf_counter()
+        ex = build_examples(sources, **kw)
+        ex.provenance["command"] = f"benchmarks/bench_learning.py dataset {name}"
+        save_examples(path, ex)
+        print(f"[{name}] built in {time.perf_counter() - t0:.1f} s from {sources[:2]}"
+              f"{'...' if len(sources) > 2 else ''}")
+    return path
+
+
+def findings(rows: list[dict]) -> list[str]:
+    by = {r["method"]: r for r in rows}
+    out = []
+
+    def cmp(a_letter: str, b_letter: str, pos: int, label: str) -> None:
+        wins = total = 0
+        diffs = []
+        for m in by:
+            core = m.replace("+S", "")
+            if core[pos] != a_letter:
+                continue
+            other = core[:pos] + b_letter + core[pos + 1:] + ("+S" if m.endswith("+S") else "")
+            if other in by:
+                d = by[m]["test %correct"][0] - by[other]["test %correct"][0]
+                diffs.append(d)
+                total += 1
+                wins += d > 0
+        if total:
+            out.append(f"{label}: better in {wins}/{total} pairs, mean test %correct "
+                       f"difference {np.mean(diffs):+.2f}")
+
+    cmp("W", "N", 2, "weights W vs N")
+    cmp("T", "U", 0, "tournament T vs uniform U")
+    cmp("A", "M", 1, "addition A vs maximum M")
+    cuts = [(by[m]["#R"][0], by[m + "+S"]["#R"][0]) for m in by if not m.endswith("+S")
+            and m + "+S" in by]
+    if cuts:
+        a, b = np.mean([c[0] for c in cuts]), np.mean([c[1] for c in cuts])
+        out.append(f"+S cuts #R: mean {a:.1f} → {b:.1f} rules ({100 * (1 - b / a):.0f} % fewer); "
+                   f"test %correct {np.mean([by[m]['test %correct'][0] for m in by if not m.endswith('+S')]):.2f}"
+                   f" → {np.mean([by[m]['test %correct'][0] for m in by if m.endswith('+S')]):.2f}")
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="/tmp/qftrack_bench_learning")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--iterations", type=int, default=100)
+    ap.add_argument("--population", type=int, default=200)
+    ap.add_argument("--datasets", default="office,hall,legs")
+    ap.add_argument("--methods", default="all")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = LearningConfig(max_iterations=args.iterations, population=args.population)
+    names = [n for n in args.datasets.split(",") if n]
+    if "legs" in names and not LEGS.is_dir():
+        print(f"[legs] skipped: {LEGS} not found")
+        names.remove("legs")
+    paths = {n: get_dataset(n, out) for n in names}
+    for n, p in paths.items():
+        ex = load_examples(p)
+        c = ex.class_counts()
+        print(f"[{n}] {ex.n_ex} examples (mp {c['mp']}, sp {c['sp']}), {c['so']} negatives, "
+              f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H)")
+
+    if "office" in paths:
+        ex = load_examples(paths["office"])
+        folds = ex.folds(args.folds)
+        train = ex.take(np.flatnonzero(folds != 0))
+        t0 = time.perf_counter()
+        ln = QFTRLearner("TAW", config=cfg, random_state=0).fit(train)
+        t1 = time.perf_counter() - t0
+        print(f"[office] one GA run (TAW, {cfg.max_iterations} iterations, population "
+              f"{cfg.population}, {train.n_ex} examples + {len(train) - train.n_ex} negatives):"
+              f" {t1:.1f} s wall ({ln.ga_seconds_:.1f} s in the GA loop); "
+              f"{len(ln.rule_arrays_)} rules, training %correct {ln.score(train):.2f}")
+
+    methods = METHODS if args.methods == "all" else tuple(args.methods.split(","))
+    for n, p in paths.items():
+        spec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=methods,
+                              seed=0, config=cfg)
+        t0 = time.perf_counter()
+        recs = run_experiment(spec, out / f"exp_{n}", workers=args.workers, progress=True)
+        wall = time.perf_counter() - t0
+        ga = [r["ga_seconds"] for r in recs if r["method"] in ("TAW", "UAW")]
+        print(f"\n[{n}] protocol {args.folds}-fold × {args.runs} runs × {len(methods)} methods: "
+              f"{wall:.0f} s wall this invocation on {args.workers} workers "
+              f"({len(ga)} GA runs shared by the methods, mean {np.mean(ga) if ga else 0:.1f} s "
+              f"per GA run; sum of task times {sum({(r['fold'], r['run'], r['method'][0]): r['seconds'] for r in recs}.values()):.0f} s)")
+        rows = summarize(recs, methods)
+        print(table_markdown(rows, f"{n}: {args.folds}-fold × {args.runs} runs"))
+        for line in findings(rows):
+            print(f"[{n}] {line}")
+        taw = next((r for r in rows if r["method"] == "TAW"), None)
+        if taw is not None:
+            v = taw["test %correct"][0]
+            bar = PAPER.get(n)
+            verdict = "" if bar is None else (f" vs paper {bar:.2f}: {'PASS' if v >= bar else 'FAIL'}"
+                                              f"; goal 90: {'PASS' if v >= 90 else 'FAIL'}")
+            print(f"[{n}] TAW test %correct {v:.2f} (σcv {taw['test %correct'][1]:.2f}, "
+                  f"σrun {taw['test %correct'][2]:.2f}){verdict}")
+            best = max(rows, key=lambda r: r["test %correct"][0])
+            print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
