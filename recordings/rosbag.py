@@ -151,7 +151,7 @@ class BagRun:
     scan_topics
         LaserScan topics to use (a list, or a comma-separated string); the first is the
         primary laser (the frame clock). Default: all LaserScan topics, the one with the
-        most messages first (ties by name).
+        most messages first (ties in the bag's connection order).
     odom_topic
         A ``nav_msgs/Odometry`` topic, or a ``tf2_msgs/TFMessage`` topic to take
         ``odom_frame`` → ``base_frame`` from; ``""`` for none. Default: the bag's only
@@ -246,7 +246,7 @@ class BagRun:
                truth_topic: str | None, truth_frame: str | None, truth_kind: str | None,
                stamps: str, base_frame: str | None) -> None:
         r = self._reader
-        self._conns: dict[str, _Conn] = {}
+        self._conns: dict[str, _Conn] = {}  # in the order the bag declares them
         for c in r.connections:
             if c.topic in self._conns:
                 self._conns[c.topic].count += c.msgcount
@@ -257,7 +257,9 @@ class BagRun:
             raise RecordingError(f"{self.path}: no sensor_msgs/LaserScan topic; the bag has: "
                                  f"{self._topics_text() or 'no topics'}")
         if scan_topics is None:
-            topics = [c.topic for c in sorted(lasers, key=lambda c: (-c.count, c.topic))]
+            # most messages first; ties in the order the bag declares them (qftrack's writer
+            # declares a frame's scans in Frame.scans order)
+            topics = [c.topic for _, c in sorted(enumerate(lasers), key=lambda e: (-e[1].count, e[0]))]
         else:
             topics = ([t.strip() for t in scan_topics.split(",") if t.strip()]
                       if isinstance(scan_topics, str) else list(scan_topics))

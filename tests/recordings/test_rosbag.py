@@ -28,7 +28,7 @@ def make_frames(n: int = 8, seed: int = 0) -> list[Frame]:
                           topic="/front_scan")
         rear = LaserScan(stamp=t + 0.01, ranges=rng.uniform(0.1, 8.0, 60), angle_min=-1.0,
                          angle_increment=2.0 / 59, range_min=0.05, range_max=10.0,
-                         mount=(-0.2, 0.05, math.pi), frame_id="rear", topic="/rear_scan")
+                         mount=(-0.2, 0.05, math.pi), frame_id="rear", topic="/a_rear_scan")
         scans = (front, rear)
         truth = None if i == 5 else FrameTruth(
             frame="world", persons=(PersonTruth(1, 1.0, 2.0 + t, True),),
@@ -69,13 +69,14 @@ def test_written_bag_topics_and_info(tmp_path):
     with AnyReader([tmp_path / "t.bag"]) as r:
         topics = {c.topic: c.msgtype for c in r.connections}
     assert topics == {"/front_scan": "sensor_msgs/msg/LaserScan",
-                      "/rear_scan": "sensor_msgs/msg/LaserScan", "/odom": "nav_msgs/msg/Odometry",
+                      "/a_rear_scan": "sensor_msgs/msg/LaserScan", "/odom": "nav_msgs/msg/Odometry",
                       "/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage",
                       "/qftrack/truth": "qftrack_msgs/msg/FrameTruth"}
     with open_run(tmp_path / "t.bag") as run:
         info = run.info
     assert info.frames == 8 and info.start == pytest.approx(100.0) and info.end == pytest.approx(100.7)
-    assert [l.topic for l in info.lasers] == ["/front_scan", "/rear_scan"]
+    # equal counts: the scans keep the order the writer declared (Frame.scans order)
+    assert [l.topic for l in info.lasers] == ["/front_scan", "/a_rear_scan"]
     assert info.has_odometry and info.has_truth and info.truth_kind == "beams"
 
 
