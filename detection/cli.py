@@ -1,0 +1,188 @@
+"""``qftrack detect RUN [--rules FILE] [--odometry kiss|wheel|truth] --out DIR``.
+
+Runs the detection front end (:class:`detection.PeopleDetector`) over a recorded run and
+writes ``DIR/segments.csv``, one row per segment of every frame, as the frames are processed
+(a run cut short keeps every finished frame): ``frame, stamp, segment, first_beam, last_beam,
+x, y`` (leg-centre estimate, world frame), ``n_points, width, gap, average_pnew`` (Eq. 16),
+``t_pnew`` (Eq. 17), ``candidate``, ``pred_class, dof`` (empty without a classifier) and
+``true_class`` (empty without ground truth). ``DIR/detect.json`` records the options and the
+full detection config. ``--plot-frame N`` also draws the Fig. 2-style panels of frame N into
+``DIR/frame_N.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier"]
+
+CSV_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
+               "width", "gap", "average_pnew", "t_pnew", "candidate", "pred_class", "dof",
+               "true_class")
+
+
+def register(sub: Any) -> None:
+    """Add the ``detect`` subcommand to the ``qftrack`` subparsers."""
+    p = sub.add_parser(
+        "detect", help="segment scans, compute P_new patterns, classify legs; write segments.csv",
+        description="Run the detection front end over a recorded run: segmentation, features "
+                    "(nPoints, width, gap), world occupancy grids, P_new (Eq. 1-3) and, with a "
+                    "rule base, the QFTR classification. Writes DIR/segments.csv as frames are "
+                    "processed.")
+    p.add_argument("run", help="the run (.npz, .bag, ROS2 bag folder, CARMEN log)")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    p.add_argument("--rules", help="rule base JSON (default: the shipped rule base; "
+                                   "'none' for no classification)")
+    p.add_argument("--odometry", choices=("kiss", "wheel", "truth"), default="kiss",
+                   help="robot poses: KISS-ICP registration, raw wheel odometry, or the "
+                        "ground-truth robot pose (simulated runs); default kiss")
+    p.add_argument("--config", help="TOML file with a [detection] table of DetectionConfig fields")
+    p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    p.add_argument("--plot-frame", type=int, help="also plot this frame (Fig. 2 panels)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing segments.csv")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_detect)
+
+
+def pose_source(mode: str) -> Callable[[Any], tuple[float, float, float]]:
+    """A function frame -> robot pose in the world (first-frame) frame for ``mode``.
+
+    Uses ``odometry.LaserOdometry(mode).register(frame)``; without the odometry package, the
+    modes ``truth`` (``frame.truth.robot_pose``) and ``wheel`` (odometry relative to the first
+    frame) still work.
+    """
+    from detection.errors import DetectionError
+    from recordings.errors import where
+
+    try:
+        from odometry import LaserOdometry  # type: ignore[attr-defined]
+    except ImportError:
+        LaserOdometry = None
+    if LaserOdometry is not None:
+        odo = LaserOdometry(mode=mode)
+
+        def registered(frame: Any) -> tuple[float, float, float]:
+            res = odo.register(frame)
+            return (float(res.pose[0]), float(res.pose[1]), float(res.pose[2]))
+        return registered
+    if mode == "kiss":
+        raise DetectionError("--odometry kiss needs the odometry package (not available); "
+                             "use --odometry wheel or truth")
+    first: list[tuple[float, float, float]] = []
+
+    def fallback(frame: Any) -> tuple[float, float, float]:
+        if mode == "truth":
+            if frame.truth is None or frame.truth.robot_pose is None:
+                raise DetectionError(f"{where(None, frame=frame.index, field='truth.robot_pose')}: "
+                                     f"--odometry truth needs ground-truth robot poses")
+            return tuple(float(v) for v in frame.truth.robot_pose)  # type: ignore[return-value]
+        if frame.odometry is None:
+            raise DetectionError(f"{where(None, frame=frame.index, field='odometry')}: "
+                                 f"--odometry wheel needs wheel odometry")
+        x, y, th = (float(v) for v in frame.odometry)
+        if not first:
+            first.append((x, y, th))
+        x0, y0, t0 = first[0]
+        c, s = math.cos(t0), math.sin(t0)
+        dx, dy = x - x0, y - y0
+        return (c * dx + s * dy, -s * dx + c * dy, (th - t0 + math.pi) % (2 * math.pi) - math.pi)
+    return fallback
+
+
+def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
+    """(classifier or None, rule file used or None). ``rules`` None = the shipped default;
+    ``"none"`` = no classifier. Without the QFTR modules the default quietly gives None."""
+    from detection.errors import DetectionError
+
+    if rules is not None and rules.lower() == "none":
+        return None, None
+    try:
+        from detection.qftr import QFTRClassifier
+        from detection.rules import default_rules_path, load_rules
+    except ImportError as exc:
+        if rules is not None:
+            raise DetectionError(f"--rules {rules}: the QFTR classifier is not available ({exc})") from exc
+        return None, None
+    path = Path(rules) if rules is not None else default_rules_path()
+    if rules is None and not path.is_file():
+        return None, None
+    base = load_rules(path)
+    for name in ("lags", "windows"):
+        have, want = getattr(base, name, None), getattr(config, name)
+        if have is not None and int(have) != int(want):
+            raise DetectionError(f"{path}: field {name!r}: the rule base expects {have}, the "
+                                 f"detection config has {want}")
+    return QFTRClassifier(base), str(path)
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        if math.isnan(v):
+            return ""
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _rows(det: Any) -> Iterator[list[str]]:
+    for s in det.segments:
+        yield [str(det.frame_index), f"{det.stamp:.6f}", str(s.index), str(s.first_beam),
+               str(s.last_beam), f"{s.leg_centre_world[0]:.4f}", f"{s.leg_centre_world[1]:.4f}",
+               str(s.n_points), f"{s.width:.4f}", f"{s.gap:.4f}", _fmt(s.average_pnew),
+               _fmt(None if math.isnan(s.t_pnew) else int(s.t_pnew)), "1" if s.is_candidate else "0",
+               _fmt(s.pred_class), _fmt(s.dof), _fmt(s.true_class)]
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from detection.config import DetectionConfig
+    from detection.detector import PeopleDetector
+    from detection.errors import DetectionError
+    from recordings import open_run
+
+    config = DetectionConfig.from_toml(args.config) if args.config else DetectionConfig()
+    if args.max_frames is not None and args.max_frames < 1:
+        raise DetectionError(f"--max-frames must be >= 1, got {args.max_frames}")
+    out = Path(args.out)
+    csv_path = out / "segments.csv"
+    if csv_path.exists() and not args.overwrite:
+        raise DetectionError(f"{csv_path}: exists (use --overwrite)")
+    out.mkdir(parents=True, exist_ok=True)
+    classifier, rules_used = load_classifier(args.rules, config)
+    poses = pose_source(args.odometry)
+    detector = PeopleDetector(config, classifier)
+    meta = {"run": str(args.run), "odometry": args.odometry, "rules": rules_used,
+            "config": config.to_dict(), "columns": list(CSV_COLUMNS)}
+    (out / "detect.json").write_text(json.dumps(meta, indent=2) + "\n")
+    n_frames = n_segments = 0
+    plotted = False
+    with open_run(args.run) as run, open(csv_path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(CSV_COLUMNS)
+        frames = run
+        if not args.no_progress and sys.stderr.isatty():
+            from tqdm import tqdm
+            frames = tqdm(run, total=run.info.frames, unit="frame", desc="detect")
+        for frame in frames:
+            det = detector.detect(frame, poses(frame))
+            writer.writerows(_rows(det))
+            fh.flush()
+            n_frames += 1
+            n_segments += len(det.segments)
+            if args.plot_frame is not None and frame.index == args.plot_frame:
+                from detection.plots import plot_frame
+                plot_frame(detector, det, frame, out / f"frame_{frame.index}.png")
+                plotted = True
+            if args.max_frames is not None and n_frames >= args.max_frames:
+                break
+    if args.plot_frame is not None and not plotted:
+        raise DetectionError(f"--plot-frame {args.plot_frame}: no such frame in {args.run} "
+                             f"({n_frames} frames read)")
+    print(f"{n_frames} frames, {n_segments} segments -> {csv_path}")
+    return 0
