@@ -70,7 +70,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         if (p / "metadata.yaml").is_file():
             return "ros2"
         raise RecordingError(f"{p}: a folder but not a ROS2 bag (no metadata.yaml)")
-    if p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").is_file():
+    if (p.suffix in (".db3", ".mcap") or p.name == "metadata.yaml") and \
+            (p.parent / "metadata.yaml").is_file():
         return "ros2"
     try:
         with open(p, "rb") as f:

@@ -195,7 +195,7 @@ class BagRun:
         from rosbags.highlevel import AnyReader
 
         p = Path(path)
-        if p.is_file() and p.suffix in (".db3", ".mcap"):
+        if p.is_file() and (p.suffix in (".db3", ".mcap") or p.name == "metadata.yaml"):
             p = p.parent
         self.path = str(path)
         self._p = p

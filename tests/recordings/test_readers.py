@@ -43,6 +43,7 @@ def test_detect_format(tmp_path):
     assert detect_format(tmp_path / "folder") == "ros2"
     (tmp_path / "folder" / "folder_0.db3").write_bytes(b"")
     assert detect_format(tmp_path / "folder" / "folder_0.db3") == "ros2"
+    assert detect_format(tmp_path / "folder" / "metadata.yaml") == "ros2"
 
 
 def test_write_run_dispatch(tmp_path):
@@ -52,6 +53,11 @@ def test_write_run_dispatch(tmp_path):
     for name, fmt in (("a.npz", "npz"), ("b.bag", "ros1"), ("c", "ros2"), ("d.mcap", "ros2")):
         assert write_run(tmp_path / name, frames) == 3
         assert detect_format(tmp_path / name) == fmt
+        if fmt == "ros2":  # the folder, its storage file or its metadata.yaml
+            inner = sorted(p for p in (tmp_path / name).iterdir() if p.name != "metadata.yaml")
+            for p in (inner[0], tmp_path / name / "metadata.yaml"):
+                with open_run(p) as run:
+                    assert len(list(run)) == 3
         with pytest.raises(RecordingError, match="exists already"):
             write_run(tmp_path / name, frames)
     with pytest.raises(RecordingError, match="does not exist"):
