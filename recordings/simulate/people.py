@@ -13,6 +13,10 @@ walls, furniture, other people and the robot) stepped at ``dt`` ≤ 0.05 s:
   in [``min_walk_speed``, ``max_walk_speed``].
 * **Static people** stand at a fixed spot facing a random direction, feet apart, and sway
   (two slow sinusoids of ~1.5 cm amplitude: speed < 0.06 m/s).
+* **Stop and go** (``stop_go_interval`` > 0, a Poisson process): a solo walker slows down to
+  ``min_walk_speed`` for 1 s and stops where it is (its legs stay where they are), and at the
+  same instant a static person starts walking to a waypoint — the numbers of moving and of
+  static people never change, but people switch between the two.
 
 **Moving** (the truth flag): a person is moving when the speed of its body centre is above
 :data:`MOVING_SPEED` = 0.1 m/s. By construction walkers never go slower than 0.3 m/s and
@@ -62,6 +66,7 @@ class CrowdParams:
     leg_radius: tuple[float, float] = (0.05, 0.08)
     max_group: int = 6
     regroup_interval: float = 0.0  # s; 0 = groups never change
+    stop_go_interval: float = 0.0  # s between swaps of a walker and a static person; 0 = never
     sway: float = 0.015  # m
     static_min_robot_distance: float = 1.0
     static_max_robot_distance: float = math.inf
@@ -81,7 +86,7 @@ class Crowd:
     legs : (T, P, 2, 2) leg centres (person, leg 0/1, xy).
     leg_radius : (P,) leg radius of each person.
     hip : (P,) lateral half-distance between the legs.
-    walking : (P,) bool, True for walkers, False for static people.
+    walking : (T, P) bool, True while walking, False while standing.
     leader : (T, P) int, the leader of each walker's group (itself when leading), -1 static.
     """
 
@@ -97,7 +102,7 @@ class Crowd:
 
     @property
     def persons(self) -> int:
-        return int(self.walking.shape[0])
+        return int(self.walking.shape[1])
 
     def group_sizes(self, t: int) -> dict[int, int]:
         """Sizes of the walking groups at frame ``t`` (by leader id)."""
@@ -147,9 +152,14 @@ class _Crowd:
         # static people
         self.anchor = np.zeros((P, 2))
         self.facing = rng.uniform(-math.pi, math.pi, P)
-        self.stance = rng.uniform(-0.08, 0.08, P)  # one foot slightly ahead
+        stance = rng.uniform(-0.08, 0.08, P)  # one foot slightly ahead
+        self.stand_along = np.column_stack((stance, -stance))  # leg offsets along the facing
         self.sway_f = rng.uniform(0.1, 0.35, (P, 2))
         self.sway_ph = rng.uniform(0, 2 * math.pi, (P, 2))
+        self.sway_t0 = np.zeros(P)  # time a person started standing
+        self.next_swap = (rng.exponential(params.stop_go_interval)
+                          if params.stop_go_interval > 0 else math.inf)
+        self.slowing: tuple[int, int, float] | None = None  # (walker, stander, switch time)
         self._place(sizes)
 
     # ---- placement -------------------------------------------------------------------
@@ -231,7 +241,59 @@ class _Crowd:
         return sorted(self.members)
 
     def _busy(self) -> set[int]:
-        return {a for a, _, _, _ in self.pending} | {b for _, b, _, _ in self.pending}
+        busy = {a for a, _, _, _ in self.pending} | {b for _, b, _, _ in self.pending}
+        if self.slowing is not None:
+            busy.add(self.slowing[0])
+        return busy
+
+    # ---- stop and go -----------------------------------------------------------------
+    def _start_swap(self, t: float) -> None:
+        busy = self._busy()
+        solo = [g for g in self._leaders() if not self.members[g] and g not in busy]
+        standing = np.flatnonzero(~self.walking)
+        if not solo or not len(standing):
+            return
+        w = solo[int(self.rng.integers(len(solo)))]
+        st = int(standing[int(self.rng.integers(len(standing)))])
+        self.slowing = (w, st, t + 1.0)
+
+    def _finish_swap(self, t: float) -> None:
+        assert self.slowing is not None
+        w, st, _ = self.slowing
+        self.slowing = None
+        # the walker stops where it is; its legs stay where the gait left them
+        legs, heading = self.legs()
+        sp = float(np.hypot(*self.vel[w]))
+        f = float(np.clip(self.p.step_hz * math.sqrt(sp / 1.2), 0.8, 2.4))
+        L = np.array([sp / f])
+        self.stand_along[w] = (float(gait_offset(self.phase[w:w + 1], L)[0]),
+                               float(gait_offset(self.phase[w:w + 1] + math.pi, L)[0]))
+        self.walking[w] = False
+        self.anchor[w] = self.pos[w]
+        self.facing[w] = heading[w]
+        self.sway_t0[w] = t
+        self.vel[w] = 0.0
+        self.leader[w] = -1
+        del self.members[w]
+        # the static person starts walking
+        self.walking[st] = True
+        self.leader[st] = st
+        self.members[st] = []
+        # set off roughly the way it faces (of a few waypoints, the best aligned)
+        face = np.array([math.cos(self.facing[st]), math.sin(self.facing[st])])
+        best, best_cos = None, -2.0
+        for _ in range(6):
+            cand = self._waypoint(self.pos[st])
+            d = cand - self.pos[st]
+            cos = float(d @ face) / max(float(np.hypot(*d)), 1e-6)
+            if cos > best_cos:
+                best, best_cos = cand, cos
+        self.target[st] = best
+        d = self.target[st] - self.pos[st]
+        self.vel[st] = self.p.min_walk_speed * d / max(float(np.hypot(*d)), 1e-6)
+        self.phase[st] = math.pi / 2  # mid-stance: both legs beside the body
+        self.best_dist[st] = np.inf
+        self.best_time[st] = t
 
     def _regroup(self, t: float) -> None:
         busy = self._busy()
@@ -290,22 +352,29 @@ class _Crowd:
             self.next_event = t + self.rng.exponential(p.regroup_interval)
         if self.pending:
             self._merge_progress(t)
-        W = self.n_walk
+        if self.slowing is None and t >= self.next_swap:
+            self._start_swap(t)
+            self.next_swap = t + 1.0 + self.rng.exponential(p.stop_go_interval)
+        if self.slowing is not None and t >= self.slowing[2]:
+            self._finish_swap(t)
         pos, vel = self.pos, self.vel
-        # static people: anchor + sway
-        if W < self.P:
-            s = slice(W, self.P)
-            w = 2 * math.pi * self.sway_f[s]
-            arg = w * t + self.sway_ph[s]
-            pos[s] = self.anchor[s] + p.sway * np.sin(arg)
-            vel[s] = p.sway * w * np.cos(arg)
+        wi = np.flatnonzero(self.walking)
+        si = np.flatnonzero(~self.walking)
+        W = len(wi)
+        # static people: anchor + sway (zero at the moment they started standing)
+        if len(si):
+            w = 2 * math.pi * self.sway_f[si]
+            arg = w * (t - self.sway_t0[si, None]) + self.sway_ph[si]
+            pos[si] = self.anchor[si] + p.sway * (np.sin(arg) - np.sin(self.sway_ph[si]))
+            vel[si] = p.sway * w * np.cos(arg)
         if W == 0:
             return
         meet_of = {}
         for a, b, meet, _ in self.pending:
             meet_of[a] = meet
             meet_of[b] = meet
-        v_des = np.zeros((W, 2))
+        v_des = np.zeros((self.P, 2))
+        slow = self.slowing[0] if self.slowing is not None else -1
         for g in self._leaders():
             tgt = meet_of.get(g, self.target[g])
             dvec = tgt - pos[g]
@@ -320,7 +389,7 @@ class _Crowd:
                 if dist < self.best_dist[g] - 0.3:
                     self.best_dist[g] = dist
                     self.best_time[g] = t
-            v_des[g] = self.pref[g] * dvec / max(dist, 1e-6)
+            v_des[g] = (p.min_walk_speed if g == slow else self.pref[g]) * dvec / max(dist, 1e-6)
             sp = float(np.hypot(*vel[g]))
             h = math.atan2(vel[g][1], vel[g][0]) if sp > 1e-6 else 0.0
             c, s_ = math.cos(h), math.sin(h)
@@ -329,61 +398,67 @@ class _Crowd:
                 slot = pos[g] + np.array([c * ax - s_ * lat, s_ * ax + c * lat])
                 v_des[i] = vel[g] + 1.2 * (slot - pos[i])
         # forces
-        force = self.world.repulsion(pos[:W], BODY_RADIUS, 1.2, 0.15)
-        diff = pos[:W, None, :] - pos[None, :, :]
+        pw = pos[wi]
+        force = self.world.repulsion(pw, BODY_RADIUS, 1.2, 0.15)
+        diff = pw[:, None, :] - pos[None, :, :]
         dist = np.hypot(diff[..., 0], diff[..., 1])
-        dist[np.arange(W), np.arange(W)] = np.inf
+        dist[np.arange(W), wi] = np.inf
         mag = 1.0 * np.exp(-(dist - 2 * BODY_RADIUS) / 0.12)
         force += np.einsum("ij,ijk->ik", mag / np.maximum(dist, 1e-6), diff)
         r = self.robot_xy[k]
-        rv = pos[:W] - r
+        rv = pw - r
         rd = np.hypot(rv[:, 0], rv[:, 1])
         force += (1.5 * np.exp(-(rd - BODY_RADIUS - ROBOT_RADIUS) / 0.2) / np.maximum(rd, 1e-6))[:, None] * rv
-        new_v = vel[:W] + (v_des + force - vel[:W]) * min(1.0, dt / 0.4)
+        vw = vel[wi]
+        new_v = vw + (v_des[wi] + force - vw) * min(1.0, dt / 0.4)
         sp = np.hypot(new_v[:, 0], new_v[:, 1])
-        old_sp = np.hypot(vel[:W, 0], vel[:W, 1])
+        old_sp = np.hypot(vw[:, 0], vw[:, 1])
         direction = np.where(sp[:, None] > 1e-6, new_v / np.maximum(sp, 1e-9)[:, None],
-                             vel[:W] / np.maximum(old_sp, 1e-9)[:, None])
+                             vw / np.maximum(old_sp, 1e-9)[:, None])
         sp = np.clip(sp, p.min_walk_speed, p.max_walk_speed)
-        vel[:W] = direction * sp[:, None]
-        pos[:W] += vel[:W] * dt
-        self._constrain(r)
+        vel[wi] = direction * sp[:, None]
+        pos[wi] += vel[wi] * dt
+        self._constrain(r, wi)
         f = p.step_hz * np.sqrt(sp / 1.2)
-        self.phase[:W] += math.pi * np.clip(f, 0.8, 2.4) * dt
+        self.phase[wi] += math.pi * np.clip(f, 0.8, 2.4) * dt
 
-    def _constrain(self, robot: np.ndarray) -> None:
-        """Hard limits: out of obstacles, off the robot, not inside another person."""
-        W = self.n_walk
+    def _constrain(self, robot: np.ndarray, wi: np.ndarray) -> None:
+        """Hard limits for the walkers ``wi``: out of obstacles, off the robot, not inside another person."""
+        W = len(wi)
         pos = self.pos
-        d, n = self.world.nearest(pos[:W])
+        pw = pos[wi]
+        d, n = self.world.nearest(pw)
         bad = d < MIN_CLEARANCE
         if bad.any():
-            pos[:W][bad] += n[bad] * (MIN_CLEARANCE - d[bad])[:, None]
-        rv = pos[:W] - robot
+            pw[bad] += n[bad] * (MIN_CLEARANCE - d[bad])[:, None]
+        rv = pw - robot
         rd = np.hypot(rv[:, 0], rv[:, 1])
         lim = ROBOT_RADIUS + LEG_REACH
         near = rd < lim
         if near.any():
-            pos[:W][near] += (rv[near] / np.maximum(rd[near], 1e-6)[:, None]) * (lim - rd[near])[:, None]
-        diff = pos[:W, None, :] - pos[None, :, :]
+            pw[near] += (rv[near] / np.maximum(rd[near], 1e-6)[:, None]) * (lim - rd[near])[:, None]
+        pos[wi] = pw
+        diff = pw[:, None, :] - pos[None, :, :]
         dist = np.hypot(diff[..., 0], diff[..., 1])
-        dist[np.arange(W), np.arange(W)] = np.inf
+        dist[np.arange(W), wi] = np.inf
         lim_p = 0.4
         i, j = np.nonzero(dist < lim_p)
-        for a, b in zip(i, j):
+        for a, b in zip(wi[i], j):
             dv = pos[a] - pos[b]
             dd = max(float(np.hypot(*dv)), 1e-6)
             if dd >= lim_p:
                 continue
-            share = 0.5 if b < W else 1.0
+            share = 0.5 if self.walking[b] else 1.0
             pos[a] += dv / dd * (lim_p - dd) * share
 
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
         """Leg centres (P, 2, 2) and headings (P,) of the current state."""
-        P, W = self.P, self.n_walk
+        P = self.P
+        wi = np.flatnonzero(self.walking)
+        si = np.flatnonzero(~self.walking)
         heading = self.facing.copy()
-        sp = np.hypot(self.vel[:W, 0], self.vel[:W, 1])
-        heading[:W] = np.arctan2(self.vel[:W, 1], self.vel[:W, 0])
+        sp = np.hypot(self.vel[wi, 0], self.vel[wi, 1])
+        heading[wi] = np.arctan2(self.vel[wi, 1], self.vel[wi, 0])
         c, s = np.cos(heading), np.sin(heading)
         fwd = np.column_stack((c, s))
         left = np.column_stack((-s, c))
@@ -391,10 +466,10 @@ class _Crowd:
         along1 = np.zeros(P)
         f = np.clip(self.p.step_hz * np.sqrt(sp / 1.2), 0.8, 2.4)
         L = sp / f
-        along0[:W] = gait_offset(self.phase[:W], L)
-        along1[:W] = gait_offset(self.phase[:W] + math.pi, L)
-        along0[W:] = self.stance[W:]
-        along1[W:] = -self.stance[W:]
+        along0[wi] = gait_offset(self.phase[wi], L)
+        along1[wi] = gait_offset(self.phase[wi] + math.pi, L)
+        along0[si] = self.stand_along[si, 0]
+        along1[si] = self.stand_along[si, 1]
         legs = np.empty((P, 2, 2))
         legs[:, 0] = self.pos + left * self.hip[:, None] + fwd * along0[:, None]
         legs[:, 1] = self.pos - left * self.hip[:, None] + fwd * along1[:, None]
@@ -434,6 +509,7 @@ def simulate_crowd(world: World, params: CrowdParams, rng: np.random.Generator,
     heading = np.empty((T, P))
     legs = np.empty((T, P, 2, 2))
     leader = np.empty((T, P), dtype=np.int64)
+    walking = np.empty((T, P), dtype=bool)
     sim.step(0.0, 0)
     for k in range(S):
         if k:
@@ -444,6 +520,7 @@ def simulate_crowd(world: World, params: CrowdParams, rng: np.random.Generator,
             vel[t] = sim.vel
             legs[t], heading[t] = sim.legs()
             leader[t] = sim.leader
+            walking[t] = sim.walking
     speed = np.hypot(vel[..., 0], vel[..., 1])
     return Crowd(pos, vel, heading, speed > MOVING_SPEED, legs, sim.leg_radius, sim.hip,
-                 sim.walking, leader)
+                 walking, leader)

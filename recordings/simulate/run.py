@@ -97,6 +97,7 @@ class SimRun:
                               walk_speed=p.walk_speed, walk_speed_sd=p.walk_speed_sd,
                               step_hz=p.step_hz, leg_radius=p.leg_radius, max_group=p.max_group,
                               regroup_interval=p.regroup_interval, sway=p.sway,
+                              stop_go_interval=p.stop_go_interval,
                               static_max_robot_distance=scenario.static_max_robot_distance)
         crowd = simulate_crowd(world_map, cparams, rng_crowd, robot_map[:, :2], dt, sub)
         # the run's world frame: the robot's first pose

@@ -2,7 +2,8 @@
 
 * ``office`` — like uscCoie: a 10 × 7 m information office with a counter, tables, chairs
   and bins; the robot stands still; crowded: 3 walkers (6 moving legs) and 7 people standing
-  (14 static legs) at every instant; 13.7 s.
+  (14 static legs) at every instant, people switching between walking and standing every
+  ~4 s (one stops as another starts); 13.7 s.
 * ``hall`` — like uFrei: a 24 × 16 m hall with pillars, benches, bins and plant pots; 60 s,
   the robot drives a loop about a third of the time (3 bouts, ≈ 22 s); 10 walkers (20 moving
   legs) in groups of 6, 2, 1, 1 that merge and split (never more than 6 together); nobody
@@ -55,6 +56,8 @@ class SimParams:
     leg_radius : (min, max) of the uniform leg radius (m).
     max_group : the largest group allowed when groups merge.
     regroup_interval : mean time between merge/split events (s); 0 = never.
+    stop_go_interval : mean time between stop-and-go swaps (s; a solo walker stops and, at the
+        same instant, a static person starts walking); 0 = never.
     step_hz : step frequency at 1.2 m/s (steps per second).
     sway : amplitude of the sway of static people (m).
     robot_speed : robot speed while driving (m/s).
@@ -83,6 +86,7 @@ class SimParams:
     leg_radius: tuple[float, float] = (0.05, 0.08)
     max_group: int = 6
     regroup_interval: float = 0.0
+    stop_go_interval: float = 0.0
     step_hz: float = 1.8
     sway: float = 0.015
     robot_speed: float = 0.4
@@ -104,7 +108,8 @@ class SimParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise bad(name, "must be a positive number")
-        for name in ("range_noise", "mixed_min_jump", "walk_speed_sd", "regroup_interval", "sway",
+        for name in ("range_noise", "mixed_min_jump", "walk_speed_sd", "regroup_interval",
+                     "stop_go_interval", "sway",
                      "robot_speed", "odom_scale_bias", "odom_trans_noise", "odom_rot_noise",
                      "odom_rot_per_m", "clutter"):
             v = getattr(self, name)
@@ -263,7 +268,7 @@ SCENARIOS: dict[str, Scenario] = {
     "office": Scenario(
         "office", "information office like uscCoie: static robot, 3 walkers and 7 people standing",
         {"duration": 13.7, "group_sizes": (1, 1, 1), "n_static": 7, "walk_speed": 0.9,
-         "moving_fraction": 0.0, "regroup_interval": 0.0},
+         "moving_fraction": 0.0, "regroup_interval": 0.0, "stop_go_interval": 4.0},
         _office, largest_group=1, static_max_robot_distance=6.5),
     "hall": Scenario(
         "hall", "hall like uFrei: robot drives a third of 60 s, 10 walkers in groups that merge and split",

@@ -69,9 +69,11 @@ def test_moving_flag_is_speed_above_threshold():
     assert speed[~run.crowd.moving].max() < 0.06
     # the finite-difference speed of the body centre agrees
     fd = np.hypot(*np.diff(run.crowd.pos, axis=0).transpose(2, 0, 1)) * run.params.rate_hz
-    walkers = run.crowd.walking
-    assert np.median(fd[:, walkers]) > 0.3
-    assert fd[:, ~walkers].max() < 0.1
+    walking = run.crowd.walking[1:] & run.crowd.walking[:-1]
+    standing = ~run.crowd.walking[1:] & ~run.crowd.walking[:-1]
+    assert np.median(fd[walking]) > 0.3
+    assert fd[standing].max() < 0.1
+    assert np.array_equal(run.crowd.walking, run.crowd.moving)
 
 
 def test_corridor_is_long_straight_and_robot_drives_along_it():
@@ -393,3 +395,26 @@ def test_simulated_walkers_plant_one_leg_at_a_time():
     slow = leg_speed.min(axis=-1) / body
     assert (slow < 0.3).mean() > 0.7
     assert np.median(leg_speed.max(axis=-1) / body) > 1.5
+
+
+def test_office_people_stop_and_go_keeping_the_counts():
+    run = simulate("office", seed=1)
+    w = run.crowd.walking
+    stops = np.argwhere(w[:-1] & ~w[1:])
+    starts = np.argwhere(~w[:-1] & w[1:])
+    assert len(stops) >= 1 and len(stops) == len(starts)
+    # a stop and a start happen at the same frame: the counts never change
+    assert sorted(t for t, _ in stops) == sorted(t for t, _ in starts)
+    assert np.all(2 * run.crowd.moving.sum(axis=1) == 6)
+    assert np.all(2 * (~run.crowd.moving).sum(axis=1) == 14)
+    # once stopped, the legs stay where they are (sway only)
+    for t, p in stops:
+        t1 = min(len(run) - 1, t + 6)
+        if np.all(~w[t + 1:t1 + 1, p]):
+            assert np.hypot(*(run.crowd.legs[t1, p] - run.crowd.legs[t + 1, p]).T).max() < 0.05
+    # the truth follows: the person who stopped has static legs afterwards
+    t, p = stops[0]
+    f = run.frame(int(t) + 1)
+    assert not f.truth.persons[p].moving
+    assert all(not l.moving for l in f.truth.legs if l.person_id == p)
+    assert not simulate("office", seed=1, duration=5, stop_go_interval=0.0).crowd.walking[:, 3:].any()
