@@ -114,11 +114,6 @@ def _stamp(header: Any) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
-
-
 def _xy_of(msg: Any) -> tuple[float, float] | None:
     """(x, y) of a pose-carrying message or field (Pose, PoseWithCovariance, Point, x/y)."""
     obj = msg
@@ -276,7 +271,7 @@ class BagRun:
         self.base_frame = base_frame or ("base_footprint" if "base_footprint" in self._tf_frames
                                          and "base_link" not in self._tf_frames else "base_link")
         # first message of each laser: beams, frame
-        self._mounts: dict[str, Pose] = {}
+        self._mounts: dict[str, tuple[Pose, int]] = {}
         for t in topics:
             msg = self._first(t)
             if msg is None:
@@ -300,9 +295,13 @@ class BagRun:
             return self._reader.deserialize(raw, c.msgtype)
         return None
 
-    def _read_tf(self) -> dict[str, tuple[str, Pose]]:
-        """child → (parent, pose) from /tf_static (all) and /tf (its first messages)."""
-        tf: dict[str, tuple[str, Pose]] = {}
+    def _read_tf(self) -> dict[str, tuple[str, Pose, int]]:
+        """child → (parent, pose, flip) from /tf_static (all) and /tf (its first messages).
+
+        ``flip`` is −1 for a frame turned upside down (roll ≈ π: its y axis points the
+        other way in the plane), else 1.
+        """
+        tf: dict[str, tuple[str, Pose, int]] = {}
         self._tf_frames: set[str] = set()
         self._tf_odom = False
         r = self._reader
@@ -321,29 +320,40 @@ class BagRun:
                     if parent == self.odom_frame:
                         self._tf_odom = True
                         continue
+                    q = tr.transform.rotation
                     pose = (float(tr.transform.translation.x), float(tr.transform.translation.y),
-                            yaw_of(tr.transform.rotation))
-                    tf.setdefault(child, (parent, pose))
+                            yaw_of(q))
+                    flip = -1 if 1.0 - 2.0 * (q.x * q.x + q.y * q.y) < 0 else 1
+                    tf.setdefault(child, (parent, pose, flip))
         return tf
 
-    def _mount(self, frame_id: str) -> Pose:
-        """Pose of ``frame_id`` in the base frame (identity with a note when unknown)."""
+    def _mount(self, frame_id: str) -> tuple[Pose, int]:
+        """Pose of ``frame_id`` in the base frame and its flip (−1: mounted upside down);
+        identity with a note when there is no transform chain."""
         if frame_id in self._mounts:
             return self._mounts[frame_id]
         f = frame_id.lstrip("/")
         pose: Pose = (0.0, 0.0, 0.0)
+        flip = 1
         seen = set()
         while f != self.base_frame and f in self._tf and f not in seen:
             seen.add(f)
-            parent, rel = self._tf[f]
-            pose = _compose(rel, pose)
+            parent, rel, s = self._tf[f]
+            # rel ∘ pose, where rel may mirror the plane (y → −y) before rotating
+            c, sn = math.cos(rel[2]), math.sin(rel[2])
+            px, py = pose[0], s * pose[1]
+            pose = (rel[0] + c * px - sn * py, rel[1] + sn * px + c * py, rel[2] + s * pose[2])
+            flip *= s
             f = parent
         if f != self.base_frame:
-            pose = (0.0, 0.0, 0.0)
+            pose, flip = (0.0, 0.0, 0.0), 1
             note(self.info, f"no transform {self.base_frame} -> {frame_id} in /tf_static or /tf: "
                             f"laser mount taken as identity")
-        self._mounts[frame_id] = pose
-        return pose
+        elif flip < 0:
+            note(self.info, f"laser {frame_id} is mounted upside down: its beam angles are "
+                            f"negated (angle_min, angle_increment) to lie in the robot's plane")
+        self._mounts[frame_id] = (pose, flip)
+        return pose, flip
 
     def _setup_odometry(self, odom_topic: str | None) -> None:
         self.odom_topic: str | None = None
@@ -538,9 +548,10 @@ class BagRun:
         inc = float(self.angle_increment if self.angle_increment is not None else msg.angle_increment)
         check_scan(self.path, k, topic, ranges, float(msg.angle_min),
                    float(msg.angle_max) if self.check_angles else None, inc)
-        return LaserScan(stamp=stamp, ranges=ranges, angle_min=float(msg.angle_min),
-                         angle_increment=inc, range_min=float(msg.range_min),
-                         range_max=float(msg.range_max), mount=self._mount(msg.header.frame_id),
+        mount, flip = self._mount(msg.header.frame_id)
+        return LaserScan(stamp=stamp, ranges=ranges, angle_min=flip * float(msg.angle_min),
+                         angle_increment=flip * inc, range_min=float(msg.range_min),
+                         range_max=float(msg.range_max), mount=mount,
                          frame_id=msg.header.frame_id, topic=topic)
 
     def _truth_frame_name(self, frame_id: str) -> str:

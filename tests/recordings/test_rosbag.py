@@ -130,9 +130,12 @@ class BagBuilder:
             ranges=np.full(n, 2.0, np.float32) if ranges is None else ranges.astype(np.float32),
             intensities=np.zeros(0, np.float32)), t if bag_t is None else bag_t)
 
-    def tf(self, topic: str, t: float, parent: str, child: str, pose: tuple[float, float, float]) -> None:
+    def tf(self, topic: str, t: float, parent: str, child: str, pose: tuple[float, float, float],
+           upside_down: bool = False) -> None:
         T = self.T
         qx, qy, qz, qw = quaternion_of(pose[2])
+        if upside_down:  # Rz(yaw) Rx(pi)
+            qx, qy, qz, qw = math.cos(pose[2] / 2), math.sin(pose[2] / 2), 0.0, 0.0
         tr = T["geometry_msgs/msg/TransformStamped"](
             header=self.header(t, parent), child_frame_id=child,
             transform=T["geometry_msgs/msg/Transform"](
@@ -418,3 +421,23 @@ def test_interrupted_bag_write_keeps_frames(tmp_path):
         write_run(tmp_path / "cut.bag", frames)
     with pytest.raises(RecordingError, match="ROS time must be >= 0"):
         write_run(tmp_path / "neg.bag", [Frame(0, -1.0, frames[0].scans)])
+
+
+def test_upside_down_laser_is_mirrored_into_the_plane(tmp_path):
+    path = tmp_path / "flip.bag"
+    b = BagBuilder(path)
+    b.tf("/tf_static", 0.0, "base_link", "laser", (0.1, 0.0, 0.3), upside_down=True)
+    ranges = np.linspace(1.0, 2.0, 10)
+    b.scan("/scan", 1.0, "laser", ranges=ranges)
+    b.close()
+    with open_run(path) as run:
+        (f,) = list(run)
+        assert any("upside down" in n for n in run.info.notes)
+    sc = f.scans[0]
+    assert sc.mount == pytest.approx((0.1, 0.0, 0.3))
+    # a beam at angle a of the flipped laser: R(yaw) diag(1, -1) (r cos a, r sin a) + t
+    a = -0.45 + 0.1 * np.arange(10)
+    lx, ly = ranges * np.cos(a), -ranges * np.sin(a)
+    c, s = math.cos(0.3), math.sin(0.3)
+    want = np.column_stack((0.1 + c * lx - s * ly, s * lx + c * ly))
+    assert np.allclose(sc.points_robot(), want, atol=1e-6)
