@@ -8,6 +8,8 @@ import zipfile
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from recordings.errors import RecordingError
 from recordings.model import Frame, FrameTruth, LaserScan, LegTruth, PersonTruth
@@ -185,3 +187,39 @@ def test_bad_frame_is_rejected_on_write(tmp_path):
         write_run(tmp_path / "b.npz", [bad])
     with pytest.raises(RecordingError, match="chunk_size"):
         write_run(tmp_path / "b2.npz", [f], chunk_size=0)
+
+
+class _Recorder:
+    """Wraps an NpzFile and records which members are read."""
+
+    def __init__(self, npz):
+        self.npz, self.keys = npz, []
+        self.files = npz.files
+
+    def __getitem__(self, key):
+        self.keys.append(key)
+        return self.npz[key]
+
+    def close(self):
+        self.npz.close()
+
+
+def test_reading_loads_one_chunk_at_a_time(tmp_path):
+    write_run(tmp_path / "big.npz", make_frames(10), chunk_size=2)
+    with open_run(tmp_path / "big.npz") as run:
+        run._npz = rec = _Recorder(run._npz)
+        it = iter(run)
+        next(it), next(it)
+        assert {k.split("_")[0] for k in rec.keys} == {"c00000"}
+        next(it)
+        assert {k.split("_")[0] for k in rec.keys} == {"c00000", "c00001"}
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 5))
+def test_round_trip_property(tmp_path_factory, seed, n, chunk):
+    path = tmp_path_factory.mktemp("prop") / "p.npz"
+    frames = make_frames(n, seed)
+    assert write_run(path, frames, chunk_size=chunk) == n
+    back = read_all(path)
+    assert [frame_differences(a, b, atol=0.0) for a, b in zip(frames, back)] == [[]] * n
