@@ -8,8 +8,9 @@ walls, furniture, other people and the robot) stepped at ``dt`` ≤ 0.05 s:
   when stuck). *Followers* hold a formation slot relative to their leader (rows of up to
   three abreast, 0.65 m apart, rows 0.8 m behind each other). Regrouping events (a Poisson
   process of mean interval ``regroup_interval``) either *merge* two groups (both leaders
-  meet halfway, then one group joins the other; never above ``max_group`` people) or *split*
-  a group (its last members leave with a new leader and waypoint). A walker's speed is kept
+  meet halfway, then one group joins the other; never above ``max_group`` people, and not
+  within 8 s of a group's last change) or *split* a group (its last members leave with a new
+  leader and waypoint). A walker's speed is kept
   in [``min_walk_speed``, ``max_walk_speed``].
 * **Static people** stand at a fixed spot facing a random direction, feet apart, and sway
   (two slow sinusoids of ~1.5 cm amplitude: speed < 0.06 m/s).
@@ -48,6 +49,7 @@ BODY_RADIUS = 0.22  # m, used for avoidance
 MIN_CLEARANCE = 0.2  # m, hard limit from the centre of a person to an obstacle surface
 ROBOT_RADIUS = 0.35  # m
 LEG_REACH = 0.6  # m, farthest a leg surface gets from the body centre (keeps legs off the lasers)
+REGROUP_SETTLE = 8.0  # s: a group that just split or merged does not merge again before this
 SLOT_LATERAL = 0.65
 SLOT_BEHIND = 0.8
 
@@ -147,6 +149,7 @@ class _Crowd:
         self.best_dist = np.full(P, np.inf)
         self.best_time = np.zeros(P)
         self.pending: list[tuple[int, int, np.ndarray, float]] = []
+        self.last_change = np.full(P, -math.inf)  # when a group last split or merged (by leader)
         self.next_event = (rng.exponential(params.regroup_interval)
                            if params.regroup_interval > 0 else math.inf)
         # static people
@@ -300,8 +303,9 @@ class _Crowd:
         leaders = [g for g in self._leaders() if g not in busy]
         splits = [g for g in leaders if self.members[g]]
         merges = []
-        for ia, a in enumerate(leaders):
-            for b in leaders[ia + 1:]:
+        settled = [g for g in leaders if t - self.last_change[g] >= REGROUP_SETTLE]
+        for ia, a in enumerate(settled):
+            for b in settled[ia + 1:]:
                 if len(self.members[a]) + len(self.members[b]) + 2 <= self.p.max_group:
                     merges.append((float(np.hypot(*(self.pos[a] - self.pos[b]))), a, b))
         do_merge = bool(merges) and (not splits or self.rng.random() < 0.5)
@@ -328,6 +332,7 @@ class _Crowd:
             self.target[g] = self._waypoint(self.pos[g])
             self.best_dist[[g, new]] = np.inf
             self.best_time[[g, new]] = t
+            self.last_change[[g, new]] = t
 
     def _merge_progress(self, t: float) -> None:
         keep = []
@@ -340,6 +345,7 @@ class _Crowd:
                 self.target[a] = self._waypoint(self.pos[a])
                 self.best_dist[a] = np.inf
                 self.best_time[a] = t
+                self.last_change[a] = t
             elif t - t0 < 25.0:
                 keep.append((a, b, meet, t0))
         self.pending = keep
