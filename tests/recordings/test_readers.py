@@ -117,11 +117,13 @@ def test_assembler_odometry_interpolation_and_tolerance():
     assert frames[3].odometry is None and frames[3].flags == ("no_odometry",)
 
 
-def test_simulated_run_round_trips_through_all_formats(tmp_path):
+@pytest.mark.parametrize("lasers", ["360", "dual"])
+def test_simulated_run_round_trips_through_all_formats(tmp_path, lasers):
     """The issue's done-criterion: a simulated run written to .npz, ROS1 and ROS2 reads back
     identical (bags: ranges and angles at float32, the precision of a LaserScan)."""
     sim = pytest.importorskip("recordings.simulate")
-    frames = list(sim.simulate("office", seed=1, duration=2))
+    frames = list(sim.simulate("office", seed=1, duration=2, lasers=lasers))
+    assert len(frames[0].scans) == (1 if lasers == "360" else 2)
     assert len(frames) > 10 and frames[0].truth is not None
     assert frames[0].truth.beam_class is not None
     for name in ("sim.npz", "sim.bag", "sim_ros2", "sim.mcap"):
