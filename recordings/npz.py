@@ -34,6 +34,7 @@ import json
 import math
 import os
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
@@ -262,11 +263,19 @@ class NpzRun:
         The ``.npz`` file.
     check
         Check every scan's geometry while reading (default True).
+    bad_stamps
+        ``"skip"`` (default; with a note) or ``"reject"`` frames whose stamp does not
+        increase.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, check: bool = True) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, check: bool = True,
+                 bad_stamps: str = "skip") -> None:
         self.path = str(path)
         self.check = check
+        if bad_stamps not in ("skip", "reject"):
+            raise RecordingError(f"{where(path, field='bad_stamps')}: {bad_stamps!r} is not "
+                                 f"'skip' or 'reject'")
+        self.bad_stamps = bad_stamps
         try:
             self._npz: Any = np.load(self.path, allow_pickle=False)
         except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
@@ -305,7 +314,10 @@ class NpzRun:
     def __iter__(self) -> Iterator[Frame]:
         if self._npz is None:
             raise RecordingError(f"{self.path}: run is closed")
-        index = 0
+        index = 0  # frames stored so far
+        out = 0  # frames emitted so far
+        last = -math.inf
+        skipped = 0
         for c in range(self.meta["chunks"]):
             try:
                 frames = self._chunk(c, index)
@@ -313,8 +325,22 @@ class NpzRun:
                 raise
             except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, IndexError) as exc:
                 raise RecordingError(f"{where(self.path, frame=index)}: corrupt chunk {c}: {exc}") from None
-            yield from frames
             index += len(frames)
+            for f in frames:
+                if not f.stamp > last:
+                    if self.bad_stamps == "reject":
+                        raise RecordingError(
+                            f"{where(self.path, frame=f.index, field='stamp')}: timestamp "
+                            f"{f.stamp:.6f} does not increase (previous {last:.6f}); pass "
+                            f"bad_stamps='skip' to skip such frames")
+                    skipped += 1
+                    continue
+                last = f.stamp
+                yield f if f.index == out else replace(f, index=out)
+                out += 1
+        if skipped:
+            note(self.info, f"{skipped} frame(s) skipped: timestamps went backwards or repeated")
+            self.info.frames = out
 
     def _chunk(self, c: int, index0: int) -> list[Frame]:
         z = self._npz

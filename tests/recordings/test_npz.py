@@ -223,3 +223,16 @@ def test_round_trip_property(tmp_path_factory, seed, n, chunk):
     assert write_run(path, frames, chunk_size=chunk) == n
     back = read_all(path)
     assert [frame_differences(a, b, atol=0.0) for a, b in zip(frames, back)] == [[]] * n
+
+
+def test_backwards_stamps_skipped_or_rejected(tmp_path):
+    frames = make_frames(5)
+    stamps = [0.0, 0.2, 0.1, 0.2, 0.4]
+    frames = [Frame(f.index, t, f.scans, f.odometry, f.truth, f.flags) for f, t in zip(frames, stamps)]
+    write_run(tmp_path / "s.npz", frames, chunk_size=2)
+    with open_run(tmp_path / "s.npz") as run:
+        back = list(run)
+        assert run.info.frames == 3 and any("2 frame(s) skipped" in n for n in run.info.notes)
+    assert [(f.index, f.stamp) for f in back] == [(0, 0.0), (1, 0.2), (2, 0.4)]
+    with pytest.raises(RecordingError, match=r"frame 2, field 'stamp': timestamp 0\.100000"):
+        read_all(tmp_path / "s.npz", bad_stamps="reject")
