@@ -479,7 +479,16 @@ class _Crowd:
         legs = np.empty((P, 2, 2))
         legs[:, 0] = self.pos + left * self.hip[:, None] + fwd * along0[:, None]
         legs[:, 1] = self.pos - left * self.hip[:, None] + fwd * along1[:, None]
-        return legs, heading
+        # a swinging leg never enters a wall or furniture: push it back out
+        flat = legs.reshape(-1, 2)
+        for _ in range(3):  # (corners: out of one thing may be into the next)
+            d, n = self.world.nearest(flat)
+            gap = d - np.repeat(self.leg_radius, 2) - 0.005
+            inside = gap < 0
+            if not inside.any():
+                break
+            flat[inside] -= n[inside] * gap[inside, None]
+        return flat.reshape(P, 2, 2), heading
 
 
 def gait_offset(phase: np.ndarray, step: np.ndarray) -> np.ndarray:

@@ -418,3 +418,20 @@ def test_office_people_stop_and_go_keeping_the_counts():
     assert not f.truth.persons[p].moving
     assert all(not l.moving for l in f.truth.legs if l.person_id == p)
     assert not simulate("office", seed=1, duration=5, stop_go_interval=0.0).crowd.walking[:, 3:].any()
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_people_keep_out_of_walls_furniture_and_each_other(name):
+    run = simulate(name, seed=2, duration=20)
+    T, P, _ = run.crowd.pos.shape
+    body, _ = run.world.nearest(run.crowd.pos.reshape(-1, 2))
+    assert body.min() > 0.1
+    assert not run.world.is_blocked(run.crowd.pos.reshape(-1, 2)).any()
+    legs, _ = run.world.nearest(run.crowd.legs.reshape(-1, 2))
+    assert (legs - np.tile(np.repeat(run.crowd.leg_radius, 2), T)).min() > -0.002
+    d = np.hypot(*(run.crowd.pos[:, :, None] - run.crowd.pos[:, None]).transpose(3, 0, 1, 2))
+    d[:, np.arange(P), np.arange(P)] = np.inf
+    assert d.min() > 0.3
+    # nobody's legs come near the lasers
+    to_robot = np.hypot(*(run.crowd.legs - run.robot_poses[:, None, None, :2]).transpose(3, 0, 1, 2))
+    assert to_robot.min() > 0.35
