@@ -33,7 +33,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 import zipfile
+import zlib
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -48,6 +50,11 @@ from recordings.readers import check_scan, note
 __all__ = ["FORMAT_VERSION", "NpzRun", "NpzWriter", "write_npz"]
 
 FORMAT_VERSION = 1
+
+# what numpy / zipfile / json raise on a damaged archive
+_NPZ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, KeyError, EOFError,
+               IndexError, TypeError, NotImplementedError, zlib.error, struct.error,
+               UnicodeDecodeError, AttributeError)
 
 
 def _mv(v: bool | None) -> float:
@@ -278,7 +285,7 @@ class NpzRun:
         self.bad_stamps = bad_stamps
         try:
             self._npz: Any = np.load(self.path, allow_pickle=False)
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        except _NPZ_ERRORS as exc:
             raise RecordingError(f"{self.path}: not a readable .npz (truncated or corrupt): {exc}") from None
         try:
             names = set(self._npz.files)
@@ -292,20 +299,22 @@ class NpzRun:
             if "meta" not in names:
                 raise RecordingError(f"{self.path}: no 'meta' member: the file is truncated "
                                      f"(writing did not finish)")
-            self.meta = json.loads(bytes(self._npz["meta"]).decode())
+            self.meta = m = json.loads(bytes(self._npz["meta"]).decode())
+            self.info = RunInfo(
+                path=self.path, format="npz",
+                lasers=[LaserInfo(topic=str(l["topic"]), frame=str(l["frame_id"]),
+                                  beams=int(l["beams"]), fov_deg=float(l["fov_deg"]))
+                        for l in m["lasers"]],
+                frames=int(m["frames"]), start=m["start"], end=m["end"],
+                has_odometry=bool(m["has_odometry"]), has_truth=bool(m["has_truth"]),
+                truth_kind=m["truth_kind"], notes=[str(n) for n in m["notes"]])
+            int(m["chunks"])
         except RecordingError:
             self._npz.close()
             raise
-        except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError) as exc:
+        except _NPZ_ERRORS as exc:
             self._npz.close()
-            raise RecordingError(f"{self.path}: corrupt .npz run: {exc}") from None
-        m = self.meta
-        self.info = RunInfo(path=self.path, format="npz",
-                            lasers=[LaserInfo(topic=l["topic"], frame=l["frame_id"], beams=l["beams"],
-                                              fov_deg=l["fov_deg"]) for l in m["lasers"]],
-                            frames=m["frames"], start=m["start"], end=m["end"],
-                            has_odometry=m["has_odometry"], has_truth=m["has_truth"],
-                            truth_kind=m["truth_kind"], notes=list(m["notes"]))
+            raise RecordingError(f"{self.path}: corrupt .npz run: {exc!r}") from None
         if not m.get("complete", True):
             note(self.info, "the run is incomplete (writing was interrupted)")
         if not m["has_odometry"]:
@@ -323,7 +332,7 @@ class NpzRun:
                 frames = self._chunk(c, index)
             except RecordingError:
                 raise
-            except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, IndexError) as exc:
+            except _NPZ_ERRORS as exc:
                 raise RecordingError(f"{where(self.path, frame=index)}: corrupt chunk {c}: {exc}") from None
             index += len(frames)
             for f in frames:

@@ -167,14 +167,22 @@ def write_run(path: str | os.PathLike[str], frames: Iterable[Frame], *, overwrit
     if p.exists():
         if not overwrite:
             raise RecordingError(f"{p}: exists already (pass overwrite=True to replace it)")
+    writer: object
     if p.suffix == ".npz":
-        from recordings.npz import write_npz
-
-        return write_npz(p, frames, overwrite=overwrite, **options)  # type: ignore[arg-type]
-    if p.suffix in (".bag", "", ".db3", ".mcap"):
-        from recordings.rosbag import write_bag
-
-        return write_bag(p, frames, overwrite=overwrite, **options)  # type: ignore[arg-type]
+        from recordings.npz import write_npz as writer
+    elif p.suffix in (".bag", "", ".db3", ".mcap"):
+        from recordings.rosbag import write_bag as writer
+    else:
+        writer = None
+    if writer is not None:
+        accepted = [n for n, prm in inspect.signature(writer).parameters.items()  # type: ignore[arg-type]
+                    if prm.kind == inspect.Parameter.KEYWORD_ONLY and n != "overwrite"]
+        unknown = sorted(set(options) - set(accepted))
+        if unknown:
+            raise RecordingError(f"{p}: option(s) {', '.join(unknown)} not understood by the "
+                                 f"writer of {p.suffix or 'ROS2 folders'} (it takes: "
+                                 f"{', '.join(accepted + ['overwrite'])})")
+        return writer(p, frames, overwrite=overwrite, **options)  # type: ignore[operator, no-any-return]
     raise RecordingError(f"{p}: cannot tell the format to write from the suffix {p.suffix!r} "
                          f"(use .npz, .bag, .db3, .mcap or a folder name without suffix)")
 

@@ -585,13 +585,20 @@ class BagRun:
                 raise RecordingError(f"{where(self.path, frame=k, field='pose')}: topic "
                                      f"{self.truth_topic}: message has no position")
             xys = [xy]
-            ids = [int(msg.id) if self._truth_has_id and str(msg.id).lstrip("-").isdigit() else
-                   (hash(str(msg.id)) % 100000 if self._truth_has_id else 0)]
+            ids = [self._truth_id(msg.id) if self._truth_has_id else 0]
         if self.truth_kind == "legs":
             legs = tuple(LegTruth(id=i, person_id=-1, x=x, y=y) for i, (x, y) in zip(ids, xys))
             return TruthEvent(t, k, FrameTruth(frame=frame, legs=legs))
         persons = tuple(PersonTruth(id=i, x=x, y=y) for i, (x, y) in zip(ids, xys))
         return TruthEvent(t, k, FrameTruth(frame=frame, persons=persons))
+
+    def _truth_id(self, value: Any) -> int:
+        """An integer id: integers as they are, strings numbered in order of appearance."""
+        text = str(value)
+        if text.lstrip("-").isdigit():
+            return int(text)
+        ids = self.__dict__.setdefault("_str_ids", {})
+        return ids.setdefault(text, len(ids))
 
     def close(self) -> None:
         if getattr(self, "_reader", None) is not None:

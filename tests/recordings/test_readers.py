@@ -62,6 +62,8 @@ def test_write_run_dispatch(tmp_path):
             write_run(tmp_path / name, frames)
     with pytest.raises(RecordingError, match="does not exist"):
         write_run(tmp_path / "nofolder" / "x.npz", frames)
+    with pytest.raises(RecordingError, match=r"chunk_size not understood by the writer of \.bag"):
+        write_run(tmp_path / "e.bag", frames, chunk_size=2)
 
 
 def test_package_exports_open_and_write():
@@ -140,3 +142,46 @@ def test_simulated_run_round_trips_through_all_formats(tmp_path, lasers):
         ma, mb = frames[5].merged(), back[5].merged()
         assert np.array_equal(ma.beam_class, mb.beam_class)
         assert np.allclose(ma.xy, mb.xy, equal_nan=True, atol=1e-5)
+
+
+def _frames_for_fuzz(n: int = 6) -> list[Frame]:
+    rng = np.random.default_rng(0)
+    out = []
+    for i in range(n):
+        sc = LaserScan(stamp=0.1 * i, ranges=rng.uniform(0.2, 5, 40), angle_min=-1.0,
+                       angle_increment=0.05, range_min=0.1, range_max=6.0, frame_id="laser",
+                       topic="/scan")
+        tr = FrameTruth(persons=(PersonTruth(1, 1.0, 0.1 * i, True),), robot_pose=(0.0, 0.0, 0.0),
+                        beam_class=(rng.integers(-1, 3, 40).astype(np.int8),))
+        out.append(Frame(i, 0.1 * i, (sc,), odometry=(0.1 * i, 0.0, 0.0), truth=tr))
+    return out
+
+
+@pytest.mark.parametrize("name", ["f.npz", "f.bag", "f.clf"])
+def test_damaged_files_give_recording_errors_only(tmp_path, name):
+    """Random byte damage never escapes as anything but a RecordingError (or reads)."""
+    src = tmp_path / ("src" + name[1:])
+    if name.endswith(".clf"):
+        lines = [f"FLASER 40 {' '.join(['1.50'] * 40)} 0 0 0 {0.1 * k} 0 0 {1 + 0.1 * k:.6f} h {0.1 * k:.6f}"
+                 for k in range(20)]
+        src.write_text("\n".join(lines) + "\n")
+    else:
+        write_run(src, _frames_for_fuzz(), **({"chunk_size": 2} if name.endswith(".npz") else {}))
+    data = src.read_bytes()
+    outcomes = {"ok": 0, "error": 0}
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        b = bytearray(data)
+        for _ in range(int(rng.integers(1, 20))):
+            b[int(rng.integers(13, len(b)))] = int(rng.integers(0, 256))
+        path = tmp_path / f"{seed}{name}"
+        path.write_bytes(bytes(b))
+        try:
+            with open_run(path) as run:
+                for f in run:
+                    f.merged()
+            outcomes["ok"] += 1
+        except RecordingError as exc:
+            assert str(path) in str(exc)
+            outcomes["error"] += 1
+    assert outcomes["error"] > 0

@@ -441,3 +441,17 @@ def test_upside_down_laser_is_mirrored_into_the_plane(tmp_path):
     c, s = math.cos(0.3), math.sin(0.3)
     want = np.column_stack((0.1 + c * lx - s * ly, s * lx + c * ly))
     assert np.allclose(sc.points_robot(), want, atol=1e-6)
+
+
+def test_string_ids_are_numbered_in_order(tmp_path):
+    path = tmp_path / "sid.bag"
+    b = BagBuilder(path, {"test_msgs/msg/Named": "string id\ngeometry_msgs/Pose pose\n"})
+    for k in range(3):
+        t = 1.0 + 0.1 * k
+        b.scan("/scan", t, "laser")
+        for name in ("bob", "alice"):
+            b.put("/named", "test_msgs/msg/Named", b.T["test_msgs/msg/Named"](
+                id=name, pose=b.pose(1.0, 0.0 if name == "bob" else 1.0)), t + 0.01)
+    b.close()
+    frames = read_all(path, truth_topic="/named", truth_frame="robot")
+    assert [sorted((p.id, p.y) for p in f.truth.persons) for f in frames] == [[(0, 0.0), (1, 1.0)]] * 3
