@@ -380,11 +380,11 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
             outputs.write(r)
             if evaluator is not None and frame.truth is not None:
                 evaluator.add(r, pipeline.alignment(frame, r.pose))
-            if on_frame is not None:
-                on_frame(r)
             n += 1
             if bar is not None:
                 bar.update(1)
+            if on_frame is not None:
+                on_frame(r)
     except KeyboardInterrupt:
         interrupted = True
         raise
