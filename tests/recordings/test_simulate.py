@@ -435,3 +435,12 @@ def test_people_keep_out_of_walls_furniture_and_each_other(name):
     # nobody's legs come near the lasers
     to_robot = np.hypot(*(run.crowd.legs - run.robot_poses[:, None, None, :2]).transpose(3, 0, 1, 2))
     assert to_robot.min() > 0.35
+
+
+def test_a_run_pickles_for_worker_processes():
+    import pickle
+
+    run = simulate("hall", seed=1, duration=1)
+    again = pickle.loads(pickle.dumps(run))
+    assert np.array_equal(run.frame(7).scans[0].ranges, again.frame(7).scans[0].ranges, equal_nan=True)
+    assert again.frame(7).truth.legs == run.frame(7).truth.legs
