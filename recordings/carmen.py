@@ -50,10 +50,10 @@ class CarmenRun:
     odometry
         ``"laser"`` (default: the odometry pose carried by each laser line) or ``"ODOM"``
         (``ODOM`` lines, interpolated at the frame times).
-    primary
-        The laser message type that is the frame clock; default the first of FLASER,
-        ROBOTLASER1, RLASER present in the log. The others are attached when within half
-        a period.
+    scan_topics
+        The laser message types to read (a list or comma-separated string), the first is
+        the frame clock; default all of FLASER, ROBOTLASER1, RLASER present, in that order.
+        The others are attached when within half a period.
     fov_deg
         Field of view of FLASER / RLASER lines (default 180).
     range_max
@@ -63,8 +63,8 @@ class CarmenRun:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, stamps: str = "ipc", odometry: str = "laser",
-                 primary: str | None = None, fov_deg: float = 180.0, range_max: float = 81.0,
-                 bad_stamps: str = "skip") -> None:
+                 scan_topics: str | list[str] | None = None, fov_deg: float = 180.0,
+                 range_max: float = 81.0, bad_stamps: str = "skip") -> None:
         self.path = str(path)
         for name, value, allowed in (("stamps", stamps, ("ipc", "logger")),
                                      ("odometry", odometry, ("laser", "ODOM")),
@@ -78,9 +78,11 @@ class CarmenRun:
         self.fov = math.radians(fov_deg)
         self.range_max = float(range_max)
         self.info = RunInfo(path=self.path, format="carmen")
-        self._scan_pass(primary)
+        if isinstance(scan_topics, str):
+            scan_topics = [t.strip() for t in scan_topics.split(",") if t.strip()]
+        self._scan_pass(list(scan_topics) if scan_topics is not None else None)
 
-    def _scan_pass(self, primary: str | None) -> None:
+    def _scan_pass(self, wanted: list[str] | None) -> None:
         """A quick pass: message counts, beams, first/last stamp of the primary laser."""
         counts: dict[str, int] = {}
         first: dict[str, tuple[int, list[str]]] = {}
@@ -99,13 +101,14 @@ class CarmenRun:
         if not present:
             raise RecordingError(f"{self.path}: no laser lines (FLASER, RLASER, ROBOTLASER1) in the "
                                  f"log; it has: {', '.join(f'{k} ({v})' for k, v in counts.items()) or 'nothing'}")
-        if primary is None:
-            primary = present[0]
-        elif primary not in present:
-            raise RecordingError(f"{where(self.path, field='primary')}: no {primary} lines; the log "
-                                 f"has {', '.join(present)}")
-        self.primary = primary
-        self.lasers = [primary] + [t for t in present if t != primary]
+        if wanted is None:
+            wanted = present
+        missing = [t for t in wanted if t not in present]
+        if missing or not wanted:
+            raise RecordingError(f"{where(self.path, field='scan_topics')}: no {', '.join(missing) or 'laser'} "
+                                 f"lines; the log has {', '.join(f'{t} ({counts[t]})' for t in present)}")
+        self.primary = primary = wanted[0]
+        self.lasers = list(dict.fromkeys(wanted))
         for t in self.lasers:
             lineno, fields = first[t]
             ev = self._parse(t, fields, lineno)

@@ -273,10 +273,13 @@ class NpzRun:
     bad_stamps
         ``"skip"`` (default; with a note) or ``"reject"`` frames whose stamp does not
         increase.
+    scan_topics
+        Read only these lasers' scans (a list or comma-separated string of topics), in this
+        order in ``Frame.scans``; default all, in their stored order.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, check: bool = True,
-                 bad_stamps: str = "skip") -> None:
+                 bad_stamps: str = "skip", scan_topics: str | list[str] | None = None) -> None:
         self.path = str(path)
         self.check = check
         if bad_stamps not in ("skip", "reject"):
@@ -315,6 +318,22 @@ class NpzRun:
         except _NPZ_ERRORS as exc:
             self._npz.close()
             raise RecordingError(f"{self.path}: corrupt .npz run: {exc!r}") from None
+        topics = [l["topic"] for l in self.meta["lasers"]]
+        if isinstance(scan_topics, str):
+            scan_topics = [t.strip() for t in scan_topics.split(",") if t.strip()]
+        if scan_topics is not None:
+            missing = [t for t in scan_topics if t not in topics]
+            if missing or not scan_topics:
+                self._npz.close()
+                raise RecordingError(f"{where(self.path, field='scan_topics')}: no laser "
+                                     f"{', '.join(missing) or ''} in the run; it has: "
+                                     f"{', '.join(topics)}")
+            self._rank = {topics.index(t): r for r, t in enumerate(dict.fromkeys(scan_topics))}
+            self.info.lasers = [self.info.lasers[k] for k in self._rank]
+        else:
+            self._rank = {k: k for k in range(len(topics))}
+        # all lasers in stored order: keep each frame's own scan order
+        self._keep_pos = list(self._rank.items()) == [(k, k) for k in range(len(topics))]
         if not m.get("complete", True):
             note(self.info, "the run is incomplete (writing was interrupted)")
         if not m["has_odometry"]:
@@ -370,7 +389,7 @@ class NpzRun:
         names = set(z.files)
         for k, lm in enumerate(self.meta["lasers"]):
             q = f"{p}l{k}_"
-            if q + "row" not in names:
+            if q + "row" not in names or k not in self._rank:
                 continue
             rows, pos, st, geom, mount, off, rng = (z[q + n] for n in ("row", "pos", "stamp", "geom",
                                                                        "mount", "offsets", "ranges"))
@@ -390,11 +409,12 @@ class NpzRun:
                                angle_increment=float(g[1]), range_min=float(g[2]),
                                range_max=float(g[3]), mount=tuple(float(v) for v in mount[j]),  # type: ignore[arg-type]
                                frame_id=lm["frame_id"], topic=lm["topic"])
-                scans[row].append((int(pos[j]), sc))
+                key = int(pos[j]) if self._keep_pos else self._rank[k]
+                scans[row].append((key, sc))
                 if bc is not None:
-                    bcs[row][int(pos[j])] = bc[a:b]
+                    bcs[row][key] = bc[a:b]
                 if bo is not None:
-                    bos[row][int(pos[j])] = bo[a:b]
+                    bos[row][key] = bo[a:b]
         out = []
         prow = persons[:, 0].astype(np.int64)
         lrow = legs[:, 0].astype(np.int64)

@@ -111,12 +111,15 @@ def open_run(path: str | os.PathLike[str], **options: object) -> Run:
         CARMEN ``.clf`` / ``.log`` text log.
     **options
         Reader options; every reader accepts ``truth_csv`` (a ground-truth CSV of
-        :mod:`recordings.truth` that replaces the run's own truth) and
-        ``bad_stamps="skip"|"reject"``. Bags (:class:`recordings.rosbag.BagRun`) take
-        ``scan_topics``, ``odom_topic``, ``truth_topic``, ``truth_frame``, ``truth_kind``,
-        ``stamps``, ``base_frame``, ``angle_increment``, ``check_angles``; CARMEN logs
-        (:class:`recordings.carmen.CarmenRun`) take ``stamps="ipc"|"logger"``,
-        ``fov_deg``, ``range_max``. Unknown options raise :class:`RecordingError`.
+        :mod:`recordings.truth` that replaces the run's own truth),
+        ``bad_stamps="skip"|"reject"`` and ``scan_topics`` (the lasers to read, the first
+        is the frame clock). Bags (:class:`recordings.rosbag.BagRun`) also take
+        ``odom_topic``, ``truth_topic``, ``truth_frame``, ``truth_kind``, ``stamps``,
+        ``base_frame``, ``odom_frame``, ``angle_increment``, ``check_angles``,
+        ``infer_motion``; CARMEN logs (:class:`recordings.carmen.CarmenRun`)
+        ``stamps="ipc"|"logger"``, ``odometry``, ``fov_deg``, ``range_max``; ``.npz``
+        (:class:`recordings.npz.NpzRun`) ``check``. Unknown options raise
+        :class:`RecordingError`.
 
     Returns
     -------

@@ -69,6 +69,11 @@ def test_rear_laser_attached_and_turned(tmp_path):
     assert rear.topic == "RLASER" and rear.mount == (0.0, 0.0, math.pi)
     # the rear laser's straight-ahead beam points backwards in the robot frame
     assert rear.points_robot()[90] == pytest.approx((-2.0, 0.0), abs=1e-9)
+    only_rear = list(open_run(tmp_path / "run.clf", scan_topics="RLASER"))
+    assert [f.stamp for f in only_rear] == pytest.approx([10.03 + 0.2 * k for k in range(4)])
+    assert all(len(f.scans) == 1 and f.scans[0].topic == "RLASER" for f in only_rear)
+    with pytest.raises(RecordingError, match=r"field 'scan_topics': no ROBOTLASER1 lines.*FLASER \(4\)"):
+        open_run(tmp_path / "run.clf", scan_topics="ROBOTLASER1")
 
 
 def test_robotlaser1_mount_from_laser_and_robot_pose(tmp_path):

@@ -236,3 +236,19 @@ def test_backwards_stamps_skipped_or_rejected(tmp_path):
     assert [(f.index, f.stamp) for f in back] == [(0, 0.0), (1, 0.2), (2, 0.4)]
     with pytest.raises(RecordingError, match=r"frame 2, field 'stamp': timestamp 0\.100000"):
         read_all(tmp_path / "s.npz", bad_stamps="reject")
+
+
+def test_scan_topics_selects_and_orders_lasers(tmp_path):
+    frames = make_frames(6)
+    write_run(tmp_path / "l.npz", frames, chunk_size=4)
+    rear = read_all(tmp_path / "l.npz", scan_topics="/rear_scan")
+    assert [len(f.scans) for f in rear] == [1, 1, 1, 0, 1, 1]
+    assert rear[0].scans[0].topic == "/rear_scan"
+    assert np.array_equal(rear[0].truth.beam_object[0], frames[0].truth.beam_object[1])
+    swapped = read_all(tmp_path / "l.npz", scan_topics=["/rear_scan", "/front_scan"])
+    assert [s.topic for s in swapped[0].scans] == ["/rear_scan", "/front_scan"]
+    assert np.array_equal(swapped[0].scans[1].ranges, frames[0].scans[0].ranges)
+    with open_run(tmp_path / "l.npz", scan_topics="/rear_scan") as run:
+        assert [l.topic for l in run.info.lasers] == ["/rear_scan"]
+    with pytest.raises(RecordingError, match=r"field 'scan_topics': no laser /top.*/front_scan, /rear_scan"):
+        open_run(tmp_path / "l.npz", scan_topics="/top")
