@@ -11,6 +11,7 @@ maps them into the run's "world" frame (the robot's pose at the first frame).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -19,8 +20,8 @@ import numpy as np
 __all__ = ["World", "WorldBuilder", "segment_distances"]
 
 
-def segment_distances(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distances and closest points from every point to every segment.
+def segment_distances(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distances from every point to every segment, and the offsets from the closest points.
 
     Parameters
     ----------
@@ -29,18 +30,19 @@ def segment_distances(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndar
 
     Returns
     -------
-    dist : (N, M) array of Euclidean distances.
-    closest : (N, M, 2) array of the closest point on each segment.
+    dist : (N, M) Euclidean distances.
+    dx, dy : (N, M) the point minus its closest point on each segment.
     """
-    p0 = segments[:, 0:2]
-    e = segments[:, 2:4] - p0
-    ee = np.einsum("ij,ij->i", e, e)
+    x0, y0 = segments[:, 0], segments[:, 1]
+    ex, ey = segments[:, 2] - x0, segments[:, 3] - y0
+    ee = ex * ex + ey * ey
     ee = np.where(ee > 0, ee, 1.0)
-    w = points[:, None, :] - p0[None, :, :]
-    u = np.clip(np.einsum("nmj,mj->nm", w, e) / ee, 0.0, 1.0)
-    closest = p0[None, :, :] + u[:, :, None] * e[None, :, :]
-    d = points[:, None, :] - closest
-    return np.hypot(d[..., 0], d[..., 1]), closest
+    wx = points[:, 0:1] - x0
+    wy = points[:, 1:2] - y0
+    u = np.clip((wx * ex + wy * ey) / ee, 0.0, 1.0)
+    dx = wx - u * ex
+    dy = wy - u * ey
+    return np.sqrt(dx * dx + dy * dy), dx, dy
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +77,7 @@ class World:
     free: np.ndarray
     blocked: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
-    @property
+    @functools.cached_property
     def obstacle_segments(self) -> np.ndarray:
         """Everything people avoid that is a segment (visible segments and footprints)."""
         return np.concatenate([self.segments, self.footprints]) if len(self.footprints) else self.segments
@@ -94,12 +96,11 @@ class World:
         normal = np.zeros((n, 2))
         segs = self.obstacle_segments
         if len(segs):
-            d, closest = segment_distances(points, segs)
+            d, dx, dy = segment_distances(points, segs)
             j = np.argmin(d, axis=1)
             rows = np.arange(n)
             best = d[rows, j]
-            vec = points - closest[rows, j]
-            normal = vec / np.maximum(best, 1e-9)[:, None]
+            normal = np.column_stack((dx[rows, j], dy[rows, j])) / np.maximum(best, 1e-9)[:, None]
         if len(self.circles):
             v = points[:, None, :] - self.circles[None, :, 0:2]
             dc = np.hypot(v[..., 0], v[..., 1])
@@ -123,11 +124,11 @@ class World:
         force = np.zeros_like(points)
         segs = self.obstacle_segments
         if len(segs):
-            d, closest = segment_distances(points, segs)
-            vec = points[:, None, :] - closest
+            d, dx, dy = segment_distances(points, segs)
             mag = strength * np.exp(-(d - body_radius) / reach)
-            mag = np.where(d < 4 * reach + body_radius, mag, 0.0)
-            force += np.einsum("nm,nmj->nj", mag / np.maximum(d, 1e-6), vec)
+            mag = np.where(d < 4 * reach + body_radius, mag, 0.0) / np.maximum(d, 1e-6)
+            force[:, 0] += (mag * dx).sum(axis=1)
+            force[:, 1] += (mag * dy).sum(axis=1)
         if len(self.circles):
             vec = points[:, None, :] - self.circles[None, :, 0:2]
             dc = np.hypot(vec[..., 0], vec[..., 1])
