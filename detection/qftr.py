@@ -29,9 +29,11 @@ Three implementations share these semantics:
 
 * :func:`dof_matrix` — vectorized over many rules and many segments (the classifier and the
   genetic algorithm). The cheap propositions (gap, nPoints, width) are evaluated first, the
-  temporal one only on the (rule, segment) pairs where they are non-zero; the mean membership
-  of a trapezoid over a segment's points comes from sorted values and prefix sums
-  (:func:`prepare_batch`, computed once per batch and reusable).
+  temporal one only on the (rule, segment) pairs where they are non-zero and only on the
+  lags of F_τ's support; with the numpy backend the mean membership of a trapezoid over a
+  segment's points comes from sorted values and prefix sums (:func:`prepare_batch`, computed
+  once per batch and reusable); the numba backend (used when numba is installed) compiles the
+  same pruned evaluation into one pass over the pairs.
 * :func:`dof_reference` — plain loops straight from the equations, the oracle of the tests.
 * :func:`rule_dof` — one rule on one segment (also plain loops).
 
@@ -257,47 +259,70 @@ def proportional(p: np.ndarray | float, q: Any, slope: float = SLOPE) -> np.ndar
 # Vectorized evaluation
 # --------------------------------------------------------------------------------------------
 
-@dataclass(frozen=True, eq=False)
 class PreparedBatch:
     """A :class:`SegmentBatch` with the sorted per-(segment, window, lag) point values and
-    their prefix sums, computed once and reused by every :func:`dof_matrix` call.
+    their prefix sums, computed on first use (the numpy backend) and then reused by every
+    :func:`dof_matrix` call on the same batch.
 
     ``sorted_values`` is ``(n·(W+1)·Λ, Hp)``: the segment's points at that window and lag in
     increasing order, ``+inf`` past the segment's last point (and in place of NaN), ``Hp``
     the power of two above the batch's point axis H; ``prefix`` is ``(rows, Hp+1)``, the
-    running sums of the finite sorted values;
-    ``available`` is ``(n, W+1, Λ)``: the lag has a finite value at every point.
+    running sums of the finite sorted values; ``available`` is ``(n, W+1, Λ)``: the lag has a
+    finite value at every point of the segment.
     """
 
-    batch: SegmentBatch
-    sorted_values: np.ndarray
-    prefix: np.ndarray
-    available: np.ndarray
-    n_points: np.ndarray  # (n,) float64, at least 1 (0-point segments are never available)
+    def __init__(self, batch: SegmentBatch) -> None:
+        self.batch = batch
+        self._tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self.batch)
 
+    def _build(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._tables is None:
+            b = self.batch
+            P = np.asarray(b.pnew, dtype=np.float64)
+            n, W1, L, H = P.shape
+            npts = np.asarray(b.n_points, dtype=np.int64)
+            inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
+            finite = np.isfinite(P)
+            available = (np.all(finite | ~inside[:, None, None, :], axis=3)
+                         & (npts > 0)[:, None, None])
+            # rows padded with +inf to a power of two > H (the branchless search needs it)
+            Hp = 1 << int(H).bit_length()
+            vals = np.full((n * W1 * L, Hp), np.inf)
+            vals[:, :H] = np.where(finite & inside[:, None, None, :], P,
+                                   np.inf).reshape(n * W1 * L, H)
+            vals.sort(axis=1)
+            prefix = np.zeros((n * W1 * L, Hp + 1))
+            np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
+            self._tables = (vals, prefix, available, np.maximum(npts, 1).astype(np.float64))
+        return self._tables
+
+    @property
+    def sorted_values(self) -> np.ndarray:
+        return self._build()[0]
+
+    @property
+    def prefix(self) -> np.ndarray:
+        return self._build()[1]
+
+    @property
+    def available(self) -> np.ndarray:
+        return self._build()[2]
+
+    @property
+    def n_points(self) -> np.ndarray:
+        """(n,) float64, at least 1 (0-point segments are never available)."""
+        return self._build()[3]
+
 
 def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
-    """Sort each segment's pattern values and build prefix sums (DESIGN §6 speed notes)."""
+    """Wrap a batch for repeated :func:`dof_matrix` calls: the sorted values and prefix sums
+    of the numpy backend (DESIGN §6 speed notes) are built once, on first use."""
     if isinstance(batch, PreparedBatch):
         return batch
-    P = np.asarray(batch.pnew, dtype=np.float64)
-    n, W1, L, H = P.shape
-    npts = np.asarray(batch.n_points, dtype=np.int64)
-    inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
-    finite = np.isfinite(P)
-    available = np.all(finite | ~inside[:, None, None, :], axis=3) & (npts > 0)[:, None, None]
-    # rows padded with +inf to a power of two > H: the branchless search of _count needs it
-    Hp = 1 << int(H).bit_length()
-    vals = np.full((n * W1 * L, Hp), np.inf)
-    vals[:, :H] = np.where(finite & inside[:, None, None, :], P, np.inf).reshape(n * W1 * L, H)
-    vals.sort(axis=1)
-    prefix = np.zeros((n * W1 * L, Hp + 1))
-    np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
-    return PreparedBatch(batch=batch, sorted_values=vals, prefix=prefix, available=available,
-                         n_points=np.maximum(npts, 1).astype(np.float64))
+    return PreparedBatch(batch)
 
 
 def _count(flat: np.ndarray, Hp: int, base: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
@@ -366,6 +391,10 @@ def _temporal(fs: np.ndarray, m: np.ndarray, q_tau: np.ndarray, slope: float) ->
 
 
 def _check(rules: RuleArrays, batch: SegmentBatch) -> None:
+    npts = np.asarray(batch.n_points)
+    if len(batch) and (int(npts.min()) < 0 or int(npts.max()) > batch.pnew.shape[3]):
+        raise ValueError(f"batch n_points out of range 0..{batch.pnew.shape[3]} "
+                         "(the pattern's point axis)")
     if len(rules) and (int(rules.window.min()) < 0 or int(rules.window.max()) >= batch.windows):
         bad = int(np.flatnonzero((rules.window < 0) | (rules.window >= batch.windows))[0])
         raise ValueError(f"rule {bad}: window {int(rules.window[bad])} out of range "
@@ -374,7 +403,7 @@ def _check(rules: RuleArrays, batch: SegmentBatch) -> None:
 
 def dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch, *,
                rows: np.ndarray | Sequence[int] | None = None, slope: float = SLOPE,
-               chunk: int = 32768) -> np.ndarray:
+               backend: str = "auto", chunk: int = 32768) -> np.ndarray:
     """Degree of fulfilment of every rule on every segment (Eq. 10–14), vectorized.
 
     Parameters
@@ -382,23 +411,37 @@ def dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch, *,
     rules : RuleArrays
         R rules.
     batch : SegmentBatch or PreparedBatch
-        n segments; pass :func:`prepare_batch`'s result to reuse the sorted values across
-        calls (the genetic algorithm evaluates the same examples every generation).
+        n segments; with the numpy backend, pass :func:`prepare_batch`'s result to reuse the
+        sorted values across calls (the genetic algorithm evaluates the same examples every
+        generation).
     rows : indices or boolean mask, optional
         Evaluate only these rules (the result then has one row per selected rule).
     slope : float
         Slope s of the proportional quantifiers.
+    backend : {"auto", "numpy", "numba"}
+        ``"numpy"``: cheap propositions first, then the temporal proposition on the pairs
+        where they are non-zero, with the mean memberships from sorted values and prefix
+        sums. ``"numba"``: the same pruned evaluation compiled (one pass over the pairs,
+        point loops; needs numba). ``"auto"``: numba when installed, else numpy. All agree
+        with :func:`dof_reference` to rounding.
     chunk : int
-        Pairs evaluated at once in the temporal proposition (bounds memory).
+        Pairs evaluated at once in the temporal proposition (numpy backend; bounds memory).
 
     Returns
     -------
     (R, n) float64 in [0, 1].
     """
-    pb = prepare_batch(batch)
     if rows is not None:
         rules = rules.take(rows)
-    _check(rules, pb.batch)
+    raw = batch.batch if isinstance(batch, PreparedBatch) else batch
+    _check(rules, raw)
+    if backend == "auto":
+        backend = "numba" if _numba_kernel() is not None else "numpy"
+    if backend == "numba":
+        return _dof_matrix_numba(rules, raw, slope)
+    if backend != "numpy":
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'numba', not {backend!r}")
+    pb = prepare_batch(batch)
     b = pb.batch
     R, n = len(rules), len(b)
     # cheap propositions (5)-(7): gap on every pair, nPoints and width only where the
@@ -458,6 +501,125 @@ def update_dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch,
         idx = np.flatnonzero(idx)
     if idx.size:
         out[idx] = dof_matrix(rules, batch, rows=idx, slope=slope)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled backend (numba, optional): the same pruned evaluation, one pass over the pairs
+# --------------------------------------------------------------------------------------------
+
+def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_s, q_tau,
+                   f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """out[r, i] = DOF of rule r on segment i (Eq. 10–14, DESIGN §5 and the missing-lag
+    decision), cheap propositions first; compiled by numba."""
+    n = gap.shape[0]
+    R = window.shape[0]
+    L = pnew.shape[2]
+    for i in range(n):
+        g = gap[i]
+        k = float(npts[i])
+        wd = width[i]
+        for r in range(R):
+            c = _mu_k(g, t_gap[r, 0], t_gap[r, 1], t_gap[r, 2], t_gap[r, 3])
+            if c <= 0.0:
+                continue
+            c = min(c, _mu_k(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]))
+            if c <= 0.0:
+                continue
+            c = min(c, _mu_k(wd, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+            if c <= 0.0 or npts[i] == 0:
+                continue
+            w = window[r]
+            a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+            num = 0.0
+            den = 0.0
+            best = 0.0
+            worst = 1.0
+            seen = False
+            for j in range(L):
+                m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                if m <= 0.0:
+                    continue
+                tot = 0.0
+                ok = True
+                for h in range(npts[i]):
+                    v = pnew[i, w, j, h]
+                    if not math.isfinite(v):
+                        ok = False
+                        break
+                    tot += _mu_k(v, a, b, cc, d)
+                if not ok:
+                    continue  # lag outside the support (no reference grid yet)
+                fs = _q_k(tot / k, q_s[r], slope)  # Eq. 11
+                seen = True
+                x = min(fs, m)
+                num += x
+                den += m
+                best = max(best, x)
+                worst = min(worst, max(fs, 1.0 - m))
+            if not seen:
+                continue
+            qt = q_tau[r]
+            if qt <= 0.0:
+                dt = best  # Eq. 13
+            elif qt >= 1.0:
+                dt = worst  # Eq. 14
+            else:
+                dt = _q_k(num / den, qt, slope)  # Eq. 12
+            out[r, i] = min(c, dt)
+
+
+def _mu_k(x: float, a: float, b: float, c: float, d: float) -> float:  # pragma: no cover
+    if b <= x <= c:
+        return 1.0
+    if a < x < b:
+        return (x - a) / (b - a)
+    if c < x < d:
+        return (d - x) / (d - c)
+    return 0.0
+
+
+def _q_k(p: float, q: float, slope: float) -> float:  # pragma: no cover
+    if p <= q - slope:
+        return 0.0
+    if p >= q:
+        return 1.0
+    return (p - (q - slope)) / slope
+
+
+_KERNEL: list[Any] = []
+
+
+def _numba_kernel() -> Any:
+    """The compiled kernel, or None without numba (compiled once, cached on disk)."""
+    if not _KERNEL:
+        try:
+            import numba
+        except ImportError:
+            _KERNEL.append(None)
+        else:
+            global _mu_k, _q_k
+            _mu_k = numba.njit(cache=True, inline="always")(_mu_k)
+            _q_k = numba.njit(cache=True, inline="always")(_q_k)
+            _KERNEL.append(numba.njit(cache=True)(_dof_kernel_py))
+    return _KERNEL[0]
+
+
+def _dof_matrix_numba(rules: RuleArrays, b: SegmentBatch, slope: float) -> np.ndarray:
+    kernel = _numba_kernel()
+    if kernel is None:
+        raise ValueError("backend 'numba' needs numba installed")
+    out = np.zeros((len(rules), len(b)))
+    if len(rules) == 0 or len(b) == 0:
+        return out
+    f64 = np.float64
+    kernel(np.ascontiguousarray(b.gap, f64), np.ascontiguousarray(b.n_points, np.int64),
+           np.ascontiguousarray(b.width, f64), np.ascontiguousarray(b.pnew, f64),
+           np.ascontiguousarray(rules.gap, f64), np.ascontiguousarray(rules.n_points, f64),
+           np.ascontiguousarray(rules.width, f64), np.ascontiguousarray(rules.window, np.int64),
+           np.ascontiguousarray(rules.f_s, f64), np.ascontiguousarray(rules.q_s, f64),
+           np.ascontiguousarray(rules.q_tau, f64), np.ascontiguousarray(rules.f_tau, f64),
+           float(slope), out)
     return out
 
 
@@ -531,13 +693,15 @@ class QFTRClassifier:
 
     ``rules`` is a :class:`RuleArrays` or a :class:`detection.rules.RuleBase` (whose method
     options are used unless ``weights`` / ``aggregation`` are given). Defaults: weights
-    ``"W"``, aggregation ``"A"`` (the paper's best method, TAW).
+    ``"W"``, aggregation ``"A"`` (the paper's best method, TAW). ``backend`` is passed to
+    :func:`dof_matrix`.
     """
 
     rules: Any
     weights: str | None = None
     aggregation: str | None = None
     slope: float | None = None
+    backend: str = "auto"
     rule_arrays: RuleArrays = field(init=False)
 
     def __post_init__(self) -> None:
@@ -554,7 +718,8 @@ class QFTRClassifier:
 
     def dof_matrix(self, batch: SegmentBatch | PreparedBatch) -> np.ndarray:
         """(R, n) DOF of every rule on every segment of ``batch``."""
-        return dof_matrix(self.rule_arrays, batch, slope=float(self.slope))  # type: ignore[arg-type]
+        return dof_matrix(self.rule_arrays, batch, slope=float(self.slope),  # type: ignore[arg-type]
+                          backend=self.backend)
 
     def classify(self, batch: SegmentBatch | PreparedBatch) -> Classification:
         """Classify every segment of ``batch`` (Eq. 25–26)."""

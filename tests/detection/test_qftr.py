@@ -169,15 +169,39 @@ def test_missing_lags_are_outside_the_support() -> None:
 
 # ------------------------------------------------------------------ vectorized == reference
 
+try:
+    import numba  # noqa: F401
+    BACKENDS = ["numpy", "numba"]
+except ImportError:  # pragma: no cover
+    BACKENDS = ["numpy"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @SETTINGS
 @given(seed=st.integers(0, 2**32 - 1), quantized=st.booleans())
-def test_dof_matrix_agrees_with_reference(seed: int, quantized: bool) -> None:
+def test_dof_matrix_agrees_with_reference(backend: str, seed: int, quantized: bool) -> None:
     rules, batch = _case(seed, quantized)
-    fast = dof_matrix(rules, batch)
+    fast = dof_matrix(rules, batch, backend=backend)
     ref = dof_reference(rules, batch)
     assert fast.shape == (len(rules), len(batch))
     np.testing.assert_allclose(fast, ref, atol=1e-9, rtol=0)
     assert np.all((fast >= 0) & (fast <= 1))
+
+
+def test_backends_agree_on_a_large_population() -> None:
+    rng = np.random.default_rng(11)
+    rules = random_rules(rng, 60, 5, 10)
+    rules.gap[::2] = (-1, 0, 2, 3)
+    batch = random_batch(rng, 150, 5, 10, 16)
+    results = [dof_matrix(rules, prepare_batch(batch), backend=b) for b in BACKENDS]
+    assert np.mean(results[0] > 0) > 0.05  # the temporal part is exercised
+    for r in results[1:]:
+        np.testing.assert_allclose(r, results[0], atol=1e-12, rtol=0)
+    with pytest.raises(ValueError, match="backend must be"):
+        dof_matrix(rules, batch, backend="gpu")
+    bad = SegmentBatch(batch.gap, batch.n_points + 100, batch.width, batch.pnew)
+    with pytest.raises(ValueError, match="n_points out of range"):
+        dof_matrix(rules, bad)
 
 
 @SETTINGS
