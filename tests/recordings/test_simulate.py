@@ -444,3 +444,32 @@ def test_a_run_pickles_for_worker_processes():
     again = pickle.loads(pickle.dumps(run))
     assert np.array_equal(run.frame(7).scans[0].ranges, again.frame(7).scans[0].ranges, equal_nan=True)
     assert again.frame(7).truth.legs == run.frame(7).truth.legs
+
+
+def test_world_clearance_matches_a_loop_reference():
+    from recordings.simulate.world import WorldBuilder
+
+    rng = np.random.default_rng(4)
+    b = WorldBuilder("t")
+    for x0, y0, x1, y1 in rng.uniform(-5, 5, (8, 4)):
+        b.polyline([(x0, y0), (x1, y1)])
+    for x, y in rng.uniform(-5, 5, (6, 2)):
+        b.circle(float(x), float(y), float(rng.uniform(0.02, 0.3)), "bin")
+    world = b.build()
+    pts = rng.uniform(-6, 6, (50, 2))
+    dist, normal = world.nearest(pts)
+    for p, d, n in zip(pts, dist, normal):
+        best, best_n = math.inf, None
+        for x0, y0, x1, y1 in world.segments:
+            ex, ey = x1 - x0, y1 - y0
+            u = min(1.0, max(0.0, ((p[0] - x0) * ex + (p[1] - y0) * ey) / (ex * ex + ey * ey)))
+            cx, cy = x0 + u * ex, y0 + u * ey
+            dd = math.hypot(p[0] - cx, p[1] - cy)
+            if dd < best:
+                best, best_n = dd, ((p[0] - cx) / dd, (p[1] - cy) / dd)
+        for cx, cy, r in world.circles:
+            dd = math.hypot(p[0] - cx, p[1] - cy)
+            if dd - r < best:
+                best, best_n = dd - r, ((p[0] - cx) / dd, (p[1] - cy) / dd)
+        assert abs(d - best) < 1e-12
+        assert np.allclose(n, best_n, atol=1e-9)
