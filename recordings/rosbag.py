@@ -797,26 +797,33 @@ def write_bag(path: str | os.PathLike[str], frames: Iterable[Frame], *, overwrit
         raise RecordingError(f"{p}: exists already (pass overwrite=True to replace it)")
     if not p.parent.is_dir():
         raise RecordingError(f"{p}: folder {p.parent} does not exist")
-    tmp = p.with_name(f".{p.name}.partial")
-    _remove(tmp)
+    # written inside a hidden folder beside the target, under the target's own name (a ROS2
+    # bag names its storage file after its folder), then moved into place
+    work = p.with_name(f".{p.name}.partial")
+    _remove(work)
+    work.mkdir()
+    tmp = work / p.name
     count = 0
+
+    def finish() -> None:
+        w.close()
+        _remove(p)
+        os.replace(tmp, p)
+        work.rmdir()
+
     try:
         w = _BagWriter(tmp, ros, storage)
     except (W1Error, W2Error, OSError) as exc:
+        _remove(work)
         raise RecordingError(f"{p}: cannot write: {exc}") from None
     try:
         for frame in frames:
             w.frame(frame, p)
             count += 1
     except BaseException:
-        w.close()
-        _remove(p)
-        os.replace(tmp, p)
+        finish()
         raise
-    w.close()
-    if p.exists():
-        _remove(p)
-    os.replace(tmp, p)
+    finish()
     return count
 
 

@@ -455,3 +455,14 @@ def test_string_ids_are_numbered_in_order(tmp_path):
     b.close()
     frames = read_all(path, truth_topic="/named", truth_frame="robot")
     assert [sorted((p.id, p.y) for p in f.truth.persons) for f in frames] == [[(0, 0.0), (1, 1.0)]] * 3
+
+
+@pytest.mark.parametrize("name", ["r2", "r2.mcap"])
+def test_truncated_ros2_storage(tmp_path, name):
+    write_run(tmp_path / name, make_frames(4))
+    files = sorted(p for p in (tmp_path / name).iterdir() if p.name != "metadata.yaml")
+    assert [p.name for p in files] == [f"{name}.db3" if name == "r2" else f"{name}.mcap"]
+    data = files[0].read_bytes()
+    files[0].write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match=rf"{name}: corrupt or truncated bag"):
+        read_all(tmp_path / name)
