@@ -12,6 +12,7 @@ that starts at the first frame all share one frame at the start.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Iterator
@@ -118,14 +119,18 @@ class SimRun:
         ns = int(round(p.start_stamp * 1e9)) + np.round(np.arange(n_frames) * (1e9 / p.rate_hz)).astype(np.int64)
         self.stamps = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000) * 1e-9
         self.lasers: tuple[LaserSpec, ...] = default_lasers(p.lasers, p.resolution_deg, p.range_max)
-        self.path = f"sim:{self.scenario}?seed={self.seed}"
+        # the same notation as ``qftrack examples sim:SCENARIO:SEED:DURATION``
+        self.path = f"sim:{self.scenario}:{self.seed}:{(n_frames - 1) * frame_dt:g}"
+        changed = {k: v for k, v in dataclasses.asdict(p).items()
+                   if k != "duration" and v != scenario.params().get(k)}
         self.info = RunInfo(
             path=self.path, format="simulated",
             lasers=[LaserInfo(l.topic, l.frame_id, l.beams, round(math.degrees(abs(l.angle_increment) * l.beams), 4))
                     for l in self.lasers],
             frames=n_frames, start=float(self.stamps[0]), end=float(self.stamps[-1]),
             has_odometry=True, has_truth=True, truth_kind="beams",
-            notes=[f"scenario {self.scenario}, seed {self.seed}"])
+            notes=[f"simulated scenario {self.scenario}, seed {self.seed}"
+                   + (", " + ", ".join(f"{k}={v!r}" for k, v in changed.items()) if changed else "")])
         P = self.crowd.persons
         self._leg_ids = np.arange(2 * P, dtype=np.int32)
         self._leg_radius = np.repeat(self.crowd.leg_radius, 2)
