@@ -19,30 +19,31 @@ from detection.rules import RuleBase
 __all__ = ["plot_rule_base"]
 
 
-def _span(t: Sequence[float], lo: float | None = None, hi: float | None = None) -> np.ndarray:
+def _span(t: Sequence[float], lo: float | None = None, hi: float | None = None,
+          fixed: bool = False) -> np.ndarray:
     a, b, c, d = (float(v) for v in t)
     pad = max(0.25 * (d - a), 1e-3 if d == a else 0.0, 0.05 * max(abs(a), abs(d), 1e-3))
     x0, x1 = a - pad, d + pad
     if lo is not None:
-        x0 = max(x0, lo)
+        x0 = lo if fixed else max(x0, lo)
     if hi is not None:
-        x1 = min(x1, hi)
+        x1 = hi if fixed else min(x1, hi)
     # include the vertices themselves so that vertical edges are drawn vertical
     return np.unique(np.concatenate([np.linspace(x0, x1, 400),
                                      [v for v in (a, b, c, d) if x0 <= v <= x1]]))
 
 
 def _draw_trap(ax, t: Sequence[float], label: str, *, lo: float | None = None,  # type: ignore[no-untyped-def]
-               hi: float | None = None, unit: str = "", discrete: bool = False) -> None:
-    x = _span(t, lo, hi)
+               hi: float | None = None, unit: str = "", discrete: bool = False,
+               fixed: bool = False) -> None:
+    x = _span(t, lo, hi, fixed)
     a, b, c, d = (float(v) for v in t)
     # left closed / right closed edges: evaluate just left and right of each vertex
     xs = np.sort(np.concatenate([x, x[(x == a) | (x == d)] - 1e-9, x[(x == b) | (x == c)] + 1e-9]))
     xs = xs[(xs >= x[0]) & (xs <= x[-1])]
     ax.plot(xs, trapezoid(xs, a, b, c, d), color="tab:blue", lw=1.5)
     if discrete:
-        lags = np.arange(max(1, int(np.floor(x[0]))), int(np.ceil(x[-1])) + 1)
-        lags = lags[lags >= 1]
+        lags = np.arange(max(1, int(np.floor(x[0]))), int(np.floor(x[-1])) + 1)
         ax.stem(lags, trapezoid(lags.astype(float), a, b, c, d), linefmt="tab:orange",
                 markerfmt="o", basefmt=" ")
     ax.set_ylim(-0.05, 1.1)
@@ -80,9 +81,10 @@ def plot_rule_base(rule_base: RuleBase, out: str | os.PathLike[str], *,
                    unit="nPoints")
         _draw_trap(ax[2], r.width, "F_width", lo=0.0, hi=max(0.6, 2.0 * r.width[1]),
                    unit="width (m)")
-        _draw_trap(ax[3], r.f_s, f"F_s (window {r.window})", lo=0.0, hi=1.0, unit="P_new")
+        _draw_trap(ax[3], r.f_s, f"F_s (window {r.window})", lo=0.0, hi=1.0, unit="P_new",
+                   fixed=True)
         _draw_trap(ax[4], r.f_tau, "F_τ", lo=0.0, hi=float(rule_base.lags) + 0.5,
-                   unit="lag λ (frames)", discrete=True)
+                   unit="lag λ (frames)", discrete=True, fixed=True)
         ax[5].plot(p, proportional(p, r.q_s, rule_base.slope), label=f"Q_s (q={r.q_s:.2f})")
         if 0.0 < r.q_tau < 1.0:
             ax[5].plot(p, proportional(p, r.q_tau, rule_base.slope), "--",
@@ -94,7 +96,8 @@ def plot_rule_base(rule_base: RuleBase, out: str | os.PathLike[str], *,
         ax[5].set_xlabel("proportion", fontsize=8)
         ax[5].tick_params(labelsize=7)
         ax[5].legend(fontsize=7, loc="lower right")
-    fig.suptitle(f"{len(rule_base)} rules (showing {len(idx)}); weights {rule_base.weights}, "
+    many = "rule" if len(rule_base) == 1 else "rules"
+    fig.suptitle(f"{len(rule_base)} {many} (showing {len(idx)}); weights {rule_base.weights}, "
                  f"aggregation {rule_base.aggregation}", fontsize=10)
     fig.tight_layout()
     path = Path(out)

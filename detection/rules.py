@@ -405,7 +405,8 @@ def describe_rules(rule_base: RuleBase) -> str:
     lines = []
     if rule_base.description:
         lines.append(rule_base.description)
-    lines.append(f"{len(rule_base)} rules; method: weights {rule_base.weights}, aggregation "
+    many = "rule" if len(rule_base) == 1 else "rules"
+    lines.append(f"{len(rule_base)} {many}; method: weights {rule_base.weights}, aggregation "
                  f"{rule_base.aggregation}; lags Λ = {rule_base.lags}, windows w = 0.."
                  f"{rule_base.windows}; quantifier slope {rule_base.slope:g}")
     if rule_base.provenance:
