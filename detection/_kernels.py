@@ -22,21 +22,24 @@ except ImportError:  # pragma: no cover
 AVAILABLE = numba is not None
 
 
-def _trace_update_py(grid, seen, token, origins, hits, cell_size, free_margin, i0, j0,
-                     l_free, l_occ, l_min, l_max):  # pragma: no cover - compiled below
-    """Inverse sensor model on ``grid`` (N × N float32 log-odds), once per cell per scan,
-    hits first (they win), then the cells crossed by each beam (samples every cell side up
-    to ``free_margin`` short of the hit). ``seen`` (N × N int32) marks the cells done in this
-    scan with ``token``."""
+def _trace_update_py(grid, seen, token, origins, hits, weak, cell_size, free_margin, i0, j0,
+                     l_free, l_occ, l_occ_weak, l_min, l_max):  # pragma: no cover - compiled below
+    """Inverse sensor model on ``grid`` (N × N float32 log-odds), once per cell per scan:
+    hits first (they win; strong hits before ``weak`` ones, which add ``l_occ_weak``), then
+    the cells crossed by each beam (samples every cell side up to ``free_margin`` short of
+    the hit). ``seen`` (N × N int32) marks the cells done in this scan with ``token``."""
     n = grid.shape[0]
     nb = hits.shape[0]
-    for b in range(nb):
-        ci = int(math.floor(hits[b, 0] / cell_size)) - i0
-        cj = int(math.floor(hits[b, 1] / cell_size)) - j0
-        if 0 <= ci < n and 0 <= cj < n and seen[ci, cj] != token:
-            seen[ci, cj] = token
-            v = grid[ci, cj] + l_occ
-            grid[ci, cj] = v if v < l_max else l_max
+    for rnd in range(2):
+        for b in range(nb):
+            if weak[b] != rnd:
+                continue
+            ci = int(math.floor(hits[b, 0] / cell_size)) - i0
+            cj = int(math.floor(hits[b, 1] / cell_size)) - j0
+            if 0 <= ci < n and 0 <= cj < n and seen[ci, cj] != token:
+                seen[ci, cj] = token
+                v = grid[ci, cj] + (l_occ if rnd == 0 else l_occ_weak)
+                grid[ci, cj] = v if v < l_max else l_max
     for b in range(nb):
         dx = hits[b, 0] - origins[b, 0]
         dy = hits[b, 1] - origins[b, 1]

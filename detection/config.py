@@ -48,6 +48,9 @@ class DetectionConfig:
         A hit is strong (0.99): one hit turns a free cell occupied, so a leg stepping into
         free space has a high P_occ(t) and therefore a high P_new (Eq. 1), while a static
         object newly seen (P_occ(t') = 0.5, unknown) gets about half of that.
+    p_occ_isolated
+        Probability of the hit cell of a return isolated by range jumps on both sides (a
+        single-beam segment: most often a mixed pixel at a depth edge).
     p_min, p_max
         Clamp of every cell's probability (keeps cells able to change, paper §3).
     free_margin
@@ -73,6 +76,7 @@ class DetectionConfig:
     recenter_distance: float = 3.0
     p_occ: float = 0.99
     p_free: float = 0.27
+    p_occ_isolated: float = 0.8
     p_min: float = 0.03
     p_max: float = 0.97
     free_margin: float = 0.025
@@ -109,7 +113,7 @@ class DetectionConfig:
             raise bad("default_window", f"must be <= windows ({self.windows})")
         if self.candidate_min_points < 1 or self.candidate_min_points > self.candidate_max_points:
             raise bad("candidate_min_points", "must be in [1, candidate_max_points]")
-        for name in ("p_occ", "p_free", "p_min", "p_max"):
+        for name in ("p_occ", "p_free", "p_min", "p_max", "p_occ_isolated"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 < v < 1):
                 raise bad(name, "must be a probability strictly between 0 and 1")

@@ -143,7 +143,9 @@ class PeopleDetector:
             flags.append("time_backwards")
             self.grids.reset()
         hits_world, origins_world = _beams_world(frame, scan, pose)
-        if self.grids.update(pose, origins_world, hits_world):
+        isolated = np.zeros(len(scan), bool)
+        isolated[segs.first_beam[segs.n_points == 1]] = True
+        if self.grids.update(pose, origins_world, hits_world, isolated[scan.valid]):
             flags.append("grid_reset")
         self._last_stamp = frame.stamp
         if not scan.valid.any():

@@ -42,7 +42,8 @@ def sigmoid(l: np.ndarray) -> np.ndarray:
 
 
 def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_margin: float,
-               grid_origin: tuple[int, int], n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+               grid_origin: tuple[int, int], n_cells: int,
+               weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat indices of the cells crossed (free) and hit (occupied) by each beam.
 
     Samples lie at ``k·cell_size``, ``k = 0..⌈(r − free_margin)/cell_size⌉ − 1`` from the
@@ -60,18 +61,22 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
 
     Returns
     -------
-    (free, occupied) : int64 arrays of flat indices ``(i − i0) * n_cells + (j − j0)``.
+    (free, occupied, occupied_weak) : int64 arrays of flat indices
+        ``(i − i0) * n_cells + (j − j0)``; the hits of beams flagged ``weak`` are in the third.
     """
     i0, j0 = grid_origin
     hit_ij = np.floor(hits / cell_size).astype(np.int64) - (i0, j0)
     inside = ((hit_ij >= 0) & (hit_ij < n_cells)).all(axis=1)
-    occupied = hit_ij[inside, 0] * n_cells + hit_ij[inside, 1]
+    weak = np.zeros(hits.shape[0], bool) if weak is None else np.asarray(weak, bool)
+    strong_in, weak_in = inside & ~weak, inside & weak
+    occupied = hit_ij[strong_in, 0] * n_cells + hit_ij[strong_in, 1]
+    occupied_weak = hit_ij[weak_in, 0] * n_cells + hit_ij[weak_in, 1]
     d = hits - origins
     r = np.hypot(d[:, 0], d[:, 1])
     counts = np.ceil(np.maximum(r - free_margin, 0.0) / cell_size).astype(np.int64)
     total = int(counts.sum())
     if total == 0:
-        return np.zeros(0, np.int64), occupied
+        return np.zeros(0, np.int64), occupied, occupied_weak
     # in cell units: sample k of beam b is at o_b / c − (i0, j0) + k · u_b
     scale = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 0.0)
     ux, uy = d[:, 0] * scale, d[:, 1] * scale
@@ -83,7 +88,7 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
     py = np.repeat(oy, counts) + k * np.repeat(uy, counts)
     keep = (px >= 0) & (px < n_cells) & (py >= 0) & (py < n_cells)
     free = px[keep].astype(np.int64) * n_cells + py[keep].astype(np.int64)
-    return free, occupied
+    return free, occupied, occupied_weak
 
 
 class OccupancyGrids:
@@ -103,6 +108,7 @@ class OccupancyGrids:
         self.n_cells = c.grid_cells
         self.lags = int(c.lags)
         self.l_occ = logit(c.p_occ)
+        self.l_occ_weak = logit(c.p_occ_isolated)
         self.l_free = logit(c.p_free)
         self.l_min = logit(c.p_min)
         self.l_max = logit(c.p_max)
@@ -121,6 +127,7 @@ class OccupancyGrids:
         self._pose: tuple[float, float, float] | None = None
         self.origin = (0, 0)
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
+        self._last_weak = np.zeros(0, bool)
 
     @property
     def available_lags(self) -> int:
@@ -227,8 +234,12 @@ class OccupancyGrids:
         self.origin = (ci, cj)
 
     def update(self, pose: tuple[float, float, float], origins: np.ndarray,
-               hits: np.ndarray) -> bool:
+               hits: np.ndarray, weak: np.ndarray | None = None) -> bool:
         """Add one scan: world beam origins and end points (valid beams only), robot pose.
+
+        ``weak`` flags beams whose hit counts with ``p_occ_isolated`` instead of ``p_occ``
+        (the detector flags returns isolated by range jumps on both sides: likely mixed
+        pixels); a cell hit by a strong and a weak beam counts as strongly hit.
 
         Returns
         -------
@@ -245,6 +256,10 @@ class OccupancyGrids:
                                  f"match field 'origins' {origins.shape}")
         if not (np.isfinite(origins).all() and np.isfinite(hits).all()):
             raise DetectionError("occupancy grid: field 'hits': non-finite beam end points")
+        weak = np.zeros(hits.shape[0], bool) if weak is None else np.asarray(weak, bool)
+        if weak.shape != (hits.shape[0],):
+            raise DetectionError(f"occupancy grid: field 'weak': shape {weak.shape}, need "
+                                 f"({hits.shape[0]},)")
         jumped = self.is_jump((x, y, th))
         if jumped:
             self.reset()
@@ -263,18 +278,24 @@ class OccupancyGrids:
                 self._token = 1
             i0, j0 = self.origin
             trace_update(self._ring[new], self._seen, np.int32(self._token), origins, hits,
-                         self.cell_size, float(self.config.free_margin), i0, j0,
-                         np.float32(self.l_free), np.float32(self.l_occ),
-                         np.float32(self.l_min), np.float32(self.l_max))
+                         weak.astype(np.uint8), self.cell_size, float(self.config.free_margin),
+                         i0, j0, np.float32(self.l_free), np.float32(self.l_occ),
+                         np.float32(self.l_occ_weak), np.float32(self.l_min),
+                         np.float32(self.l_max))
         else:
-            free, occ = beam_cells(origins, hits, self.cell_size, self.config.free_margin,
-                                   self.origin, self.n_cells)
+            free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
+                                             self.config.free_margin, self.origin, self.n_cells,
+                                             weak)
             flat = self._ring[new].reshape(-1)
-            before = flat[occ]
-            # each crossed cell once (repeated indices write one value), then hits win
+            before, before_weak = flat[occ], flat[occ_weak]
+            # each crossed cell once (repeated indices write one value), then hits win,
+            # strong hits over weak ones
             flat[free] = np.maximum(flat[free] + np.float32(self.l_free), np.float32(self.l_min))
-            flat[occ] = np.minimum(before + np.float32(self.l_occ), np.float32(self.l_max))
+            lmax = np.float32(self.l_max)
+            flat[occ_weak] = np.minimum(before_weak + np.float32(self.l_occ_weak), lmax)
+            flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
         self._last_beams = (origins, hits)
+        self._last_weak = weak
         return jumped
 
     def push_logodds(self, logodds: np.ndarray) -> None:
@@ -291,12 +312,15 @@ class OccupancyGrids:
         self._slot = new
         self._count += 1
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
+        self._last_weak = np.zeros(0, bool)
 
     def scan_probability(self) -> np.ndarray:
         """The grid of the last scan alone (paper Fig. 2a): p_free, p_occ or 0.5 (unknown)."""
         out = np.full(self.n_cells * self.n_cells, 0.5)
-        free, occ = beam_cells(*self._last_beams, self.cell_size, self.config.free_margin,
-                               self.origin, self.n_cells)
+        free, occ, occ_weak = beam_cells(*self._last_beams, self.cell_size,
+                                         self.config.free_margin, self.origin, self.n_cells,
+                                         self._last_weak)
         out[free] = self.config.p_free
+        out[occ_weak] = self.config.p_occ_isolated
         out[occ] = self.config.p_occ
         return out.reshape(self.n_cells, self.n_cells)

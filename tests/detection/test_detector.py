@@ -118,3 +118,23 @@ def test_single_beam_segment_is_a_candidate():
     assert [s.n_points for s in d.segments] == [1]
     assert d.segments[0].is_candidate and d.segments[0].width == 0.0
     assert d.batch.pnew.shape == (1, 5, 10, 1)
+
+
+@pytest.mark.parametrize("scenario", ["office", "hall"])
+def test_simulated_runs_prefilter_keeps_every_true_leg_and_pnew_separates(scenario):
+    from recordings.simulate import simulate
+    det = PeopleDetector()
+    mp, rest, legs = [], [], 0
+    for f in simulate(scenario, seed=5, duration=4.0):
+        d = det.detect(f, f.truth.robot_pose)
+        for s in d.segments:
+            if s.true_class in ("mp", "sp"):
+                legs += 1
+                assert s.is_candidate, (f.index, s)  # the size prefilter never drops a leg
+            if s.is_candidate and not math.isnan(s.average_pnew) and s.n_points >= 2:
+                (mp if s.true_class == "mp" else rest).append(s.average_pnew)
+    assert legs > 100 and len(mp) > 30
+    # rank separation (ROC AUC) of average_pnew, mp vs the rest, on multi-point segments
+    mp_a, rest_a = np.array(mp), np.array(rest)
+    auc = (mp_a[:, None] > rest_a[None, :]).mean() + 0.5 * (mp_a[:, None] == rest_a[None, :]).mean()
+    assert auc > 0.9

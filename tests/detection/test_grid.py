@@ -14,17 +14,18 @@ from detection.grid import OccupancyGrids, logit, sigmoid
 ENGINES = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed"))]
 
 
-def reference_update(logodds, origin, n, cfg, origins, hits):
+def reference_update(logodds, origin, n, cfg, origins, hits, weak=None):
     """Per beam, walk samples every cell side up to free_margin short of the hit: crossed
-    cells (not the beam's own hit cell) are free, the hit cell occupied; each cell changes
-    once per scan, hits win; clamp."""
+    cells (not the beam's own hit cell) are free, the hit cell occupied (weakly for a weak
+    beam); each cell changes once per scan, hits win, strong hits over weak ones; clamp."""
     c = cfg.cell_size
     step = c
-    free, occ = set(), set()
-    for (ox, oy), (hx, hy) in zip(origins, hits):
+    free, occ, occ_weak = set(), set(), set()
+    weak = [False] * len(hits) if weak is None else weak
+    for (ox, oy), (hx, hy), wk in zip(origins, hits, weak):
         hit = (math.floor(hx / c) - origin[0], math.floor(hy / c) - origin[1])
         if 0 <= hit[0] < n and 0 <= hit[1] < n:
-            occ.add(hit)
+            (occ_weak if wk else occ).add(hit)
         r = float(np.hypot(hx - ox, hy - oy))
         ux, uy = (hx - ox) / r, (hy - oy) / r
         for k in range(math.ceil(max(r - cfg.free_margin, 0) / step)):
@@ -33,8 +34,10 @@ def reference_update(logodds, origin, n, cfg, origins, hits):
             if cell != hit and 0 <= cell[0] < n and 0 <= cell[1] < n:
                 free.add(cell)
     out = logodds.astype(np.float64).copy()
-    for cell in free - occ:
+    for cell in free - occ - occ_weak:
         out[cell] = max(out[cell] + logit(cfg.p_free), logit(cfg.p_min))
+    for cell in occ_weak - occ:
+        out[cell] = min(out[cell] + logit(cfg.p_occ_isolated), logit(cfg.p_max))
     for cell in occ:
         out[cell] = min(out[cell] + logit(cfg.p_occ), logit(cfg.p_max))
     return out
@@ -53,7 +56,8 @@ def _random_scan(rng, pose, n=90):
 @pytest.mark.parametrize("seed", range(4))
 def test_update_matches_reference(seed, engine):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3, engine=engine)
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3, engine=engine,
+                          p_occ=0.9, p_occ_isolated=0.7)
     g = OccupancyGrids(cfg)
     pose = (0.0, 0.0, 0.0)
     expected = None
@@ -61,10 +65,11 @@ def test_update_matches_reference(seed, engine):
     for k in range(5):
         pose = (pose[0] + rng.normal(0, 0.05), pose[1] + rng.normal(0, 0.05), pose[2] + rng.normal(0, 0.2))
         origins, hits = _random_scan(rng, pose)
+        weak = rng.random(len(hits)) < 0.3
         before = None if k == 0 else g.logodds(0).astype(np.float64)
-        g.update(pose, origins, hits)
+        g.update(pose, origins, hits, weak)
         prev = np.zeros((g.n_cells,) * 2) if before is None else before
-        expected = reference_update(prev, g.origin, g.n_cells, cfg, origins, hits)
+        expected = reference_update(prev, g.origin, g.n_cells, cfg, origins, hits, weak)
         got = g.logodds(0).astype(np.float64)
         diff = ~np.isclose(got, expected, atol=1e-5)
         mismatched += int(diff.sum())
@@ -133,6 +138,8 @@ def test_bad_input():
         g.logodds(0)
     g.update((0, 0, 0), np.zeros((0, 2)), np.zeros((0, 2)))  # a scan with no valid beam
     assert (g.probability() == 0.5).all()
+    with pytest.raises(DetectionError, match="field 'weak'"):
+        g.update((0, 0, 0), np.zeros((2, 2)), np.ones((2, 2)), np.ones(3, bool))
     with pytest.raises(DetectionError, match="field 'logodds'"):
         g.push_logodds(np.zeros((3, 3)))
     with pytest.raises(DetectionError, match="recenter_distance"):

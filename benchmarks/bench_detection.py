@@ -1,0 +1,161 @@
+"""Detection front end: quality of average_pnew and speed against KISS-ICP (issue 4's bar).
+
+    python benchmarks/bench_detection.py [--duration 20] [--seed 1] [--scenarios office,hall]
+
+Prints, per simulated scenario:
+
+* ROC AUC of ``average_pnew`` (Eq. 16, default window) separating the segments of moving
+  people's legs (``mp``) from every other candidate segment (``sp`` legs, static objects,
+  mixed pixels), with ground-truth poses and with ``kiss`` poses; also with candidates of at
+  least two points (single-beam segments are mostly the simulator's mixed pixels), and the
+  number of true leg segments the coarse size prefilter dropped (must be 0);
+* per-frame time of the whole front end (``PeopleDetector.detect``: merge, segmentation,
+  features, grid update, P_new patterns of the candidates, summaries, truth classes,
+  records) with the numba and the numpy engine, and of ``KissICP.register_frame`` on the same
+  scans (720 beams), measured interleaved frame by frame in one run (wall-clock medians and
+  process CPU time per frame, the latter insensitive to other processes on a shared
+  machine); ratios detect / KISS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def auc(pos: list[float], neg: list[float]) -> float:
+    """Mann–Whitney ROC AUC (ties count one half)."""
+    from scipy.stats import rankdata
+    if not pos or not neg:
+        return float("nan")
+    r = rankdata(np.concatenate([pos, neg]))
+    n1 = len(pos)
+    return float((r[:n1].sum() - n1 * (n1 + 1) / 2) / (n1 * len(neg)))
+
+
+def kiss_config(threads: int):
+    from kiss_icp.config import KISSConfig
+    cfg = KISSConfig()
+    cfg.mapping.voxel_size = 0.1
+    cfg.data.deskew = False
+    cfg.data.max_range = 30.0
+    cfg.data.min_range = 0.0
+    cfg.registration.max_num_threads = threads
+    return cfg
+
+
+def kiss_poses(frames):
+    """Robot poses from KISS-ICP: the odometry package's LaserOdometry('kiss') when present,
+    else KissICP on the merged scan directly (wheel odometry as the initial guess)."""
+    try:
+        from odometry import LaserOdometry
+    except ImportError:
+        LaserOdometry = None
+    if LaserOdometry is not None:
+        odo = LaserOdometry(mode="kiss")
+        return [tuple(float(v) for v in odo.register(f).pose) for f in frames], "odometry.LaserOdometry"
+    from kiss_icp.kiss_icp import KissICP
+    icp = KissICP(kiss_config(0))
+    out = []
+    for f in frames:
+        m = f.merged()
+        xy = m.xy[m.valid]
+        icp.register_frame(np.column_stack((xy, np.zeros(len(xy)))), np.zeros(len(xy)))
+        T = icp.last_pose
+        out.append((float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))))
+    return out, "kiss_icp.KissICP (direct)"
+
+
+def quality(frames, poses):
+    from detection import PeopleDetector
+    det = PeopleDetector()
+    pos, neg, pos2, neg2 = [], [], [], []
+    dropped = 0
+    for f, p in zip(frames, poses):
+        d = det.detect(f, p)
+        for s in d.segments:
+            if not s.is_candidate:
+                dropped += s.true_class in ("mp", "sp")
+                continue
+            if np.isnan(s.average_pnew):
+                continue
+            (pos if s.true_class == "mp" else neg).append(s.average_pnew)
+            if s.n_points >= 2:
+                (pos2 if s.true_class == "mp" else neg2).append(s.average_pnew)
+    return auc(pos, neg), auc(pos2, neg2), len(pos), len(neg), dropped
+
+
+def speed(frames, poses):
+    from kiss_icp.kiss_icp import KissICP
+
+    from detection import DetectionConfig, PeopleDetector
+    from detection._kernels import AVAILABLE
+    engines = ["numba", "numpy"] if AVAILABLE else ["numpy"]
+    dets = {e: PeopleDetector(DetectionConfig(engine=e)) for e in engines}
+    for e in engines:  # compile / warm up, then start over
+        for f, p in zip(frames[:3], poses[:3]):
+            dets[e].detect(f, p)
+        dets[e].reset()
+    kiss = {th: KissICP(kiss_config(th)) for th in (1, 0)}
+    clouds = []
+    for f in frames:
+        m = f.merged()
+        xy = m.xy[m.valid]
+        clouds.append(np.column_stack((xy, np.zeros(len(xy)))))
+    names = [*engines, "kiss 1 thread", "kiss auto threads"]
+    wall: dict[str, list[float]] = {k: [] for k in names}
+    cpu: dict[str, list[float]] = {k: [] for k in names}
+
+    def timed(name, fn):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        wall[name].append(time.perf_counter() - t)
+        cpu[name].append(time.process_time() - c)
+
+    for f, p, c in zip(frames, poses, clouds):
+        for e in engines:
+            timed(e, lambda: dets[e].detect(f, p))
+        for th, name in ((1, "kiss 1 thread"), (0, "kiss auto threads")):
+            timed(name, lambda: kiss[th].register_frame(c, np.zeros(len(c))))
+    return ({k: 1000 * statistics.median(v) for k, v in wall.items()},
+            {k: 1000 * sum(v) / len(v) for k, v in cpu.items()})
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--scenarios", default="office,hall")
+    args = ap.parse_args()
+    from recordings.simulate import simulate
+    for sc in args.scenarios.split(","):
+        frames = list(simulate(sc, seed=args.seed, duration=args.duration))
+        truth = [f.truth.robot_pose for f in frames]
+        beams = frames[0].merged().__len__()
+        print(f"== {sc}: {len(frames)} frames, {beams} beams, seed {args.seed}")
+        a, a2, npos, nneg, dropped = quality(frames, truth)
+        print(f"  true poses : AUC(average_pnew, mp vs rest) = {a:.4f}   (>= 2 points: {a2:.4f})"
+              f"   mp {npos}, rest {nneg}, true legs dropped by the prefilter: {dropped}")
+        kp, how = kiss_poses(frames)
+        a, a2, npos, nneg, dropped = quality(frames, kp)
+        err = np.hypot(*(np.array(kp)[:, :2] - np.array(truth)[:, :2]).T)
+        print(f"  kiss poses : AUC(average_pnew, mp vs rest) = {a:.4f}   (>= 2 points: {a2:.4f})"
+              f"   [{how}; final position error {err[-1]:.3f} m, max {err.max():.3f} m]")
+        med, cpu = speed(frames, truth)
+        for k in med:
+            line = f"  {k:18s} wall median {med[k]:7.3f} ms   CPU mean {cpu[k]:7.3f} ms"
+            if not k.startswith("kiss"):
+                line += (f"   ratio detect/KISS (1 thread): wall {med[k] / med['kiss 1 thread']:5.2f},"
+                         f" CPU {cpu[k] / cpu['kiss 1 thread']:5.2f};  (auto threads) wall "
+                         f"{med[k] / med['kiss auto threads']:5.2f}")
+            print(line)
+        if "numba" in med:
+            print(f"  numba speed-up over numpy: wall {med['numpy'] / med['numba']:.2f}x, "
+                  f"CPU {cpu['numpy'] / cpu['numba']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
