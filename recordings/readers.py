@@ -252,6 +252,7 @@ class ScanEvent:
     t: float
     scan: LaserScan
     seq: int = 0  # position of the message in its topic
+    source_t: float | None = None  # the recorded stamp when frames are stamped nominally
 
 
 @dataclass
@@ -276,6 +277,7 @@ class _Pending:
     seq: int
     t: float
     scan: LaserScan
+    source_t: float | None = None
 
 
 @dataclass
@@ -300,7 +302,9 @@ class FrameAssembler:
         (a truth message at time t belongs to the frame with ``t_k <= t < t_{k+1}``;
         messages before the first frame go to the first) or ``None`` (no truth).
     nominal_hz
-        When given, frame stamps are ``k / nominal_hz`` (k = the primary message number).
+        When given, frame stamps are ``k / nominal_hz`` (k = the primary message number);
+        a frame whose recorded stamp (``ScanEvent.source_t``) jumped by more than three
+        nominal periods (or went back) gets the flag ``"gap"``.
     has_odometry
         Whether odometry events are expected (frames without a pose get the flag
         ``"no_odometry"``).
@@ -343,7 +347,7 @@ class FrameAssembler:
                         dt = ev.t - pending[-1].t
                         if dt > 0:
                             self._dts.append(dt)
-                    pending.append(_Pending(state["nprim"], ev.t, ev.scan))
+                    pending.append(_Pending(state["nprim"], ev.t, ev.scan, ev.source_t))
                     state["nprim"] += 1
                     yield from emit(False)
                 elif ev.topic in sec:
@@ -413,6 +417,12 @@ class FrameAssembler:
         if truth_evs and truth_evs[-1].has_odometry is False:
             odom = None  # written without odometry: do not interpolate one
         flags: tuple[str, ...] = ("no_odometry",) if odom is None else ()
+        if self.nominal_hz is not None and cur.source_t is not None:
+            # nominal stamps hide gaps of the recording: flag the first frame after one
+            prev = state.get("last_src")
+            if prev is not None and not (0 < cur.source_t - prev <= 3.0 / self.nominal_hz):
+                flags += ("gap",)
+            state["last_src"] = cur.source_t
         truth = None
         if truth_evs:
             trs = [e.truth for e in truth_evs if e.truth is not None]

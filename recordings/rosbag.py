@@ -524,7 +524,8 @@ class BagRun:
             msg = r.deserialize(raw, c.msgtype)
             if topic in self.scan_topics and c.msgtype == LASER_TYPE:
                 ts = self._time(msg, t)
-                yield ScanEvent(topic, ts, self._scan(msg, topic, ts, k), k)
+                src = _stamp(msg.header) if self.stamp_mode == "nominal" else None
+                yield ScanEvent(topic, ts, self._scan(msg, topic, ts, k), k, src)
             elif topic == self.odom_topic:
                 if self.odom_kind == "odom":
                     p = msg.pose.pose

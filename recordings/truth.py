@@ -230,24 +230,27 @@ def infer_leg_motion(frames: Iterable[Frame], window_s: float = 0.5, speed: floa
     person move (a stance leg alone would look static frame to frame), while the sway of
     a standing person stays well below 0.25 m/s. Positions are compared in the world
     (odometry) frame when the robot pose is known, else in the truth's frame (a static
-    robot assumed). Legs with no neighbour on either side keep ``moving=None``.
+    robot assumed). Frames are not compared across a frame flagged ``"gap"`` (a jump in
+    the recording hidden by nominal stamps). Legs with no neighbour on either side keep
+    ``moving=None``.
     """
-    buf: deque[tuple[Frame, np.ndarray | None]] = deque()
+    buf: deque[tuple[Frame, np.ndarray | None, int]] = deque()
     head = 0  # index in buf of the next frame to emit
+    piece = 0  # pieces of the recording between frames flagged "gap"
 
     def needs(f: Frame) -> bool:
         return f.truth is not None and any(g.moving is None for g in f.truth.legs)
 
     def finish(i: int) -> Frame:
-        f, xy = buf[i]
+        f, xy, own = buf[i]
         if xy is None or f.truth is None:
             return f
         t = f.stamp
         sides = []
         for target in (t - window_s, t + window_s):
             best = None
-            for j, (g, gxy) in enumerate(buf):
-                if j == i or gxy is None or not len(gxy):
+            for j, (g, gxy, pc) in enumerate(buf):
+                if j == i or gxy is None or not len(gxy) or pc != own:
                     continue
                 d = abs(g.stamp - target)
                 if best is None or d < best[0]:
@@ -261,7 +264,7 @@ def infer_leg_motion(frames: Iterable[Frame], window_s: float = 0.5, speed: floa
                 continue
             moving = None
             for j in sides:
-                g, gxy = buf[j]
+                g, gxy, _ = buf[j]
                 assert gxy is not None
                 dist = np.hypot(gxy[:, 0] - xy[k, 0], gxy[:, 1] - xy[k, 1])
                 m = int(np.argmin(dist))
@@ -273,7 +276,9 @@ def infer_leg_motion(frames: Iterable[Frame], window_s: float = 0.5, speed: floa
 
     for frame in frames:
         xy = _leg_xy(frame) if frame.truth is not None and frame.truth.legs else None
-        buf.append((frame, xy))
+        if "gap" in frame.flags:
+            piece += 1
+        buf.append((frame, xy, piece))
         while head < len(buf) and buf[-1][0].stamp >= buf[head][0].stamp + window_s:
             f = buf[head][0]
             yield finish(head) if needs(f) else f

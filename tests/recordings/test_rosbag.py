@@ -330,6 +330,8 @@ def test_posearray_truth_paired_by_order_with_auto_nominal_stamps(tmp_path):
     assert info.has_truth and info.truth_kind == "legs"
     assert any("nominal:7.5" in n for n in info.notes)
     assert [f.stamp for f in frames] == pytest.approx([k / 7.5 for k in range(6)])
+    # the jump of the recorded stamps (5.27 -> 20.0) is flagged
+    assert ["gap" in f.flags for f in frames] == [False, False, False, True, False, False]
     assert all(f.truth.frame == "laser:right_laser" for f in frames)
     assert frames[2].truth.legs[0].x == pytest.approx(1.4)
     # the first leg moves 0.2 m per frame (1.5 m/s), the second stays put

@@ -130,6 +130,18 @@ def test_infer_leg_motion():
     assert single[0].truth.legs[0].moving is None  # nothing to compare with
 
 
+def test_infer_leg_motion_does_not_compare_across_gaps():
+    frames = []
+    for i in range(20):
+        x = 1.0 if i < 10 else 1.5  # static in each piece, 0.5 m apart across the glue point
+        frames.append(Frame(i, i / 10, (), truth=FrameTruth(frame="robot", legs=(LegTruth(0, -1, x, 0.0),)),
+                            flags=("gap",) if i == 10 else ()))
+    out = list(infer_leg_motion(frames))
+    assert [f.truth.legs[0].moving for f in out] == [False] * 20
+    glued = [Frame(f.index, f.stamp, (), truth=f.truth) for f in frames]
+    assert any(f.truth.legs[0].moving for f in infer_leg_motion(glued))
+
+
 CSV = """frame,stamp,kind,id,person_id,x,y,moving,frame_name
 0,0.0,person,1,,2.0,0.5,1,world
 0,0.0,leg,3,1,2.1,0.5,,world
