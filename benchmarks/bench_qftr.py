@@ -165,9 +165,11 @@ def bench_population(quick: bool) -> None:
     examples = allb.take(pick)
     positives = np.arange(500)
     pb = prepare_batch(examples)
-    prep = best_of(lambda: prepare_batch(examples), 3)
+    pb.sorted_values  # build once, as the GA does
+    prep = best_of(lambda: prepare_batch(examples).sorted_values, 3)
     print(f"[2] 1000 examples (500 leg, 500 static-object segments; point axis {examples.pnew.shape[3]}), "
-          f"prepare_batch {prep * 1e3:.1f} ms (once per example set)")
+          f"sorted values + prefix sums of the numpy backend {prep * 1e3:.1f} ms (once per example "
+          "set, not in the figures below)")
     R = 200
     pops = {
         "generation 0 (prec triangles)": seeded_population(rng, examples, positives, R, np.ones(R)),
