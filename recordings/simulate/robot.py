@@ -6,12 +6,16 @@ cutting), heading along the path tangent. Its speed follows a stop-and-go schedu
 stops of seeded random lengths, with acceleration limited to ``accel`` m/s².
 
 Wheel odometry integrates the true increments between frames, corrupted by seeded
-noise (the classic odometry motion model): for a true increment of translation ``d`` and
-rotation ``dθ`` in the robot frame, the odometry sees translation ``d·(1 + scale_bias +
-trans_noise·n₁)`` and rotation ``dθ·(1 + rot_noise·n₂) + d·(rot_bias + rot_per_m·n₃)``
-(``n`` standard normal). When the robot stands still the increments are exactly zero, so
-the odometry does not drift; while it moves the error grows. Odometry starts at
-(0, 0, 0), which is also the robot's true first pose in the run's "world" frame.
+noise whose variance grows with the distance driven and the angle turned (so the drift
+does not depend on the frame rate): for a true increment of translation ``d`` (m) and
+rotation ``dθ`` (rad) in the robot frame, the odometry sees translation
+``d·(1 + scale_bias) + trans_noise·sqrt(d)·n₁`` along the true direction and rotation
+``dθ + rot_noise·sqrt(|dθ|)·n₂ + rot_bias·d + rot_per_m·sqrt(d)·n₃`` (``n`` standard
+normal). The defaults give, over 0.5 m, errors of about 2 cm and 1° — the order of real
+wheel odometry (the Freiburg logs in ``shared/data/slam``: 3 cm / 1.7–2.9° over their local
+relations). When the robot stands still the increments are exactly zero, so the odometry
+does not drift; while it moves the error grows. Odometry starts at (0, 0, 0), which is
+also the robot's true first pose in the run's "world" frame.
 """
 
 from __future__ import annotations
@@ -33,11 +37,11 @@ class RobotParams:
     accel: float = 0.5  # m/s²
     moving_fraction: float = 0.0  # of the run's duration
     bouts: int = 3
-    scale_bias: float = 0.01  # relative translation bias
-    trans_noise: float = 0.02  # relative translation noise (per increment)
-    rot_noise: float = 0.02  # relative rotation noise
-    rot_bias: float = 0.01  # rad per metre driven
-    rot_per_m: float = 0.02  # rad per metre driven (noise)
+    scale_bias: float = 0.02  # relative translation bias
+    trans_noise: float = 0.02  # m per sqrt(m) driven
+    rot_noise: float = 0.03  # rad per sqrt(rad) turned
+    rot_bias: float = 0.01  # rad per m driven
+    rot_per_m: float = 0.02  # rad per sqrt(m) driven
 
 
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -144,11 +148,15 @@ def wheel_odometry(true_poses: np.ndarray, params: RobotParams, rng: np.random.G
     inc = relative_pose(true_poses[:-1], true_poses[1:])
     n = rng.standard_normal((T - 1, 3))
     d = np.hypot(inc[:, 0], inc[:, 1])
-    scale = 1.0 + params.scale_bias + params.trans_noise * n[:, 0]
-    dth = inc[:, 2] * (1.0 + params.rot_noise * n[:, 1]) + d * (params.rot_bias + params.rot_per_m * n[:, 2])
+    root = np.sqrt(d)
+    scale = np.where(d > 0, 1.0 + params.scale_bias + params.trans_noise * root * n[:, 0] / np.maximum(d, 1e-300),
+                     1.0)
+    dth = (inc[:, 2] + params.rot_noise * np.sqrt(np.abs(inc[:, 2])) * n[:, 1]
+           + params.rot_bias * d + params.rot_per_m * root * n[:, 2])
     pose = (0.0, 0.0, 0.0)
     for k in range(T - 1):
         # translation along the true increment direction, then the noisy rotation
-        pose = compose(pose, (inc[k, 0] * scale[k], inc[k, 1] * scale[k], float(dth[k])))
+        if d[k] > 0 or dth[k] != 0:  # standing still: the odometry stays exactly where it is
+            pose = compose(pose, (inc[k, 0] * scale[k], inc[k, 1] * scale[k], float(dth[k])))
         out[k + 1] = pose
     return out

@@ -64,7 +64,8 @@ class SimParams:
     moving_fraction : fraction of the run the robot drives.
     bouts : number of driving intervals.
     odom_scale_bias, odom_trans_noise, odom_rot_noise, odom_rot_bias, odom_rot_per_m :
-        wheel-odometry drift model (see ``recordings.simulate.robot``).
+        wheel-odometry drift model (see ``recordings.simulate.robot``): relative scale
+        bias; m/√m; rad/√rad; rad/m; rad/√m.
     clutter : scale of the number of furniture items and bins (0 = none).
     start_stamp : time stamp of the first frame (s).
     """
@@ -92,9 +93,9 @@ class SimParams:
     robot_speed: float = 0.4
     moving_fraction: float = 0.0
     bouts: int = 3
-    odom_scale_bias: float = 0.01
+    odom_scale_bias: float = 0.02
     odom_trans_noise: float = 0.02
-    odom_rot_noise: float = 0.02
+    odom_rot_noise: float = 0.03
     odom_rot_bias: float = 0.01
     odom_rot_per_m: float = 0.02
     clutter: float = 1.0

@@ -473,3 +473,28 @@ def test_world_clearance_matches_a_loop_reference():
                 best, best_n = dd - r, ((p[0] - cx) / dd, (p[1] - cy) / dd)
         assert abs(d - best) < 1e-12
         assert np.allclose(n, best_n, atol=1e-9)
+
+
+def test_odometry_drift_does_not_depend_on_the_frame_rate():
+    from recordings.simulate.robot import RobotParams, wheel_odometry
+
+    def path(rate: float) -> np.ndarray:
+        t = np.arange(0, 4.0 + 1e-9, 1 / rate)  # 2 s straight at 0.5 m/s, then a 90° arc
+        s = np.minimum(t, 2.0) * 0.5
+        th = np.clip(t - 2.0, 0, 2.0) * (math.pi / 4)
+        x = s + np.where(t > 2, np.sin(th) * 0.5, 0.0)
+        y = np.where(t > 2, (1 - np.cos(th)) * 0.5, 0.0)
+        return np.column_stack((x, y, th))
+
+    params = RobotParams()
+    ends = {}
+    for rate in (10.0, 100.0):
+        truth = path(rate)
+        errs = [wheel_odometry(truth, params, np.random.default_rng(k))[-1] - truth[-1] for k in range(300)]
+        ends[rate] = np.array(errs)
+    for rate, e in ends.items():
+        pos = np.hypot(e[:, 0], e[:, 1])
+        assert 0.005 < pos.mean() < 0.08, (rate, pos.mean())  # cm over ~1.8 m, as real odometry
+    sd10 = ends[10.0].std(axis=0)
+    sd100 = ends[100.0].std(axis=0)
+    assert np.all(sd100 / sd10 > 0.75) and np.all(sd100 / sd10 < 1.33)
