@@ -389,7 +389,7 @@ class FrameAssembler:
             # from this scan until the next (earlier ones only reach here for the first frame)
             while truth_time and truth_time[0].t < nxt_t:
                 truth_evs.append(truth_time.popleft())
-        if t <= state["last"]:
+        if t <= state["last"] and self.nominal_hz is None:  # (nominal: message order is time)
             if self.bad_stamps == "reject":
                 raise RecordingError(
                     f"{where(self.path, frame=k, field='stamp')}: timestamp {t:.6f} does not "

@@ -305,6 +305,18 @@ def test_backwards_and_repeated_stamps(tmp_path):
     assert len(read_all(path, stamps="bag")) == 6
     assert [f.stamp for f in read_all(path, stamps="nominal:4")] == pytest.approx(
         [0, 0.25, 0.5, 0.75, 1.0, 1.25])
+    nominal = read_all(path, stamps="nominal:4")
+    assert ["gap" in f.flags for f in nominal] == [False, False, True, True, False, False]
+
+
+def test_nominal_stamps_ignore_equal_bag_times(tmp_path):
+    path = tmp_path / "same.bag"
+    b = BagBuilder(path)
+    for k in range(4):
+        b.scan("/scan", 1.0 + 0.1 * k, "laser", bag_t=5.0)  # re-written: one bag time for all
+    b.close()
+    assert len(read_all(path, stamps="bag")) == 1  # bag times repeat: 3 skipped
+    assert len(read_all(path, stamps="nominal:10")) == 4
     with pytest.raises(RecordingError, match="bad rate"):
         open_run(path, stamps="nominal:x")
     with pytest.raises(RecordingError, match="not understood"):
