@@ -498,3 +498,22 @@ def test_odometry_drift_does_not_depend_on_the_frame_rate():
     sd10 = ends[10.0].std(axis=0)
     sd100 = ends[100.0].std(axis=0)
     assert np.all(sd100 / sd10 > 0.75) and np.all(sd100 / sd10 < 1.33)
+
+
+@pytest.mark.parametrize("lasers", ["360", "dual"])
+def test_every_return_lies_on_the_world_or_a_leg(lasers):
+    from recordings.model import transform_points
+
+    run = simulate("hall", seed=4, duration=25, lasers=lasers, **CLEAN)
+    moving = np.flatnonzero(run.robot_moving())
+    for i in (int(moving[len(moving) // 2]), len(run) - 1):
+        f = run.frame(i)
+        m = f.merged()
+        xy = transform_points(f.truth.robot_pose, m.xy[m.valid])
+        d_world, _ = run.world.nearest(xy)
+        legs = np.array([(l.x, l.y, l.radius) for l in f.truth.legs])
+        d_legs = (np.hypot(xy[:, None, 0] - legs[None, :, 0], xy[:, None, 1] - legs[None, :, 1])
+                  - legs[None, :, 2]).min(axis=1)
+        assert np.all(np.minimum(np.abs(d_world), np.abs(d_legs)) < 1e-5)
+        on_leg = m.beam_object[m.valid] >= 0
+        assert np.all(np.abs(d_legs[on_leg]) < 1e-5)
