@@ -32,6 +32,8 @@ _OPTIONS: tuple[tuple[str, str, type, str], ...] = (
     ("--speed", "walk_speed", float, "mean walking speed (m/s)"),
     ("--max-group", "max_group", int, "largest group when groups merge"),
     ("--regroup-interval", "regroup_interval", float, "mean time between merges/splits (s); 0 = never"),
+    ("--stop-go-interval", "stop_go_interval", float,
+     "mean time between a walker stopping as a static person starts walking (s); 0 = never"),
     ("--robot-speed", "robot_speed", float, "robot speed while driving (m/s)"),
     ("--robot-moving", "moving_fraction", float, "fraction of the run the robot drives"),
     ("--clutter", "clutter", float, "scale of the furniture and bin counts (0 = none)"),
