@@ -274,6 +274,18 @@ class PreparedBatch:
     def __init__(self, batch: SegmentBatch) -> None:
         self.batch = batch
         self._tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._available: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _avail(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._available is None:
+            b = self.batch
+            H = b.pnew.shape[3]
+            npts = np.asarray(b.n_points, dtype=np.int64)
+            inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
+            available = (np.all(np.isfinite(b.pnew) | ~inside[:, None, None, :], axis=3)
+                         & (npts > 0)[:, None, None])
+            self._available = (available, np.maximum(npts, 1).astype(np.float64))
+        return self._available
 
     def __len__(self) -> int:
         return len(self.batch)
@@ -286,8 +298,7 @@ class PreparedBatch:
             npts = np.asarray(b.n_points, dtype=np.int64)
             inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
             finite = np.isfinite(P)
-            available = (np.all(finite | ~inside[:, None, None, :], axis=3)
-                         & (npts > 0)[:, None, None])
+            available, n_points = self._avail()
             # rows padded with +inf to a power of two > H (the branchless search needs it)
             Hp = 1 << int(H).bit_length()
             vals = np.full((n * W1 * L, Hp), np.inf)
@@ -296,7 +307,7 @@ class PreparedBatch:
             vals.sort(axis=1)
             prefix = np.zeros((n * W1 * L, Hp + 1))
             np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
-            self._tables = (vals, prefix, available, np.maximum(npts, 1).astype(np.float64))
+            self._tables = (vals, prefix, available, n_points)
         return self._tables
 
     @property
@@ -309,12 +320,17 @@ class PreparedBatch:
 
     @property
     def available(self) -> np.ndarray:
-        return self._build()[2]
+        return self._avail()[0]
 
     @property
     def n_points(self) -> np.ndarray:
         """(n,) float64, at least 1 (0-point segments are never available)."""
-        return self._build()[3]
+        return self._avail()[1]
+
+    @property
+    def built(self) -> bool:
+        """Whether the sorted values and prefix sums exist already."""
+        return self._tables is not None
 
 
 def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
@@ -371,8 +387,10 @@ def _mean_membership(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
 
 def _mean_membership_direct(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
                             seg: np.ndarray) -> np.ndarray:
-    """The same mean, point by point (used for very narrow F_s edges)."""
-    vals = pb.sorted_values[rows]  # (N, Hp), +inf padding has μ = 0
+    """The same mean, point by point from the raw pattern rows (NaN padding has μ = 0);
+    used for very narrow F_s edges, where the prefix-sum formula would lose precision."""
+    P = pb.batch.pnew
+    vals = P.reshape(-1, P.shape[3])[rows]  # (N, H)
     mu = trapezoid(vals, *(trap[:, k, None] for k in range(4)))
     return mu.sum(axis=1) / pb.n_points[seg]
 

@@ -342,3 +342,24 @@ def test_rule_arrays_problems() -> None:
     rules.window[1] = 5
     found = {(i, f) for i, f, _ in rules.problems(windows=5)}
     assert found == {(0, "f_s"), (1, "window"), (2, "cls")}
+
+
+def test_narrow_f_s_edges_stay_exact() -> None:
+    # edges of width 1e-7: the prefix-sum formula would amplify rounding by 1e7, so the numpy
+    # backend evaluates those pairs point by point
+    rng = np.random.default_rng(8)
+    rules = random_rules(rng, 20, 3, 6)
+    rules.gap[:] = (-1, 0, 2, 3)
+    rules.n_points[:] = (-1, 0, 50, 60)
+    rules.width[:] = (-1, 0, 2, 3)
+    b = rng.uniform(0.2, 0.8, 20)
+    rules.f_s[:] = np.stack([b - 1e-7, b, b + 0.1, b + 0.1 + 1e-7], axis=1)
+    batch = random_batch(rng, 30, 3, 6, 10)
+    P = batch.pnew.copy()
+    hit = rng.random(P.shape) < 0.3  # values inside the narrow edges
+    P = np.where(hit & np.isfinite(P), b[rng.integers(0, 20, P.shape)] - 5e-8, P)
+    batch = SegmentBatch(batch.gap, batch.n_points, batch.width, P)
+    ref = dof_reference(rules, batch)
+    for backend in BACKENDS:
+        np.testing.assert_allclose(dof_matrix(rules, prepare_batch(batch), backend=backend), ref,
+                                   atol=1e-9, rtol=0)
