@@ -24,6 +24,9 @@ class TrackerConfig:
 
     Legs → person candidates
         ``pairing_distance``: legs closer than this are paired (optimal pairing);
+        ``track_guided_pairing``: first give legs to predicted tracks (two slots each,
+        legs spread ``leg_sigma_along`` along a walking person's heading and
+        ``leg_sigma_across`` across it, pairs at most ``max_leg_separation`` apart);
         ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
         measured by a pair of legs / by a lone leg.
     Motion
@@ -47,7 +50,10 @@ class TrackerConfig:
         ``hit_probability``: a JPDA frame counts as a hit when 1 − β₀ reaches it;
         ``initiation_threshold``: a candidate starts a track when the association
         probabilities of existing tracks to it sum below this;
-        ``duplicate_distance``: a tentative track closer than this to an older track dies;
+        ``initiation_distance``: no track starts this close to an existing one, and a
+        tentative track this close to an older one dies (a lone leg is within half a
+        stride of its person); ``duplicate_distance``: a confirmed track this close to an
+        older one moving with it dies;
         ``occluder_radius`` (m): half-width of the shadow a person or candidate casts
         (occlusion-aware coasting).
     Moving / static
@@ -63,7 +69,11 @@ class TrackerConfig:
 
     pairing_distance: float = 0.7
     pair_sigma: float = 0.1
-    lone_sigma: float = 0.2
+    lone_sigma: float = 0.25
+    track_guided_pairing: bool = True
+    leg_sigma_along: float = 0.25
+    leg_sigma_across: float = 0.12
+    max_leg_separation: float = 0.9
     motion_model: str = "imm"
     accel_sigma: float = 1.5
     static_sigma: float = 0.05
@@ -83,6 +93,7 @@ class TrackerConfig:
     hit_probability: float = 0.5
     initiation_threshold: float = 0.5
     duplicate_distance: float = 0.3
+    initiation_distance: float = 0.45
     occluder_radius: float = 0.3
     static_speed: float = 0.25
     vote_weight: float = 1.0
@@ -95,6 +106,10 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "track_guided_pairing":
+                if not isinstance(value, bool):
+                    raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not a bool")
+                continue
             if f.name in _CHOICES:
                 if value not in _CHOICES[f.name]:
                     raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not one "
@@ -106,7 +121,9 @@ class TrackerConfig:
                                    "finite number")
         positive = ("pairing_distance", "pair_sigma", "lone_sigma", "accel_sigma", "static_sigma",
                     "initial_speed_sigma", "clutter_density", "max_position_sigma",
-                    "vote_memory", "duplicate_distance", "occluder_radius", "static_speed")
+                    "vote_memory", "duplicate_distance", "occluder_radius", "static_speed",
+                    "leg_sigma_along", "leg_sigma_across", "max_leg_separation",
+                    "initiation_distance")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "

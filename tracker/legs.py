@@ -1,6 +1,11 @@
 """Legs → person candidates (DESIGN §7).
 
-Legs closer than a pairing distance are paired by an optimal matching: the one that
+First, when tracks exist, legs are grouped by the predicted persons (*track-guided*
+pairing, :func:`guided_pairs`): each track offers two leg slots and
+:func:`scipy.optimize.linear_sum_assignment` gives every leg to at most one slot,
+minimising the Mahalanobis distances of the legs to the predicted person positions; in a
+crowd this keeps a person's two legs together even when a neighbour's leg is closer.
+The remaining legs closer than a pairing distance are then paired by an optimal matching: the one that
 minimises ``Σ_pairs d_ij + (c/2)·#lone`` with ``c`` the pairing distance (two lone legs
 cost as much as a pair at distance ``c``, so a pair is made exactly when that lowers the
 total). It is solved with :func:`scipy.optimize.linear_sum_assignment` on the symmetric
@@ -22,7 +27,7 @@ from scipy.optimize import linear_sum_assignment
 
 from tracker.types import LegMeasurement, PersonCandidate
 
-__all__ = ["pair_legs", "person_candidates", "pairing_cost"]
+__all__ = ["pair_legs", "guided_pairs", "leg_covariances", "person_candidates", "pairing_cost"]
 
 _FORBIDDEN = 1e9
 _EXACT_LIMIT = 16  # legs in one odd-cycle group matched by subset DP
@@ -134,28 +139,113 @@ def pair_legs(xy: np.ndarray, pairing_distance: float) -> list[tuple[int, int]]:
     return sorted((min(i, j), max(i, j)) for i, j in pairs)
 
 
-def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
-                      pair_sigma: float, lone_sigma: float) -> list[PersonCandidate]:
-    """Person candidates of one frame: optimal leg pairs and lone legs (DESIGN §7).
+def leg_covariances(velocities: np.ndarray, sigma_along: float, sigma_across: float,
+                    full_speed: float = 0.5) -> np.ndarray:
+    """Spread (T, 2, 2) of a person's legs around its centre, from its velocity (T, 2).
 
-    A pair measures the person at the midpoint of its legs with covariance
-    ``pair_sigma² I``; a lone leg measures it at the leg with ``lone_sigma² I`` (the
-    person's centre is somewhere within a stride of a lone leg). The class votes of the
+    Walking legs swing along the heading (``sigma_along``) and stay a hip width apart
+    across it (``sigma_across``); a standing person's legs spread ``sigma_across`` every
+    way. In between the along-heading spread grows linearly up to ``full_speed``.
+    """
+    v = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    heading = np.arctan2(v[:, 1], v[:, 0])
+    along = sigma_across + (sigma_along - sigma_across) * np.minimum(speed / full_speed, 1.0)
+    c, s = np.cos(heading), np.sin(heading)
+    a2, b2 = along ** 2, sigma_across ** 2
+    out = np.empty((len(v), 2, 2))
+    out[:, 0, 0] = a2 * c * c + b2 * s * s
+    out[:, 1, 1] = a2 * s * s + b2 * c * c
+    out[:, 0, 1] = out[:, 1, 0] = (a2 - b2) * c * s
+    return out
+
+
+def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
+                 leg_spread: np.ndarray, threshold: float, max_separation: float,
+                 penalty: np.ndarray | None = None) -> list[tuple[int, tuple[int, ...]]]:
+    """Legs grouped by predicted persons: the groups (one or two leg indices) given to tracks.
+
+    Parameters
+    ----------
+    xy : (n, 2) legs; centres : (T, 2) predicted person positions; covariances : (T, 2, 2)
+    their covariances; leg_spread : (T, 2, 2) covariance of a leg around its person's
+    centre (:func:`leg_covariances`);
+    threshold : χ² bound of ``d² = (x − c)ᵀ (P + Σ_leg)⁻¹ (x − c)`` for a leg to join a
+    track (also the cost of leaving a leg to the proximity pairing); max_separation : two
+    legs further apart than this are not one person (the worse one is released);
+    penalty : (T,) cost added to a track's slots (tentative tracks yield to confirmed ones).
+
+    Each track has two slots, so the assignment (legs × 2T slots plus one "free" column per
+    leg) is solved by :func:`scipy.optimize.linear_sum_assignment`. Returns
+    ``(track index, legs)`` per track that got legs.
+    """
+    n, T = len(xy), len(centres)
+    if n == 0 or T == 0:
+        return []
+    S = covariances + leg_spread
+    a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+    det = a * d - b * c
+    y = xy[:, None, :] - centres[None, :, :]  # (n, T, 2)
+    y0, y1 = y[..., 0], y[..., 1]
+    d2 = (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det  # (n, T)
+    cost = np.where(d2 <= threshold, d2 + (0.0 if penalty is None else penalty[None, :]), _FORBIDDEN)
+    slots = np.repeat(cost, 2, axis=1)  # slot 2t and 2t+1 belong to track t
+    free = np.full((n, n), _FORBIDDEN)
+    np.fill_diagonal(free, threshold)
+    rows, cols = linear_sum_assignment(np.concatenate((slots, free), axis=1))
+    by_track: dict[int, list[int]] = {}
+    for i, col in zip(rows, cols):
+        if col < 2 * T and slots[i, col] < _FORBIDDEN:
+            by_track.setdefault(int(col) // 2, []).append(int(i))
+    groups: list[tuple[int, tuple[int, ...]]] = []
+    for t, members in by_track.items():
+        if len(members) == 2 and np.hypot(*(xy[members[0]] - xy[members[1]])) > max_separation:
+            members = [min(members, key=lambda i: d2[i, t])]
+        groups.append((t, tuple(sorted(members))))
+    return groups
+
+
+def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
+                      pair_sigma: float, lone_sigma: float, *,
+                      centres: np.ndarray | None = None, covariances: np.ndarray | None = None,
+                      leg_spread: np.ndarray | None = None, guide_threshold: float = 9.21,
+                      max_separation: float = 0.9,
+                      penalty: np.ndarray | None = None) -> list[PersonCandidate]:
+    """Person candidates of one frame: leg pairs and lone legs (DESIGN §7).
+
+    With predicted tracks (``centres`` (T, 2), ``covariances`` (T, 2, 2), ``leg_spread``
+    (T, 2, 2)) the legs are first grouped by :func:`guided_pairs`; the others are paired
+    by :func:`pair_legs`. A pair measures the person at the midpoint of its legs with
+    covariance ``pair_sigma² I``; a lone leg measures it at the leg with ``lone_sigma² I``
+    (the person's centre is somewhere within a stride of a lone leg), or, when a track
+    claimed the leg, with that track's leg spread plus ``pair_sigma² I`` (a walking
+    person's lone leg is mostly ahead or behind). The class votes of the
     legs (``mp`` / ``sp`` scores) travel with the candidate.
     """
     if not legs:
         return []
     xy = np.array([(m.x, m.y) for m in legs], dtype=np.float64).reshape(-1, 2)
-    pairs = pair_legs(xy, pairing_distance)
+    groups: list[tuple[int, ...]] = []
+    lone_R: dict[int, np.ndarray] = {}
+    if centres is not None and covariances is not None and leg_spread is not None and len(centres):
+        for t, g in guided_pairs(xy, centres, covariances, leg_spread, guide_threshold,
+                                 max_separation, penalty):
+            groups.append(g)
+            if len(g) == 1:
+                lone_R[g[0]] = leg_spread[t] + np.eye(2) * pair_sigma ** 2
+    taken = {i for g in groups for i in g}
+    rest = [i for i in range(len(legs)) if i not in taken]
+    pairs = pair_legs(xy[rest], pairing_distance) if rest else []
+    groups += [(rest[i], rest[j]) for i, j in pairs]
     paired = {i for p in pairs for i in p}
-    groups: list[tuple[int, ...]] = [tuple(p) for p in pairs]
-    groups += [(i,) for i in range(len(legs)) if i not in paired]
+    groups += [(rest[i],) for i in range(len(rest)) if i not in paired]
     groups.sort(key=lambda g: g[0])
     out = []
     for g in groups:
         sigma = pair_sigma if len(g) == 2 else lone_sigma
+        R = lone_R.get(g[0], np.eye(2) * sigma ** 2) if len(g) == 1 else np.eye(2) * sigma ** 2
         vm = sum(float(legs[i].score) for i in g if legs[i].cls == "mp")
         vs = sum(float(legs[i].score) for i in g if legs[i].cls == "sp")
-        out.append(PersonCandidate(z=xy[list(g)].mean(axis=0), R=np.eye(2) * sigma ** 2, legs=g,
+        out.append(PersonCandidate(z=xy[list(g)].mean(axis=0), R=R, legs=g,
                                    votes_moving=vm, votes_static=vs))
     return out

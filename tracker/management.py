@@ -148,8 +148,9 @@ def occluded(positions: np.ndarray, others: np.ndarray, sensor: tuple[float, flo
 
 
 def duplicates(tracks: list[TrackState], config: TrackerConfig) -> set[int]:
-    """Indices of tracks that duplicate an older one: closer than ``duplicate_distance`` and
-    either still tentative or moving with it (velocity difference below 0.5 m/s)."""
+    """Indices of tracks that duplicate an older one: still tentative and closer than
+    ``initiation_distance``, or confirmed, closer than ``duplicate_distance`` and moving
+    with it (velocity difference below 0.5 m/s)."""
     out: set[int] = set()
     n = len(tracks)
     if n < 2:
@@ -162,8 +163,9 @@ def duplicates(tracks: list[TrackState], config: TrackerConfig) -> set[int]:
         if i in out:
             continue
         for j in order[a_pos + 1:]:  # j younger than i
-            if j in out or d[i, j] >= config.duplicate_distance:
+            if j in out:
                 continue
-            if not tracks[j].confirmed or dv[i, j] < 0.5:
+            if (not tracks[j].confirmed and d[i, j] < config.initiation_distance) or \
+                    (d[i, j] < config.duplicate_distance and dv[i, j] < 0.5):
                 out.add(j)
     return out

@@ -15,7 +15,7 @@ from tracker.association import association_weights, gnn, jpda
 from tracker.config import TrackerConfig
 from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
-from tracker.legs import person_candidates
+from tracker.legs import leg_covariances, person_candidates
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
@@ -56,10 +56,9 @@ class MultiTargetTracker:
         """
         self.events = []
         legs, dt = self._check(measurements, stamp)      # validate at the boundary
-        candidates = person_candidates(legs, self.config.pairing_distance,
-                                       self.config.pair_sigma, self.config.lone_sigma)
         for track in self._tracks:                       # predict to this stamp
             track.motion.predict(dt)
+        candidates = self._candidates(legs)              # legs -> person candidates
         g = self._gate(candidates)                       # Mahalanobis χ² gate
         beta, beta0, assigned = self._associate(g)       # JPDA marginals or GNN pairs
         for t, track in enumerate(self._tracks):         # update or coast
@@ -110,6 +109,21 @@ class MultiTargetTracker:
                 self.events.append("reset: " + msg)
                 dt = 0.0
         return legs, dt
+
+    def _candidates(self, legs: list[LegMeasurement]) -> list[PersonCandidate]:
+        c = self.config
+        centres = covs = spread = penalty = None
+        if c.track_guided_pairing and self._tracks:
+            X = np.array([t.motion.x for t in self._tracks])
+            centres = X[:, :2]
+            covs = np.array([t.motion.P[:2, :2] for t in self._tracks])
+            spread = leg_covariances(X[:, 2:], c.leg_sigma_along, c.leg_sigma_across)
+            penalty = np.array([0.0 if t.confirmed else 2.0 for t in self._tracks])
+        return person_candidates(legs, c.pairing_distance, c.pair_sigma, c.lone_sigma,
+                                 centres=centres, covariances=covs, leg_spread=spread,
+                                 penalty=penalty,
+                                 guide_threshold=gate_threshold(0.99),
+                                 max_separation=c.max_leg_separation)
 
     def _gate(self, candidates: list[PersonCandidate]) -> Gate:
         T = len(self._tracks)
@@ -203,7 +217,7 @@ class MultiTargetTracker:
         for j, cand in enumerate(candidates):
             if explained[j] >= c.initiation_threshold:
                 continue
-            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.duplicate_distance for t in self._tracks):
+            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance for t in self._tracks):
                 continue
             track = initiate(cand, tuple(legs[i] for i in cand.legs), stamp, self._next_id, c)
             self._next_id += 1
