@@ -110,6 +110,7 @@ def main() -> int:
     ap.add_argument("--population", type=int, default=200)
     ap.add_argument("--datasets", default="office,hall,legs")
     ap.add_argument("--methods", default="all")
+    ap.add_argument("--skip-timing", action="store_true", help="skip the single GA run timing")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,16 +126,16 @@ def main() -> int:
         print(f"[{n}] {ex.n_ex} examples (mp {c['mp']}, sp {c['sp']}), {c['so']} negatives, "
               f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H)")
 
-    if "office" in paths:
+    if "office" in paths and not args.skip_timing:
         ex = load_examples(paths["office"])
         folds = ex.folds(args.folds)
         train = ex.take(np.flatnonzero(folds != 0))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ln = QFTRLearner("TAW", config=cfg, random_state=0).fit(train)
-        t1 = time.perf_counter() - t0
+        t1, c1 = time.perf_counter() - t0, time.process_time() - c0
         print(f"[office] one GA run (TAW, {cfg.max_iterations} iterations, population "
               f"{cfg.population}, {train.n_ex} examples + {len(train) - train.n_ex} negatives):"
-              f" {t1:.1f} s wall ({ln.ga_seconds_:.1f} s in the GA loop); "
+              f" {t1:.1f} s wall, {c1:.1f} s CPU ({ln.ga_seconds_:.1f} s wall in the GA loop); "
               f"{len(ln.rule_arrays_)} rules, training %correct {ln.score(train):.2f}")
 
     methods = METHODS if args.methods == "all" else tuple(args.methods.split(","))
@@ -144,11 +145,17 @@ def main() -> int:
         t0 = time.perf_counter()
         recs = run_experiment(spec, out / f"exp_{n}", workers=args.workers, progress=True)
         wall = time.perf_counter() - t0
-        ga = [r["ga_seconds"] for r in recs if r["method"] in ("TAW", "UAW")]
+        first = {}
+        for r in recs:  # one record per GA run (task)
+            first.setdefault((r["fold"], r["run"], r["method"][0]), r)
+        ga = [r["ga_seconds"] for r in first.values()]
+        cpu = [r["cpu_seconds"] for r in first.values() if "cpu_seconds" in r]
         print(f"\n[{n}] protocol {args.folds}-fold × {args.runs} runs × {len(methods)} methods: "
               f"{wall:.0f} s wall this invocation on {args.workers} workers "
               f"({len(ga)} GA runs shared by the methods, mean {np.mean(ga) if ga else 0:.1f} s "
-              f"per GA run; sum of task times {sum({(r['fold'], r['run'], r['method'][0]): r['seconds'] for r in recs}.values()):.0f} s)")
+              f"per GA run wall; mean {np.mean(cpu) if cpu else float('nan'):.1f} s CPU per task over "
+              f"{len(cpu)} tasks timed; sum of task wall times {sum(r['seconds'] for r in first.values()):.0f} s; "
+              f"estimated protocol time on 2 idle cores {np.mean(cpu) * len(first) / 2 / 60 if cpu else float('nan'):.1f} min)")
         rows = summarize(recs, methods)
         print(table_markdown(rows, f"{n}: {args.folds}-fold × {args.runs} runs"))
         for line in findings(rows):
@@ -163,6 +170,12 @@ def main() -> int:
                   f"σrun {taw['test %correct'][2]:.2f}){verdict}")
             best = max(rows, key=lambda r: r["test %correct"][0])
             print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
+        # the proposed inference variant (ψ threshold), on the records that carry it
+        for m in methods:
+            v = [r["test_min_psi"]["correct"] for r in recs if r["method"] == m and "test_min_psi" in r]
+            if v:
+                print(f"[{n}] {m:6s} test %correct with the proposed ψ ≥ 1e-3 inference: "
+                      f"{np.mean(v):.2f} over {len(v)} tasks")
     return 0
 
 

@@ -43,6 +43,7 @@ __all__ = ["Task", "ExperimentSpec", "run_experiment", "run_task", "make_tasks",
            "expand_methods", "file_digest"]
 
 HEADER_KIND = "qftrack-experiment"
+PROPOSED_MIN_PSI = 1e-3  # the ψ threshold of the proposed inference variant (records "*_min_psi")
 
 
 def expand_methods(text: str | Sequence[str]) -> tuple[str, ...]:
@@ -132,12 +133,12 @@ def run_task(task: Task, examples: ExampleSet, folds: np.ndarray, config: Learni
     """Learn on every fold but ``task.fold``, test on it; one record per method."""
     from learning.ga import evaluate_rules, learn_methods
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     train = examples.take(np.flatnonzero(folds != task.fold))
     test = examples.take(np.flatnonzero(folds == task.fold))
     rng = np.random.default_rng(task.seed(base_seed))
     learned, ga = learn_methods(train, task.methods, config, rng)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = []
     for name in task.methods:
         lr = learned[name]
@@ -145,9 +146,12 @@ def run_task(task: Task, examples: ExampleSet, folds: np.ndarray, config: Learni
         out.append({"method": name, "fold": task.fold, "run": task.run,
                     "seed": task.seed(base_seed), "ga_rules": lr.ga_rules,
                     "best_iteration": lr.iteration, "seconds": round(seconds, 3),
+                    "cpu_seconds": round(cpu, 3),
                     "ga_seconds": round(ga.seconds, 3),
                     "train": evaluate_rules(lr.rules, train, m.weights, m.aggregation),
-                    "test": evaluate_rules(lr.rules, test, m.weights, m.aggregation)})
+                    "test": evaluate_rules(lr.rules, test, m.weights, m.aggregation),
+                    "test_min_psi": evaluate_rules(lr.rules, test, m.weights, m.aggregation,
+                                                   PROPOSED_MIN_PSI)})
     return out
 
 

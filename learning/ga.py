@@ -180,12 +180,19 @@ def learn_methods(train: ExampleSet, methods: Sequence[str | Method], config: Le
 
 
 def evaluate_rules(rules: RuleArrays, examples: ExampleSet, weights: str,
-                   aggregation: str) -> dict[str, float]:
-    """#R, #fp, #fn and %correct (Eq. 27) of a rule base on an example set."""
+                   aggregation: str, min_psi: float = 0.0) -> dict[str, float]:
+    """#R, #fp, #fn and %correct (Eq. 27) of a rule base on an example set.
+
+    ``min_psi`` > 0 evaluates a *proposed* variant of the inference (not DESIGN §5): a row is
+    ``so`` unless its largest ψ reaches ``min_psi`` (see the learning report: with W weights
+    it makes low-confidence rules stop firing, which the paper's Table 4 implies).
+    """
     from detection.qftr import dof_matrix, infer
 
     if len(rules):
-        pred, _, _ = infer(dof_matrix(rules, examples.batch), rules, weights, aggregation)
+        pred, _, psi = infer(dof_matrix(rules, examples.batch), rules, weights, aggregation)
+        if min_psi > 0:
+            pred = np.where(psi.max(axis=1) >= min_psi, pred, 0)
     else:
         pred = np.zeros(len(examples), np.int64)
     f, n_fp, n_fn = fitness_pop(pred, examples.cls)
