@@ -63,8 +63,10 @@ class DetectionConfig:
     leg_radius_min, leg_radius_max
         Bounds of the leg radius estimated from a segment's width (leg-centre estimate).
     engine
-        ``"numpy"`` (vectorized), ``"numba"`` (compiled kernels, needs numba) or ``"auto"``
-        (numba when installed). Both give the same grids and patterns.
+        ``"numpy"`` (vectorized, the default), ``"numba"`` (compiled kernels of the grid
+        update and of P_new; needs numba, which is not a dependency: it buys only about
+        1.2–1.5× on ``benchmarks/bench_detection.py``, short of the 3× that would justify it)
+        or ``"auto"`` (numba when installed). Both give the same grids and patterns.
     """
 
     jump_threshold: float = 0.15
@@ -87,7 +89,7 @@ class DetectionConfig:
     candidate_min_points: int = 1
     leg_radius_min: float = 0.03
     leg_radius_max: float = 0.10
-    engine: str = "auto"
+    engine: str = "numpy"
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> DetectionError:

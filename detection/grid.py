@@ -77,13 +77,15 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
     total = int(counts.sum())
     if total == 0:
         return np.zeros(0, np.int64), occupied, occupied_weak
-    # in cell units: sample k of beam b is at o_b / c − (i0, j0) + k · u_b
+    # in cell units: sample k of beam b is at o_b / c − (i0, j0) + k · u_b (float32 is exact
+    # enough: 600 cells need 10 of its 24 bits, and halves the memory traffic)
     scale = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 0.0)
-    ux, uy = d[:, 0] * scale, d[:, 1] * scale
-    ox = origins[:, 0] / cell_size - i0
-    oy = origins[:, 1] / cell_size - j0
-    starts = np.cumsum(counts) - counts
-    k = np.arange(total, dtype=np.float64) - np.repeat(starts.astype(np.float64), counts)
+    ux = (d[:, 0] * scale).astype(np.float32)
+    uy = (d[:, 1] * scale).astype(np.float32)
+    ox = (origins[:, 0] / cell_size - i0).astype(np.float32)
+    oy = (origins[:, 1] / cell_size - j0).astype(np.float32)
+    starts = (np.cumsum(counts) - counts).astype(np.float32)
+    k = np.arange(total, dtype=np.float32) - np.repeat(starts, counts)
     px = np.repeat(ox, counts) + k * np.repeat(ux, counts)
     py = np.repeat(oy, counts) + k * np.repeat(uy, counts)
     keep = (px >= 0) & (px < n_cells) & (py >= 0) & (py < n_cells)

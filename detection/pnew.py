@@ -72,13 +72,30 @@ def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.
         pnew_cells(ring, slots, cells, W, out)
         return out
     slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
-    views = sliding_window_view(ring, (2 * W + 1, 2 * W + 1), axis=(1, 2))
+    k = 2 * W + 1
+    views = sliding_window_view(ring, (k, k), axis=(1, 2))
     patch = views[slots[:, None], cells[None, :, 0] - W, cells[None, :, 1] - W]  # (A, n, k, k)
+    # one row per window cell, the square of half-size w = the rings 0..w (Chebyshev distance)
+    flat = np.ascontiguousarray(patch.reshape(A * n, k * k).T)
+    m = flat[_rings(W)[0][0]]
     for w in range(W + 1):
-        sub = patch[:, :, W - w:W + w + 1, W - w:W + w + 1]
-        m = sub.max(axis=(2, 3)).astype(np.float64)  # max log-odds = max probability
-        out[:, w, :A] = (p_now[None, :] * (1.0 - sigmoid(m))).T
+        if w:
+            m = np.maximum(m, flat[_rings(W)[w]].max(axis=0))
+        # max log-odds = max probability (the sigmoid is increasing)
+        out[:, w, :A] = (p_now[None, :] * (1.0 - sigmoid(m.reshape(A, n).astype(np.float64)))).T
     return out
+
+
+_RINGS: dict[int, list[np.ndarray]] = {}
+
+
+def _rings(W: int) -> list[np.ndarray]:
+    """Flat indices into a (2W+1)² window of the cells at Chebyshev distance 0..W."""
+    if W not in _RINGS:
+        d = np.arange(2 * W + 1) - W
+        cheb = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :]).ravel()
+        _RINGS[W] = [np.flatnonzero(cheb == w) for w in range(W + 1)]
+    return _RINGS[W]
 
 
 def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndarray,
