@@ -142,10 +142,13 @@ class MapAccumulator:
         self.counts: dict[tuple[int, int], int] = defaultdict(int)
         self.robot: list[tuple[float, float]] = []
 
-    def add(self, frame: Frame, pose: Sequence[float], stride: int = 2) -> None:
+    def add(self, frame: Frame, pose: Sequence[float], stride: int = 2,
+            exclude: np.ndarray | None = None) -> None:
+        """Add the scan's hits (leaving out ``exclude``d beams, e.g. people's legs)."""
         scan = frame.merged()
         if len(scan):
-            pts = transform_points(tuple(pose), scan.xy[scan.valid][::stride])
+            keep = scan.valid if exclude is None else scan.valid & ~exclude
+            pts = transform_points(tuple(pose), scan.xy[keep][::stride])
             if len(self.counts) < self.max_cells:
                 for i, j in np.floor(pts / self.cell).astype(np.int64).tolist():
                     self.counts[(i, j)] += 1
@@ -162,7 +165,7 @@ def plot_map(acc: MapAccumulator, trails: dict[int, Sequence[tuple[float, float]
         c = np.array(list(acc.counts.values()), dtype=np.float64)
         keep = c >= max(2, np.percentile(c, 20))
         ax.scatter((ij[keep, 0] + 0.5) * acc.cell, (ij[keep, 1] + 0.5) * acc.cell, s=1.5, c="0.35",
-                   marker="s", label="map (scan hits)", zorder=1)
+                   marker="s", label="map (scan hits, people left out)", zorder=1)
     if acc.robot:
         r = np.array(acc.robot)
         ax.plot(r[:, 0], r[:, 1], "k--", lw=1.2, label="robot path", zorder=2)
@@ -230,7 +233,8 @@ class FrameRenderer:
             if len(self.full_trails[t.id]) < 5000:
                 self.full_trails[t.id].append((t.x, t.y))
             self.moving_votes[t.id][int(bool(t.moving))] += 1
-        self.map.add(result.frame, result.pose)
+        people = result.detections.beam_mask() if result.detections is not None else None
+        self.map.add(result.frame, result.pose, exclude=people)
         score = len(confirmed)
         if score > self.best_score:
             self.best_score = score
