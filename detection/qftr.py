@@ -264,10 +264,9 @@ class PreparedBatch:
     their prefix sums, computed on first use (the numpy backend) and then reused by every
     :func:`dof_matrix` call on the same batch.
 
-    ``sorted_values`` is ``(n·(W+1)·Λ, Hp)``: the segment's points at that window and lag in
-    increasing order, ``+inf`` past the segment's last point (and in place of NaN), ``Hp``
-    the power of two above the batch's point axis H; ``prefix`` is ``(rows, Hp+1)``, the
-    running sums of the finite sorted values; ``available`` is ``(n, W+1, Λ)``: the lag has a
+    ``sorted_values`` is ``(n·(W+1)·Λ, H)``: the segment's points at that window and lag in
+    increasing order, ``+inf`` past the segment's last point (and in place of NaN);
+    ``prefix`` is ``(rows, H+1)``, the running sums of the finite sorted values; ``available`` is ``(n, W+1, Λ)``: the lag has a
     finite value at every point of the segment.
     """
 
@@ -299,13 +298,9 @@ class PreparedBatch:
             inside = np.arange(H)[None, :] < npts[:, None]  # (n, H)
             finite = np.isfinite(P)
             available, n_points = self._avail()
-            # rows padded with +inf to a power of two > H (the branchless search needs it)
-            Hp = 1 << int(H).bit_length()
-            vals = np.full((n * W1 * L, Hp), np.inf)
-            vals[:, :H] = np.where(finite & inside[:, None, None, :], P,
-                                   np.inf).reshape(n * W1 * L, H)
+            vals = np.where(finite & inside[:, None, None, :], P, np.inf).reshape(n * W1 * L, H)
             vals.sort(axis=1)
-            prefix = np.zeros((n * W1 * L, Hp + 1))
+            prefix = np.zeros((n * W1 * L, H + 1))
             np.cumsum(np.where(np.isfinite(vals), vals, 0.0), axis=1, out=prefix[:, 1:])
             self._tables = (vals, prefix, available, n_points)
         return self._tables
@@ -341,20 +336,22 @@ def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
     return PreparedBatch(batch)
 
 
-def _count(flat: np.ndarray, Hp: int, base: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
+def _count(flat: np.ndarray, H: int, base: np.ndarray, t: np.ndarray, strict: bool) -> np.ndarray:
     """Per row of sorted values: how many are ``< t`` (strict) or ``<= t``.
 
-    Branchless binary search, exact comparisons, vectorized over rows: ``flat`` is the sorted
-    ``(rows, Hp)`` array raveled, ``Hp`` a power of two, the last value of every row ``+inf``
-    (so the count is at most ``Hp − 1``); ``base`` the rows' offsets into ``flat``.
+    Branchless binary search (lower bound), exact comparisons, vectorized over rows:
+    ``flat`` is the sorted ``(rows, H)`` array raveled, ``base`` the rows' offsets into it.
     """
-    pos = base.copy()
-    step = Hp >> 1
+    if H == 0:
+        return np.zeros(base.shape, dtype=np.int64)
     less = np.less if strict else np.less_equal
-    while step:
-        hit = less(flat[pos + (step - 1)], t)
-        np.add(pos, step, out=pos, where=hit)
-        step >>= 1
+    pos = base.copy()
+    size = H
+    while size > 1:
+        half = size >> 1
+        np.add(pos, half, out=pos, where=less(flat[pos + half], t))
+        size -= half
+    pos += less(flat[pos], t)
     pos -= base
     return pos
 
@@ -364,15 +361,15 @@ def _mean_membership(pb: PreparedBatch, rows: np.ndarray, trap: np.ndarray,
     """mean_h μ_Fs(P[i, w, λ, h]) for the ``rows`` (N,) of sorted values, ``trap`` (N, 4),
     ``seg`` (N,) the segment of each row."""
     flat = pb.sorted_values.reshape(-1)
-    Hp = pb.sorted_values.shape[1]
+    H = pb.sorted_values.shape[1]
     a, b, c, d = trap[:, 0], trap[:, 1], trap[:, 2], trap[:, 3]
-    base = rows * Hp
-    le_a = _count(flat, Hp, base, a, strict=False)
-    lt_b = _count(flat, Hp, base, b, strict=True)
-    le_c = _count(flat, Hp, base, c, strict=False)
-    lt_d = _count(flat, Hp, base, d, strict=True)
+    base = rows * H
+    le_a = _count(flat, H, base, a, strict=False)
+    lt_b = _count(flat, H, base, b, strict=True)
+    le_c = _count(flat, H, base, c, strict=False)
+    lt_d = _count(flat, H, base, d, strict=True)
     pre = pb.prefix.reshape(-1)
-    base = rows * (Hp + 1)
+    base = rows * (H + 1)
     n_plateau = np.maximum(le_c - lt_b, 0)
     n_rise = np.maximum(lt_b - le_a, 0)
     n_fall = np.maximum(lt_d - le_c, 0)
