@@ -138,3 +138,20 @@ def test_simulated_runs_prefilter_keeps_every_true_leg_and_pnew_separates(scenar
     mp_a, rest_a = np.array(mp), np.array(rest)
     auc = (mp_a[:, None] > rest_a[None, :]).mean() + 0.5 * (mp_a[:, None] == rest_a[None, :]).mean()
     assert auc > 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["office", "hall"])
+def test_average_pnew_auc_bar_on_simulated_runs(scenario):
+    """Issue 4's bar: ROC AUC >= 0.95 of average_pnew, mp vs every other candidate, true poses."""
+    from recordings.simulate import simulate
+    det = PeopleDetector()
+    mp, rest = [], []
+    for f in simulate(scenario, seed=1, duration=20.0):
+        for s in det.detect(f, f.truth.robot_pose).segments:
+            if s.is_candidate and not math.isnan(s.average_pnew):
+                (mp if s.true_class == "mp" else rest).append(s.average_pnew)
+    from scipy.stats import rankdata
+    r = rankdata(np.concatenate([mp, rest]))
+    auc = (r[:len(mp)].sum() - len(mp) * (len(mp) + 1) / 2) / (len(mp) * len(rest))
+    assert auc >= 0.95
