@@ -73,10 +73,12 @@ def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.
         return out
     slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
     k = 2 * W + 1
-    views = sliding_window_view(ring, (k, k), axis=(1, 2))
-    patch = views[slots[:, None], cells[None, :, 0] - W, cells[None, :, 1] - W]  # (A, n, k, k)
-    # one row per window cell, the square of half-size w = the rings 0..w (Chebyshev distance)
-    flat = np.ascontiguousarray(patch.reshape(A * n, k * k).T)
+    # every (2W+1)² window of every past grid as a view, window axes first: the gather
+    # below yields one row per window cell, (k, k, A, n) -> (k², A·n)
+    views = sliding_window_view(ring, (k, k), axis=(1, 2)).transpose(3, 4, 0, 1, 2)
+    flat = views[:, :, slots[:, None], cells[None, :, 0] - W, cells[None, :, 1] - W]
+    flat = flat.reshape(k * k, A * n)
+    # the square of half-size w = the rings 0..w (Chebyshev distance from the centre)
     m = flat[_rings(W)[0][0]]
     for w in range(W + 1):
         if w:
