@@ -1,0 +1,367 @@
+"""The end-to-end pipeline: speed against KISS-ICP, tracking quality, memory on a long run (issue 8).
+
+    nice python benchmarks/bench_pipeline.py [--seeds 1,2] [--duration 60] [--speed-duration 30]
+        [--long-duration 3600] [--long-frames 6000] [--skip speed,quality,memory]
+
+Prints, measured in one run:
+
+1. **Speed** — the whole pipeline (:func:`tracker.pipeline.run_pipeline`: KISS odometry with
+   people masked, detection with the default QFTR rules, JPDA / GNN tracking, CSV outputs
+   written and flushed every frame) on a 720-beam simulated ``hall`` run, and KISS-ICP alone
+   (``kiss_icp.kiss_icp.KissICP.register_frame`` with the project's ``KISSConfig``, see
+   :func:`odometry.laser_odometry.kiss_config`, on the merged scan points as N×3 float64, z = 0,
+   empty timestamps) on the same scans, **interleaved frame by frame** (KISS-ICP alone registers
+   frame k just before the pipeline gets frame k), so that both see the same machine load.
+   Frames are simulated before timing. Wall-clock medians / totals and process CPU time are
+   printed with the ratio throughput(pipeline) / throughput(KISS-ICP) (target ≥ 0.5). The
+   pipeline is timed on a run without truth (what ``qftrack track`` does on a real bag) and
+   with truth (the streaming evaluator adds the CLEAR-MOT bookkeeping).
+2. **Quality** — MOTA, IDF1, state accuracy (and leg precision / recall, %correct, ID switches)
+   on simulated ``hall`` runs with seeds other than the shipped sample's (2026), for
+   odometry ``kiss`` / ``truth`` × detector ``qftr`` (default rules) / ``truth`` (oracle) ×
+   association ``jpda`` / ``gnn``; per seed and the mean over seeds (goal: MOTA ≥ 0.7 with
+   ``kiss`` + ``qftr``).
+3. **Memory** — RSS (``/proc/self/status`` VmRSS) sampled every 100 frames while the pipeline
+   streams a long simulated ``hall`` run (``--long-duration`` s of simulated time, of which the
+   first ``--long-frames`` frames are processed; 0 = all), with the RSS after 10 % and after
+   100 % of the processed frames, the least-squares slope (MB per 1000 frames) over the second
+   half, and the growth that slope extrapolates to over a one-hour run (36 000 frames).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+SAMPLE_SEED = 2026
+HOUR_FRAMES = 36000
+
+
+class FrameList:
+    """A :class:`recordings.Run` over frames held in memory (simulated before timing).
+
+    ``before_frame(frame)`` is called just before each frame is handed to the consumer, and the
+    time the consumer spends between two frames is recorded (wall and CPU), so that the
+    consumer's per-frame cost excludes whatever ``before_frame`` does.
+    """
+
+    def __init__(self, frames: list, info: Any, path: str,
+                 before_frame: Callable[[Any], None] | None = None) -> None:
+        self.frames, self.info, self.path = frames, info, path
+        self.before_frame = before_frame
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def __iter__(self) -> Iterator:
+        self.wall, self.cpu = [], []
+        for f in self.frames:
+            if self.before_frame is not None:
+                self.before_frame(f)
+            t, c = time.perf_counter(), time.process_time()
+            yield f
+            self.wall.append(time.perf_counter() - t)
+            self.cpu.append(time.process_time() - c)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "FrameList":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def rss_mb() -> float:
+    """The current resident set size of this process (MB), from /proc/self/status."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda"):
+    from tracker.settings import Config
+
+    cfg = Config()
+    cfg.pipeline = dataclasses.replace(cfg.pipeline, odometry=odometry, detector=detector,
+                                       association=association)
+    return cfg
+
+
+def simulated(seed: int, duration: float) -> tuple[list, Any, str]:
+    from recordings.simulate import simulate
+
+    run = simulate("hall", seed=seed, duration=duration)
+    return list(run), run.info, str(run.path)
+
+
+def pipeline_once(frames: list, info: Any, path: str, cfg: Any, work: Path, name: str,
+                  before_frame: Callable[[Any], None] | None = None,
+                  on_frame: Callable[[Any], None] | None = None,
+                  max_frames: int | None = None) -> tuple[Any, FrameList]:
+    from tracker.pipeline import run_pipeline
+
+    run = FrameList(frames, info, path, before_frame)
+    out = work / name
+    summary = run_pipeline(run, out, cfg, overwrite=True, on_frame=on_frame, max_frames=max_frames)
+    shutil.rmtree(out, ignore_errors=True)
+    return summary, run
+
+
+# -- 1. speed --------------------------------------------------------------------------------
+
+def bench_speed(seed: int, duration: float, work: Path) -> None:
+    from kiss_icp.kiss_icp import KissICP
+
+    from odometry import OdometryConfig
+    from odometry.laser_odometry import kiss_config
+
+    frames, info, path = simulated(seed, duration)
+    beams = len(frames[0].merged())
+    clouds = {}
+    for f in frames:
+        m = f.merged()
+        xy = m.xy[m.valid]
+        clouds[f.index] = np.ascontiguousarray(np.column_stack((xy, np.zeros(len(xy)))), dtype=np.float64)
+    empty = np.zeros(0, dtype=np.float64)
+    kc = kiss_config(OdometryConfig())
+    print(f"== 1. speed: hall seed {seed}, {len(frames)} frames of {beams} beams "
+          f"(KISSConfig: voxel {kc.mapping.voxel_size} m, {kc.registration.max_num_threads} thread(s), "
+          f"deskew {kc.data.deskew})")
+    # warm-up: rules, numba kernels, KISS-ICP's first map
+    pipeline_once(frames[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
+
+    rows = []
+    for label, association, with_truth in (("pipeline jpda, no truth", "jpda", False),
+                                           ("pipeline gnn, no truth", "gnn", False),
+                                           ("pipeline jpda + evaluator", "jpda", True)):
+        kiss = KissICP(kc)
+        kw: list[float] = []
+        kcpu: list[float] = []
+
+        def register(f, kiss=kiss, kw=kw, kcpu=kcpu):
+            t, c = time.perf_counter(), time.process_time()
+            kiss.register_frame(clouds[f.index], empty)
+            kw.append(time.perf_counter() - t)
+            kcpu.append(time.process_time() - c)
+
+        run_info = info if with_truth else dataclasses.replace(info, has_truth=False)
+        summary, run = pipeline_once(frames, run_info, path, make_config(association=association),
+                                     work, "speed", before_frame=register)
+        n = len(run.wall)
+        assert n == len(kw) == len(frames), (n, len(kw))
+        pw, pc = sum(run.wall), sum(run.cpu)
+        rows.append((label, n, n / pw, 1000 * statistics.median(run.wall), 1000 * pc / n,
+                     n / sum(kw), 1000 * statistics.median(kw), 1000 * sum(kcpu) / n,
+                     sum(kw) / pw, statistics.median(kw) / statistics.median(run.wall),
+                     sum(kcpu) / pc))
+    print(f"  {'':28s} {'frames':>6s} | {'pipe fr/s':>9s} {'med ms':>7s} {'cpu ms':>7s} | "
+          f"{'KISS fr/s':>9s} {'med ms':>7s} {'cpu ms':>7s} | ratio fr/s: {'total':>6s} {'median':>6s} {'cpu':>6s}")
+    for r in rows:
+        print(f"  {r[0]:28s} {r[1]:6d} | {r[2]:9.1f} {r[3]:7.2f} {r[4]:7.2f} | {r[5]:9.1f} {r[6]:7.2f} "
+              f"{r[7]:7.2f} |             {r[8]:6.3f} {r[9]:6.3f} {r[10]:6.3f}")
+    print("  ratio = throughput(pipeline) / throughput(KISS-ICP alone) = time(KISS) / time(pipeline);"
+          " target >= 0.5")
+    bench_breakdown(frames, clouds, kc)
+
+
+def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
+    """CPU time per frame of each stage of :meth:`tracker.pipeline.Pipeline.step` (jpda, no
+    outputs), next to KISS-ICP alone, interleaved frame by frame."""
+    from kiss_icp.kiss_icp import KissICP
+
+    from tracker.pipeline import Pipeline
+
+    pipe = Pipeline(make_config())
+    cpu: dict[str, float] = {"odometry (LaserOdometry.register)": 0.0,
+                             "detection (PeopleDetector.detect)": 0.0,
+                             "tracking (MultiTargetTracker.step)": 0.0}
+
+    def timed(name: str, fn: Callable) -> Callable:
+        def wrapper(*a: Any, **k: Any) -> Any:
+            c = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                cpu[name] += time.process_time() - c
+        return wrapper
+
+    names = list(cpu)
+    pipe.odometry.register = timed(names[0], pipe.odometry.register)
+    pipe.detector.detect = timed(names[1], pipe.detector.detect)
+    pipe.tracker.step = timed(names[2], pipe.tracker.step)
+    kiss = KissICP(kc)
+    empty = np.zeros(0)
+    total = kiss_cpu = 0.0
+    for f in frames:
+        c = time.process_time()
+        kiss.register_frame(clouds[f.index], empty)
+        kiss_cpu += time.process_time() - c
+        c = time.process_time()
+        pipe.step(f)
+        total += time.process_time() - c
+    n = len(frames)
+    print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
+    for k, v in cpu.items():
+        print(f"    {k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x KISS-ICP alone)")
+    rest = total - sum(cpu.values())
+    print(f"    {'rest (people mask, measurements)':38s} {1000 * rest / n:7.2f}")
+    print(f"    {'Pipeline.step total':38s} {1000 * total / n:7.2f}  ({total / kiss_cpu:5.2f} x); "
+          f"KISS-ICP alone {1000 * kiss_cpu / n:.2f} ms -> step-only ratio {kiss_cpu / total:.3f}")
+
+
+# -- 2. quality ------------------------------------------------------------------------------
+
+QUALITY_KEYS = ("mota", "idf1", "state_accuracy", "motp_m", "id_switches", "precision", "recall",
+                "percent_correct", "false_positives", "misses")
+
+# the oracle detector takes the true legs through the fixed first-frame alignment, so its
+# figures do not depend on the odometry: run it once, with truth odometry
+COMBOS = [(o, "qftr", a) for o in ("kiss", "truth") for a in ("jpda", "gnn")] + \
+    [("truth", "truth", a) for a in ("jpda", "gnn")]
+
+
+def bench_quality(seeds: list[int], duration: float, work: Path) -> None:
+    print(f"== 2. quality: hall, {duration:g} s, seeds {', '.join(map(str, seeds))} "
+          f"(the shipped sample is seed {SAMPLE_SEED}); default rules; match radius 0.5 m")
+    results: dict[tuple[str, str, str], list[dict[str, Any]]] = {c: [] for c in COMBOS}
+    head = (f"  {'seed':>4s} {'odometry':8s} {'detector':8s} {'assoc':5s} | {'MOTA':>6s} {'IDF1':>6s} "
+            f"{'state':>6s} {'MOTP':>6s} {'IDsw':>5s} {'FP':>6s} {'miss':>6s} | {'prec':>6s} {'rec':>6s} "
+            f"{'%corr':>6s} | {'fr/s':>5s}")
+    print(head)
+    for seed in seeds:
+        if seed == SAMPLE_SEED:
+            raise SystemExit(f"seed {SAMPLE_SEED} is the shipped sample's; choose other seeds")
+        frames, info, path = simulated(seed, duration)
+        for combo in COMBOS:
+            summary, run = pipeline_once(frames, info, path, make_config(*combo), work, "quality")
+            m = dict(summary.metrics)
+            m["fps"] = len(run.wall) / sum(run.wall)
+            results[combo].append(m)
+            print(_quality_row(str(seed), combo, m), flush=True)
+    print("  mean over seeds:")
+    for combo in COMBOS:
+        ms = results[combo]
+        mean = {k: float(np.mean([m[k] for m in ms])) for k in (*QUALITY_KEYS, "fps")}
+        print(_quality_row("mean", combo, mean))
+    kq = [m["mota"] for m in results[("kiss", "qftr", "jpda")]]
+    print(f"  goal MOTA >= 0.7 with kiss odometry + default rules (JPDA): mean {np.mean(kq):.3f} -> "
+          f"{'met' if np.mean(kq) >= 0.7 else 'NOT met'}")
+
+
+def _quality_row(seed: str, combo: tuple[str, str, str], m: dict[str, Any]) -> str:
+    def f(v: Any, w: int = 6, p: int = 3) -> str:
+        return f"{v:{w}.{p}f}" if isinstance(v, (int, float)) and math.isfinite(v) else f"{'nan':>{w}s}"
+    if combo[1] == "truth":  # the oracle classifies no segment: no detection figures
+        det = f"{'-':>6s} {'-':>6s} {'-':>6s}"
+    else:
+        det = f"{f(m['precision'])} {f(m['recall'])} {f(m['percent_correct'], 6, 1)}"
+    return (f"  {seed:>4s} {combo[0]:8s} {combo[1]:8s} {combo[2]:5s} | {f(m['mota'])} {f(m['idf1'])} "
+            f"{f(m['state_accuracy'])} {f(m['motp_m'])} {f(m['id_switches'], 5, 0)} "
+            f"{f(m['false_positives'], 6, 0)} {f(m['misses'], 6, 0)} | {det} | {f(m['fps'], 5, 1)}")
+
+
+# -- 3. memory -------------------------------------------------------------------------------
+
+def bench_memory(seed: int, duration: float, max_frames: int, work: Path) -> None:
+    from recordings.simulate import simulate
+    from tracker.pipeline import run_pipeline
+
+    t = time.perf_counter()
+    run = simulate("hall", seed=seed, duration=duration)
+    build = time.perf_counter() - t
+    total = run.info.frames
+    n_target = total if not max_frames else min(max_frames, total)
+    print(f"== 3. memory: hall seed {seed}, {duration:g} s simulated ({total} frames, simulator built "
+          f"in {build:.0f} s), streaming the first {n_target} frames (kiss + qftr + jpda, with the "
+          f"streaming evaluator), simulator frames generated on the fly")
+    samples: list[tuple[int, float, float, int]] = []  # frames done, RSS, peak, live tracks
+    every = 100
+    count = [0]
+    rss0 = rss_mb()
+
+    def sample(r: Any) -> None:
+        count[0] += 1
+        if count[0] % every == 0 or count[0] == 1:
+            samples.append((count[0], rss_mb(), peak_rss_mb(), len(r.tracks)))
+
+    out = work / "memory"
+    t = time.perf_counter()
+    summary = run_pipeline(run, out, make_config(), overwrite=True, on_frame=sample, max_frames=n_target)
+    secs = time.perf_counter() - t
+    sizes = {p.name: p.stat().st_size / 1e6 for p in out.iterdir()}
+    shutil.rmtree(out, ignore_errors=True)
+    n = summary.frames
+    print(f"  {n} frames in {secs:.0f} s ({n / secs:.1f} frames/s); RSS before the run {rss0:.1f} MB; "
+          f"outputs on disk: " + ", ".join(f"{k} {v:.1f} MB" for k, v in sorted(sizes.items())))
+    print(f"  {'frames':>7s} {'RSS MB':>8s} {'peak MB':>8s} {'tracks':>6s}")
+    step = max(1, len(samples) // 12)
+    for s in samples[::step] + ([samples[-1]] if (len(samples) - 1) % step else []):
+        print(f"  {s[0]:7d} {s[1]:8.1f} {s[2]:8.1f} {s[3]:6d}")
+    at10 = min(samples, key=lambda s: abs(s[0] - 0.1 * n))
+    at100 = samples[-1]
+    half = [s for s in samples if s[0] >= n / 2]
+    slope = float(np.polyfit([s[0] for s in half], [s[1] for s in half], 1)[0]) * 1000 if len(half) >= 3 else math.nan
+    growth = at100[1] - at10[1]
+    print(f"  RSS after 10 % ({at10[0]} frames): {at10[1]:.1f} MB; after 100 % ({at100[0]} frames): "
+          f"{at100[1]:.1f} MB; growth {growth:+.1f} MB ({100 * growth / at10[1]:+.1f} %); peak "
+          f"{peak_rss_mb():.1f} MB")
+    print(f"  slope over the second half: {slope:+.3f} MB / 1000 frames -> extrapolated growth over "
+          f"the rest of a one-hour run ({HOUR_FRAMES} frames): {slope * (HOUR_FRAMES - n) / 1000:+.1f} MB"
+          + ("  (measured over the whole hour)" if n >= HOUR_FRAMES else
+             f"  (extrapolated from {n} frames)"))
+    flat = abs(growth) <= max(0.05 * at10[1], 10.0)
+    print(f"  flat (|growth 10 %->100 %| <= max(5 %, 10 MB)): {'yes' if flat else 'NO'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="1,2", help="hall seeds of the quality runs (not 2026)")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per quality run")
+    ap.add_argument("--speed-seed", type=int, default=3)
+    ap.add_argument("--speed-duration", type=float, default=30.0)
+    ap.add_argument("--long-seed", type=int, default=4)
+    ap.add_argument("--long-duration", type=float, default=3600.0)
+    ap.add_argument("--long-frames", type=int, default=6000, help="frames of the long run processed (0 = all)")
+    ap.add_argument("--skip", default="", help="comma list of speed, quality, memory")
+    args = ap.parse_args()
+    skip = set(filter(None, args.skip.split(",")))
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
+        work = Path(tmp)
+        if "speed" not in skip:
+            bench_speed(args.speed_seed, args.speed_duration, work)
+        if "quality" not in skip:
+            bench_quality([int(s) for s in args.seeds.split(",")], args.duration, work)
+        if "memory" not in skip:
+            if skip >= {"speed", "quality"}:
+                bench_memory(args.long_seed, args.long_duration, args.long_frames, work)
+            else:  # a fresh process, so that the RSS is not that of the sections before
+                sys.stdout.flush()
+                subprocess.run([sys.executable, __file__, "--skip", "speed,quality",
+                                "--long-seed", str(args.long_seed), "--long-duration",
+                                str(args.long_duration), "--long-frames", str(args.long_frames)],
+                               check=True)
+    print(f"(benchmark total {time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
