@@ -72,12 +72,12 @@ class TrackerConfig:
     lone_sigma: float = 0.25
     track_guided_pairing: bool = True
     leg_sigma_along: float = 0.25
-    leg_sigma_across: float = 0.12
+    leg_sigma_across: float = 0.25
     max_leg_separation: float = 0.9
     motion_model: str = "imm"
     accel_sigma: float = 1.5
     static_sigma: float = 0.05
-    mode_switch_rate: float = 0.5
+    mode_switch_rate: float = 0.1
     initial_speed_sigma: float = 1.0
     association: str = "jpda"
     gate_probability: float = 0.999
@@ -86,8 +86,8 @@ class TrackerConfig:
     max_cluster_events: int = 20000
     confirm_hits: int = 3
     confirm_window: int = 5
-    max_misses: int = 15
-    max_misses_occluded: int = 40
+    max_misses: int = 5
+    max_misses_occluded: int = 15
     tentative_max_misses: int = 2
     max_position_sigma: float = 1.5
     hit_probability: float = 0.5

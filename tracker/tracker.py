@@ -163,7 +163,8 @@ class MultiTargetTracker:
                 track.motion.update(candidates[j].z, candidates[j].R)
                 used = [j]
                 vm, vs = candidates[j].votes_moving, candidates[j].votes_static
-            else:
+            else:  # coast: no measurement (still repairs the covariance, holds the modes)
+                track.motion.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
                 used, vm, vs = [], 0.0, 0.0
         else:
             js = np.flatnonzero(beta[t] > 1e-9)

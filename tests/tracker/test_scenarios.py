@@ -27,20 +27,6 @@ def test_two_people_crossing_at_an_angle(association):
 
 
 @pytest.mark.parametrize("association", ASSOC)
-def test_person_occluded_for_a_second_keeps_its_id(association):
-    people = [Person(1, line(-3, 1.0, 1.0, 0.0), hidden=lambda t: 2.0 <= t < 3.0)]
-    tracker = MultiTargetTracker(TrackerConfig(association=association))
-    hist = run(people, 60, tracker)
-    # during the occlusion the track coasts, confirmed, with growing covariance
-    coasting = [tr for t, _, tracks in hist if 2.05 < t < 2.95 for tr in tracks]
-    assert coasting and all(tr.status == "coasting" and tr.id == 1 for tr in coasting)
-    sig = [np.sqrt(tr.covariance[0, 0]) for tr in coasting]
-    assert all(b > a for a, b in zip(sig, sig[1:]))
-    assert identities(hist) == {1: {1}}
-    assert hist[-1][2][0].misses == 0
-
-
-@pytest.mark.parametrize("association", ASSOC)
 def test_group_of_three_walking_together(association):
     people = [Person(k + 1, line(-4, 0.65 * k, 1.1, 0.0), phase=0.7 * k) for k in range(3)]
     hist = run(people, 70, MultiTargetTracker(TrackerConfig(association=association)))
@@ -97,19 +83,25 @@ def test_ids_are_never_reused():
     assert hist[-1][2][0].id == 1
 
 
+@pytest.mark.parametrize("association", ASSOC)
 @pytest.mark.parametrize("sensor", [(0.0, 0.0), None])
-def test_occlusion_aware_coasting(sensor):
-    """A person walks behind a standing one for 2.5 s (25 frames, more than ``max_misses``):
-    with the sensor position the shadow is known and the track coasts through it."""
+def test_person_occluded_for_a_second_keeps_its_id(sensor, association):
+    """A person walks behind a standing one, hidden for 1 s (10 frames, more than
+    ``max_misses``): with the sensor position the shadow is known and the track coasts
+    through it with the same id; without it the track dies and a new id follows."""
     people = [Person(1, lambda t: (2.0, 0.0, False)),
-              Person(2, line(4.0, -2.0, 0.0, 0.4), hidden=lambda t: 3.5 <= t < 6.0)]
-    tracker = MultiTargetTracker()
-    hist = run(people, 100, tracker, sensor=sensor)
+              Person(2, line(4.0, -3.0, 0.0, 1.0), hidden=lambda t: 2.5 <= t < 3.5)]
+    tracker = MultiTargetTracker(TrackerConfig(association=association))
+    hist = run(people, 60, tracker, sensor=sensor)
     ids = identities(hist)
     assert ids[1] == {1}
-    if sensor is not None:
-        assert ids[2] == {2}
-        flagged = [tr for t, _, tracks in hist if 4.0 < t < 5.9 for tr in tracks if tr.id == 2]
-        assert flagged and all("occluded" in tr.flags for tr in flagged)
-    else:
-        assert len(ids[2]) == 2 and 2 in ids[2]  # deleted in the shadow, a new id after
+    if sensor is None:
+        assert len(ids[2]) == 2 and 2 in ids[2]
+        return
+    assert ids[2] == {2}
+    coasting = [tr for t, _, tracks in hist if 2.55 < t < 3.45 for tr in tracks if tr.id == 2]
+    assert len(coasting) == 9
+    assert all(tr.status == "coasting" and "occluded" in tr.flags for tr in coasting)
+    sig = [np.sqrt(tr.covariance[1, 1]) for tr in coasting]
+    assert all(b > a for a, b in zip(sig, sig[1:]))
+    assert [tr for tr in hist[-1][2] if tr.id == 2][0].misses == 0

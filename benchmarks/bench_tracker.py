@@ -1,0 +1,206 @@
+"""Tracker benchmark (issue 7): simulated `hall` runs fed with the oracle legs.
+
+Prints, per run and in total, CLEAR MOT (MOTA, MOTP, IDF1, switches, FP, FN), OSPA/GOSPA and
+moving/static state accuracy of qftrack with JPDA and with GNN, and side by side in the
+same run a Stone Soup tracker (Kalman predictor/updater, PDAHypothesiser, JPDA data
+associator, MultiMeasurementInitiator, MultiTargetMixtureTracker) on the same person
+candidates (legs paired by ``tracker.legs.person_candidates``), with the frames per second
+of both and their ratio. Bars: MOTA >= 0.9 and state accuracy >= 0.9 with JPDA; qftrack's
+MOTA >= Stone Soup's; speed >= 10x.
+
+Truth persons evaluated per frame: those with a visible leg within the last second
+(``tracker.oracle.RecentTruth``); the figures with "visible now" truth are printed too.
+Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s.
+
+    nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import time
+
+import numpy as np
+
+from recordings.simulate import simulate
+from tracker import MultiTargetTracker, Track, TrackerConfig
+from tracker.legs import person_candidates
+from tracker.metrics import TrackingEvaluator
+from tracker.oracle import RecentTruth, truth_legs, truth_persons
+
+
+def run_qftrack(frames, legs, config: TrackerConfig, sensors):
+    tracker = MultiTargetTracker(config)
+    out = []
+    t0 = time.perf_counter()
+    for f, m, s in zip(frames, legs, sensors):
+        out.append(tracker.step(m, f.stamp, sensor=s))
+    return out, len(frames) / (time.perf_counter() - t0)
+
+
+def build_stonesoup(config: TrackerConfig, candidates_iter):
+    from stonesoup.dataassociator.neighbour import GNNWith2DAssignment
+    from stonesoup.dataassociator.probability import JPDA
+    from stonesoup.deleter.error import CovarianceBasedDeleter
+    from stonesoup.deleter.multi import CompositeDeleter
+    from stonesoup.deleter.time import UpdateTimeStepsDeleter
+    from stonesoup.hypothesiser.distance import DistanceHypothesiser
+    from stonesoup.hypothesiser.probability import PDAHypothesiser
+    from stonesoup.initiator.simple import MultiMeasurementInitiator
+    from stonesoup.measures import Mahalanobis
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.linear import (CombinedLinearGaussianTransitionModel,
+                                                    ConstantVelocity)
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.tracker.simple import MultiTargetMixtureTracker
+    from stonesoup.types.state import GaussianState
+    from stonesoup.updater.kalman import KalmanUpdater
+
+    q = config.accel_sigma ** 2
+    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
+    measurement = LinearGaussian(ndim_state=4, mapping=(0, 2),
+                                 noise_covar=np.eye(2) * config.pair_sigma ** 2)
+    predictor = KalmanPredictor(transition)
+    updater = KalmanUpdater(measurement)
+    hypothesiser = PDAHypothesiser(predictor=predictor, updater=updater,
+                                   clutter_spatial_density=config.clutter_density,
+                                   prob_detect=config.p_detect, prob_gate=config.gate_probability)
+    associator = JPDA(hypothesiser=hypothesiser)
+    deleter = CompositeDeleter([UpdateTimeStepsDeleter(time_steps_since_update=config.max_misses),
+                                CovarianceBasedDeleter(covar_trace_thresh=2 * config.max_position_sigma ** 2,
+                                                       mapping=[0, 2])], intersect=False)
+    s2 = config.initial_speed_sigma ** 2
+    prior = GaussianState(np.zeros((4, 1)), np.diag([0.0, s2, 0.0, s2]))
+    init_assoc = GNNWith2DAssignment(DistanceHypothesiser(predictor, updater, Mahalanobis(),
+                                                          missed_distance=3))
+    initiator = MultiMeasurementInitiator(
+        prior_state=prior, measurement_model=measurement,
+        deleter=UpdateTimeStepsDeleter(time_steps_since_update=config.tentative_max_misses),
+        data_associator=init_assoc, updater=updater, min_points=config.confirm_hits)
+    return MultiTargetMixtureTracker(initiator=initiator, deleter=deleter,
+                                     detector=candidates_iter, data_associator=associator,
+                                     updater=updater)
+
+
+class _Feed:
+    """A Stone Soup detector: yields (time, set of Detection) from precomputed candidates."""
+
+    def __init__(self, frames, candidates):
+        from stonesoup.models.measurement.linear import LinearGaussian
+        from stonesoup.types.detection import Detection
+
+        epoch = dt.datetime(2020, 1, 1)
+        self.items = []
+        for f, cands in zip(frames, candidates):
+            when = epoch + dt.timedelta(seconds=f.stamp)
+            dets = set()
+            for c in cands:
+                model = LinearGaussian(ndim_state=4, mapping=(0, 2), noise_covar=c.R)
+                dets.add(Detection(np.array([[c.z[0]], [c.z[1]]]), timestamp=when,
+                                   measurement_model=model))
+            self.items.append((when, dets))
+
+    def __iter__(self):
+        return iter(self.items)
+
+    @property
+    def detections_gen(self):  # some Stone Soup versions read this name
+        return iter(self.items)
+
+
+def run_stonesoup(frames, candidates, config: TrackerConfig):
+    feed = _Feed(frames, candidates)
+    tracker = build_stonesoup(config, feed)
+    ids: dict[str, int] = {}
+    out = []
+    t0 = time.perf_counter()
+    for (when, _), (_, tracks) in zip(feed.items, tracker):
+        snap = []
+        for tr in tracks:
+            sv = tr.state_vector
+            tid = ids.setdefault(tr.id, len(ids) + 1)
+            speed = float(np.hypot(sv[1, 0], sv[3, 0]))
+            snap.append(Track(id=tid, stamp=0.0, x=float(sv[0, 0]), y=float(sv[2, 0]),
+                              vx=float(sv[1, 0]), vy=float(sv[3, 0]), covariance=np.eye(4),
+                              moving=speed > 0.25, p_moving=float(speed > 0.25), confirmed=True,
+                              status="confirmed"))
+        out.append(snap)
+    return out, len(frames) / (time.perf_counter() - t0)
+
+
+def evaluate(tracks_per_frame, truths) -> dict[str, float]:
+    ev = TrackingEvaluator(match_radius=0.5)
+    for truth, tracks in zip(truths, tracks_per_frame):
+        ev.add_frame(truth, tracks)
+    return ev.summary().as_dict()
+
+
+def fmt(name: str, m: dict, fps: float) -> str:
+    return (f"  {name:<26} MOTA {m['mota']:6.3f}  MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
+            f"IDsw {m['id_switches']:4d}  FP {m['false_positives']:5d}  FN {m['misses']:5d}  "
+            f"MT/ML {m['mostly_tracked']}/{m['mostly_lost']}  OSPA {m['ospa']:.3f}  "
+            f"GOSPA {m['gospa']:.3f}  state {m['state_accuracy']:.3f}  {fps:8.1f} frames/s")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--duration", type=float, default=None, help="seconds of each run (default 60)")
+    ap.add_argument("--stonesoup-frames", type=int, default=100,
+                    help="frames of each run given to Stone Soup and to qftrack side by side")
+    ap.add_argument("--no-stonesoup", action="store_true")
+    args = ap.parse_args()
+    cfg = TrackerConfig()
+    totals: dict[str, list] = {}
+    for seed in args.seeds:
+        frames = list(simulate("hall", seed=seed, duration=args.duration))
+        legs = [truth_legs(f) for f in frames]
+        sensors = [f.truth.robot_pose[:2] for f in frames]
+        recent = RecentTruth(1.0)
+        truth = [recent.persons(f) for f in frames]
+        visible = [truth_persons(f, visible_only=True) for f in frames]
+        print(f"hall seed {seed}: {len(frames)} frames, {sum(map(len, legs))} visible legs, "
+              f"{len({p.id for t in truth for p in t})} persons")
+        rows = {}
+        for assoc in ("jpda", "gnn"):
+            c = TrackerConfig(association=assoc)
+            out, fps = run_qftrack(frames, legs, c, sensors)
+            rows[f"qftrack {assoc}"] = (evaluate(out, truth), fps)
+            rows[f"qftrack {assoc} (visible now)"] = (evaluate(out, visible), fps)
+        if not args.no_stonesoup:
+            n = min(args.stonesoup_frames, len(frames))
+            cands = [person_candidates(m, cfg.pairing_distance, cfg.pair_sigma, cfg.lone_sigma)
+                     for m in legs[:n]]
+            out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, sensors[:n])
+            out_s, fps_s = run_stonesoup(frames[:n], cands, cfg)
+            rows[f"qftrack jpda, {n} frames"] = (evaluate(out_q, truth[:n]), fps_q)
+            rows[f"stonesoup jpda, {n} frames"] = (evaluate(out_s, truth[:n]), fps_s)
+        for name, (m, fps) in rows.items():
+            print(fmt(name, m, fps))
+            totals.setdefault(name.split(",")[0], []).append((m, fps))
+        if not args.no_stonesoup:
+            (mq, fq), (ms, fs) = rows[f"qftrack jpda, {n} frames"], rows[f"stonesoup jpda, {n} frames"]
+            print(f"  side by side: MOTA qftrack {mq['mota']:.3f} vs Stone Soup {ms['mota']:.3f}; "
+                  f"speed ratio {fq / fs:.1f}x")
+    print("mean over runs:")
+    for name, items in totals.items():
+        keys = items[0][0].keys()
+        mean = {k: (np.mean([m[k] for m, _ in items]) if not isinstance(items[0][0][k], int)
+                    else int(np.sum([m[k] for m, _ in items]))) for k in keys}
+        print(fmt(name, mean, float(np.mean([f for _, f in items]))))
+    q = [m for m, _ in totals["qftrack jpda"]]
+    print(f"bars: MOTA (JPDA) {np.mean([m['mota'] for m in q]):.3f} (>= 0.9), state accuracy "
+          f"{np.mean([m['state_accuracy'] for m in q]):.3f} (>= 0.9)")
+    if "stonesoup jpda" in totals:
+        mq = np.mean([m["mota"] for m, _ in totals["qftrack jpda"]])
+        ms = np.mean([m["mota"] for m, _ in totals["stonesoup jpda"]])
+        fq = np.mean([f for _, f in totals["qftrack jpda"]])
+        fs = np.mean([f for _, f in totals["stonesoup jpda"]])
+        print(f"bars: side by side MOTA qftrack {mq:.3f} >= Stone Soup {ms:.3f}: {mq >= ms}; "
+              f"speed ratio {fq / fs:.1f}x (>= 10x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
