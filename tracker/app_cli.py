@@ -50,8 +50,8 @@ def cmd_track(args: argparse.Namespace) -> int:
     if not args.run and not run_path.is_file():
         raise PipelineError(f"{run_path}: the sample run is missing from this installation")
     config = _config(args)
-    if config.pipeline.odometry == "truth" or config.pipeline.detector == "truth":
-        pass  # checked per frame: a clear error names the first frame without truth
+    if args.max_frames is not None and args.max_frames < 1:
+        raise PipelineError(f"--max-frames must be at least 1, got {args.max_frames}")
     out = Path(args.out)
     renderer = None
     with open_run(run_path, **_run_options(args)) as run:
@@ -61,12 +61,9 @@ def cmd_track(args: argparse.Namespace) -> int:
         if args.plots or args.animate:
             from tracker.plots import FrameRenderer
             renderer = FrameRenderer(run_path.name, animate=args.animate)
-        try:
-            summary = run_pipeline(run, out, config, overwrite=args.overwrite,
-                                   progress=not args.quiet and sys.stderr.isatty(),
-                                   on_frame=renderer, max_frames=args.max_frames)
-        finally:
-            pass
+        summary = run_pipeline(run, out, config, overwrite=args.overwrite,
+                               progress=not args.quiet and sys.stderr.isatty(),
+                               on_frame=renderer, max_frames=args.max_frames)
     print(f"{summary.frames} frames of {run_path.name} in {summary.seconds:.1f} s "
           f"({summary.frames / max(summary.seconds, 1e-9):.1f} frames/s) -> {out}")
     if summary.metrics:

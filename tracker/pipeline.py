@@ -141,6 +141,8 @@ class Pipeline:
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
+        if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
+            self.reset()
         # 1. odometry, people of the previous frame masked out of the registration
         exclude = self._exclude_mask(frame) if p.mask_people else None
         result = self.odometry.register(frame, exclude=exclude)
@@ -164,6 +166,15 @@ class Pipeline:
         self._exclude_xy = np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2)
         self._last_pose, self._last_odom = pose, frame.odometry
         return FrameResult(frame, pose, tuple(result.flags), detections, measurements, tracks)
+
+    def reset(self) -> None:
+        """Forget the map of the registration, the grids, the tracks (ids keep counting) and the
+        previous frame: after a gap in the recording nothing before carries over."""
+        self.odometry.reset()
+        self.detector.reset()
+        self.tracker.reset()
+        self._exclude_xy = np.zeros((0, 2))
+        self._last_pose = self._last_odom = None
 
     def _truth_world_to_estimate(self, frame: Frame, pose: tuple[float, float, float],
                                  measurements: list[Any]) -> list[Any]:
