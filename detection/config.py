@@ -62,12 +62,7 @@ class DetectionConfig:
         The coarse size prefilter: only segments inside these bounds get a P_new pattern.
     leg_radius_min, leg_radius_max
         Bounds of the leg radius estimated from a segment's width (leg-centre estimate).
-    engine
-        ``"numpy"`` (vectorized, the default), ``"numba"`` (compiled kernels of the grid
-        update and of P_new; needs numba, which is not a dependency: it buys only about
-        1.2–1.5× on ``benchmarks/bench_detection.py``, short of the 3× that would justify it)
-        or ``"auto"`` (numba when installed). Both give the same grids and patterns.
-    """
+"""
 
     jump_threshold: float = 0.15
     cell_size: float = 0.05
@@ -89,7 +84,6 @@ class DetectionConfig:
     candidate_min_points: int = 1
     leg_radius_min: float = 0.03
     leg_radius_max: float = 0.10
-    engine: str = "numpy"
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> DetectionError:
@@ -123,12 +117,6 @@ class DetectionConfig:
             raise bad("p_min", f"must be < 0.5 < p_max ({self.p_max})")
         if not self.p_free < 0.5 < self.p_occ:
             raise bad("p_free", f"must be < 0.5 < p_occ ({self.p_occ})")
-        if self.engine not in ("auto", "numpy", "numba"):
-            raise bad("engine", "must be 'auto', 'numpy' or 'numba'")
-        if self.engine == "numba":
-            from detection._kernels import AVAILABLE
-            if not AVAILABLE:
-                raise bad("engine", "needs numba, which is not installed")
         if self.leg_radius_min > self.leg_radius_max:
             raise bad("leg_radius_min", f"must be <= leg_radius_max ({self.leg_radius_max})")
         if self.grid_cells < 2 * self.windows + 3:
@@ -140,14 +128,6 @@ class DetectionConfig:
     def grid_cells(self) -> int:
         """Number of cells along each side of the grid window."""
         return int(round(self.grid_size / self.cell_size))
-
-    @property
-    def use_numba(self) -> bool:
-        """Whether the compiled kernels run (engine 'numba', or 'auto' with numba installed)."""
-        if self.engine == "numpy":
-            return False
-        from detection._kernels import AVAILABLE
-        return AVAILABLE
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -115,9 +115,6 @@ class OccupancyGrids:
         self.l_min = logit(c.p_min)
         self.l_max = logit(c.p_max)
         self._ring = np.zeros((self.lags + 1, self.n_cells, self.n_cells), np.float32)
-        self._numba = c.use_numba
-        self._seen = np.zeros((self.n_cells, self.n_cells), np.int32) if self._numba else None
-        self._token = 0
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -272,30 +269,17 @@ class OccupancyGrids:
         self._slot = new
         self._count += 1
         self._pose = (x, y, th)
-        if self._numba:
-            from detection._kernels import trace_update
-            self._token += 1
-            if self._token >= 2 ** 31 - 1:
-                self._seen.fill(0)
-                self._token = 1
-            i0, j0 = self.origin
-            trace_update(self._ring[new], self._seen, np.int32(self._token), origins, hits,
-                         weak.astype(np.uint8), self.cell_size, float(self.config.free_margin),
-                         i0, j0, np.float32(self.l_free), np.float32(self.l_occ),
-                         np.float32(self.l_occ_weak), np.float32(self.l_min),
-                         np.float32(self.l_max))
-        else:
-            free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
-                                             self.config.free_margin, self.origin, self.n_cells,
-                                             weak)
-            flat = self._ring[new].reshape(-1)
-            before, before_weak = flat[occ], flat[occ_weak]
-            # each crossed cell once (repeated indices write one value), then hits win,
-            # strong hits over weak ones
-            flat[free] = np.maximum(flat[free] + np.float32(self.l_free), np.float32(self.l_min))
-            lmax = np.float32(self.l_max)
-            flat[occ_weak] = np.minimum(before_weak + np.float32(self.l_occ_weak), lmax)
-            flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
+        free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
+                                         self.config.free_margin, self.origin, self.n_cells,
+                                         weak)
+        flat = self._ring[new].reshape(-1)
+        before, before_weak = flat[occ], flat[occ_weak]
+        # each crossed cell once (repeated indices write one value), then hits win,
+        # strong hits over weak ones
+        flat[free] = np.maximum(flat[free] + np.float32(self.l_free), np.float32(self.l_min))
+        lmax = np.float32(self.l_max)
+        flat[occ_weak] = np.minimum(before_weak + np.float32(self.l_occ_weak), lmax)
+        flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
         self._last_beams = (origins, hits)
         self._last_weak = weak
         return jumped

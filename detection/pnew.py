@@ -66,11 +66,6 @@ def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.
     A = grids.available_lags
     if A == 0:
         return out
-    if grids.config.use_numba:
-        from detection._kernels import pnew_cells
-        slots = np.array([grids.slot(lag) for lag in range(0, A + 1)], dtype=np.int64)
-        pnew_cells(ring, slots, cells, W, out)
-        return out
     slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
     k = 2 * W + 1
     # every (2W+1)² window of every past grid as a view, window axes first: the gather

@@ -70,17 +70,6 @@ def test_true_class_majority_vectorized_matches_per_segment():
     assert segment_true_class(np.array([-1, -1])) is None
 
 
-@pytest.mark.skipif(not __import__("detection._kernels", fromlist=["AVAILABLE"]).AVAILABLE,
-                    reason="numba not installed")
-def test_numpy_and_numba_engines_agree():
-    a = _walk(PeopleDetector(DetectionConfig(engine="numpy")), frames=12)[-1]
-    b = _walk(PeopleDetector(DetectionConfig(engine="numba")), frames=12)[-1]
-    assert a.batch.pnew.shape == b.batch.pnew.shape
-    np.testing.assert_allclose(a.batch.pnew, b.batch.pnew, atol=1e-6)
-    assert [s.average_pnew for s in a.segments] == pytest.approx(
-        [s.average_pnew for s in b.segments], abs=1e-6, nan_ok=True)
-
-
 def test_bad_input_no_valid_beam_pose_jump_and_bad_pose():
     det = PeopleDetector()
     f = scene_frame(0, (0.0, 0.0, 0.0), [], room=None)  # nothing in range: no valid beam

@@ -8,10 +8,7 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError
-from detection._kernels import AVAILABLE as HAVE_NUMBA
 from detection.grid import OccupancyGrids, logit, sigmoid
-
-ENGINES = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed"))]
 
 
 def reference_update(logodds, origin, n, cfg, origins, hits, weak=None):
@@ -52,11 +49,10 @@ def _random_scan(rng, pose, n=90):
     return origins, hits
 
 
-@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("seed", range(4))
-def test_update_matches_reference(seed, engine):
+def test_update_matches_reference(seed):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3, engine=engine,
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3,
                           p_occ=0.9, p_occ_isolated=0.7)
     g = OccupancyGrids(cfg)
     pose = (0.0, 0.0, 0.0)
@@ -94,9 +90,8 @@ def test_probabilities_are_clamped_and_static_cells_saturate():
     assert g.occupancy_at([[-1.0, -1.0]])[0] == pytest.approx(0.5)  # never seen
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_ring_keeps_last_lags_and_window_follows_robot(engine):
-    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.5, lags=4, engine=engine)
+def test_ring_keeps_last_lags_and_window_follows_robot():
+    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.5, lags=4)
     g = OccupancyGrids(cfg)
     assert g.ring.nbytes == 5 * 80 * 80 * 4  # bounded: Λ + 1 grids of one window
     mark = None

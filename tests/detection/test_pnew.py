@@ -6,10 +6,7 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError
-from detection._kernels import AVAILABLE as HAVE_NUMBA
 from detection.grid import OccupancyGrids, logit
-
-ENGINES = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed"))]
 from detection.pnew import pnew_at_cells, pnew_grid, pnew_summary, segment_patterns
 
 
@@ -42,19 +39,18 @@ def test_pnew_grid_matches_eq2_loops(w):
                 assert fast[i, j] == pytest.approx(eq1(p_now, p_ref, i, j), abs=1e-12)
 
 
-def _random_grids(seed, lags=4, pushes=6, grid_size=2.0, engine="auto"):
+def _random_grids(seed, lags=4, pushes=6, grid_size=2.0):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.5, lags=lags, engine=engine)
+    cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.5, lags=lags)
     g = OccupancyGrids(cfg)
     for _ in range(pushes):
         g.push_logodds(rng.uniform(logit(cfg.p_min), logit(cfg.p_max), (g.n_cells, g.n_cells)))
     return g, rng
 
 
-@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("seed", range(3))
-def test_pnew_at_cells_matches_eq2_on_random_grids(seed, engine):
-    g, rng = _random_grids(seed, engine=engine)
+def test_pnew_at_cells_matches_eq2_on_random_grids(seed):
+    g, rng = _random_grids(seed)
     W = 3
     cells = rng.integers(W, g.n_cells - W, size=(25, 2))
     fast = pnew_at_cells(g, cells, W)
@@ -67,9 +63,8 @@ def test_pnew_at_cells_matches_eq2_on_random_grids(seed, engine):
                 assert fast[n, w, lag - 1] == pytest.approx(eq2(p_now, p_ref, i, j, w), abs=1e-6)
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_missing_lags_are_nan_and_cells_near_border_rejected(engine):
-    g, rng = _random_grids(0, lags=5, pushes=3, engine=engine)
+def test_missing_lags_are_nan_and_cells_near_border_rejected():
+    g, rng = _random_grids(0, lags=5, pushes=3)
     out = pnew_at_cells(g, np.array([[10, 10]]), 2)
     assert np.isfinite(out[:, :, :2]).all() and np.isnan(out[:, :, 2:]).all()
     with pytest.raises(DetectionError, match="border"):
