@@ -170,9 +170,12 @@ class PeopleDetector:
         dof = np.full(len(cand_idx), np.nan)
         if self.classifier is not None and len(cand_idx):
             result = self.classifier.classify(batch)
-            codes = np.asarray(result.cls)
+            codes = np.asarray(result.cls).reshape(-1)
+            dof = np.asarray(result.dof, dtype=np.float64).reshape(-1)
+            if codes.shape[0] != len(cand_idx) or dof.shape[0] != len(cand_idx):
+                raise DetectionError(f"classifier returned {codes.shape[0]} classes / "
+                                     f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
             pred = [CLASS_NAMES.get(int(k)) for k in codes]
-            dof = np.asarray(result.dof, dtype=np.float64)
         # 7. the records
         true = segment_true_classes(frame, scan, segs, feats.leg_centre)
         segments = _records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)

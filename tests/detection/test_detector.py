@@ -144,3 +144,25 @@ def test_average_pnew_auc_bar_on_simulated_runs(scenario):
     r = rankdata(np.concatenate([mp, rest]))
     auc = (r[:len(mp)].sum() - len(mp) * (len(mp) + 1) / 2) / (len(mp) * len(rest))
     assert auc >= 0.95
+
+
+def test_classifier_plugs_in_and_bad_classifier_output_is_an_error():
+    class BySize:  # a toy classifier: narrow segments are moving legs
+        def classify(self, batch):
+            from types import SimpleNamespace
+            cls = np.where(batch.width < 0.2, 1, 0)
+            return SimpleNamespace(cls=cls, dof=np.where(cls == 1, 0.7, 0.0), psi=None)
+
+    class Broken:
+        def classify(self, batch):
+            from types import SimpleNamespace
+            return SimpleNamespace(cls=np.zeros(len(batch) + 1, int), dof=np.zeros(len(batch) + 1))
+
+    d = _walk(PeopleDetector(classifier=BySize()), frames=3)[-1]
+    legs = d.legs()
+    assert legs and all(s.pred_class == "mp" and s.dof == 0.7 and s.width < 0.2 for s in legs)
+    assert all(s.pred_class is None for s in d.segments if not s.is_candidate)
+    mask = d.beam_mask()
+    assert mask.sum() == sum(s.n_points for s in legs)
+    with pytest.raises(DetectionError, match="frame 0: classifier returned"):
+        _walk(PeopleDetector(classifier=Broken()), frames=1)
