@@ -1,0 +1,128 @@
+"""Configuration of the laser odometry (DESIGN §3), tuned for planar indoor 2D scans."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Mapping
+
+from odometry.errors import OdometryError
+
+__all__ = ["OdometryConfig", "MODES"]
+
+MODES = ("kiss", "wheel", "truth")
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Parameters of :class:`odometry.LaserOdometry`.
+
+    KISS-ICP (Vizzo et al. 2023) parameters
+    ---------------------------------------
+    voxel_size : float
+        Voxel of KISS-ICP's local map (m). The map keeps ``max_points_per_voxel`` points per voxel.
+    max_range, min_range : float
+        Points farther / nearer than this from the robot are not registered (m).
+    fixed_threshold : float or None
+        Correspondence kernel σ (m); correspondences up to 3σ. None = KISS-ICP's adaptive
+        threshold (``initial_threshold``, ``min_motion_th``).
+    source_voxel : float
+        Down-sampling voxel of the registered scan points (m); 0 registers every point (a 2D
+        scan has only a few hundred, and KISS-ICP's own 1.5 × voxel down-sampling throws away
+        most of the geometry).
+    max_iterations, convergence : ICP stopping rule.
+    deskew : bool
+        Motion-compensate the beams (increasing per-beam times are synthesised from the beam
+        order; never all equal, which aborts KISS-ICP).
+    threads : int
+        ICP threads (1 is fastest for a few hundred points).
+
+    Checks and fusion
+    -----------------
+    min_points : int
+        Fewer valid points than this: keep the prediction, flag ``few_points``.
+    gate_translation, gate_translation_rel, gate_rotation : float
+        A registration whose correction of the wheel prediction exceeds
+        ``gate_translation + gate_translation_rel · |wheel step|`` (m) or ``gate_rotation``
+        (rad) is rejected in favour of the wheel step (``fallback_wheel``).
+    degeneracy_ratio : float
+        When the smaller eigenvalue of the translation block of the point-to-line information
+        matrix ``Σ n nᵀ`` of the scan is below this fraction of the larger one (a corridor), the
+        translation along the weak direction comes from the wheel step (``degenerate``).
+    translation_weight : float
+        Weight of the registration's translation correction (1 = take the registration,
+        0 = keep the wheel translation); rotation always comes from the registration.
+    normal_radius : float
+        Neighbouring beams farther apart than this (m) do not define a normal.
+    anchor : str
+        ``"auto"``: the world frame is the first frame's true robot pose when the run has
+        truth (so all modes share the truth world frame), otherwise the first frame's robot
+        pose; ``"first"``: always the first frame's robot pose.
+    """
+
+    voxel_size: float = 0.1
+    max_points_per_voxel: int = 20
+    max_range: float = 30.0
+    min_range: float = 0.05
+    fixed_threshold: float | None = 0.2
+    initial_threshold: float = 2.0
+    min_motion_th: float = 0.1
+    source_voxel: float = 0.0
+    max_iterations: int = 500
+    convergence: float = 1e-4
+    deskew: bool = False
+    threads: int = 1
+    min_points: int = 20
+    gate_translation: float = 0.25
+    gate_translation_rel: float = 0.5
+    gate_rotation: float = math.radians(20.0)
+    degeneracy_ratio: float = 0.02
+    translation_weight: float = 1.0
+    normal_radius: float = 0.3
+    anchor: str = "auto"
+
+    def __post_init__(self) -> None:
+        positive = ("voxel_size", "max_range", "convergence", "normal_radius")
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
+        nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel",
+                  "gate_rotation", "degeneracy_ratio", "initial_threshold", "min_motion_th")
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a number >= 0")
+        if self.min_range >= self.max_range:
+            raise OdometryError(f"odometry config: field 'min_range': {self.min_range} must be "
+                                f"below max_range {self.max_range}")
+        if self.fixed_threshold is not None and not (
+                math.isfinite(self.fixed_threshold) and self.fixed_threshold > 0):
+            raise OdometryError(f"odometry config: field 'fixed_threshold': "
+                                f"{self.fixed_threshold!r} must be positive or None")
+        for name in ("max_points_per_voxel", "max_iterations", "min_points"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
+        if not (isinstance(self.threads, int) and self.threads >= 0):
+            raise OdometryError(f"odometry config: field 'threads': {self.threads!r} must be an integer >= 0")
+        if not 0.0 <= self.translation_weight <= 1.0:
+            raise OdometryError(f"odometry config: field 'translation_weight': "
+                                f"{self.translation_weight!r} must be in [0, 1]")
+        if not 0.0 <= self.degeneracy_ratio < 1.0:
+            raise OdometryError(f"odometry config: field 'degeneracy_ratio': "
+                                f"{self.degeneracy_ratio!r} must be in [0, 1)")
+        if self.anchor not in ("auto", "first"):
+            raise OdometryError(f"odometry config: field 'anchor': {self.anchor!r} is not 'auto' or 'first'")
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> "OdometryConfig":
+        """Build from a mapping (e.g. the ``[odometry]`` table of a TOML file); unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise OdometryError(f"odometry config: unknown field(s) {', '.join(map(repr, unknown))}")
+        return cls(**dict(values))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

@@ -1,0 +1,256 @@
+"""Laser odometry: KISS-ICP registration of merged 2D scans, checked against wheel odometry.
+
+``LaserOdometry.register(frame)`` follows KISS-ICP's ``register_frame`` (Vizzo et al.,
+"KISS-ICP", RA-L 2023) step by step, with the prediction taken from the wheel odometry and
+two checks before the map update (DESIGN §3):
+
+    points → predict (wheel step) → align to the local map → check / fuse → update map
+
+Modes: ``"kiss"`` (registration, default), ``"wheel"`` (integrated wheel odometry) and
+``"truth"`` (the simulator's true robot poses), so that the effect of registration on
+detection can be measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from odometry.config import MODES, OdometryConfig
+from odometry.errors import OdometryError
+from odometry.registration import beam_times, correct_step, information_2d, scan_points
+from odometry.se2 import Pose2D
+from recordings.errors import where
+from recordings.model import Frame
+
+__all__ = ["LaserOdometry", "OdometryResult", "StepDiagnostics", "poses_for_run", "kiss_config"]
+
+
+@dataclass(frozen=True)
+class OdometryResult:
+    """The robot pose in the world frame after a frame, and what happened (``flags``).
+
+    Flags: ``first_frame``, ``few_points`` (prediction kept), ``fallback_wheel`` (registration
+    rejected), ``degenerate`` (translation along a corridor from the wheel step),
+    ``no_odometry`` (no wheel step: constant-velocity prediction), ``stamp_not_increasing``.
+    """
+
+    pose: Pose2D
+    flags: tuple[str, ...] = ()
+
+
+@dataclass
+class StepDiagnostics:
+    """Numbers of the last registration (for benchmarks and debugging)."""
+
+    n_points: int = 0
+    correction: Pose2D = field(default_factory=Pose2D)
+    lambda_min: float = 0.0
+    lambda_max: float = 0.0
+
+
+def kiss_config(config: OdometryConfig):
+    """The ``kiss_icp.config.KISSConfig`` matching an :class:`OdometryConfig`."""
+    from kiss_icp.config import KISSConfig
+
+    kc = KISSConfig()
+    kc.data.max_range = float(config.max_range)
+    kc.data.min_range = float(config.min_range)
+    kc.data.deskew = bool(config.deskew)
+    kc.mapping.voxel_size = float(config.voxel_size)
+    kc.mapping.max_points_per_voxel = int(config.max_points_per_voxel)
+    kc.registration.max_num_iterations = int(config.max_iterations)
+    kc.registration.convergence_criterion = float(config.convergence)
+    kc.registration.max_num_threads = int(config.threads)
+    kc.adaptive_threshold.fixed_threshold = config.fixed_threshold
+    kc.adaptive_threshold.initial_threshold = float(config.initial_threshold)
+    kc.adaptive_threshold.min_motion_th = float(config.min_motion_th)
+    return kc
+
+
+class LaserOdometry:
+    """Per-frame robot pose from the scans of a run.
+
+    Parameters
+    ----------
+    mode : {"kiss", "wheel", "truth"}
+    config : OdometryConfig, optional
+    source : str, optional
+        Name of the run, used in error messages.
+    """
+
+    def __init__(self, mode: str = "kiss", config: OdometryConfig | None = None,
+                 source: str | None = None) -> None:
+        if mode not in MODES:
+            raise OdometryError(f"odometry: mode {mode!r} is not one of {', '.join(MODES)}")
+        if config is not None and not isinstance(config, OdometryConfig):
+            raise OdometryError(f"odometry: config must be an OdometryConfig, not {type(config).__name__}")
+        self.mode = mode
+        self.config = config or OdometryConfig()
+        self.source = source
+        self.diagnostics = StepDiagnostics()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the trajectory and the map (start a new run)."""
+        self._pose: Pose2D | None = None  # robot pose in the world frame
+        self._anchor = Pose2D()
+        self._last_odom: Pose2D | None = None
+        self._last_step = Pose2D()  # last accepted step (constant-velocity prediction)
+        self._last_stamp: float | None = None
+        self._kiss = None
+        if self.mode == "kiss":
+            from kiss_icp.kiss_icp import KissICP
+
+            self._kiss = KissICP(kiss_config(self.config))
+
+    @property
+    def pose(self) -> Pose2D | None:
+        """The last pose returned (None before the first frame)."""
+        return self._pose
+
+    def register(self, frame: Frame, exclude: np.ndarray | None = None) -> OdometryResult:
+        """Register one frame and return the robot pose in the world frame.
+
+        Parameters
+        ----------
+        frame : Frame
+        exclude : (n,) bool array, optional
+            Beams of ``frame.merged()`` to leave out of the registration (e.g. people's legs).
+        """
+        flags: list[str] = []
+        stamp = float(frame.stamp)
+        if self._last_stamp is not None and not (math.isfinite(stamp) and stamp > self._last_stamp):
+            flags.append("stamp_not_increasing")
+        if math.isfinite(stamp):
+            self._last_stamp = stamp if self._last_stamp is None else max(stamp, self._last_stamp)
+        step, has_step = self._wheel_step(frame)
+        if not has_step:
+            flags.append("no_odometry")
+        if self._pose is None:
+            self._anchor = self._anchor_pose(frame)
+            flags.insert(0, "first_frame")
+        if self.mode == "truth":
+            pose = self._truth_pose(frame)
+        elif self.mode == "wheel":
+            pose = self._anchor if self._pose is None else self._pose @ (step if has_step else Pose2D())
+        else:
+            pose = self._register_kiss(frame, exclude, step, has_step, flags)
+        if self._pose is not None:
+            self._last_step = self._pose.between(pose)
+        self._pose = pose
+        return OdometryResult(pose, tuple(flags))
+
+    # -- stages ----------------------------------------------------------------------------
+
+    def _wheel_step(self, frame: Frame) -> tuple[Pose2D, bool]:
+        """The wheel-odometry step since the previous frame, or the last step when unknown."""
+        odom = frame.odometry
+        if odom is not None:
+            try:
+                odom_pose = Pose2D(*(float(v) for v in odom))
+            except (TypeError, ValueError) as exc:
+                raise OdometryError(f"{where(self.source, frame=frame.index, field='odometry')}: "
+                                    f"{odom!r} is not (x, y, theta)") from exc
+            if not all(math.isfinite(v) for v in odom_pose):
+                odom_pose = None
+        else:
+            odom_pose = None
+        last, self._last_odom = self._last_odom, odom_pose
+        if odom_pose is None or last is None:
+            # no wheel step: constant velocity (the first frame has a zero step)
+            return self._last_step, self._pose is None and odom_pose is not None
+        return last.between(odom_pose), True
+
+    def _anchor_pose(self, frame: Frame) -> Pose2D:
+        if self.config.anchor == "auto" and frame.truth is not None \
+                and frame.truth.robot_pose is not None and frame.truth.frame == "world":
+            return Pose2D(*frame.truth.robot_pose)
+        return Pose2D()
+
+    def _truth_pose(self, frame: Frame) -> Pose2D:
+        truth = frame.truth
+        if truth is None or truth.robot_pose is None:
+            raise OdometryError(f"{where(self.source, frame=frame.index, field='truth.robot_pose')}: "
+                                f"mode 'truth' needs the true robot pose (a simulated run)")
+        if truth.frame != "world":
+            raise OdometryError(f"{where(self.source, frame=frame.index, field='truth.frame')}: "
+                                f"true robot pose given in {truth.frame!r}, expected 'world'")
+        return Pose2D(*truth.robot_pose)
+
+    def _register_kiss(self, frame: Frame, exclude: np.ndarray | None, step: Pose2D,
+                       has_step: bool, flags: list[str]) -> Pose2D:
+        cfg, kiss = self.config, self._kiss
+        merged = frame.merged()
+        if exclude is not None:
+            exclude = np.asarray(exclude)
+            if exclude.dtype != bool or exclude.shape != (len(merged),):
+                raise OdometryError(f"{where(self.source, frame=frame.index, field='exclude')}: "
+                                    f"expected a bool mask of {len(merged)} beams, got "
+                                    f"{exclude.dtype} {exclude.shape}")
+        keep = scan_points(merged.xy, merged.valid, merged.ranges, exclude, cfg.min_range, cfg.max_range)
+        xy = merged.xy[keep]
+        self.diagnostics = StepDiagnostics(n_points=int(xy.shape[0]))
+        # 1. predict: the wheel step (or constant velocity) from the last pose, in the map frame
+        #    of KISS-ICP (the first frame's robot pose)
+        last_local = Pose2D.from_se3(kiss.last_pose)
+        guess = last_local @ step if self._pose is not None else Pose2D()
+        if xy.shape[0] < cfg.min_points:
+            flags.append("few_points")
+            return self._accept(guess, guess, None)
+        points = np.column_stack((xy, np.zeros(xy.shape[0])))
+        if cfg.deskew:
+            counts = np.array([sc.beams for sc in frame.scans])
+            times = beam_times(merged.source[keep], merged.beam[keep], counts)
+            points = kiss.preprocessor.preprocess(points, times, step.to_se3())
+        map_points = _voxel_down_sample(points, cfg.voxel_size * 0.5)
+        source = points if cfg.source_voxel <= 0 else _voxel_down_sample(points, cfg.source_voxel)
+        if self._pose is None or kiss.local_map.empty():
+            return self._accept(guess, guess, map_points)
+        # 2. align to the local map from the prediction
+        sigma = kiss.adaptive_threshold.get_threshold()
+        T = kiss.registration.align_points_to_map(
+            points=source, voxel_map=kiss.local_map, initial_guess=guess.to_se3(),
+            max_correspondance_distance=3 * sigma, kernel=sigma)
+        correction = guess.between(Pose2D.from_se3(T))
+        # 3. check against the wheel step and the corridor test, fuse
+        info = information_2d(xy, cfg.normal_radius)
+        if has_step:
+            check = correct_step(correction, step, info, gate_translation=cfg.gate_translation,
+                                 gate_translation_rel=cfg.gate_translation_rel,
+                                 gate_rotation=cfg.gate_rotation,
+                                 degeneracy_ratio=cfg.degeneracy_ratio,
+                                 translation_weight=cfg.translation_weight)
+            correction = check.correction
+            flags.extend(check.flags)
+        self.diagnostics.correction = correction
+        self.diagnostics.lambda_min, self.diagnostics.lambda_max = info[0], info[1]
+        return self._accept(guess, guess @ correction, map_points)
+
+    def _accept(self, guess: Pose2D, pose_local: Pose2D, map_points: np.ndarray | None) -> Pose2D:
+        """4. update KISS-ICP's threshold, map and last pose; return the world pose."""
+        kiss = self._kiss
+        T = pose_local.to_se3()
+        if map_points is not None:
+            kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
+            kiss.local_map.update(map_points, T)
+        kiss.last_delta = np.linalg.inv(kiss.last_pose) @ T
+        kiss.last_pose = T
+        return self._anchor @ pose_local
+
+
+def _voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
+    from kiss_icp.voxelization import voxel_down_sample
+
+    return voxel_down_sample(points, voxel)
+
+
+def poses_for_run(run: Iterable[Frame], mode: str = "kiss", config: OdometryConfig | None = None,
+                  ) -> Iterator[tuple[Frame, OdometryResult]]:
+    """Register every frame of a run: yields ``(frame, result)`` in order."""
+    odo = LaserOdometry(mode, config, source=getattr(run, "path", None))
+    for frame in run:
+        yield frame, odo.register(frame)

@@ -1,0 +1,102 @@
+"""Stages of the laser odometry as plain functions on numpy arrays (DESIGN §3).
+
+``scan_points`` selects the points to register, ``information_2d`` measures how well a scan
+constrains the translation (the corridor check), ``correct_step`` applies the checks and the
+fusion of a registration with the wheel-odometry prediction.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from odometry.se2 import Pose2D, wrap_angle
+
+__all__ = ["scan_points", "beam_times", "information_2d", "correct_step", "StepCheck"]
+
+
+def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: np.ndarray | None,
+                min_range: float, max_range: float) -> np.ndarray:
+    """Mask of the beams to register: valid, finite, inside ``[min_range, max_range]``, not excluded."""
+    with np.errstate(invalid="ignore"):
+        keep = (valid & np.isfinite(xy).all(axis=1) & np.isfinite(ranges)
+                & (ranges >= min_range) & (ranges <= max_range))
+    if exclude is not None:
+        keep &= ~exclude
+    return keep
+
+
+def beam_times(source: np.ndarray, beam: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Per-point times in [0, 1] from the beam order of each scan (for KISS-ICP's deskew).
+
+    Returns an empty array when the times would all be equal (KISS-ICP aborts the process
+    when deskewing with all-equal times).
+    """
+    n = counts[source].astype(np.float64)
+    t = np.where(n > 1, beam / np.maximum(n - 1, 1), 0.0)
+    if t.size < 2 or float(t.max() - t.min()) <= 0.0:
+        return np.empty(0)
+    return t
+
+
+def information_2d(xy: np.ndarray, max_gap: float) -> tuple[float, float, np.ndarray]:
+    """Eigen-decomposition of the translation information ``Σ n nᵀ`` of a scan.
+
+    ``xy`` are the registered points in beam order; each pair of consecutive points closer
+    than ``max_gap`` gives a unit normal ``n`` of the surface between them (point-to-line
+    ICP's Jacobian with respect to the translation). Returns ``(λ_min, λ_max, e_min)``: a
+    small ``λ_min / λ_max`` means the scan does not fix the translation along ``e_min``
+    (a corridor).
+    """
+    if xy.shape[0] < 3:
+        return 0.0, 0.0, np.array([1.0, 0.0])
+    d = np.diff(xy, axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    ok = (length > 1e-6) & (length < max_gap)
+    if not ok.any():
+        return 0.0, 0.0, np.array([1.0, 0.0])
+    t = d[ok] / length[ok, None]
+    n = np.column_stack((-t[:, 1], t[:, 0]))
+    A = n.T @ n
+    w, V = np.linalg.eigh(A)
+    return float(w[0]), float(w[1]), V[:, 0]
+
+
+class StepCheck:
+    """Outcome of :func:`correct_step`: the accepted correction and the flags raised."""
+
+    __slots__ = ("correction", "flags")
+
+    def __init__(self, correction: Pose2D, flags: tuple[str, ...]) -> None:
+        self.correction = correction
+        self.flags = flags
+
+
+def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, float, np.ndarray], *,
+                 gate_translation: float, gate_translation_rel: float, gate_rotation: float,
+                 degeneracy_ratio: float, translation_weight: float) -> StepCheck:
+    """Check a registration against the wheel-odometry prediction and fuse them.
+
+    ``correction`` = prediction⁻¹ · registration (in the predicted robot frame),
+    ``prior_step`` = the wheel-odometry step. Rules, in order:
+
+    1. the correction exceeds the gate (``gate_translation + gate_translation_rel·|step|`` m,
+       or ``gate_rotation`` rad): reject it (correction = identity, flag ``fallback_wheel``);
+    2. the scan is degenerate (``λ_min < degeneracy_ratio · λ_max`` of ``Σ n nᵀ``): drop the
+       translation correction along the weak direction (flag ``degenerate``);
+    3. scale the translation correction by ``translation_weight``.
+    """
+    lam_min, lam_max, e = info
+    dt = math.hypot(correction.x, correction.y)
+    bound = gate_translation + gate_translation_rel * math.hypot(prior_step.x, prior_step.y)
+    if dt > bound or abs(correction.theta) > gate_rotation:
+        return StepCheck(Pose2D(), ("fallback_wheel",))
+    flags: tuple[str, ...] = ()
+    cx, cy = correction.x, correction.y
+    if lam_max <= 0.0 or lam_min < degeneracy_ratio * lam_max:
+        along = cx * e[0] + cy * e[1]
+        cx, cy = cx - along * e[0], cy - along * e[1]
+        flags = ("degenerate",)
+    return StepCheck(Pose2D(translation_weight * cx, translation_weight * cy,
+                            wrap_angle(correction.theta)), flags)
