@@ -34,10 +34,12 @@ class DetectionConfig:
     default_window
         w0: the window of the summary values average_pnew / t_pnew (Eq. 16–17, DESIGN §6).
         **Decision:** 1, not the 3 of DESIGN §6: with 5 cm cells a 7 × 7 window (±15 cm)
-        reaches the person's other leg (~0.2 m apart), so at w = 3 a walking leg's window
-        holds its partner's past occupancy and P_new falls (ROC AUC of average_pnew for mp vs
-        the rest on simulated office / hall: 0.87 / 0.91 at w0 = 3, 0.96 / 0.96 at w0 = 1;
-        ``benchmarks/bench_detection.py``). The patterns keep every w = 0..W.
+        reaches the person's other leg (~0.2 m apart) and the cells its own body covered a
+        step earlier, so at w = 3 a walking leg's window holds past occupancy and P_new falls.
+        ROC AUC of average_pnew, mp vs every other candidate, simulated office / hall (seed
+        1, 20 s, true poses): w0 = 0: 0.974 / 0.918; 1: 0.954 / 0.964; 2: 0.889 / 0.952;
+        3: 0.803 / 0.927 (``benchmarks/bench_detection.py`` prints the default). The
+        patterns keep every w = 0..W.
     grid_size
         Side (m) of the square grid window kept around the robot (bounded memory).
     recenter_distance
