@@ -162,7 +162,8 @@ def leg_covariances(velocities: np.ndarray, sigma_along: float, sigma_across: fl
 
 def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
                  leg_spread: np.ndarray, threshold: float, max_separation: float,
-                 penalty: np.ndarray | None = None) -> list[tuple[int, tuple[int, ...]]]:
+                 penalty: np.ndarray | None = None
+                 ) -> tuple[list[tuple[int, tuple[int, ...]]], np.ndarray]:
     """Legs grouped by predicted persons: the groups (one or two leg indices) given to tracks.
 
     Parameters
@@ -177,11 +178,12 @@ def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
 
     Each track has two slots, so the assignment (legs × 2T slots plus one "free" column per
     leg) is solved by :func:`scipy.optimize.linear_sum_assignment`. Returns
-    ``(track index, legs)`` per track that got legs.
+    ``(track index, legs)`` per track that got legs, and the mask (n,) of legs inside some
+    track's bound (those not in a group stay lone: they are not paired by proximity).
     """
     n, T = len(xy), len(centres)
     if n == 0 or T == 0:
-        return []
+        return [], np.zeros(n, bool)
     S = covariances + leg_spread
     a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
     det = a * d - b * c
@@ -200,9 +202,9 @@ def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     groups: list[tuple[int, tuple[int, ...]]] = []
     for t, members in by_track.items():
         if len(members) == 2 and np.hypot(*(xy[members[0]] - xy[members[1]])) > max_separation:
-            members = [min(members, key=lambda i: d2[i, t])]
+            members = [min(members, key=lambda k: d2[k, t])]
         groups.append((t, tuple(sorted(members))))
-    return groups
+    return groups, (d2 <= threshold).any(axis=1)
 
 
 def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
@@ -214,8 +216,8 @@ def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
     """Person candidates of one frame: leg pairs and lone legs (DESIGN §7).
 
     With predicted tracks (``centres`` (T, 2), ``covariances`` (T, 2, 2), ``leg_spread``
-    (T, 2, 2)) the legs are first grouped by :func:`guided_pairs`; the others are paired
-    by :func:`pair_legs`. A pair measures the person at the midpoint of its legs with
+    (T, 2, 2)) the legs are first grouped by :func:`guided_pairs` (legs inside a track's
+    bound but in no group stay lone); the others are paired by :func:`pair_legs`. A pair measures the person at the midpoint of its legs with
     covariance ``pair_sigma² I``; a lone leg measures it at the leg with ``lone_sigma² I``
     (the person's centre is somewhere within a stride of a lone leg), or, when a track
     claimed the leg, with that track's leg spread plus ``pair_sigma² I`` (a walking
@@ -228,11 +230,15 @@ def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
     groups: list[tuple[int, ...]] = []
     lone_R: dict[int, np.ndarray] = {}
     if centres is not None and covariances is not None and leg_spread is not None and len(centres):
-        for t, g in guided_pairs(xy, centres, covariances, leg_spread, guide_threshold,
-                                 max_separation, penalty):
+        guided, gated = guided_pairs(xy, centres, covariances, leg_spread, guide_threshold,
+                                     max_separation, penalty)
+        for t, g in guided:
             groups.append(g)
             if len(g) == 1:
                 lone_R[g[0]] = leg_spread[t] + np.eye(2) * pair_sigma ** 2
+        taken = {i for g in groups for i in g}
+        groups += [(i,) for i in np.flatnonzero(gated) if int(i) not in taken]
+        groups = [tuple(int(i) for i in g) for g in groups]
     taken = {i for g in groups for i in g}
     rest = [i for i in range(len(legs)) if i not in taken]
     pairs = pair_legs(xy[rest], pairing_distance) if rest else []

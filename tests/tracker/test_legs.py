@@ -65,3 +65,30 @@ def test_crossing_legs_pair_within_each_person():
     # two people side by side: own legs 0.25 m apart, neighbour's legs 0.35 m away
     xy = np.array([[0.0, 0.0], [0.0, 0.25], [0.0, 0.6], [0.0, 0.85]])
     assert pair_legs(xy, 0.7) == [(0, 1), (2, 3)]
+
+
+def test_guided_pairing_keeps_each_persons_legs_together():
+    """Two people side by side 0.5 m apart, mid-stride: a neighbour's leg is closer than the
+    person's own other leg, yet the predicted tracks keep the right pairs."""
+    from tracker.legs import guided_pairs, leg_covariances
+
+    xy = np.array([[0.3, 0.1], [-0.3, -0.1], [0.3, 0.6], [-0.3, 0.4]])  # A: 0, 1; B: 2, 3
+    centres = np.array([[0.0, 0.0], [0.0, 0.5]])
+    P = np.array([np.eye(2) * 0.01] * 2)
+    spread = leg_covariances(np.array([[1.0, 0.0], [1.0, 0.0]]), 0.3, 0.12)
+    groups, gated = guided_pairs(xy, centres, P, spread, threshold=9.21, max_separation=0.9)
+    assert sorted(groups) == [(0, (0, 1)), (1, (2, 3))]
+    assert gated.all()
+    assert pair_legs(xy, 0.7) != [(0, 1), (2, 3)]  # proximity alone pairs them wrongly
+    cands = person_candidates([LegMeasurement(x, y, "mp") for x, y in xy], 0.7, 0.1, 0.25,
+                              centres=centres, covariances=P, leg_spread=spread)
+    assert sorted(c.legs for c in cands) == [(0, 1), (2, 3)]
+    np.testing.assert_allclose(sorted(tuple(c.z) for c in cands), [(0.0, 0.0), (0.0, 0.5)], atol=1e-12)
+
+
+def test_leg_covariances_follow_the_heading():
+    from tracker.legs import leg_covariances
+
+    C = leg_covariances(np.array([[0.0, 2.0], [0.0, 0.0]]), 0.3, 0.1)
+    np.testing.assert_allclose(C[0], np.diag([0.01, 0.09]), atol=1e-12)  # walking along y
+    np.testing.assert_allclose(C[1], np.diag([0.01, 0.01]), atol=1e-12)  # standing
