@@ -120,7 +120,8 @@ def _learn(args: argparse.Namespace) -> int:
     base = learner.rules_
     base.provenance.update({"command": "qftrack " + shlex.join(sys.argv[1:]),
                             "seed": args.seed, "version": f"qftrack {__version__}",
-                            "examples": [str(p) for p in args.examples]})
+                            "examples": [str(p) for p in args.examples],
+                            "example_sets": _example_provenance(args.examples)})
     path = save_rules(args.out, base)
     print(f"{path}: {len(base)} rules ({learner.method_.name}), training %correct "
           f"{100 * learner.fitness_pop_:.2f} on {ex.n_ex} examples, GA {learner.ga_seconds_:.1f} s")
@@ -130,6 +131,18 @@ def _learn(args: argparse.Namespace) -> int:
         plot_progress(learner.history_, plot, title=f"{learner.method_.name}, seed {args.seed}")
         print(f"{plot}: GA progress")
     return 0
+
+
+def _example_provenance(paths: list[str]) -> list[dict[str, Any]]:
+    """How each example file was made (from its own provenance)."""
+    from learning.examples import load_examples
+
+    out = []
+    for p in paths:
+        prov = load_examples(p).provenance
+        out.append({"path": str(p), **{k: prov.get(k) for k in
+                    ("command", "sources", "odometry", "min_points", "w0", "created_by")}})
+    return out
 
 
 def _experiment(args: argparse.Namespace) -> int:
