@@ -150,6 +150,9 @@ def main() -> int:
     ap.add_argument("--stonesoup-frames", type=int, default=100,
                     help="frames of each run given to Stone Soup and to qftrack side by side")
     ap.add_argument("--no-stonesoup", action="store_true")
+    ap.add_argument("--office-seeds", type=int, nargs="*", default=[1],
+                    help="office runs (people standing still): moving/static state accuracy "
+                         "with the QFTR votes fused and from the IMM alone")
     args = ap.parse_args()
     cfg = TrackerConfig()
     totals: dict[str, list] = {}
@@ -192,6 +195,19 @@ def main() -> int:
     q = [m for m, _ in totals["qftrack jpda"]]
     print(f"bars: MOTA (JPDA) {np.mean([m['mota'] for m in q]):.3f} (>= 0.9), state accuracy "
           f"{np.mean([m['state_accuracy'] for m in q]):.3f} (>= 0.9)")
+    for seed in args.office_seeds:
+        frames = list(simulate("office", seed=seed, duration=args.duration))
+        legs = [truth_legs(f) for f in frames]
+        sensors = [f.truth.robot_pose[:2] for f in frames]
+        recent = RecentTruth(1.0)
+        truth = [recent.persons(f) for f in frames]
+        print(f"office seed {seed}: {len(frames)} frames, "
+              f"{len({p.id for t in truth for p in t})} persons")
+        for name, c in (("qftrack jpda, votes + IMM", cfg),
+                        ("qftrack jpda, IMM only", TrackerConfig(vote_weight=0.0)),
+                        ("qftrack jpda, votes only", TrackerConfig(imm_weight=0.0))):
+            out, fps = run_qftrack(frames, legs, c, sensors)
+            print(fmt(name, evaluate(out, truth), fps))
     if "stonesoup jpda" in totals:
         mq = np.mean([m["mota"] for m, _ in totals["qftrack jpda"]])
         ms = np.mean([m["mota"] for m, _ in totals["stonesoup jpda"]])
