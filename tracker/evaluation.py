@@ -55,7 +55,7 @@ def _truth_to_world(frame: Frame, pose: Pose, align: Pose | None, xy: np.ndarray
     if name == "world":
         return transform_points(align, xy) if align is not None else xy
     # the truth frame's pose in the robot frame, then the estimated robot pose
-    local = frame_pose(frame, name) if name != "robot" else (0.0, 0.0, 0.0)
+    local = frame_pose(frame, name, robot_pose=(0.0, 0.0, 0.0))
     return transform_points(pose, transform_points(local, xy))
 
 
