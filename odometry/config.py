@@ -45,10 +45,12 @@ class OdometryConfig:
         A registration whose correction of the wheel prediction exceeds
         ``gate_translation + gate_translation_rel · |wheel step|`` (m) or ``gate_rotation``
         (rad) is rejected in favour of the wheel step (``fallback_wheel``).
-    degeneracy_ratio : float
-        When the smaller eigenvalue of the translation block of the point-to-line information
-        matrix ``Σ n nᵀ`` of the scan is below this fraction of the larger one (a corridor), the
-        translation along the weak direction comes from the wheel step (``degenerate``).
+    degeneracy_ratio, degeneracy_full : float
+        Corridor test on the ratio ``λ_min / λ_max`` of the eigenvalues of the point-to-line
+        information ``Σ n nᵀ`` of the scan's normals: below ``degeneracy_ratio`` the
+        translation along the weak direction comes from the wheel step; between the two it
+        is blended linearly; above ``degeneracy_full`` the registration is kept (flag
+        ``degenerate`` below ``degeneracy_full``).
     translation_weight : float
         Weight of the registration's translation correction (1 = take the registration,
         0 = keep the wheel translation); rotation always comes from the registration.
@@ -76,7 +78,8 @@ class OdometryConfig:
     gate_translation: float = 0.25
     gate_translation_rel: float = 0.5
     gate_rotation: float = math.radians(20.0)
-    degeneracy_ratio: float = 0.02
+    degeneracy_ratio: float = 0.05
+    degeneracy_full: float = 0.3
     translation_weight: float = 1.0
     normal_radius: float = 0.3
     anchor: str = "auto"
@@ -88,7 +91,8 @@ class OdometryConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel",
-                  "gate_rotation", "degeneracy_ratio", "initial_threshold", "min_motion_th")
+                  "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
+                  "min_motion_th")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -112,6 +116,9 @@ class OdometryConfig:
         if not 0.0 <= self.degeneracy_ratio < 1.0:
             raise OdometryError(f"odometry config: field 'degeneracy_ratio': "
                                 f"{self.degeneracy_ratio!r} must be in [0, 1)")
+        if not self.degeneracy_ratio <= self.degeneracy_full <= 1.0:
+            raise OdometryError(f"odometry config: field 'degeneracy_full': {self.degeneracy_full!r} "
+                                f"must be in [degeneracy_ratio, 1]")
         if self.anchor not in ("auto", "first"):
             raise OdometryError(f"odometry config: field 'anchor': {self.anchor!r} is not 'auto' or 'first'")
 

@@ -223,6 +223,7 @@ class LaserOdometry:
                                  gate_translation_rel=cfg.gate_translation_rel,
                                  gate_rotation=cfg.gate_rotation,
                                  degeneracy_ratio=cfg.degeneracy_ratio,
+                                 degeneracy_full=cfg.degeneracy_full,
                                  translation_weight=cfg.translation_weight)
             correction = check.correction
             flags.extend(check.flags)

@@ -40,20 +40,25 @@ def beam_times(source: np.ndarray, beam: np.ndarray, counts: np.ndarray) -> np.n
     return t
 
 
-def information_2d(xy: np.ndarray, max_gap: float) -> tuple[float, float, np.ndarray]:
+def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1) -> tuple[float, float, np.ndarray]:
     """Eigen-decomposition of the translation information ``Σ n nᵀ`` of a scan.
 
-    ``xy`` are the registered points in beam order; each pair of consecutive points closer
-    than ``max_gap`` gives a unit normal ``n`` of the surface between them (point-to-line
-    ICP's Jacobian with respect to the translation). Returns ``(λ_min, λ_max, e_min)``: a
-    small ``λ_min / λ_max`` means the scan does not fix the translation along ``e_min``
-    (a corridor).
+    ``xy`` are the registered points in beam order. Each point is paired with the first
+    point at least ``min_gap`` further along the scan (so that range noise does not swamp
+    the direction), and the pair, when closer than ``max_gap``, gives the unit normal ``n`` of
+    the surface between them (point-to-line ICP's Jacobian with respect to the
+    translation). Returns ``(λ_min, λ_max, e_min)``: a small ``λ_min / λ_max`` means the scan
+    does not fix the translation along ``e_min`` (a corridor).
     """
     if xy.shape[0] < 3:
         return 0.0, 0.0, np.array([1.0, 0.0])
-    d = np.diff(xy, axis=0)
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate(([0.0], np.cumsum(step)))
+    j = np.searchsorted(s, s + min_gap)
+    i = np.flatnonzero(j < xy.shape[0])
+    d = xy[j[i]] - xy[i]
     length = np.hypot(d[:, 0], d[:, 1])
-    ok = (length > 1e-6) & (length < max_gap)
+    ok = (length >= 0.5 * min_gap) & (length < max_gap)
     if not ok.any():
         return 0.0, 0.0, np.array([1.0, 0.0])
     t = d[ok] / length[ok, None]
@@ -75,7 +80,8 @@ class StepCheck:
 
 def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, float, np.ndarray], *,
                  gate_translation: float, gate_translation_rel: float, gate_rotation: float,
-                 degeneracy_ratio: float, translation_weight: float) -> StepCheck:
+                 degeneracy_ratio: float, translation_weight: float,
+                 degeneracy_full: float | None = None) -> StepCheck:
     """Check a registration against the wheel-odometry prediction and fuse them.
 
     ``correction`` = prediction⁻¹ · registration (in the predicted robot frame),
@@ -83,8 +89,10 @@ def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, floa
 
     1. the correction exceeds the gate (``gate_translation + gate_translation_rel·|step|`` m,
        or ``gate_rotation`` rad): reject it (correction = identity, flag ``fallback_wheel``);
-    2. the scan is degenerate (``λ_min < degeneracy_ratio · λ_max`` of ``Σ n nᵀ``): drop the
-       translation correction along the weak direction (flag ``degenerate``);
+    2. the scan is degenerate (``λ_min / λ_max`` of ``Σ n nᵀ`` below ``degeneracy_full``):
+       the translation correction along the weak direction is scaled by
+       ``(ratio − degeneracy_ratio) / (degeneracy_full − degeneracy_ratio)`` clipped to
+       [0, 1] — dropped below ``degeneracy_ratio`` (flag ``degenerate``);
     3. scale the translation correction by ``translation_weight``.
     """
     lam_min, lam_max, e = info
@@ -94,8 +102,12 @@ def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, floa
         return StepCheck(Pose2D(), ("fallback_wheel",))
     flags: tuple[str, ...] = ()
     cx, cy = correction.x, correction.y
-    if lam_max <= 0.0 or lam_min < degeneracy_ratio * lam_max:
-        along = cx * e[0] + cy * e[1]
+    full = degeneracy_ratio if degeneracy_full is None else max(degeneracy_full, degeneracy_ratio)
+    ratio = lam_min / lam_max if lam_max > 0.0 else 0.0
+    if ratio < full or lam_max <= 0.0:
+        keep = 0.0 if full <= degeneracy_ratio else min(1.0, max(0.0, (ratio - degeneracy_ratio)
+                                                                 / (full - degeneracy_ratio)))
+        along = (1.0 - keep) * (cx * e[0] + cy * e[1])
         cx, cy = cx - along * e[0], cy - along * e[1]
         flags = ("degenerate",)
     return StepCheck(Pose2D(translation_weight * cx, translation_weight * cy,
