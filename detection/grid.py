@@ -6,7 +6,8 @@ memory stays bounded on arbitrarily long runs of a moving robot. ``P_occ(t)`` is
 after the scan at ``t``; ``P_occ(t − λΔ)`` the grid ``λ`` frames earlier.
 
 Inverse sensor model, applied once per cell per scan: every cell a beam crosses before the
-hit (sample points every cell side from the laser up to ``free_margin`` short of the hit)
+hit (samples every cell side up to ``free_margin`` short of the hit, along a precomputed
+traversal of the beam's direction, 4096 bins, from the centre of the laser's cell)
 gets ``log(p_free / (1 − p_free))``; the hit cell gets ``log(p_occ / (1 − p_occ))`` (a cell both
 crossed and hit in one scan counts as hit). Log-odds are clamped to
 ``[logit(p_min), logit(p_max)]``. Beams without a return leave the grid unchanged.
@@ -41,14 +42,50 @@ def sigmoid(l: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-l))
 
 
+TRAVERSAL_ANGLES = 4096  # direction bins of the precomputed beam traversals (0.088° each)
+
+_TABLES: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def traversal_table(n_cells: int, n_angles: int = TRAVERSAL_ANGLES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Precomputed beam traversals: ``(T, cos, sin)`` with ``T[a, k]`` the flat offset
+    ``di · n_cells + dj`` of sample ``k`` (one per cell side) along direction bin ``a`` from the
+    centre of the origin cell: ``(di, dj) = floor(0.5 + k · (cos a, sin a))``. Cached per size."""
+    key = (int(n_cells), int(n_angles))
+    if key not in _TABLES:
+        K = int(math.ceil(n_cells * math.sqrt(2.0))) + 2
+        a = (2.0 * math.pi / n_angles) * np.arange(n_angles)
+        ca, sa = np.cos(a), np.sin(a)
+        k = np.arange(K, dtype=np.float64)
+        di = np.floor(0.5 + k[None, :] * ca[:, None]).astype(np.int32)
+        dj = np.floor(0.5 + k[None, :] * sa[:, None]).astype(np.int32)
+        _TABLES[key] = (di * np.int32(n_cells) + dj, ca, sa)
+    return _TABLES[key]
+
+
+def beam_exit(oi: np.ndarray, oj: np.ndarray, ca: np.ndarray, sa: np.ndarray, n_cells: int) -> np.ndarray:
+    """Samples of each traversal that stay inside the window (conservatively one early):
+    ``max(⌈min(k_i, k_j)⌉ − 1, 0)`` with ``k_i = (N − oi − 0.5)/cos`` (cos > 0),
+    ``(oi + 0.5)/(−cos)`` (cos < 0), ∞ (cos = 0), and likewise ``k_j`` with sin."""
+    N = n_cells
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ki = np.where(ca > 0, (N - oi - 0.5) / ca, np.where(ca < 0, (oi + 0.5) / -ca, np.inf))
+        kj = np.where(sa > 0, (N - oj - 0.5) / sa, np.where(sa < 0, (oj + 0.5) / -sa, np.inf))
+    return np.maximum(np.ceil(np.minimum(ki, kj)) - 1.0, 0.0)
+
+
 def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_margin: float,
                grid_origin: tuple[int, int], n_cells: int,
                weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat indices of the cells crossed (free) and hit (occupied) by each beam.
 
-    Samples lie at ``k·cell_size``, ``k = 0..⌈(r − free_margin)/cell_size⌉ − 1`` from the
-    beam origin (a beam of length r crosses about r / cell_size cells). The free list may hold
-    hit cells (the update lets hits win) and repetitions. Cells outside the window are dropped.
+    Free cells come from the precomputed traversal (:func:`traversal_table`) from the centre
+    of the cell holding the beam origin, along the direction bin (``round(atan2 · n_angles /
+    2π)``) of the line from that centre to the hit, r being the length of that line:
+    samples ``k = 0..⌈(r − free_margin)/cell_size⌉ − 1``, one per cell side,
+    stopping where the traversal leaves the window (:func:`beam_exit`). The free list may
+    hold hit cells (the update lets hits win) and repetitions. Hit cells are exact; hits
+    outside the window are dropped.
 
     Parameters
     ----------
@@ -58,38 +95,43 @@ def beam_cells(origins: np.ndarray, hits: np.ndarray, cell_size: float, free_mar
         World cell index of array element [0, 0].
     n_cells : int
         Side of the square window in cells.
+    weak : (n,) bool, optional
+        Beams whose hit goes to the third list.
 
     Returns
     -------
     (free, occupied, occupied_weak) : int64 arrays of flat indices
-        ``(i − i0) * n_cells + (j − j0)``; the hits of beams flagged ``weak`` are in the third.
+        ``(i − i0) * n_cells + (j − j0)``.
     """
     i0, j0 = grid_origin
+    N = n_cells
     hit_ij = np.floor(hits / cell_size).astype(np.int64) - (i0, j0)
-    inside = ((hit_ij >= 0) & (hit_ij < n_cells)).all(axis=1)
+    inside = ((hit_ij >= 0) & (hit_ij < N)).all(axis=1)
     weak = np.zeros(hits.shape[0], bool) if weak is None else np.asarray(weak, bool)
     strong_in, weak_in = inside & ~weak, inside & weak
-    occupied = hit_ij[strong_in, 0] * n_cells + hit_ij[strong_in, 1]
-    occupied_weak = hit_ij[weak_in, 0] * n_cells + hit_ij[weak_in, 1]
-    d = hits - origins
+    occupied = hit_ij[strong_in, 0] * N + hit_ij[strong_in, 1]
+    occupied_weak = hit_ij[weak_in, 0] * N + hit_ij[weak_in, 1]
+    if hits.shape[0] == 0:
+        return np.zeros(0, np.int64), occupied, occupied_weak
+    T, ca, sa = traversal_table(N)
+    n_ang, K = T.shape
+    o_cell = np.floor(origins / cell_size)
+    # aim from the origin cell's centre at the hit, so that the walk ends on the hit
+    d = hits - (o_cell + 0.5) * cell_size
     r = np.hypot(d[:, 0], d[:, 1])
-    counts = np.ceil(np.maximum(r - free_margin, 0.0) / cell_size).astype(np.int64)
+    a = np.rint(np.arctan2(d[:, 1], d[:, 0]) * (n_ang / (2.0 * math.pi))).astype(np.int64) % n_ang
+    oi = o_cell[:, 0].astype(np.int64) - i0
+    oj = o_cell[:, 1].astype(np.int64) - j0
+    o_in = (oi >= 0) & (oi < N) & (oj >= 0) & (oj < N)
+    want = np.ceil(np.maximum(r - free_margin, 0.0) / cell_size)
+    counts = np.minimum(want, beam_exit(oi, oj, ca[a], sa[a], N))
+    counts = np.where(o_in, np.minimum(counts, K), 0).astype(np.int64)
     total = int(counts.sum())
     if total == 0:
         return np.zeros(0, np.int64), occupied, occupied_weak
-    # in cell units: sample k of beam b is at o_b / c − (i0, j0) + k · u_b (float32 is exact
-    # enough: 600 cells need 10 of its 24 bits, and halves the memory traffic)
-    scale = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 0.0)
-    ux = (d[:, 0] * scale).astype(np.float32)
-    uy = (d[:, 1] * scale).astype(np.float32)
-    ox = (origins[:, 0] / cell_size - i0).astype(np.float32)
-    oy = (origins[:, 1] / cell_size - j0).astype(np.float32)
-    starts = (np.cumsum(counts) - counts).astype(np.float32)
-    k = np.arange(total, dtype=np.float32) - np.repeat(starts, counts)
-    px = np.repeat(ox, counts) + k * np.repeat(ux, counts)
-    py = np.repeat(oy, counts) + k * np.repeat(uy, counts)
-    keep = (px >= 0) & (px < n_cells) & (py >= 0) & (py < n_cells)
-    free = px[keep].astype(np.int64) * n_cells + py[keep].astype(np.int64)
+    starts = np.cumsum(counts) - counts
+    idx = np.arange(total, dtype=np.int64) + np.repeat(a * K - starts, counts)
+    free = T.reshape(-1)[idx] + np.repeat(oi * N + oj, counts)
     return free, occupied, occupied_weak
 
 

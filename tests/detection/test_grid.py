@@ -8,27 +8,39 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError
-from detection.grid import OccupancyGrids, logit, sigmoid
+from detection.grid import TRAVERSAL_ANGLES, OccupancyGrids, beam_exit, logit, sigmoid
 
 
 def reference_update(logodds, origin, n, cfg, origins, hits, weak=None):
-    """Per beam, walk samples every cell side up to free_margin short of the hit: crossed
-    cells (not the beam's own hit cell) are free, the hit cell occupied (weakly for a weak
-    beam); each cell changes once per scan, hits win, strong hits over weak ones; clamp."""
+    """Per beam, walk the samples k = 0..⌈(r − free_margin)/c⌉ − 1 from the centre of the
+    origin cell along the direction bin (4096 bins) of the line from that centre to the hit
+    (r its length): cell offset
+    floor(0.5 + k·(cos, sin)), stopping where the walk would leave the window (one sample
+    early, as documented); crossed cells (not the beam's own hit cell) are free, the hit
+    cell occupied (weakly for a weak beam); each cell changes once per scan, hits win,
+    strong hits over weak ones; clamp."""
     c = cfg.cell_size
-    step = c
+    bins = TRAVERSAL_ANGLES
     free, occ, occ_weak = set(), set(), set()
     weak = [False] * len(hits) if weak is None else weak
     for (ox, oy), (hx, hy), wk in zip(origins, hits, weak):
         hit = (math.floor(hx / c) - origin[0], math.floor(hy / c) - origin[1])
         if 0 <= hit[0] < n and 0 <= hit[1] < n:
             (occ_weak if wk else occ).add(hit)
-        r = float(np.hypot(hx - ox, hy - oy))
-        ux, uy = (hx - ox) / r, (hy - oy) / r
-        for k in range(math.ceil(max(r - cfg.free_margin, 0) / step)):
-            s = k * step
-            cell = (math.floor((ox + s * ux) / c) - origin[0], math.floor((oy + s * uy) / c) - origin[1])
-            if cell != hit and 0 <= cell[0] < n and 0 <= cell[1] < n:
+        oi, oj = math.floor(ox / c) - origin[0], math.floor(oy / c) - origin[1]
+        if not (0 <= oi < n and 0 <= oj < n):
+            continue
+        cx, cy = (math.floor(ox / c) + 0.5) * c, (math.floor(oy / c) + 0.5) * c  # cell centre
+        r = float(np.hypot(hx - cx, hy - cy))
+        a = int(np.rint(math.atan2(hy - cy, hx - cx) * (bins / (2 * math.pi)))) % bins
+        ang = (2 * math.pi / bins) * a
+        ca, sa = math.cos(ang), math.sin(ang)
+        limit = float(beam_exit(np.array([oi]), np.array([oj]), np.array([ca]), np.array([sa]), n)[0])
+        count = int(min(math.ceil(max(r - cfg.free_margin, 0) / c), limit))
+        for k in range(count):
+            cell = (oi + math.floor(0.5 + k * ca), oj + math.floor(0.5 + k * sa))
+            assert 0 <= cell[0] < n and 0 <= cell[1] < n  # the walk never leaves the window
+            if cell != hit:
                 free.add(cell)
     out = logodds.astype(np.float64).copy()
     for cell in free - occ - occ_weak:
@@ -70,8 +82,7 @@ def test_update_matches_reference(seed):
         diff = ~np.isclose(got, expected, atol=1e-5)
         mismatched += int(diff.sum())
         touched += int((expected != prev).sum())
-        # the fast code may differ only where a sample lands exactly on a cell edge
-        assert diff.sum() <= max(2, 0.002 * (expected != prev).sum())
+        assert diff.sum() == 0
     assert touched > 500
     assert g.available_lags == 3
 
