@@ -94,10 +94,13 @@ class ExperimentSpec:
             raise LearningError(f"runs must be at least 1, got {self.runs}")
 
     def signature(self) -> dict[str, Any]:
-        """The configuration a results file must match to be resumed."""
+        """The configuration a results file must match to be resumed.
+
+        Neither the methods nor the number of runs are part of it: a task's seed depends on
+        (seed, fold, run, selection) only, so more runs or methods extend a results file and
+        fewer select a subset of it."""
         return {"examples": [file_digest(p) for p in self.example_files],
-                "folds": self.folds, "runs": self.runs, "seed": self.seed,
-                "config": self.config.to_dict()}
+                "folds": self.folds, "seed": self.seed, "config": self.config.to_dict()}
 
 
 @dataclass(frozen=True)
@@ -272,6 +275,7 @@ def run_experiment(spec: ExperimentSpec, out_dir: str | Path, *, workers: int = 
         finally:
             if bar is not None:
                 bar.close()
+    records = [r for r in records if r["method"] in spec.methods and r["run"] < spec.runs]
     write_tables(records, out, spec.methods)
     return records
 

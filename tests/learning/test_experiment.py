@@ -103,6 +103,22 @@ def test_refuses_results_from_another_configuration(example_file, tmp_path):
         run_experiment(_spec(example_file, runs=1), tmp_path / "other", progress=False)
 
 
+def test_more_runs_or_methods_extend_a_results_file(example_file, tmp_path):
+    run_experiment(_spec(example_file, runs=1, methods=("TAW",)), tmp_path, progress=False)
+    ran = []
+    recs = run_experiment(_spec(example_file, runs=2, methods=("TAW", "TAW+S")), tmp_path,
+                          progress=False, on_task=lambda t, r: ran.append(t))
+    # run 0 needs TAW+S only, run 1 both methods: one task per fold and run, none for TAW run 0
+    assert sorted((t.fold, t.run, t.methods) for t in ran) == sorted(
+        [(f, 0, ("TAW+S",)) for f in range(3)] + [(f, 1, ("TAW", "TAW+S")) for f in range(3)])
+    assert len(recs) == 12
+    # fewer runs select a subset, and compute nothing
+    again = []
+    sub = run_experiment(_spec(example_file, runs=1, methods=("TAW",)), tmp_path,
+                         progress=False, on_task=lambda t, r: again.append(t))
+    assert again == [] and len(sub) == 3 and all(r["run"] == 0 for r in sub)
+
+
 def test_process_pool_and_dask_give_the_same_records(example_file, tmp_path):
     spec = _spec(example_file, runs=1, methods=("TAW", "UAW+S"))
     local = run_experiment(spec, tmp_path / "serial", progress=False)
