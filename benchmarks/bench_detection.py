@@ -16,8 +16,10 @@ Prints, per simulated scenario:
   process CPU time per frame, the latter insensitive to other processes on a shared
   machine); ratios detect / KISS;
 * the CPU time of the two heaviest stages (grid update, P_new at the candidate cells) in the
-  package's numpy code and in numba versions of the same definitions (when numba is
-  installed; it is not a dependency): numba would be justified only at >= 3x.
+  package's numpy code and in numba versions (when numba is installed; it is not a
+  dependency): P_new the same definition (checked equal), the grid update a per-beam walk
+  from the exact laser origin (the numpy code walks precomputed traversals). numba would be
+  justified only at >= 3x on the whole front end.
 """
 
 from __future__ import annotations
