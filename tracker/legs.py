@@ -162,7 +162,7 @@ def leg_covariances(velocities: np.ndarray, sigma_along: float, sigma_across: fl
 
 def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
                  leg_spread: np.ndarray, threshold: float, max_separation: float,
-                 penalty: np.ndarray | None = None
+                 penalty: np.ndarray | None = None, free_cost: float | None = None
                  ) -> tuple[list[tuple[int, tuple[int, ...]]], np.ndarray]:
     """Legs grouped by predicted persons: the groups (one or two leg indices) given to tracks.
 
@@ -174,7 +174,9 @@ def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     threshold : χ² bound of ``d² = (x − c)ᵀ (P + Σ_leg)⁻¹ (x − c)`` for a leg to join a
     track (also the cost of leaving a leg to the proximity pairing); max_separation : two
     legs further apart than this are not one person (the worse one is released);
-    penalty : (T,) cost added to a track's slots (tentative tracks yield to confirmed ones).
+    penalty : (T,) cost added to a track's slots (tentative tracks yield to confirmed ones);
+    free_cost : cost of leaving a leg unclaimed (default ``threshold``): a leg costing
+    more than this to every track stays lone rather than complete a neighbour's pair.
 
     Each track has two slots, so the assignment (legs × 2T slots plus one "free" column per
     leg) is solved by :func:`scipy.optimize.linear_sum_assignment`. Returns
@@ -193,7 +195,7 @@ def guided_pairs(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     cost = np.where(d2 <= threshold, d2 + (0.0 if penalty is None else penalty[None, :]), _FORBIDDEN)
     slots = np.repeat(cost, 2, axis=1)  # slot 2t and 2t+1 belong to track t
     free = np.full((n, n), _FORBIDDEN)
-    np.fill_diagonal(free, threshold)
+    np.fill_diagonal(free, threshold if free_cost is None else free_cost)
     rows, cols = linear_sum_assignment(np.concatenate((slots, free), axis=1))
     by_track: dict[int, list[int]] = {}
     for i, col in zip(rows, cols):
@@ -211,8 +213,8 @@ def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
                       pair_sigma: float, lone_sigma: float, *,
                       centres: np.ndarray | None = None, covariances: np.ndarray | None = None,
                       leg_spread: np.ndarray | None = None, guide_threshold: float = 9.21,
-                      max_separation: float = 0.9,
-                      penalty: np.ndarray | None = None) -> list[PersonCandidate]:
+                      max_separation: float = 0.9, penalty: np.ndarray | None = None,
+                      free_cost: float | None = None) -> list[PersonCandidate]:
     """Person candidates of one frame: leg pairs and lone legs (DESIGN §7).
 
     With predicted tracks (``centres`` (T, 2), ``covariances`` (T, 2, 2), ``leg_spread``
@@ -231,7 +233,7 @@ def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
     lone_R: dict[int, np.ndarray] = {}
     if centres is not None and covariances is not None and leg_spread is not None and len(centres):
         guided, gated = guided_pairs(xy, centres, covariances, leg_spread, guide_threshold,
-                                     max_separation, penalty)
+                                     max_separation, penalty, free_cost)
         for t, g in guided:
             groups.append(g)
             if len(g) == 1:
