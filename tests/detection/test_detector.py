@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError, PeopleDetector, SegmentBatch
-from detection_scenes import scene_frame
+from .detection_scenes import scene_frame
 
 
 def _walk(det, frames=25, pose=(0.0, 0.0, 0.0), seed=0):

@@ -11,7 +11,7 @@ import pytest
 from detection.rules import load_rules
 from learning.examples import load_examples, save_examples
 
-from synthetic import synthetic_examples
+from .synthetic import synthetic_examples
 
 ROOT = Path(__file__).resolve().parents[2]
 

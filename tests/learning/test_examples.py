@@ -8,7 +8,7 @@ from learning.errors import LearningError
 from learning.examples import load_examples, load_many, save_examples
 from learning.examples import ExampleSet, parse_source, summary_values
 
-from synthetic import synthetic_examples
+from .synthetic import synthetic_examples
 
 
 def _summary_reference(P, n, c, w0):

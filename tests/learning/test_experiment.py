@@ -11,7 +11,7 @@ from learning.examples import save_examples
 from learning.experiment import (ExperimentSpec, expand_methods, read_results, run_experiment,
                                  summarize)
 
-from synthetic import synthetic_examples
+from .synthetic import synthetic_examples
 
 CFG = LearningConfig(max_iterations=3, population=12)
 

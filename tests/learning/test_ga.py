@@ -10,7 +10,7 @@ from learning.config import LearningConfig, parse_method
 from learning.evaluation import dof_rows
 from learning.ga import learn_methods, run_ga
 
-from synthetic import synthetic_examples
+from .synthetic import synthetic_examples
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import data_file
+from tests.conftest import data_file
 from recordings.cli import register
 from recordings.readers import open_run
 from recordings.truth import frame_beam_labels

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tracker_scenarios import Person, identities, line, run
+from .tracker_scenarios import Person, identities, line, run
 from tracker import MultiTargetTracker, TrackerConfig
 
 ASSOC = ["jpda", "gnn"]
