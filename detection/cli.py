@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier"]
+__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier", "segment_rows"]
 
 CSV_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
                "width", "gap", "average_pnew", "t_pnew", "candidate", "pred_class", "dof",
@@ -97,21 +97,14 @@ def pose_source(mode: str) -> Callable[[Any], tuple[float, float, float]]:
 
 def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
     """(classifier or None, rule file used or None). ``rules`` None = the shipped default;
-    ``"none"`` = no classifier. Without the QFTR modules the default quietly gives None."""
+    ``"none"`` = no classifier. The rule base must be made for the config's lags and windows."""
     from detection.errors import DetectionError
+    from detection.qftr import QFTRClassifier
+    from detection.rules import default_rules_path, load_rules
 
     if rules is not None and rules.lower() == "none":
         return None, None
-    try:
-        from detection.qftr import QFTRClassifier
-        from detection.rules import default_rules_path, load_rules
-    except ImportError as exc:
-        if rules is not None:
-            raise DetectionError(f"--rules {rules}: the QFTR classifier is not available ({exc})") from exc
-        return None, None
     path = Path(rules) if rules is not None else default_rules_path()
-    if rules is None and not path.is_file():
-        return None, None
     base = load_rules(path)
     for name in ("lags", "windows"):
         have, want = getattr(base, name, None), getattr(config, name)
@@ -131,7 +124,8 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _rows(det: Any) -> Iterator[list[str]]:
+def segment_rows(det: Any) -> Iterator[list[str]]:
+    """The ``segments.csv`` rows (:data:`CSV_COLUMNS`) of one frame's :class:`Detections`."""
     for s in det.segments:
         yield [str(det.frame_index), f"{det.stamp:.6f}", str(s.index), str(s.first_beam),
                str(s.last_beam), f"{s.leg_centre_world[0]:.4f}", f"{s.leg_centre_world[1]:.4f}",
@@ -171,7 +165,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
             frames = tqdm(run, total=run.info.frames, unit="frame", desc="detect")
         for frame in frames:
             det = detector.detect(frame, poses(frame))
-            writer.writerows(_rows(det))
+            writer.writerows(segment_rows(det))
             fh.flush()
             n_frames += 1
             n_segments += len(det.segments)

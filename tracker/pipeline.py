@@ -34,7 +34,9 @@ import numpy as np
 from recordings.errors import QftrackError
 from recordings.model import Frame, transform_points
 
-from tracker.settings import Config, ConfigError, dump_config
+from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
+from detection.cli import segment_rows
+from tracker.settings import Config, dump_config
 
 __all__ = [
     "OUTPUT_FILES", "FrameResult", "Pipeline", "PipelineError", "RunSummary", "run_pipeline",
@@ -43,8 +45,6 @@ __all__ = [
 
 OUTPUT_FILES = ("tracks.csv", "segments.csv", "poses.csv", "config.toml", "metrics.json")
 
-SEGMENT_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
-                   "width", "gap", "average_pnew", "t_pnew", "pred_class", "dof", "true_class")
 TRACK_COLUMNS = ("frame", "stamp", "track", "x", "y", "vx", "vy", "cov_xx", "cov_xy", "cov_yy",
                  "state", "p_moving", "confirmed", "status", "legs")
 POSE_COLUMNS = ("frame", "stamp", "x", "y", "theta", "flags")
@@ -83,20 +83,6 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _load_classifier(path: str, detection_config: Any) -> tuple[Any, Path]:
-    from detection.qftr import QFTRClassifier
-    from detection.rules import default_rules_path, load_rules
-
-    rules_path = Path(path) if path else default_rules_path()
-    rule_base = load_rules(rules_path)
-    if (rule_base.lags > detection_config.lags or rule_base.windows > detection_config.windows):
-        raise PipelineError(
-            f"{rules_path}: rules were made for Λ = {rule_base.lags} lags and W = "
-            f"{rule_base.windows} windows, the detector computes Λ = {detection_config.lags}, "
-            f"W = {detection_config.windows} (set [detection] lags / windows)")
-    return QFTRClassifier(rule_base), rules_path
-
-
 class Pipeline:
     """Odometry → detection → tracking for one run, frame by frame.
 
@@ -125,7 +111,10 @@ class Pipeline:
         self.rules_path: Path | None = None
         classifier = None
         if p.detector == "qftr":
-            classifier, self.rules_path = _load_classifier(p.rules, det_cfg)
+            from detection.cli import load_classifier
+
+            classifier, used = load_classifier(p.rules or None, det_cfg)
+            self.rules_path = Path(used) if used else None
         self.odometry = LaserOdometry(mode=p.odometry, config=odo_cfg)
         self.detector = PeopleDetector(det_cfg, classifier)
         self.tracker = MultiTargetTracker(trk_cfg)
@@ -309,11 +298,7 @@ class _Outputs:
         self.poses.writerow([fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}",
                              f"{r.pose[2]:.6f}", ";".join(r.pose_flags + fr.flags)])
         if r.detections is not None:
-            for s in r.detections.segments:
-                self.segments.writerow([fr.index, f"{fr.stamp:.6f}", s.index, s.first_beam, s.last_beam,
-                                        _fmt(s.centroid_world[0]), _fmt(s.centroid_world[1]), s.n_points,
-                                        _fmt(s.width), _fmt(s.gap), _fmt(s.average_pnew), _fmt(s.t_pnew),
-                                        s.pred_class or "", _fmt(s.dof), s.true_class or ""])
+            self.segments.writerows(segment_rows(r.detections))
         for t in r.tracks:
             legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
                             if getattr(m.segment, "index", None) is not None)
