@@ -24,7 +24,8 @@ Prints, measured in one run:
 3. **Memory** — RSS (``/proc/self/status`` VmRSS) sampled every 100 frames while the pipeline
    streams a long simulated ``hall`` run (``--long-duration`` s of simulated time, of which the
    first ``--long-frames`` frames are processed; 0 = all), with the RSS after 10 % and after
-   100 % of the processed frames, the least-squares slope (MB per 1000 frames) over the second
+   100 % of the processed frames (once without the streaming evaluator, as on a run without
+   truth, and once with it), the least-squares slope (MB per 1000 frames) over the second
    half, and the growth that slope extrapolates to over a one-hour run (36 000 frames).
 """
 
@@ -281,18 +282,36 @@ def _quality_row(seed: str, combo: tuple[str, str, str], m: dict[str, Any]) -> s
 
 # -- 3. memory -------------------------------------------------------------------------------
 
-def bench_memory(seed: int, duration: float, max_frames: int, work: Path) -> None:
+class _NoTruth:
+    """A run seen without its ground truth (``info.has_truth`` False: no streaming evaluator),
+    frames streamed from the wrapped run."""
+
+    def __init__(self, run: Any) -> None:
+        self.run, self.path = run, run.path
+        self.info = dataclasses.replace(run.info, has_truth=False)
+
+    def __iter__(self) -> Iterator:
+        return iter(self.run)
+
+    def close(self) -> None:
+        self.run.close()
+
+
+def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_truth: bool) -> None:
     from recordings.simulate import simulate
     from tracker.pipeline import run_pipeline
 
     t = time.perf_counter()
     run = simulate("hall", seed=seed, duration=duration)
     build = time.perf_counter() - t
+    if not with_truth:
+        run = _NoTruth(run)
     total = run.info.frames
     n_target = total if not max_frames else min(max_frames, total)
     print(f"== 3. memory: hall seed {seed}, {duration:g} s simulated ({total} frames, simulator built "
-          f"in {build:.0f} s), streaming the first {n_target} frames (kiss + qftr + jpda, with the "
-          f"streaming evaluator), simulator frames generated on the fly")
+          f"in {build:.0f} s), streaming the first {n_target} frames (kiss + qftr + jpda, "
+          f"{'with' if with_truth else 'WITHOUT'} the streaming evaluator), simulator frames "
+          f"generated on the fly")
     samples: list[tuple[int, float, float, int]] = []  # frames done, RSS, peak, live tracks
     every = 100
     count = [0]
@@ -341,6 +360,8 @@ def main() -> None:
     ap.add_argument("--long-seed", type=int, default=4)
     ap.add_argument("--long-duration", type=float, default=3600.0)
     ap.add_argument("--long-frames", type=int, default=6000, help="frames of the long run processed (0 = all)")
+    ap.add_argument("--memory-truth", default="both", choices=("both", "yes", "no"),
+                    help="memory run with the streaming evaluator (yes), without (no) or both")
     ap.add_argument("--skip", default="", help="comma list of speed, quality, memory")
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
@@ -352,14 +373,16 @@ def main() -> None:
         if "quality" not in skip:
             bench_quality([int(s) for s in args.seeds.split(",")], args.duration, work)
         if "memory" not in skip:
-            if skip >= {"speed", "quality"}:
-                bench_memory(args.long_seed, args.long_duration, args.long_frames, work)
-            else:  # a fresh process, so that the RSS is not that of the sections before
-                sys.stdout.flush()
-                subprocess.run([sys.executable, __file__, "--skip", "speed,quality",
-                                "--long-seed", str(args.long_seed), "--long-duration",
-                                str(args.long_duration), "--long-frames", str(args.long_frames)],
-                               check=True)
+            if skip >= {"speed", "quality"} and args.memory_truth != "both":
+                bench_memory(args.long_seed, args.long_duration, args.long_frames, work,
+                             args.memory_truth == "yes")
+            else:  # a fresh process each, so that the RSS is not that of the sections before
+                for truth in (("no", "yes") if args.memory_truth == "both" else (args.memory_truth,)):
+                    sys.stdout.flush()
+                    subprocess.run([sys.executable, __file__, "--skip", "speed,quality",
+                                    "--memory-truth", truth, "--long-seed", str(args.long_seed),
+                                    "--long-duration", str(args.long_duration),
+                                    "--long-frames", str(args.long_frames)], check=True)
     print(f"(benchmark total {time.perf_counter() - t0:.0f} s)")
 
 
