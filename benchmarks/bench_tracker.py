@@ -137,7 +137,7 @@ def evaluate(tracks_per_frame, truths) -> dict[str, float]:
 
 
 def fmt(name: str, m: dict, fps: float) -> str:
-    return (f"  {name:<26} MOTA {m['mota']:6.3f}  MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
+    return (f"  {name:<28} MOTA {m['mota']:6.3f}  MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
             f"IDsw {m['id_switches']:4d}  FP {m['false_positives']:5d}  FN {m['misses']:5d}  "
             f"MT/ML {m['mostly_tracked']}/{m['mostly_lost']}  OSPA {m['ospa']:.3f}  "
             f"GOSPA {m['gospa']:.3f}  state {m['state_accuracy']:.3f}  {fps:8.1f} frames/s")
@@ -177,16 +177,16 @@ def main() -> int:
                      for m in legs[:n]]
             out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, sensors[:n])
             out_s, fps_s = run_stonesoup(frames[:n], cands, cfg)
-            rows[f"qftrack jpda, {n} frames"] = (evaluate(out_q, truth[:n]), fps_q)
-            rows[f"stonesoup jpda, {n} frames"] = (evaluate(out_s, truth[:n]), fps_s)
+            rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n]), fps_q)
+            rows["stonesoup jpda side by side"] = (evaluate(out_s, truth[:n]), fps_s)
         for name, (m, fps) in rows.items():
             print(fmt(name, m, fps))
-            totals.setdefault(name.split(",")[0], []).append((m, fps))
+            totals.setdefault(name, []).append((m, fps))
         if not args.no_stonesoup:
-            (mq, fq), (ms, fs) = rows[f"qftrack jpda, {n} frames"], rows[f"stonesoup jpda, {n} frames"]
-            print(f"  side by side: MOTA qftrack {mq['mota']:.3f} vs Stone Soup {ms['mota']:.3f}; "
+            (mq, fq), (ms, fs) = rows["qftrack jpda side by side"], rows["stonesoup jpda side by side"]
+            print(f"  side by side on the first {n} frames: MOTA qftrack {mq['mota']:.3f} vs Stone Soup {ms['mota']:.3f}; "
                   f"speed ratio {fq / fs:.1f}x")
-    print("mean over runs:")
+    print("mean over runs (counts summed):")
     for name, items in totals.items():
         keys = items[0][0].keys()
         mean = {k: (np.mean([m[k] for m, _ in items]) if not isinstance(items[0][0][k], int)
@@ -208,11 +208,11 @@ def main() -> int:
                         ("qftrack jpda, votes only", TrackerConfig(imm_weight=0.0))):
             out, fps = run_qftrack(frames, legs, c, sensors)
             print(fmt(name, evaluate(out, truth), fps))
-    if "stonesoup jpda" in totals:
-        mq = np.mean([m["mota"] for m, _ in totals["qftrack jpda"]])
-        ms = np.mean([m["mota"] for m, _ in totals["stonesoup jpda"]])
-        fq = np.mean([f for _, f in totals["qftrack jpda"]])
-        fs = np.mean([f for _, f in totals["stonesoup jpda"]])
+    if "stonesoup jpda side by side" in totals:
+        mq = np.mean([m["mota"] for m, _ in totals["qftrack jpda side by side"]])
+        ms = np.mean([m["mota"] for m, _ in totals["stonesoup jpda side by side"]])
+        fq = np.mean([f for _, f in totals["qftrack jpda side by side"]])
+        fs = np.mean([f for _, f in totals["stonesoup jpda side by side"]])
         print(f"bars: side by side MOTA qftrack {mq:.3f} >= Stone Soup {ms:.3f}: {mq >= ms}; "
               f"speed ratio {fq / fs:.1f}x (>= 10x)")
     return 0
