@@ -59,19 +59,38 @@ def _truth_to_world(frame: Frame, pose: Pose, align: Pose | None, xy: np.ndarray
     return transform_points(pose, transform_points(local, xy))
 
 
+def _persons_from_legs(legs: Iterable[Any], pairing_distance: float = 0.7) -> list[PersonTruth]:
+    """Persons made of annotated legs: the legs of one ``person_id`` are averaged; legs whose
+    person is unknown (``person_id < 0``, e.g. leg_tracker's cluster labels) are paired greedily
+    by distance (closer than ``pairing_distance``), a lone leg being a person too. Such persons
+    get frame-local ids (100000 + k): identity metrics are then not meaningful."""
+    groups: dict[int, list[Any]] = defaultdict(list)
+    loose = []
+    for leg in legs:
+        (groups[leg.person_id] if leg.person_id >= 0 else loose).append(leg)
+    persons = [PersonTruth(pid, float(np.mean([l.x for l in g])), float(np.mean([l.y for l in g])),
+                           g[0].moving) for pid, g in groups.items()]
+    free = list(loose)
+    k = 0
+    while free:
+        a = free.pop(0)
+        d = [math.hypot(a.x - b.x, a.y - b.y) for b in free]
+        mate = free.pop(int(np.argmin(d))) if d and min(d) < pairing_distance else None
+        g = [a] if mate is None else [a, mate]
+        moving = a.moving if mate is None or a.moving == mate.moving else (a.moving or mate.moving)
+        persons.append(PersonTruth(100000 + k, float(np.mean([l.x for l in g])),
+                                   float(np.mean([l.y for l in g])), moving))
+        k += 1
+    return persons
+
+
 def _persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonTruth]:
-    """True persons of ``frame`` in the estimated world frame (persons from legs when only legs
-    are annotated: the mean of the legs of each person id)."""
+    """True persons of ``frame`` in the estimated world frame (made of its legs when only legs
+    are annotated, :func:`_persons_from_legs`)."""
     truth = frame.truth
     if truth is None:
         return []
-    persons = list(truth.persons)
-    if not persons and truth.legs:
-        groups: dict[int, list[Any]] = defaultdict(list)
-        for leg in truth.legs:
-            groups[leg.person_id].append(leg)
-        persons = [PersonTruth(pid, float(np.mean([l.x for l in legs])), float(np.mean([l.y for l in legs])),
-                               legs[0].moving) for pid, legs in groups.items()]
+    persons = list(truth.persons) or _persons_from_legs(truth.legs)
     if not persons:
         return []
     xy = _truth_to_world(frame, pose, align, np.array([(p.x, p.y) for p in persons], dtype=np.float64))
@@ -81,12 +100,15 @@ def _persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonT
 class StreamingEvaluator:
     """Tracking + detection figures accumulated frame by frame."""
 
-    def __init__(self, match_radius: float = 0.5, sector: tuple[float, float] | None = None) -> None:
+    def __init__(self, match_radius: float = 0.5, sector: tuple[float, float] | None = None,
+                 seen_within: float = 1.0) -> None:
         from tracker.metrics import TrackingEvaluator
         from tracker.pipeline import DetectionScorer
 
         self.match_radius = match_radius
         self.sector = sector
+        self.seen_within = seen_within
+        self._last_seen: dict[int, float] = {}
         self.tracking = TrackingEvaluator(match_radius=match_radius)
         self.detection = DetectionScorer()
 
@@ -103,6 +125,16 @@ class StreamingEvaluator:
 
     def add_frame(self, frame: Frame, pose: Pose, truth: list[PersonTruth], tracks: list[Any],
                   segments: Iterable[Any]) -> None:
+        """Add one frame. When the truth says which legs are visible, only the persons seen
+        (a visible leg) within the last ``seen_within`` seconds are asked of the tracker: one
+        the sensor has not seen for longer cannot be tracked, one hidden for a moment can."""
+        legs = frame.truth.legs if frame.truth is not None else ()
+        if legs and all(leg.person_id >= 0 for leg in legs):
+            for leg in legs:
+                if leg.visible:
+                    self._last_seen[leg.person_id] = frame.stamp
+            truth = [p for p in truth
+                     if frame.stamp - self._last_seen.get(p.id, -math.inf) <= self.seen_within + 1e-9]
         if self.sector is not None:
             keep = _sector_filter(frame, pose, self.sector)
             truth = [p for p in truth if keep(p.x, p.y)]
@@ -180,8 +212,8 @@ def _read_csv(path: Path, required: tuple[str, ...]) -> list[dict[str, str]]:
 
 
 def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float = 0.5,
-                     sector: tuple[float, float] | None = None,
-                     truth_radius: float = 0.15) -> dict[str, Any]:
+                     sector: tuple[float, float] | None = None, truth_radius: float = 0.15,
+                     seen_within: float = 1.0) -> dict[str, Any]:
     """Score the outputs in ``out_dir`` against the ground truth of ``truth_run`` (an open run).
 
     Frames are matched by index; only frames from the first to the last annotated frame are
@@ -217,7 +249,7 @@ def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float
         raise EvaluationError(f"{truth_run.path}: no annotated frame matches a frame of {out_dir} "
                               f"({len(poses)} frames there)")
     first, last = frames[0].index, frames[-1].index
-    ev = StreamingEvaluator(match_radius=match_radius, sector=sector)
+    ev = StreamingEvaluator(match_radius=match_radius, sector=sector, seen_within=seen_within)
     align: Pose | None = None
     by_index = {f.index: f for f in frames}
     for idx in range(first, last + 1):
