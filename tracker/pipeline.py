@@ -151,7 +151,7 @@ class Pipeline:
                                            segment=s)
                             for s in detections.legs()]
         # 3. tracking in the world frame
-        tracks = self.tracker.step(measurements, frame.stamp)
+        tracks = self.tracker.step(measurements, frame.stamp, sensor=(pose[0], pose[1]))
         self._exclude_xy = np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2)
         self._last_pose, self._last_odom = pose, frame.odometry
         return FrameResult(frame, pose, tuple(result.flags), detections, measurements, tracks)
