@@ -100,7 +100,7 @@ def rel_scores(frames, P, rel):
     return loc, every
 
 
-def bench_real(names: list[str]) -> bool:
+def bench_real(names: list[str], repeat: int = 1) -> bool:
     print("== real logs: Kümmerle relations, local (t2 - t1 < 10 s) | all ==", flush=True)
     print(f"{'log':10s} {'method':7s} {'local m':>8s} {'local °':>8s} {'n':>5s} | {'all m':>7s} "
           f"{'all °':>7s} {'n':>5s} | {'ms/scan':>7s}  flags", flush=True)
@@ -109,8 +109,9 @@ def bench_real(names: list[str]) -> bool:
         frames = load_frames(DATA / LOGS[name])
         rel = load_relations(DATA / f"{name}.relations")
         res = {}
-        # interleave the two registrations over the same frames twice to even out the load
-        for method in ("wheel", "plain", "kiss", "plain", "kiss"):
+        # interleave the two registrations over the same frames (``repeat`` times each, the
+        # fastest pass counts) to even out the load of a shared machine
+        for method in ("wheel",) + ("plain", "kiss") * repeat:
             P, dt, flags = trajectory(frames, method)
             if method in res:
                 res[method] = (res[method][0], res[method][1] + [dt], res[method][2])
@@ -189,6 +190,7 @@ def main() -> int:
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--skip-sim", action="store_true")
     ap.add_argument("--skip-intel-check", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1, help="timing passes of plain and kiss per log")
     a = ap.parse_args()
     print(f"config: {OdometryConfig()}", flush=True)
     ok = True
@@ -198,7 +200,7 @@ def main() -> int:
         if not DATA.is_dir():
             print(f"real logs not found at {DATA}; skipped")
         else:
-            ok &= bench_real([n for n in a.logs.split(",") if n])
+            ok &= bench_real([n for n in a.logs.split(",") if n], max(1, a.repeat))
             if not a.skip_intel_check:
                 bench_intel_increment()
     print(f"all bars met: {'YES' if ok else 'NO'}")

@@ -41,9 +41,10 @@ class OdometryConfig:
     -----------------
     min_points : int
         Fewer valid points than this: keep the prediction, flag ``few_points``.
-    gate_translation, gate_translation_rel, gate_rotation : float
+    gate_translation, gate_lateral, gate_translation_rel, gate_rotation : float
         A registration whose correction of the wheel prediction exceeds
-        ``gate_translation + gate_translation_rel · |wheel step|`` (m) or ``gate_rotation``
+        ``gate_translation + gate_translation_rel · |wheel step|`` (m), or sideways (robot y)
+        ``gate_lateral + gate_translation_rel · |wheel step|`` (m), or ``gate_rotation``
         (rad) is rejected in favour of the wheel step (``fallback_wheel``).
     degeneracy_ratio, degeneracy_full : float
         Corridor test on the ratio ``λ_min / λ_max`` of the eigenvalues of the point-to-line
@@ -54,6 +55,9 @@ class OdometryConfig:
     translation_weight : float
         Weight of the registration's translation correction (1 = take the registration,
         0 = keep the wheel translation); rotation always comes from the registration.
+    along_track_weight : float
+        Extra weight of the registration's translation correction along the direction of
+        travel (the wheel step's direction); 0 keeps the distance the wheels measured.
     normal_radius : float
         Neighbouring beams farther apart than this (m) do not define a normal.
     anchor : str
@@ -77,10 +81,12 @@ class OdometryConfig:
     min_points: int = 20
     gate_translation: float = 0.25
     gate_translation_rel: float = 0.5
+    gate_lateral: float = 0.1
     gate_rotation: float = math.radians(20.0)
     degeneracy_ratio: float = 0.05
     degeneracy_full: float = 0.3
     translation_weight: float = 1.0
+    along_track_weight: float = 1.0
     normal_radius: float = 0.3
     anchor: str = "auto"
 
@@ -90,7 +96,7 @@ class OdometryConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
-        nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel",
+        nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
                   "min_motion_th")
         for name in nonneg:
@@ -110,6 +116,9 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise OdometryError(f"odometry config: field 'threads': {self.threads!r} must be an integer >= 0")
+        if not 0.0 <= self.along_track_weight <= 1.0:
+            raise OdometryError(f"odometry config: field 'along_track_weight': "
+                                f"{self.along_track_weight!r} must be in [0, 1]")
         if not 0.0 <= self.translation_weight <= 1.0:
             raise OdometryError(f"odometry config: field 'translation_weight': "
                                 f"{self.translation_weight!r} must be in [0, 1]")

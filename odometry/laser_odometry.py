@@ -35,7 +35,9 @@ class OdometryResult:
 
     Flags: ``first_frame``, ``few_points`` (prediction kept), ``fallback_wheel`` (registration
     rejected), ``degenerate`` (translation along a corridor from the wheel step),
-    ``no_odometry`` (no wheel step: constant-velocity prediction), ``stamp_not_increasing``.
+    ``no_odometry`` (no wheel step: constant-velocity prediction), ``odometry_stale`` (the
+    same odometry reading as the previous frame: no motion predicted, and the next fresh
+    reading is taken relative to the last frame it changed at), ``stamp_not_increasing``.
     """
 
     pose: Pose2D
@@ -99,6 +101,9 @@ class LaserOdometry:
         self._pose: Pose2D | None = None  # robot pose in the world frame
         self._anchor = Pose2D()
         self._last_odom: Pose2D | None = None
+        self._odom_now: Pose2D | None = None
+        self._odom_stale = False  # the odometry did not change since the previous frame
+        self._ref: tuple[Pose2D, Pose2D] | None = None  # (odometry, map pose) at the last fresh reading
         self._last_step = Pose2D()  # last accepted step (constant-velocity prediction)
         self._last_stamp: float | None = None
         self._kiss = None
@@ -160,6 +165,8 @@ class LaserOdometry:
         else:
             odom_pose = None
         last, self._last_odom = self._last_odom, odom_pose
+        self._odom_now = odom_pose
+        self._odom_stale = odom_pose is not None and odom_pose == last
         if odom_pose is None or last is None:
             # no wheel step: constant velocity (the first frame has a zero step)
             return self._last_step, self._pose is None and odom_pose is not None
@@ -194,10 +201,25 @@ class LaserOdometry:
         keep = scan_points(merged.xy, merged.valid, merged.ranges, exclude, cfg.min_range, cfg.max_range)
         xy = merged.xy[keep]
         self.diagnostics = StepDiagnostics(n_points=int(xy.shape[0]))
-        # 1. predict: the wheel step (or constant velocity) from the last pose, in the map frame
-        #    of KISS-ICP (the first frame's robot pose)
+        # 1. predict, in the map frame of KISS-ICP (the first frame's robot pose): the wheel
+        #    motion since the last frame whose odometry changed, from that frame's pose (a
+        #    stale reading, repeated for several scans and then catching up, is not counted
+        #    twice); a repeated reading predicts no motion; no odometry: constant velocity
         last_local = Pose2D.from_se3(kiss.last_pose)
-        guess = last_local @ step if self._pose is not None else Pose2D()
+        odom, fresh = self._odom_now, not self._odom_stale
+        if self._pose is None:
+            guess = Pose2D()
+        elif odom is not None and self._ref is not None:
+            guess = self._ref[1] @ self._ref[0].between(odom) if fresh else last_local
+            step, has_step = last_local.between(guess), True
+            if not fresh:
+                flags.append("odometry_stale")
+        else:
+            guess = last_local @ step
+        if odom is not None and (fresh or self._ref is None):
+            self._pending_ref = odom
+        else:
+            self._pending_ref = None
         if xy.shape[0] < cfg.min_points:
             flags.append("few_points")
             return self._accept(guess, guess, None)
@@ -224,6 +246,8 @@ class LaserOdometry:
                                  gate_rotation=cfg.gate_rotation,
                                  degeneracy_ratio=cfg.degeneracy_ratio,
                                  degeneracy_full=cfg.degeneracy_full,
+                                 gate_lateral=cfg.gate_lateral,
+                                 along_track_weight=cfg.along_track_weight,
                                  translation_weight=cfg.translation_weight)
             correction = check.correction
             flags.extend(check.flags)
@@ -240,6 +264,8 @@ class LaserOdometry:
             kiss.local_map.update(map_points, T)
         kiss.last_delta = np.linalg.inv(kiss.last_pose) @ T
         kiss.last_pose = T
+        if self._pending_ref is not None:
+            self._ref = (self._pending_ref, pose_local)
         return self._anchor @ pose_local
 
 

@@ -81,24 +81,31 @@ class StepCheck:
 def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, float, np.ndarray], *,
                  gate_translation: float, gate_translation_rel: float, gate_rotation: float,
                  degeneracy_ratio: float, translation_weight: float,
-                 degeneracy_full: float | None = None) -> StepCheck:
+                 degeneracy_full: float | None = None, gate_lateral: float | None = None,
+                 along_track_weight: float = 1.0) -> StepCheck:
     """Check a registration against the wheel-odometry prediction and fuse them.
 
     ``correction`` = prediction⁻¹ · registration (in the predicted robot frame),
     ``prior_step`` = the wheel-odometry step. Rules, in order:
 
     1. the correction exceeds the gate (``gate_translation + gate_translation_rel·|step|`` m,
-       or ``gate_rotation`` rad): reject it (correction = identity, flag ``fallback_wheel``);
+       its sideways part ``gate_lateral + gate_translation_rel·|step|`` m — a wheeled robot
+       does not slide sideways — or ``gate_rotation`` rad): reject it (correction =
+       identity, flag ``fallback_wheel``);
     2. the scan is degenerate (``λ_min / λ_max`` of ``Σ n nᵀ`` below ``degeneracy_full``):
        the translation correction along the weak direction is scaled by
        ``(ratio − degeneracy_ratio) / (degeneracy_full − degeneracy_ratio)`` clipped to
        [0, 1] — dropped below ``degeneracy_ratio`` (flag ``degenerate``);
-    3. scale the translation correction by ``translation_weight``.
+    3. scale the translation correction by ``translation_weight``, and its component along
+       the direction of travel (of the wheel step) by ``along_track_weight`` as well (wheel
+       encoders measure the distance travelled well; the heading is what drifts).
     """
     lam_min, lam_max, e = info
     dt = math.hypot(correction.x, correction.y)
     bound = gate_translation + gate_translation_rel * math.hypot(prior_step.x, prior_step.y)
-    if dt > bound or abs(correction.theta) > gate_rotation:
+    lateral_bound = math.inf if gate_lateral is None else (
+        gate_lateral + gate_translation_rel * math.hypot(prior_step.x, prior_step.y))
+    if dt > bound or abs(correction.y) > lateral_bound or abs(correction.theta) > gate_rotation:
         return StepCheck(Pose2D(), ("fallback_wheel",))
     flags: tuple[str, ...] = ()
     cx, cy = correction.x, correction.y
@@ -110,5 +117,10 @@ def correct_step(correction: Pose2D, prior_step: Pose2D, info: tuple[float, floa
         along = (1.0 - keep) * (cx * e[0] + cy * e[1])
         cx, cy = cx - along * e[0], cy - along * e[1]
         flags = ("degenerate",)
+    norm = math.hypot(prior_step.x, prior_step.y)
+    if along_track_weight != 1.0 and norm > 1e-6:
+        ux, uy = prior_step.x / norm, prior_step.y / norm
+        along = (1.0 - along_track_weight) * (cx * ux + cy * uy)
+        cx, cy = cx - along * ux, cy - along * uy
     return StepCheck(Pose2D(translation_weight * cx, translation_weight * cy,
                             wrap_angle(correction.theta)), flags)
