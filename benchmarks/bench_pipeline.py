@@ -347,8 +347,10 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
           f"the rest of a one-hour run ({HOUR_FRAMES} frames): {slope * (HOUR_FRAMES - n) / 1000:+.1f} MB"
           + ("  (measured over the whole hour)" if n >= HOUR_FRAMES else
              f"  (extrapolated from {n} frames)"))
-    flat = abs(growth) <= max(0.05 * at10[1], 10.0)
-    print(f"  flat (|growth 10 %->100 %| <= max(5 %, 10 MB)): {'yes' if flat else 'NO'}")
+    hour = slope * HOUR_FRAMES / 1000
+    flat = abs(growth) <= max(0.05 * at10[1], 10.0) and (not math.isfinite(hour) or abs(hour) <= 10.0)
+    print(f"  flat (|growth 10 %->100 %| <= max(5 %, 10 MB) and |slope| x one hour <= 10 MB, i.e. "
+          f"{hour:+.1f} MB): {'yes' if flat else 'NO'}")
 
 
 def main() -> None:
