@@ -33,8 +33,8 @@ import numpy as np
 from recordings.errors import QftrackError
 from recordings.model import Frame, PersonTruth, transform_points
 
-__all__ = ["EvaluationError", "StreamingEvaluator", "evaluate_outputs", "format_metrics",
-           "METRIC_KEYS"]
+__all__ = ["EvaluationError", "DetectionScorer", "StreamingEvaluator", "evaluate_outputs",
+           "format_metrics", "METRIC_KEYS"]
 
 METRIC_KEYS = ("mota", "motp_m", "idf1", "id_switches", "precision", "recall", "percent_correct",
                "state_accuracy")
@@ -97,13 +97,59 @@ def _persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonT
     return [PersonTruth(p.id, float(q[0]), float(q[1]), p.moving) for p, q in zip(persons, xy)]
 
 
+class DetectionScorer:
+    """Detection figures over segments: the paper's %correct (Eq. 27) and leg precision/recall.
+
+    A segment whose true class is ``mp``/``sp`` is a positive example (n_ex); it counts a false
+    negative when predicted ``so`` and a false positive when predicted the other person class.
+    A true ``so`` segment predicted as a person counts a false positive (DESIGN §6).
+    Precision / recall are those of "is a person leg" over the segments.
+    """
+
+    def __init__(self) -> None:
+        self.n_ex = self.fp = self.fn = 0
+        self.tp_leg = self.fp_leg = self.fn_leg = 0
+        self.confusion = np.zeros((3, 3), dtype=np.int64)  # true × predicted, codes so mp sp
+
+    def add(self, segments: Iterable[Any]) -> None:
+        codes = {"so": 0, "mp": 1, "sp": 2, None: 0}
+        for s in segments:
+            t = s.true_class
+            if t is None:
+                continue
+            pred = s.pred_class if s.pred_class in ("mp", "sp") else "so"
+            self.confusion[codes[t], codes[pred]] += 1
+            person_t, person_p = t in ("mp", "sp"), pred in ("mp", "sp")
+            if person_t:
+                self.n_ex += 1
+                if pred == "so":
+                    self.fn += 1
+                elif pred != t:
+                    self.fp += 1
+            elif person_p:
+                self.fp += 1
+            self.tp_leg += person_t and person_p
+            self.fp_leg += person_p and not person_t
+            self.fn_leg += person_t and not person_p
+
+    def as_dict(self) -> dict[str, Any]:
+        def ratio(a: int, b: int) -> float:
+            return a / b if b else float("nan")
+        return {
+            "percent_correct": 100.0 * (1.0 - (self.fp + self.fn) / self.n_ex) if self.n_ex else float("nan"),
+            "precision": ratio(self.tp_leg, self.tp_leg + self.fp_leg),
+            "recall": ratio(self.tp_leg, self.tp_leg + self.fn_leg),
+            "n_ex": self.n_ex, "fp": self.fp, "fn": self.fn,
+            "confusion_so_mp_sp": self.confusion.tolist(),
+        }
+
+
 class StreamingEvaluator:
     """Tracking + detection figures accumulated frame by frame."""
 
     def __init__(self, match_radius: float = 0.5, sector: tuple[float, float] | None = None,
                  seen_within: float = 1.0) -> None:
         from tracker.metrics import TrackingEvaluator
-        from tracker.pipeline import DetectionScorer
 
         self.match_radius = match_radius
         self.sector = sector

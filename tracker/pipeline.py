@@ -27,7 +27,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -40,7 +40,7 @@ from tracker.settings import Config, dump_config
 
 __all__ = [
     "OUTPUT_FILES", "FrameResult", "Pipeline", "PipelineError", "RunSummary", "run_pipeline",
-    "sample_run_path", "DetectionScorer",
+    "sample_run_path",
 ]
 
 OUTPUT_FILES = ("tracks.csv", "segments.csv", "poses.csv", "config.toml", "metrics.json")
@@ -122,6 +122,7 @@ class Pipeline:
         self._mask_radius = 0.35
         self._last_pose: tuple[float, float, float] | None = None
         self._last_odom: tuple[float, float, float] | None = None
+        self._align: tuple[float, float, float] | None = None  # truth world -> estimated world
 
     # -- one frame ---------------------------------------------------------------------------
     def step(self, frame: Frame) -> FrameResult:
@@ -174,8 +175,6 @@ class Pipeline:
         xy = transform_points(align, np.array([(m.x, m.y) for m in measurements]).reshape(-1, 2))
         return [dataclasses.replace(m, x=float(q[0]), y=float(q[1])) for m, q in zip(measurements, xy)]
 
-    _align: tuple[float, float, float] | None = None
-
     def alignment(self, frame: Frame, pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
         """The fixed transform from the truth's world frame to the estimated world frame,
         fixed at the first frame with a true robot pose (estimate ∘ truth⁻¹)."""
@@ -215,53 +214,6 @@ def _compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tu
 def _inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
     c, s = math.cos(a[2]), math.sin(a[2])
     return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
-
-
-class DetectionScorer:
-    """Detection figures over segments: the paper's %correct (Eq. 27) and leg precision/recall.
-
-    A segment whose true class is ``mp``/``sp`` is a positive example (n_ex); it counts a false
-    negative when predicted ``so`` and a false positive when predicted the other person class.
-    A true ``so`` segment predicted as a person counts a false positive (DESIGN §6).
-    Precision / recall are those of "is a person leg" over the segments.
-    """
-
-    def __init__(self) -> None:
-        self.n_ex = self.fp = self.fn = 0
-        self.tp_leg = self.fp_leg = self.fn_leg = 0
-        self.confusion = np.zeros((3, 3), dtype=np.int64)  # true × predicted, codes so mp sp
-
-    def add(self, segments: Iterable[Any]) -> None:
-        codes = {"so": 0, "mp": 1, "sp": 2, None: 0}
-        for s in segments:
-            t = s.true_class
-            if t is None:
-                continue
-            pred = s.pred_class if s.pred_class in ("mp", "sp") else "so"
-            self.confusion[codes[t], codes[pred]] += 1
-            person_t, person_p = t in ("mp", "sp"), pred in ("mp", "sp")
-            if person_t:
-                self.n_ex += 1
-                if pred == "so":
-                    self.fn += 1
-                elif pred != t:
-                    self.fp += 1
-            elif person_p:
-                self.fp += 1
-            self.tp_leg += person_t and person_p
-            self.fp_leg += person_p and not person_t
-            self.fn_leg += person_t and not person_p
-
-    def as_dict(self) -> dict[str, Any]:
-        def ratio(a: int, b: int) -> float:
-            return a / b if b else float("nan")
-        return {
-            "percent_correct": 100.0 * (1.0 - (self.fp + self.fn) / self.n_ex) if self.n_ex else float("nan"),
-            "precision": ratio(self.tp_leg, self.tp_leg + self.fp_leg),
-            "recall": ratio(self.tp_leg, self.tp_leg + self.fn_leg),
-            "n_ex": self.n_ex, "fp": self.fp, "fn": self.fn,
-            "confusion_so_mp_sp": self.confusion.tolist(),
-        }
 
 
 @dataclass
