@@ -37,6 +37,8 @@ __all__ = [
     "Run",
     "merge_scans",
     "transform_points",
+    "compose_poses",
+    "invert_pose",
 ]
 
 Pose = tuple[float, float, float]
@@ -55,6 +57,20 @@ def transform_points(pose: Pose, xy: np.ndarray) -> np.ndarray:
     out[:, 0] = x + c * xy[:, 0] - s * xy[:, 1]
     out[:, 1] = y + s * xy[:, 0] + c * xy[:, 1]
     return out
+
+
+def compose_poses(a: Pose, b: Pose) -> Pose:
+    """``a ∘ b``: the pose ``b``, given in the frame located at ``a``, in ``a``'s parent frame
+    (heading wrapped to (−π, π])."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    th = a[2] + b[2]
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], math.atan2(math.sin(th), math.cos(th)))
+
+
+def invert_pose(a: Pose) -> Pose:
+    """``a⁻¹``, so that ``compose_poses(a, invert_pose(a))`` is the identity."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
 
 
 @dataclass(frozen=True, eq=False)

@@ -40,6 +40,7 @@ import numpy as np
 from recordings.errors import RecordingError, where
 from recordings.readers import note
 from recordings.model import (CLASS_CODES, CLASS_NAMES, NO_RETURN, Frame, FrameTruth, LegTruth,
+                              compose_poses, invert_pose,
                               PersonTruth, Pose, RunInfo, transform_points)
 
 __all__ = [
@@ -161,21 +162,15 @@ def frame_pose(frame: Frame, name: str, robot_pose: Pose | None = None) -> Pose:
         fid = name.split(":", 1)[1]
         for sc in frame.scans:
             if sc.frame_id == fid:
-                return _compose(rp, sc.mount)
+                return compose_poses(rp, sc.mount)
         raise RecordingError(f"{where(None, frame=frame.index, field='frame')}: no laser "
                              f"{fid!r} in the frame (lasers: {[s.frame_id for s in frame.scans]})")
     raise RecordingError(f"{where(None, frame=frame.index, field='frame')}: unknown frame "
                          f"{name!r} (world, robot or laser:<id>)")
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
 
 
-def _inverse(a: Pose) -> Pose:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
 
 
 def to_frame(frame: Frame, xy: np.ndarray, source: str, target: str,
@@ -183,7 +178,7 @@ def to_frame(frame: Frame, xy: np.ndarray, source: str, target: str,
     """Map points (n, 2) from frame ``source`` to frame ``target`` of this ``frame``."""
     if source == target:
         return np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    rel = _compose(_inverse(frame_pose(frame, target, robot_pose)),
+    rel = compose_poses(invert_pose(frame_pose(frame, target, robot_pose)),
                    frame_pose(frame, source, robot_pose))
     return transform_points(rel, np.asarray(xy, dtype=np.float64).reshape(-1, 2))
 

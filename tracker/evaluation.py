@@ -31,7 +31,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, PersonTruth, transform_points
+from recordings.model import Frame, compose_poses, invert_pose, PersonTruth, transform_points
 
 __all__ = ["EvaluationError", "DetectionScorer", "StreamingEvaluator", "evaluate_outputs",
            "format_metrics", "METRIC_KEYS"]
@@ -304,7 +304,7 @@ def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float
             continue
         pose = poses[idx]
         if align is None and frame.truth.robot_pose is not None and frame.truth.frame == "world":
-            align = _compose(pose, _inverse(frame.truth.robot_pose))
+            align = compose_poses(pose, invert_pose(frame.truth.robot_pose))
         segs = segments.get(idx, [])
         _label_segments(frame, pose, segs, align, truth_radius)
         ev.add_frame(frame, pose, _persons_world(frame, pose, align), tracks.get(idx, []), segs)
@@ -347,15 +347,8 @@ def _label_segments(frame: Frame, pose: Pose, segs: list[_SegmentRow], align: Po
             s.true_class = "so"
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-            math.atan2(math.sin(a[2] + b[2]), math.cos(a[2] + b[2])))
 
 
-def _inverse(a: Pose) -> Pose:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
 
 
 def format_metrics(metrics: dict[str, Any]) -> str:

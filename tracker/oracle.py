@@ -7,21 +7,16 @@ reads :class:`recordings.model.Frame` truth, which the tracking core never does.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
-from recordings.model import Frame, FrameTruth, Pose, PersonTruth, transform_points
+from recordings.model import Frame, FrameTruth, Pose, PersonTruth, compose_poses, transform_points
 from tracker.errors import TrackerError
 from tracker.types import LegMeasurement
 
 __all__ = ["RecentTruth", "truth_legs", "truth_persons", "truth_to_world"]
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    x, y, th = a
-    c, s = math.cos(th), math.sin(th)
-    return (x + c * b[0] - s * b[1], y + s * b[0] + c * b[1], th + b[2])
 
 
 def truth_to_world(frame: Frame, pose: Pose | None = None) -> Pose:
@@ -44,7 +39,7 @@ def truth_to_world(frame: Frame, pose: Pose | None = None) -> Pose:
         frame_id = truth.frame[len("laser:"):]
         for scan in frame.scans:
             if scan.frame_id == frame_id:
-                return _compose(robot, scan.mount)
+                return compose_poses(robot, scan.mount)
         raise TrackerError(f"frame {frame.index}: field 'truth.frame': no scan has frame_id "
                            f"{frame_id!r}")
     raise TrackerError(f"frame {frame.index}: field 'truth.frame': unknown frame {truth.frame!r}")

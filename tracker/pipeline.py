@@ -32,7 +32,7 @@ from typing import Any, Callable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, transform_points
+from recordings.model import Frame, compose_poses, invert_pose, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import segment_rows
@@ -179,7 +179,7 @@ class Pipeline:
         """The fixed transform from the truth's world frame to the estimated world frame,
         fixed at the first frame with a true robot pose (estimate ∘ truth⁻¹)."""
         if self._align is None and frame.truth is not None and frame.truth.robot_pose is not None:
-            self._align = _compose(pose, _inverse(frame.truth.robot_pose))
+            self._align = compose_poses(pose, invert_pose(frame.truth.robot_pose))
         return self._align
 
     def _predict(self, frame: Frame) -> tuple[float, float, float] | None:
@@ -188,7 +188,7 @@ class Pipeline:
             return None
         if frame.odometry is None or self._last_odom is None:
             return self._last_pose
-        return _compose(self._last_pose, _compose(_inverse(self._last_odom), frame.odometry))
+        return compose_poses(self._last_pose, compose_poses(invert_pose(self._last_odom), frame.odometry))
 
     def _exclude_mask(self, frame: Frame) -> np.ndarray | None:
         if not len(self._exclude_xy):
@@ -205,15 +205,8 @@ class Pipeline:
         return mask if mask.any() else None
 
 
-def _compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-            math.atan2(math.sin(a[2] + b[2]), math.cos(a[2] + b[2])))
 
 
-def _inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2])
 
 
 @dataclass
