@@ -10,58 +10,18 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.conftest import DATA, data_file
 from tracker.cli import main
 from tracker.evaluation import METRIC_KEYS
 from tracker.pipeline import POSE_COLUMNS, SEGMENT_COLUMNS, TRACK_COLUMNS
 
 POSITIVE = "leg_tracker/positive_1_extracted.bag"
-# as tests/conftest.py (whose name tests/tracker/conftest.py shadows for imports)
-DATA = Path(os.environ.get("QFTRACK_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
-
-
-def data_file(relative: str) -> Path:
-    """Path of one real recording, skipping the test when it is absent."""
-    path = DATA / relative
-    if not path.exists():
-        pytest.skip(f"real recording {relative} not found under {DATA}")
-    return path
-
-
 CSV_OUTPUTS = {"poses.csv": POSE_COLUMNS, "segments.csv": SEGMENT_COLUMNS, "tracks.csv": TRACK_COLUMNS}
-
-
-def _laser_frame_truth_fails() -> bool:
-    """True while scoring truth given in a laser frame fails on a run without odometry (the
-    positive bags): ``tracker/evaluation.py`` ``_truth_to_world`` asks
-    ``recordings.truth.frame_pose`` for the laser's pose in the world instead of in the robot
-    frame (fix: ``frame_pose(frame, name, robot_pose=(0.0, 0.0, 0.0))``)."""
-    path = DATA / POSITIVE
-    if not path.exists():
-        return False
-    from recordings import open_run
-    from recordings.errors import RecordingError
-    from tracker.evaluation import _persons_world
-
-    with open_run(path) as run:
-        frame = next(iter(run))
-    try:
-        _persons_world(frame, (0.0, 0.0, 0.0), None)
-    except RecordingError:
-        return True
-    return False
-
-
-LASER_TRUTH_BUG = _laser_frame_truth_fails()
-needs_laser_truth_fix = pytest.mark.xfail(
-    LASER_TRUTH_BUG, strict=True,
-    reason="tracker/evaluation.py _truth_to_world: laser-frame truth without odometry raises "
-           "RecordingError (patch in /work/brief/h8_patches.diff)")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -91,7 +51,6 @@ def _check_outputs(out: Path, frames: int, truth: bool) -> dict[str, list[dict[s
     return rows
 
 
-@needs_laser_truth_fix
 def test_positive_bag_short_run_writes_every_output_and_plots(tmp_path):
     bag = data_file(POSITIVE)
     out = tmp_path / "pos"
@@ -111,7 +70,6 @@ def test_positive_bag_short_run_writes_every_output_and_plots(tmp_path):
         assert (out / png).stat().st_size > 10_000, png
 
 
-@needs_laser_truth_fix
 def test_positive_bag_sector_evaluation(tmp_path):
     """``qftrack evaluate --sector -15 15`` (the labelled arc) against the whole field of view."""
     bag = data_file(POSITIVE)
@@ -199,7 +157,6 @@ def test_bad_bag_is_one_line_error(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["positive_1", "positive_2", "positive_3", "positive_4",
                                   "positive_6", "positive_7"])
-@needs_laser_truth_fix
 def test_positive_bags_whole(tmp_path, name):
     bag = data_file(f"leg_tracker/{name}_extracted.bag")
     out = tmp_path / name
