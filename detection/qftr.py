@@ -649,14 +649,26 @@ def _check_method(weights: str, aggregation: str) -> None:
         raise ValueError(f"aggregation must be 'M' or 'A', not {aggregation!r}")
 
 
+def _check_min_psi(min_psi: float) -> float:
+    v = float(min_psi)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"min_psi must be a finite number >= 0, not {min_psi!r}")
+    return v
+
+
 def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
-          aggregation: str = "M") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+          aggregation: str = "M", min_psi: float = 0.0
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rule base inference (Eq. 25–26, DESIGN §5), vectorized over segments.
 
     φ_i = DOF_i · δ_i with δ_i = 1 (``weights="N"``) or confidence_i (``"W"``); ψ_C = max
     (``aggregation="M"``) or sum (``"A"``) of φ over the rules of class C; the class is
     argmax ψ; ``so`` when every ψ is 0. Ties between mp and sp go to the class whose best
     single rule has the higher φ, a remaining tie to mp.
+
+    ``min_psi`` is the inference threshold (DESIGN §5 Decision, not in the paper): a segment
+    is ``so`` unless its largest ψ reaches ``min_psi`` (max ψ ≥ min_psi). The default 0 is
+    the paper's behaviour (any ψ > 0 fires). ``psi`` is returned unthresholded.
 
     Returns
     -------
@@ -666,6 +678,7 @@ def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
     psi : (n, 3) float64, ψ per class code (column 0, so, is always 0)
     """
     _check_method(weights, aggregation)
+    min_psi = _check_min_psi(min_psi)
     dof = np.asarray(dof, dtype=np.float64)
     R = len(rules)
     if dof.ndim != 2 or dof.shape[0] != R:
@@ -688,7 +701,8 @@ def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
     pm, ps = psi[:, MP], psi[:, SP]
     mp_wins = (pm > ps) | ((pm == ps) & (best_phi[:, MP] >= best_phi[:, SP]))
     cls = np.where(mp_wins, MP, SP)
-    cls = np.where((pm > 0) | (ps > 0), cls, SO).astype(np.int64)
+    top = np.maximum(pm, ps)
+    cls = np.where((top > 0) & (top >= min_psi), cls, SO).astype(np.int64)
     dof_best = np.where(cls == MP, best_dof[:, MP], np.where(cls == SP, best_dof[:, SP], 0.0))
     return cls, dof_best, psi
 
@@ -707,9 +721,10 @@ class QFTRClassifier:
     """A rule base with its inference method: segments in, class / DOF / ψ out.
 
     ``rules`` is a :class:`RuleArrays` or a :class:`detection.rules.RuleBase` (whose method
-    options are used unless ``weights`` / ``aggregation`` are given). Defaults: weights
-    ``"W"``, aggregation ``"A"`` (the paper's best method, TAW). ``backend`` is passed to
-    :func:`dof_matrix`.
+    options are used unless ``weights`` / ``aggregation`` / ``min_psi`` are given). Defaults:
+    weights ``"W"``, aggregation ``"A"`` (the paper's best method, TAW), ``min_psi`` the rule
+    base's threshold (0 for bare :class:`RuleArrays`, see :func:`infer`). ``backend`` is
+    passed to :func:`dof_matrix`.
     """
 
     rules: Any
@@ -717,18 +732,21 @@ class QFTRClassifier:
     aggregation: str | None = None
     slope: float | None = None
     backend: str = "auto"
+    min_psi: float | None = None
     rule_arrays: RuleArrays = field(init=False)
 
     def __post_init__(self) -> None:
         base = self.rules
         if isinstance(base, RuleArrays):
-            arrays, w, a, s = base, "W", "A", SLOPE
+            arrays, w, a, s, t = base, "W", "A", SLOPE, 0.0
         else:  # a RuleBase (duck-typed to keep the import one-way)
             arrays, w, a, s = base.rules, base.weights, base.aggregation, base.slope
+            t = float(getattr(base, "min_psi", 0.0))
         self.rule_arrays = arrays
         self.weights = self.weights or w
         self.aggregation = self.aggregation or a
         self.slope = float(self.slope if self.slope is not None else s)
+        self.min_psi = _check_min_psi(self.min_psi if self.min_psi is not None else t)
         _check_method(self.weights, self.aggregation)
 
     def dof_matrix(self, batch: SegmentBatch | PreparedBatch) -> np.ndarray:
@@ -739,7 +757,8 @@ class QFTRClassifier:
     def classify(self, batch: SegmentBatch | PreparedBatch) -> Classification:
         """Classify every segment of ``batch`` (Eq. 25–26)."""
         dof = self.dof_matrix(batch)
-        cls, best, psi = infer(dof, self.rule_arrays, str(self.weights), str(self.aggregation))
+        cls, best, psi = infer(dof, self.rule_arrays, str(self.weights), str(self.aggregation),
+                               float(self.min_psi))  # type: ignore[arg-type]
         return Classification(cls=cls, dof=best, psi=psi)
 
 
@@ -835,8 +854,9 @@ def dof_reference(rules: RuleArrays, batch: SegmentBatch, slope: float = SLOPE) 
 
 
 def infer_reference(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
-                    aggregation: str = "M") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`infer` by plain loops (Eq. 25–26 and DESIGN §5's tie rule)."""
+                    aggregation: str = "M", min_psi: float = 0.0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`infer` by plain loops (Eq. 25–26, DESIGN §5's tie rule and threshold)."""
     R, n = dof.shape
     cls = np.zeros(n, dtype=np.int64)
     best = np.zeros(n)
@@ -856,6 +876,8 @@ def infer_reference(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
                 top_phi[c] = phi
                 top_dof[c] = float(dof[r, i])
         if psi[i, MP] == 0.0 and psi[i, SP] == 0.0:
+            cls[i] = SO
+        elif max(psi[i, MP], psi[i, SP]) < min_psi:  # below the inference threshold
             cls[i] = SO
         elif psi[i, MP] > psi[i, SP]:
             cls[i] = MP

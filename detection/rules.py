@@ -5,7 +5,8 @@ A rule file is JSON (format version 1)::
     {
       "format_version": 1,
       "description": "free text",
-      "method": {"weights": "W", "aggregation": "A"},   # Eq. 25 (N|W), Eq. 26 (M|A)
+      "method": {"weights": "W", "aggregation": "A",    # Eq. 25 (N|W), Eq. 26 (M|A)
+                 "min_psi": 0.0},  # inference threshold (optional, 0): so unless max ψ >= it
       "lags": 10,                 # Λ: the patterns have lags λ = 1..Λ
       "windows": 4,               # W: the patterns have window half-sizes w = 0..W
       "quantifier_slope": 0.2,    # s of the proportional quantifiers (optional, 0.2)
@@ -80,6 +81,8 @@ class RuleBase:
 
     ``lags`` (Λ) and ``windows`` (W, the largest window half-size) describe the patterns the
     rules expect; ``weights`` / ``aggregation`` are the inference method (Eq. 25–26);
+    ``min_psi`` its threshold (a segment is ``so`` unless its largest ψ reaches it; 0, the
+    paper's inference, when a file has none; DESIGN §5);
     ``provenance`` is free metadata (data, seed, method, scores); ``names`` one per rule.
     """
 
@@ -92,6 +95,7 @@ class RuleBase:
     provenance: dict[str, Any] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
     description: str = ""
+    min_psi: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.names:
@@ -183,6 +187,13 @@ def parse_rules(data: Any, source: str = "<rules>") -> RuleBase:
     if aggregation not in ("M", "A"):
         raise ctx.fail(f"aggregation must be 'M' or 'A', not {aggregation!r}",
                        field_="method.aggregation")
+    unknown = set(method) - {"weights", "aggregation", "min_psi"}
+    if unknown:
+        raise ctx.fail(f"unknown method option(s) {sorted(unknown)}", field_="method")
+    min_psi = _number(ctx, method.get("min_psi", 0.0), {"field_": "method.min_psi"})
+    if min_psi < 0.0:
+        raise ctx.fail(f"{min_psi:g} is negative (the threshold is max ψ >= min_psi)",
+                       field_="method.min_psi")
     lags = _int(ctx, data.get("lags", 10), {"field_": "lags"}, 1)
     windows = _int(ctx, data.get("windows", 4), {"field_": "windows"}, 0)
     slope = _number(ctx, data.get("quantifier_slope", SLOPE), {"field_": "quantifier_slope"})
@@ -229,7 +240,7 @@ def parse_rules(data: Any, source: str = "<rules>") -> RuleBase:
         names.append(name)
     return RuleBase(rules=RuleArrays.from_rules(rules), weights=weights, aggregation=aggregation,
                     lags=lags, windows=windows, slope=slope, provenance=dict(provenance),
-                    names=names, description=description)
+                    names=names, description=description, min_psi=min_psi)
 
 
 def load_rules(path: str | os.PathLike[str]) -> RuleBase:
@@ -263,6 +274,10 @@ def rules_to_dict(rule_base: RuleBase) -> dict[str, Any]:
                                        field_=fld)
     if len(rule_base.names) != len(arrays):
         raise RuleFileError(f"<rule base>: {len(rule_base.names)} names for {len(arrays)} rules")
+    t = float(rule_base.min_psi)
+    if not (math.isfinite(t) and t >= 0.0):
+        raise _Ctx("<rule base>").fail(f"{rule_base.min_psi!r} is not a number >= 0",
+                                       field_="method.min_psi")
     items = []
     for i, r in enumerate(arrays.rules()):
         items.append({"name": rule_base.names[i], "class": _CLASS_OF_CODE[r.cls],
@@ -270,7 +285,8 @@ def rules_to_dict(rule_base: RuleBase) -> dict[str, Any]:
                       "window": r.window, "f_s": list(r.f_s), "q_s": r.q_s, "q_tau": r.q_tau,
                       "f_tau": list(r.f_tau), "confidence": r.confidence})
     return {"format_version": FORMAT_VERSION, "description": rule_base.description,
-            "method": {"weights": rule_base.weights, "aggregation": rule_base.aggregation},
+            "method": {"weights": rule_base.weights, "aggregation": rule_base.aggregation,
+                       "min_psi": float(rule_base.min_psi)},
             "lags": int(rule_base.lags), "windows": int(rule_base.windows),
             "quantifier_slope": float(rule_base.slope),
             "provenance": _jsonable(rule_base.provenance), "rules": items}
@@ -408,7 +424,9 @@ def describe_rules(rule_base: RuleBase) -> str:
     many = "rule" if len(rule_base) == 1 else "rules"
     lines.append(f"{len(rule_base)} {many}; method: weights {rule_base.weights}, aggregation "
                  f"{rule_base.aggregation}; lags Λ = {rule_base.lags}, windows w = 0.."
-                 f"{rule_base.windows}; quantifier slope {rule_base.slope:g}")
+                 f"{rule_base.windows}; quantifier slope {rule_base.slope:g}"
+                 + (f"; a person needs max ψ ≥ {rule_base.min_psi:g}" if rule_base.min_psi > 0
+                    else ""))
     if rule_base.provenance:
         lines.append("provenance: " + json.dumps(_jsonable(rule_base.provenance), sort_keys=True))
     for i in range(len(rule_base)):

@@ -40,6 +40,10 @@ def register(sub: Any) -> None:
     p.add_argument("--iterations", type=int, default=None, help="maxIterations (default 100)")
     p.add_argument("--population", type=int, default=None, help="pop_maxSize (default 200)")
     p.add_argument("--config", default=None, help="TOML file with a [learning] table")
+    p.add_argument("--min-psi", type=float, default=None, metavar="T",
+                   help="inference threshold: a segment is a person only when its largest "
+                        "soundness ψ reaches T (used by the GA's fitness_pop and the rule "
+                        "subset selection, and saved in the rule file; default 0, the paper)")
     p.add_argument("--out", required=True, help="rule file (.json)")
     p.add_argument("--plot", default=None, help="progress plot (default: OUT with .progress.png)")
     p.add_argument("--no-plot", action="store_true")
@@ -75,7 +79,11 @@ def _learning_config(args: argparse.Namespace) -> Any:
         v = getattr(args, name)
         if v is not None and v < (1 if name == "iterations" else 2):
             raise LearningError(f"--{name} {v}: too small")
-    return cfg.replace(max_iterations=args.iterations, population=args.population)
+    t = getattr(args, "min_psi", None)
+    if t is not None and not (0.0 <= t < float("inf")):
+        raise LearningError(f"--min-psi {t}: must be a number >= 0")
+    return cfg.replace(max_iterations=args.iterations, population=args.population,
+                       min_psi=t)
 
 
 def _examples(args: argparse.Namespace) -> int:

@@ -38,6 +38,10 @@ class LearningConfig:
     prec_pnew: float = 0.15  # F_s axis, [0, 1]
     prec_lag: float = 1.0  # F_τ axis, lags
     w0: int = 3  # window of the summary values (DESIGN §6 Decision)
+    # inference threshold (DESIGN §5 Decision, not the paper): a row is so unless its largest
+    # ψ reaches min_psi; used by fitness_pop (best population, +S) and saved in the rule base.
+    # 0 = the paper's inference (any ψ > 0 fires).
+    min_psi: float = 0.0
 
     def __post_init__(self) -> None:
         checks = [
@@ -52,6 +56,8 @@ class LearningConfig:
             ("prec_gap", self.prec_gap > 0), ("prec_n_points", self.prec_n_points > 0),
             ("prec_width", self.prec_width > 0), ("prec_pnew", self.prec_pnew > 0),
             ("prec_lag", self.prec_lag > 0), ("w0", self.w0 >= 0),
+            ("min_psi", isinstance(self.min_psi, (int, float))
+             and not isinstance(self.min_psi, bool) and 0.0 <= self.min_psi < float("inf")),
         ]
         for name, ok in checks:
             if not ok:

@@ -138,12 +138,13 @@ def evaluate_population(dof: np.ndarray, rule_cls: np.ndarray,
 
 
 def classify(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
-             aggregation: str) -> np.ndarray:
+             aggregation: str, min_psi: float = 0.0) -> np.ndarray:
     """Rule-base inference (Eq. 25–26, DESIGN §5): class codes (n,).
 
     φ = DOF·δ; ψ_C = max (``"M"``) or sum (``"A"``) of φ over the rules of class C; the class
     is argmax ψ, ``so`` (0) when every ψ is 0; a tie goes to the class whose best single
-    rule has the higher φ, a remaining tie to mp.
+    rule has the higher φ, a remaining tie to mp. ``min_psi`` is the inference threshold of
+    :func:`detection.qftr.infer` (``so`` unless max ψ ≥ min_psi; 0 is the paper's inference).
     """
     n = dof.shape[1]
     phi = dof * np.asarray(delta, float)[:, None]
@@ -154,14 +155,16 @@ def classify(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
         if rows.shape[0]:
             top[c] = rows.max(axis=0)
             psi[c] = top[c] if aggregation == "M" else rows.sum(axis=0)
-    return decide(psi, top)
+    return decide(psi, top, min_psi)
 
 
-def decide(psi: np.ndarray, top: np.ndarray) -> np.ndarray:
-    """Class codes from ψ (3, n) and the best single φ per class (3, n) (DESIGN §5 ties)."""
+def decide(psi: np.ndarray, top: np.ndarray, min_psi: float = 0.0) -> np.ndarray:
+    """Class codes from ψ (3, n) and the best single φ per class (3, n) (DESIGN §5 ties);
+    ``so`` when every ψ is 0 or the largest ψ is below ``min_psi`` (DESIGN §5 threshold)."""
     p1, p2 = psi[1], psi[2]
     out = np.where(p1 > p2, 1, np.where(p2 > p1, 2, np.where(top[2] > top[1], 2, 1)))
-    return np.where((p1 <= 0) & (p2 <= 0), 0, out).astype(np.int64)
+    m = np.maximum(p1, p2)
+    return np.where((m <= 0) | (m < min_psi), 0, out).astype(np.int64)
 
 
 def errors(pred: np.ndarray, ex_cls: np.ndarray) -> tuple[int, int]:

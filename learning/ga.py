@@ -87,7 +87,7 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
                                  "fitness_pop": {}}
         for inf in inferences:
             delta = st.confidence if inf[1] == "W" else np.ones(G.shape[0])
-            f, _, _ = fitness_pop(classify(D, C, delta, inf[0]), ex_cls)
+            f, _, _ = fitness_pop(classify(D, C, delta, inf[0], config.min_psi), ex_cls)
             entry["fitness_pop"][inf] = f
             b = result.best.get(inf)
             if b is None or f > b.fitness_pop:
@@ -170,7 +170,7 @@ def learn_methods(train: ExampleSet, methods: Sequence[str | Method], config: Le
             keep, fit_pop = select_subset(b.dof, b.cls, delta, b.fitness, m.aggregation,
                                           train.cls, mrng, radius=config.radius_nbhood,
                                           max_restarts=config.max_restarts,
-                                          flips=config.ils_flips)
+                                          flips=config.ils_flips, min_psi=config.min_psi)
         idx = np.flatnonzero(keep)
         idx = idx[np.argsort(-b.fitness[idx], kind="stable")]
         out[m.name] = LearnedRules(m.name, to_rules(b.genes[idx], b.cls[idx], b.confidence[idx]),
@@ -183,16 +183,14 @@ def evaluate_rules(rules: RuleArrays, examples: ExampleSet, weights: str,
                    aggregation: str, min_psi: float = 0.0) -> dict[str, float]:
     """#R, #fp, #fn and %correct (Eq. 27) of a rule base on an example set.
 
-    ``min_psi`` > 0 evaluates a *proposed* variant of the inference (not DESIGN §5): a row is
-    ``so`` unless its largest ψ reaches ``min_psi`` (see the learning report: with W weights
-    it makes low-confidence rules stop firing, which the paper's Table 4 implies).
+    ``min_psi`` is the inference threshold of :func:`detection.qftr.infer` (DESIGN §5): a row
+    is ``so`` unless its largest ψ reaches it; 0 is the paper's inference.
     """
     from detection.qftr import dof_matrix, infer
 
     if len(rules):
-        pred, _, psi = infer(dof_matrix(rules, examples.batch), rules, weights, aggregation)
-        if min_psi > 0:
-            pred = np.where(psi.max(axis=1) >= min_psi, pred, 0)
+        pred, _, _ = infer(dof_matrix(rules, examples.batch), rules, weights, aggregation,
+                           min_psi)
     else:
         pred = np.zeros(len(examples), np.int64)
     f, n_fp, n_fn = fitness_pop(pred, examples.cls)
@@ -200,15 +198,17 @@ def evaluate_rules(rules: RuleArrays, examples: ExampleSet, weights: str,
             "n_ex": examples.n_ex}
 
 
-def to_rule_base(learned: LearnedRules, examples: ExampleSet, provenance: dict[str, Any]) -> Any:
+def to_rule_base(learned: LearnedRules, examples: ExampleSet, provenance: dict[str, Any],
+                 min_psi: float = 0.0) -> Any:
     """A :class:`detection.rules.RuleBase` of the learned rules with their method options
-    and the lag/window settings of the examples they were learned from."""
+    (and inference threshold ``min_psi``) and the lag/window settings of the examples they
+    were learned from."""
     from detection.rules import RuleBase
 
     m = parse_method(learned.method)
     return RuleBase(rules=learned.rules, weights=m.weights, aggregation=m.aggregation,
                     lags=examples.batch.lags, windows=examples.batch.windows - 1,
-                    provenance=provenance)
+                    provenance=provenance, min_psi=float(min_psi))
 
 
 class QFTRLearner:
@@ -261,7 +261,8 @@ class QFTRLearner:
                 "random_state": self.random_state if isinstance(self.random_state, int) else None,
                 "training": {"n_ex": examples.n_ex, "rows": len(examples),
                              "fitness_pop": lr.fitness_pop,
-                             "sources": examples.provenance.get("sources", [])}})
+                             "sources": examples.provenance.get("sources", [])}},
+                min_psi=cfg.min_psi)
         except ImportError:  # detection.rules not available: keep the arrays
             self.rules_ = lr.rules
         return self
@@ -278,7 +279,8 @@ class QFTRLearner:
         if len(self.rule_arrays_) == 0:
             return np.zeros(len(examples), np.int64)
         pred, _, _ = infer(dof_matrix(self.rule_arrays_, examples.batch), self.rule_arrays_,
-                           self.method_.weights, self.method_.aggregation)
+                           self.method_.weights, self.method_.aggregation,
+                           self.config_.min_psi)
         return pred
 
     def score(self, examples: ExampleSet) -> float:

@@ -26,7 +26,8 @@ class SubsetScorer:
     """
 
     def __init__(self, dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
-                 aggregation: str, ex_cls: np.ndarray) -> None:
+                 aggregation: str, ex_cls: np.ndarray, min_psi: float = 0.0) -> None:
+        self.min_psi = float(min_psi)
         self.phi = dof * np.asarray(delta, float)[:, None]
         self.cls = np.asarray(rule_cls)
         self.agg = aggregation
@@ -46,7 +47,7 @@ class SubsetScorer:
             if rows.shape[0]:
                 top[c] = rows.max(axis=0)
                 psi[c] = top[c] if self.agg == "M" else rows.sum(axis=0)
-        return decide(psi, top)
+        return decide(psi, top, self.min_psi)
 
     def wrong(self, pred: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         ex = self.ex_cls if cols is None else self.ex_cls[cols]
@@ -84,7 +85,7 @@ def prefix_scores(scorer: SubsetScorer, order: np.ndarray) -> np.ndarray:
         c = cls[i]
         top[c] = np.maximum(top[c], phi[i])
         psi[c] = top[c] if scorer.agg == "M" else psi[c] + phi[i]
-        n_fp, n_fn = errors(decide(psi, top), scorer.ex_cls)
+        n_fp, n_fn = errors(decide(psi, top, scorer.min_psi), scorer.ex_cls)
         out[i] = 1.0 - (n_fp + n_fn) / scorer.n_ex if scorer.n_ex else 0.0
     return out
 
@@ -129,15 +130,16 @@ def ils(scorer: SubsetScorer, mask0: np.ndarray, rng: np.random.Generator, *,
 def select_subset(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
                   rule_fitness: np.ndarray, aggregation: str, ex_cls: np.ndarray,
                   rng: np.random.Generator, *, radius: int = 1, max_restarts: int = 2,
-                  flips: int = 3) -> tuple[np.ndarray, float]:
+                  flips: int = 3, min_psi: float = 0.0) -> tuple[np.ndarray, float]:
     """§5.7: best prefix rule base of the fitness-ranked rules, refined by ILS.
 
-    Returns the boolean mask of the kept rules (over the input order) and its fitness_pop.
+    Returns the boolean mask of the kept rules (over the input order) and its fitness_pop
+    (scored with the inference threshold ``min_psi``, 0 the paper's inference).
     """
     R = dof.shape[0]
     if R == 0:
         return np.zeros(0, bool), 0.0
-    scorer = SubsetScorer(dof, rule_cls, delta, aggregation, ex_cls)
+    scorer = SubsetScorer(dof, rule_cls, delta, aggregation, ex_cls, min_psi)
     order = np.argsort(-np.asarray(rule_fitness), kind="stable")
     scores = prefix_scores(scorer, order)
     i = int(np.argmax(scores))  # first best: the fewest rules

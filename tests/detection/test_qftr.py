@@ -221,6 +221,16 @@ def test_infer_agrees_with_reference(seed: int, weights: str, aggregation: str,
     ref = infer_reference(dof, rules, weights, aggregation)
     for a, b in zip(fast, ref):
         np.testing.assert_allclose(a, b, atol=1e-12)
+    # with an inference threshold (ψ values themselves are thresholds: ties at the edge)
+    t = float(rng.choice([0.0, 0.25, 0.5, rng.random()]))
+    fast_t = infer(dof, rules, weights, aggregation, min_psi=t)
+    ref_t = infer_reference(dof, rules, weights, aggregation, min_psi=t)
+    for a, b in zip(fast_t, ref_t):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    # a threshold only turns persons into static objects, never the other way round
+    below = fast[2].max(axis=1) < t
+    assert np.all(fast_t[0][below] == SO)
+    assert np.array_equal(fast_t[0][~below], fast[0][~below])
 
 
 # ------------------------------------------------------------------ properties
@@ -310,6 +320,51 @@ def test_infer_defaults_and_ties() -> None:
     assert cls.tolist() == [SO, MP, MP, MP, MP]
     with pytest.raises(ValueError, match="weights must be 'N' or 'W'"):
         infer(dof, rules, "X", "M")
+
+
+def test_inference_threshold_min_psi() -> None:
+    rules = RuleArrays.from_rules([
+        Rule(gap=(0, 0, 1, 1), n_points=(0, 0, 9, 9), width=(0, 0, 1, 1), window=0,
+             f_s=HIGH, q_s=0.5, q_tau=0.0, f_tau=LAST_INSTANTS, cls=c, confidence=conf)
+        for c, conf in ((MP, 1.0), (SP, 0.5))])
+    dof = np.array([[0.0, 0.0005, 0.002, 0.3, 0.0],
+                    [0.0, 0.0, 0.0, 0.0, 0.004]])
+    assert infer(dof, rules, "W", "A")[0].tolist() == [SO, MP, MP, MP, SP]
+    cls, best, psi = infer(dof, rules, "W", "A", min_psi=1e-3)
+    # ψ_mp = 0.0005 < 1e-3 → so; 0.002 ≥ 1e-3 → mp; ψ_sp = 0.5·0.004 = 0.002 → sp
+    assert cls.tolist() == [SO, SO, MP, MP, SP]
+    np.testing.assert_allclose(best, [0, 0, 0.002, 0.3, 0.004])
+    np.testing.assert_allclose(psi[:, MP], dof[0])  # ψ is reported unthresholded
+    # exactly at the threshold fires (max ψ ≥ min_psi)
+    assert infer(dof, rules, "N", "M", min_psi=0.3)[0].tolist() == [SO, SO, SO, MP, SO]
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="min_psi must be a finite number >= 0"):
+            infer(dof, rules, "N", "M", min_psi=bad)
+    # the classifier takes the threshold as an option, or from a rule base
+    rng = np.random.default_rng(3)
+    rules8 = random_rules(rng, 8, 5, 10)
+    rules8.gap[:] = (-1, 0, 2, 3)
+    rules8.n_points[:] = (-1, 0, 50, 60)
+    rules8.width[:] = (-1, 0, 2, 3)
+    batch = random_batch(rng, 40, 5, 10, 9)
+    plain = QFTRClassifier(rules8, weights="W", aggregation="M").classify(batch)
+    levels = np.unique(plain.psi.max(axis=1)[plain.cls != SO])
+    assert levels.size >= 2
+    t = float(levels[1])  # the weakest persons fall below
+    thr = QFTRClassifier(rules8, weights="W", aggregation="M", min_psi=t).classify(batch)
+    ref = infer_reference(dof_reference(rules8, batch), rules8, "W", "M", min_psi=t)[0]
+    assert thr.cls.tolist() == ref.tolist()
+    assert 0 < np.count_nonzero(thr.cls != SO) < np.count_nonzero(plain.cls != SO)
+
+    class Base:  # duck-typed RuleBase
+        def __init__(self) -> None:
+            self.rules, self.weights, self.aggregation, self.slope = rules8, "W", "M", 0.2
+            self.min_psi = t
+
+    assert QFTRClassifier(Base()).classify(batch).cls.tolist() == ref.tolist()
+    assert QFTRClassifier(Base(), min_psi=0.0).classify(batch).cls.tolist() == plain.cls.tolist()
+    with pytest.raises(ValueError, match="min_psi"):
+        QFTRClassifier(rules8, min_psi=-1.0)
 
 
 def test_classifier_end_to_end_and_empty_inputs() -> None:

@@ -84,6 +84,9 @@ BAD = [
     (lambda d: d["method"].update(weights="X"), r"field 'method.weights': weights must be"),
     (lambda d: d["method"].update(aggregation="S"), r"field 'method.aggregation'"),
     (lambda d: d.update(windows=-1), r"field 'windows': -1 out of range"),
+    (lambda d: d["method"].update(min_psi=-0.5), r"field 'method.min_psi': -0.5 is negative"),
+    (lambda d: d["method"].update(min_psi="high"), r"field 'method.min_psi': expected a number"),
+    (lambda d: d["method"].update(threshold=1), r"field 'method': unknown method option"),
     (lambda d: d.update(rules={}), r"field 'rules': expected a list"),
     (lambda d: d["rules"][0].update(window=True), r"field 'window': expected an integer"),
 ]
@@ -99,6 +102,25 @@ def test_validation_names_rule_and_field(tmp_path: Path, mutate, message: str) -
         load_rules(path)
     assert str(path) in str(info.value)
     assert isinstance(info.value, QftrackError)
+
+
+def test_min_psi_is_saved_and_defaults_to_zero(tmp_path: Path) -> None:
+    base = _base()
+    assert base.min_psi == 0.0
+    base.min_psi = 1e-3
+    path = save_rules(tmp_path / "t.json", base)
+    assert json.loads(path.read_text())["method"]["min_psi"] == 1e-3
+    back = load_rules(path)
+    assert back.min_psi == 1e-3
+    assert "a person needs max ψ ≥ 0.001" in describe_rules(back)
+    # files without the field (older files, the hand-made one) read as 0: the paper's inference
+    data = rules_to_dict(_base())
+    del data["method"]["min_psi"]
+    assert load_rules(_write(tmp_path, data)).min_psi == 0.0
+    assert load_rules(handmade_rules_path()).min_psi >= 0.0
+    base.min_psi = float("nan")
+    with pytest.raises(RuleFileError, match="method.min_psi"):
+        save_rules(tmp_path / "bad.json", base)
 
 
 def test_unreadable_files(tmp_path: Path) -> None:

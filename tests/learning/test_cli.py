@@ -46,6 +46,15 @@ def test_learn_writes_a_rule_file_with_provenance_and_a_plot(syn, tmp_path):
           "--population", "20", "--out", str(out2), "--no-plot"])
     a, b = load_rules(out), load_rules(out2)
     np.testing.assert_array_equal(a.rules.gap, b.rules.gap)
+    assert a.min_psi == 0.0
+    # the inference threshold goes into the rule file; a bad one is refused in one line
+    out3 = tmp_path / "rules3.json"
+    assert main(["learn", syn, "--method", "TAW", "--seed", "3", "--iterations", "2",
+                 "--population", "20", "--min-psi", "0.001", "--out", str(out3),
+                 "--no-plot"]) == 0
+    assert load_rules(out3).min_psi == 0.001
+    assert main(["learn", syn, "--min-psi", "-1", "--out", str(out3), "--no-plot"]) == 2
+    assert "--min-psi -1.0: must be a number >= 0" in main.err
 
 
 def test_experiment_command(syn, tmp_path):

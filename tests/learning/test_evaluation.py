@@ -79,6 +79,16 @@ def test_classify_matches_detection_infer(weights, aggregation):
     mine = classify(dof, cls, delta, aggregation)
     np.testing.assert_array_equal(mine, infer(dof, rules, weights, aggregation)[0])
     np.testing.assert_array_equal(mine, infer_reference(dof, rules, weights, aggregation)[0])
+    # with the inference threshold (0.25 and 0.5 are ψ levels: ties at the edge)
+    for t in (0.25, 0.5, 1.0, 1.5):
+        mine_t = classify(dof, cls, delta, aggregation, min_psi=t)
+        np.testing.assert_array_equal(mine_t, infer(dof, rules, weights, aggregation, t)[0])
+        np.testing.assert_array_equal(mine_t, infer_reference(dof, rules, weights,
+                                                              aggregation, t)[0])
+        assert np.count_nonzero(mine_t) <= np.count_nonzero(mine)
+        assert np.all(mine_t[mine_t > 0] == mine[mine_t > 0])
+        if t == 1.5:
+            assert np.count_nonzero(mine_t) < np.count_nonzero(mine)
 
 
 def test_fitness_pop_counts_as_design_says():

@@ -47,6 +47,23 @@ def test_subset_selection_cuts_rules_and_never_lowers_training_fitness(data):
     assert learned["UAW+S"].fitness_pop >= learned["UAW"].fitness_pop
 
 
+def test_inference_threshold_in_learning(data):
+    train, test = data
+    assert LearningConfig().min_psi == 0.0  # the paper's inference by default
+    ln = QFTRLearner("TAW+S", max_iterations=8, population=40, random_state=2,
+                     config=LearningConfig(min_psi=0.05)).fit(train)
+    assert ln.rules_.min_psi == 0.05 and ln.config_.min_psi == 0.05
+    from learning.ga import evaluate_rules
+    for ex in (train, test):
+        r = evaluate_rules(ln.rule_arrays_, ex, "W", "A", 0.05)
+        assert ln.score(ex) == pytest.approx(r["correct"])
+    assert ln.score(train) == pytest.approx(100 * ln.fitness_pop_)
+    with pytest.raises(LearningError, match="min_psi"):
+        LearningConfig(min_psi=-0.1)
+    with pytest.raises(LearningError, match="min_psi"):
+        LearningConfig(min_psi=float("nan"))
+
+
 def test_examples_population_is_triangle_seeded(data):
     train, _ = data
     cfg = LearningConfig()

@@ -3,6 +3,7 @@
 import itertools
 
 import numpy as np
+import pytest
 
 from learning.evaluation import classify, fitness_pop
 from learning.selection import SubsetScorer, ils, local_search, prefix_scores, select_subset
@@ -37,14 +38,32 @@ def test_ils_finds_the_known_best_subset():
     assert score == 1.0 == _brute_best(dof, cls, ex, "A")
 
 
+def test_threshold_changes_the_best_subset():
+    # rule 1 finds the third mp row (DOF 1) but also fires weakly (0.0005) on both negatives:
+    # without a threshold those two fp cost more than the fn it saves, so ILS drops it; with
+    # min_psi 1e-3 its weak firings do not count and the best subset keeps it.
+    ex = np.array([1, 1, 1, 0, 0])
+    dof = np.array([[1, 1, 0, 0, 0],
+                    [0, 0, 1, .0005, .0005]], float)
+    cls = np.array([1, 1])
+    fit = np.array([0.9, 0.8])
+    keep0, s0 = select_subset(dof, cls, np.ones(2), fit, "M", ex, np.random.default_rng(0))
+    assert keep0.tolist() == [True, False] and s0 == pytest.approx(2 / 3)
+    keep1, s1 = select_subset(dof, cls, np.ones(2), fit, "M", ex, np.random.default_rng(0),
+                              min_psi=1e-3)
+    assert keep1.tolist() == [True, True] and s1 == 1.0
+    assert SubsetScorer(dof, cls, np.ones(2), "M", ex).score(np.ones(2, bool)) == \
+        pytest.approx(1 / 3)
+
+
 def test_neighbour_scores_match_full_evaluation():
     rng = np.random.default_rng(1)
     R, n = 8, 120
     dof = np.where(rng.random((R, n)) < 0.3, rng.random((R, n)), 0.0)
     cls = rng.choice([1, 2], R)
     ex = rng.choice([0, 1, 2], n)
-    for agg in ("M", "A"):
-        sc = SubsetScorer(dof, cls, np.ones(R), agg, ex)
+    for agg, t in (("M", 0.0), ("A", 0.0), ("M", 0.4), ("A", 0.7)):
+        sc = SubsetScorer(dof, cls, np.ones(R), agg, ex, min_psi=t)
         mask = rng.random(R) < 0.5
         wrong = sc.wrong(sc.predict(mask))
         for flips in [(0,), (3,), (2, 5)]:
@@ -60,7 +79,7 @@ def test_prefix_scores_match_direct():
     cls = rng.choice([1, 2], R)
     ex = rng.choice([0, 1, 2], n)
     order = rng.permutation(R)
-    sc = SubsetScorer(dof, cls, np.ones(R), "M", ex)
+    sc = SubsetScorer(dof, cls, np.ones(R), "M", ex, min_psi=0.3)
     got = prefix_scores(sc, order)
     for i in range(R):
         m = np.zeros(R, bool)
