@@ -81,7 +81,7 @@ class OdometryConfig:
     min_points: int = 20
     gate_translation: float = 0.25
     gate_translation_rel: float = 0.5
-    gate_lateral: float = 0.1
+    gate_lateral: float = 0.12
     gate_rotation: float = math.radians(20.0)
     degeneracy_ratio: float = 0.05
     degeneracy_full: float = 0.3
