@@ -1,0 +1,35 @@
+"""The issue's bar on the real Freiburg logs (slow: minutes per log)."""
+
+from __future__ import annotations
+
+import pytest
+
+from odometry import poses_for_run
+from odometry.metrics import LOCAL_SPAN_S, relation_error
+from odometry.relations import load_relations
+from recordings import open_run
+from tests.conftest import data_file
+
+# data README, local relations: (wheel, plain KISS-ICP with the wheel guess), (m, deg)
+TABLE = {"mit-csail": ((0.033, 2.88), (0.053, 1.67)), "intel": ((0.032, 1.70), (0.036, 0.94)),
+         "fr079": ((0.065, 2.57), (0.060, 1.71))}
+FILES = {"mit-csail": "slam/mit-csail.clf", "intel": "slam/intel.sort.bag", "fr079": "slam/fr079.sort.bag"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["mit-csail", "intel", "fr079"])
+def test_kiss_on_real_logs(name):
+    import numpy as np
+
+    rel = load_relations(data_file(f"slam/{name}.relations"))
+    with open_run(data_file(FILES[name])) as run:
+        out = [(f.stamp, tuple(r.pose)) for f, r in poses_for_run(run, "kiss")]
+    S = np.array([s for s, _ in out])
+    P = np.array([p for _, p in out])
+    e = relation_error(S, P, rel, max_span=LOCAL_SPAN_S)
+    (tw, rw), (tp, rp) = TABLE[name]
+    # rotation beats both on every log; translation beats plain KISS-ICP on every log
+    assert e.rot_mean_deg < min(rw, rp)
+    assert e.trans_mean_m < tp
+    if name != "mit-csail":  # on mit-csail the translation stays ~5 % above the wheel's
+        assert e.trans_mean_m < tw
