@@ -65,10 +65,18 @@ class PlainKiss:
 
 
 def trajectory(frames: list[Frame], method: str, config: OdometryConfig | None = None):
-    """Poses (n, 3), seconds per scan, flag counts."""
+    """Poses (n, 3), seconds per scan, flag counts. ``kiss+mask``: the beams the truth says
+    hit people's legs are left out (what the pipeline does with the detected legs)."""
     if method == "plain":
         reg = PlainKiss()
         step = reg.register
+    elif method == "kiss+mask":
+        odo = LaserOdometry("kiss", config)
+
+        def step(f):
+            cls = f.merged().beam_class
+            mask = None if cls is None else (cls == 1) | (cls == 2)
+            return odo.register(f, exclude=mask)
     else:
         odo = LaserOdometry(method, config)
         step = lambda f: odo.register(f)  # noqa: E731
@@ -169,7 +177,7 @@ def bench_sim(seeds: list[int]) -> bool:
             frames = list(simulate(scenario, seed=seed))
             T = np.array([f.truth.robot_pose for f in frames])
             row = {}
-            for method in ("wheel", "plain", "kiss"):
+            for method in ("wheel", "plain", "kiss", "kiss+mask"):
                 P, dt, flags = trajectory(frames, method)
                 if method == "plain":
                     P = np.array([tuple(Pose2D(*T[0]) @ Pose2D(*p)) for p in P])
@@ -177,7 +185,7 @@ def bench_sim(seeds: list[int]) -> bool:
             better = row["kiss"][0] < row["wheel"][0]
             ok &= better
             print(f"{scenario:8s} seed {seed}: ATE wheel {row['wheel'][0]:.4f}  plain {row['plain'][0]:.4f}  "
-                  f"kiss {row['kiss'][0]:.4f}  -> kiss < wheel {'YES' if better else 'NO'}; "
+                  f"kiss {row['kiss'][0]:.4f}  kiss+legs masked {row['kiss+mask'][0]:.4f}  -> kiss < wheel {'YES' if better else 'NO'}; "
                   f"ms/scan plain {1e3 * row['plain'][1]:.2f} kiss {1e3 * row['kiss'][1]:.2f} "
                   f"(ratio {row['kiss'][1] / row['plain'][1]:.2f}); flags {row['kiss'][2]}", flush=True)
     return ok
