@@ -28,6 +28,9 @@ def register(sub: Any) -> None:
                    help="leave out segments with fewer points (default 3)")
     p.add_argument("--stride", type=int, default=1,
                    help="keep the examples of every N-th frame (default 1: all)")
+    p.add_argument("--w0", type=int, default=3,
+                   help="window half-size of the summary values (Eq. 16-18; default 3); "
+                        "learn from these examples with the same w0 in the [learning] table")
     p.add_argument("--config", default=None, help="TOML file with a [detection] table")
     p.set_defaults(func=_examples)
 
@@ -86,8 +89,19 @@ def _learning_config(args: argparse.Namespace) -> Any:
                        min_psi=t)
 
 
+def _learning_table(path: str) -> dict[str, Any]:
+    import tomllib
+
+    data = tomllib.loads(Path(path).read_text())
+    return dict(data.get("learning", data))
+
+
 def _examples(args: argparse.Namespace) -> int:
     from learning.examples import build_examples, save_examples
+    from learning.errors import LearningError
+
+    if args.w0 < 0:
+        raise LearningError(f"--w0 {args.w0}: must be >= 0")
 
     det_cfg = None
     if args.config:
@@ -103,7 +117,7 @@ def _examples(args: argparse.Namespace) -> int:
     with tqdm(unit="frame", desc="examples") as bar:
         ex = build_examples(args.runs, detection_config=det_cfg, odometry=args.odometry,
                             max_frames=args.max_frames, stride=args.stride,
-                            min_points=args.min_points,
+                            min_points=args.min_points, w0=args.w0,
                             progress=bar.update)
     ex.provenance["command"] = "qftrack " + shlex.join(sys.argv[1:])
     path = save_examples(args.out, ex)
@@ -121,6 +135,13 @@ def _learn(args: argparse.Namespace) -> int:
 
     cfg = _learning_config(args)
     ex = load_many(args.examples)
+    w0 = int(ex.provenance.get("w0", 3))
+    if cfg.w0 != w0:  # the seed rules' window must be the one of the summary values
+        if args.config and "w0" in _learning_table(args.config):
+            from learning.errors import LearningError
+            raise LearningError(f"{args.config}: w0 = {cfg.w0}, but the example sets' summary "
+                                f"values were made with w0 = {w0} (qftrack examples --w0)")
+        cfg = cfg.replace(w0=w0)
     from tqdm import tqdm
     with tqdm(total=cfg.max_iterations + 1, unit="it", desc=f"learn {args.method}") as bar:
         learner = QFTRLearner(args.method, config=cfg, random_state=args.seed).fit(

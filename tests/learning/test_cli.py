@@ -55,6 +55,11 @@ def test_learn_writes_a_rule_file_with_provenance_and_a_plot(syn, tmp_path):
     assert load_rules(out3).min_psi == 0.001
     assert main(["learn", syn, "--min-psi", "-1", "--out", str(out3), "--no-plot"]) == 2
     assert "--min-psi -1.0: must be a number >= 0" in main.err
+    # a [learning] w0 that differs from the example sets' summary window is refused
+    toml = tmp_path / "w0.toml"
+    toml.write_text("[learning]\nw0 = 1\n")
+    assert main(["learn", syn, "--config", str(toml), "--out", str(out3), "--no-plot"]) == 2
+    assert "made with w0 = 3" in main.err
 
 
 def test_experiment_command(syn, tmp_path):
@@ -72,8 +77,9 @@ def test_experiment_command(syn, tmp_path):
 
 def test_examples_from_a_short_simulated_run(tmp_path):
     out = tmp_path / "office.npz"
-    assert main(["examples", "sim:office:2:1.5", "--out", str(out)]) == 0
+    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--out", str(out)]) == 0
     ex = load_examples(out)
+    assert ex.provenance["w0"] == 1
     assert ex.n_ex > 0 and ex.class_counts()["so"] > 0
     assert ex.provenance["sources"][0]["kind"] == "sim"
     assert ex.batch.n_points.min() >= 3
