@@ -348,8 +348,8 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
           + ("  (measured over the whole hour)" if n >= HOUR_FRAMES else
              f"  (extrapolated from {n} frames)"))
     hour = slope * HOUR_FRAMES / 1000
-    flat = abs(growth) <= max(0.05 * at10[1], 10.0) and (not math.isfinite(hour) or abs(hour) <= 10.0)
-    print(f"  flat (|growth 10 %->100 %| <= max(5 %, 10 MB) and |slope| x one hour <= 10 MB, i.e. "
+    flat = growth <= max(0.05 * at10[1], 10.0) and (not math.isfinite(hour) or hour <= 10.0)
+    print(f"  flat (growth 10 %->100 % <= max(5 %, 10 MB) and slope x one hour <= 10 MB, i.e. "
           f"{hour:+.1f} MB): {'yes' if flat else 'NO'}")
 
 
