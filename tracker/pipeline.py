@@ -241,7 +241,7 @@ class _Outputs:
     def write(self, r: FrameResult) -> None:
         fr = r.frame
         self.poses.writerow([fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}",
-                             f"{r.pose[2]:.6f}", ";".join(r.pose_flags + fr.flags)])
+                             f"{r.pose[2]:.6f}", ";".join(dict.fromkeys(r.pose_flags + fr.flags))])
         if r.detections is not None:
             self.segments.writerows(segment_rows(r.detections))
         for t in r.tracks:

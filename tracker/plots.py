@@ -69,7 +69,7 @@ def _segment_beams(first: int, last: int, n: int) -> np.ndarray:
 def plot_frame(frame: Frame, pose: Sequence[float], segments: Iterable[Any], tracks: Iterable[Any], *,
                trails: dict[int, Sequence[tuple[float, float]]] | None = None,
                truth: Iterable[Any] | None = None, run_name: str = "run", ax: Any = None,
-               extent: float | None = 8.0) -> Any:
+               extent: float | None = 8.0, start: float | None = None) -> Any:
     """Draw one frame: scan points by segment class, tracks (id, 2σ ellipse, trail), the robot.
 
     ``segments`` need ``first_beam``, ``last_beam``, ``pred_class`` (indices into
@@ -127,7 +127,8 @@ def plot_frame(frame: Frame, pose: Sequence[float], segments: Iterable[Any], tra
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, world)")
     ax.set_ylabel("y (m, world)")
-    ax.set_title(f"{run_name} — frame {frame.index} (t = {frame.stamp:.2f} s)")
+    t = frame.stamp - (start if start is not None else 0.0)
+    ax.set_title(f"{run_name} — frame {frame.index} (t = {t:.2f} s)")
     ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     ax.grid(True, alpha=0.3)
     return fig
@@ -221,12 +222,15 @@ class FrameRenderer:
         self.best: Any = None
         self.best_score = -1
         self.animate = animate
+        self.start: float | None = None
         self.images: list[Any] = []
         self.max_animation_frames = max_animation_frames
         self.stride = animation_stride
         self._count = 0
 
     def __call__(self, result: Any) -> None:
+        if self.start is None:
+            self.start = result.frame.stamp
         confirmed = [t for t in result.tracks if t.confirmed]
         for t in confirmed:
             self.trails.setdefault(t.id, deque(maxlen=self.trail_length)).append((t.x, t.y))
@@ -250,7 +254,7 @@ class FrameRenderer:
         plt = _pyplot()
         fig = plot_frame(result.frame, result.pose, result.detections.segments if result.detections else [],
                          result.tracks, trails={k: list(v) for k, v in self.trails.items()},
-                         run_name=self.run_name)
+                         run_name=self.run_name, start=self.start)
         fig.set_size_inches(6, 6)
         fig.canvas.draw()
         img = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
