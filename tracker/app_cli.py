@@ -83,7 +83,8 @@ def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
         result, trails = renderer.best
         fig = plot_frame(result.frame, result.pose,
                          result.detections.segments if result.detections else [], result.tracks,
-                         trails=trails, run_name=renderer.run_name, start=renderer.start)
+                         trails=trails, truth=renderer.truth_of(result), run_name=renderer.run_name,
+                         start=renderer.start)
         fig.savefig(out / "frame.png", dpi=120, bbox_inches="tight")
         plt.close(fig)
         written.append("frame.png")

@@ -239,13 +239,29 @@ class FrameRenderer:
             self.moving_votes[t.id][int(bool(t.moving))] += 1
         people = result.detections.beam_mask() if result.detections is not None else None
         self.map.add(result.frame, result.pose, exclude=people)
-        score = len(confirmed)
+        truth = self.truth_of(result)
+        if truth:  # the frame where most people are tracked (false tracks count against it)
+            txy = np.array([(p.x, p.y) for p in truth])
+            near = [bool(np.min(np.hypot(txy[:, 0] - t.x, txy[:, 1] - t.y)) <= 0.5) for t in confirmed]
+            score = 2 * sum(near) - (len(near) - sum(near))
+        else:
+            score = len(confirmed)
         if score > self.best_score:
             self.best_score = score
             self.best = (result, {k: list(v) for k, v in self.trails.items()})
         if self.animate and self._count % self.stride == 0 and len(self.images) < self.max_animation_frames:
             self.images.append(self.render(result))
         self._count += 1
+
+    @staticmethod
+    def truth_of(result: Any) -> list[Any]:
+        """The true persons of the frame in the estimated world frame (kiss and wheel poses are
+        anchored at the first true pose on simulated runs, so world truth needs no alignment)."""
+        if result.frame.truth is None:
+            return []
+        from tracker.evaluation import _persons_world
+
+        return _persons_world(result.frame, result.pose, None)
 
     def render(self, result: Any) -> Any:
         """One frame as a PIL image."""
@@ -254,7 +270,7 @@ class FrameRenderer:
         plt = _pyplot()
         fig = plot_frame(result.frame, result.pose, result.detections.segments if result.detections else [],
                          result.tracks, trails={k: list(v) for k, v in self.trails.items()},
-                         run_name=self.run_name, start=self.start)
+                         truth=self.truth_of(result), run_name=self.run_name, start=self.start)
         fig.set_size_inches(6, 6)
         fig.canvas.draw()
         img = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
