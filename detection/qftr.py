@@ -322,11 +322,6 @@ class PreparedBatch:
         """(n,) float64, at least 1 (0-point segments are never available)."""
         return self._avail()[1]
 
-    @property
-    def built(self) -> bool:
-        """Whether the sorted values and prefix sums exist already."""
-        return self._tables is not None
-
 
 def prepare_batch(batch: SegmentBatch | PreparedBatch) -> PreparedBatch:
     """Wrap a batch for repeated :func:`dof_matrix` calls: the sorted values and prefix sums

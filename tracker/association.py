@@ -15,7 +15,6 @@ found with :func:`scipy.optimize.linear_sum_assignment`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
