@@ -205,10 +205,6 @@ class Pipeline:
         return mask if mask.any() else None
 
 
-
-
-
-
 @dataclass
 class RunSummary:
     """What :func:`run_pipeline` did."""
