@@ -19,7 +19,7 @@ import numpy as np
 
 from detection.errors import DetectionError
 
-__all__ = ["Segments", "segment_scan"]
+__all__ = ["Segments", "segment_scan", "segment_beam_range", "segments_from_ranges"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +43,26 @@ class Segments:
     def owner(self) -> np.ndarray:
         """(sum n_points,) the segment index of every entry of ``beams``."""
         return np.repeat(np.arange(len(self), dtype=np.int64), self.n_points)
+
+
+def segment_beam_range(first: int, last: int, n_beams: int) -> np.ndarray:
+    """Beam indices of a segment given by its first and last beam (``first > last``: it wraps
+    around the end of a 360° scan of ``n_beams`` beams)."""
+    if first <= last:
+        return np.arange(first, last + 1, dtype=np.int64)
+    return np.concatenate((np.arange(first, n_beams, dtype=np.int64), np.arange(0, last + 1, dtype=np.int64)))
+
+
+def segments_from_ranges(first: np.ndarray, last: np.ndarray, n_beams: int) -> Segments:
+    """:class:`Segments` rebuilt from first / last beams (e.g. the rows of ``segments.csv``):
+    a segment holds every beam from its first to its last, since invalid beams end segments."""
+    if len(first) == 0:
+        return _empty(n_beams)
+    parts = [segment_beam_range(int(a), int(b), n_beams) for a, b in zip(first, last)]
+    n_points = np.array([len(p) for p in parts], dtype=np.int64)
+    offsets = np.concatenate(([0], np.cumsum(n_points))).astype(np.int64)
+    return Segments(np.asarray(first, np.int64), np.asarray(last, np.int64), n_points,
+                    np.concatenate(parts), offsets, int(n_beams))
 
 
 def _empty(n: int) -> Segments:

@@ -185,7 +185,7 @@ class StreamingEvaluator:
             keep = _sector_filter(frame, pose, self.sector)
             truth = [p for p in truth if keep(p.x, p.y)]
             tracks = [t for t in tracks if keep(t.x, t.y)]
-            segments = [s for s in segments if keep(*s.centroid_world)]
+            segments = [s for s in segments if keep(*s.leg_centre_world)]
         self.tracking.add_frame(truth, tracks)
         self.detection.add(segments)
 
@@ -237,7 +237,7 @@ class _SegmentRow:
     index: int
     first_beam: int
     last_beam: int
-    centroid_world: tuple[float, float]
+    leg_centre_world: tuple[float, float]  # the x, y of segments.csv
     pred_class: str | None
     true_class: str | None
 
@@ -263,8 +263,9 @@ def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float
     """Score the outputs in ``out_dir`` against the ground truth of ``truth_run`` (an open run).
 
     Frames are matched by index; only frames from the first to the last annotated frame are
-    scored. Segment true classes come from the truth run (beam truth when it has it, else the
-    proximity of the segment to a true leg within ``truth_radius`` + the leg radius).
+    scored. Segment true classes come from the truth run, as the detector labels them (beam truth
+    when it has it, else the proximity of the segment's leg centre to a true leg within
+    ``truth_radius`` + the leg radius).
     """
     out_dir = Path(out_dir)
     poses = {int(r["frame"]): (float(r["x"]), float(r["y"]), float(r["theta"]))
@@ -306,49 +307,28 @@ def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float
         if align is None and frame.truth.robot_pose is not None and frame.truth.frame == "world":
             align = compose_poses(pose, invert_pose(frame.truth.robot_pose))
         segs = segments.get(idx, [])
-        _label_segments(frame, pose, segs, align, truth_radius)
+        _label_segments(frame, pose, segs, truth_radius)
         ev.add_frame(frame, pose, _persons_world(frame, pose, align), tracks.get(idx, []), segs)
     out = ev.metrics()
     out["first_frame"], out["last_frame"] = first, last
     return out
 
 
-def _label_segments(frame: Frame, pose: Pose, segs: list[_SegmentRow], align: Pose | None,
-                    radius: float) -> None:
-    from recordings.truth import segment_true_class
+def _label_segments(frame: Frame, pose: Pose, segs: list[_SegmentRow], tolerance: float) -> None:
+    """True classes of segments read back from ``segments.csv``, by the same rule the detector
+    applies while it runs (:func:`detection.truth.segment_true_classes`: beam truth when the run
+    has it, else the proximity of the leg-centre estimate to a true leg)."""
+    from detection.segmentation import segments_from_ranges
+    from detection.truth import segment_true_classes
 
+    if not segs:
+        return
     merged = frame.merged()
-    if merged.beam_class is not None:
-        n = len(merged)
-        for s in segs:
-            if s.first_beam <= s.last_beam:
-                beams = np.arange(s.first_beam, s.last_beam + 1)
-            else:  # wraps around the end of a 360° scan
-                beams = np.concatenate((np.arange(s.first_beam, n), np.arange(0, s.last_beam + 1)))
-            s.true_class = segment_true_class(merged.beam_class[beams % n])
-        return
-    legs = [l for l in frame.truth.legs if l.visible]
-    items = legs or list(frame.truth.persons)
-    if not items:
-        for s in segs:
-            s.true_class = "so"
-        return
-    xy = _truth_to_world(frame, pose, align, np.array([(it.x, it.y) for it in items], dtype=np.float64))
-    # a leg matches within radius + its radius; a person (no legs annotated) within 0.25 m more
-    extra = np.array([(getattr(it, "radius", None) or 0.0) if legs else 0.25 for it in items])
-    reach = radius + extra
-    for s in segs:
-        d = np.hypot(xy[:, 0] - s.centroid_world[0], xy[:, 1] - s.centroid_world[1])
-        k = int(np.argmin(d))
-        if d[k] <= reach[k]:
-            moving = items[k].moving
-            s.true_class = None if moving is None else ("mp" if moving else "sp")
-        else:
-            s.true_class = "so"
-
-
-
-
+    segments = segments_from_ranges(np.array([s.first_beam for s in segs]),
+                                    np.array([s.last_beam for s in segs]), len(merged))
+    centres = transform_points(invert_pose(pose), np.array([s.leg_centre_world for s in segs], dtype=np.float64))
+    for s, cls in zip(segs, segment_true_classes(frame, merged, segments, centres, tolerance=tolerance)):
+        s.true_class = cls
 
 
 def format_metrics(metrics: dict[str, Any]) -> str:

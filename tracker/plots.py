@@ -18,6 +18,8 @@ import numpy as np
 
 from recordings.model import Frame, transform_points
 
+from detection.segmentation import segment_beam_range
+
 __all__ = ["plot_frame", "plot_map", "plot_metrics_over_time", "FrameRenderer", "MapAccumulator",
            "save_animation", "CLASS_COLOURS"]
 
@@ -60,12 +62,6 @@ def _draw_robot(ax: Any, pose: Sequence[float], size: float = 0.35) -> None:
                          label="robot"))
 
 
-def _segment_beams(first: int, last: int, n: int) -> np.ndarray:
-    if first <= last:
-        return np.arange(first, last + 1)
-    return np.concatenate((np.arange(first, n), np.arange(0, last + 1)))
-
-
 def plot_frame(frame: Frame, pose: Sequence[float], segments: Iterable[Any], tracks: Iterable[Any], *,
                trails: dict[int, Sequence[tuple[float, float]]] | None = None,
                truth: Iterable[Any] | None = None, run_name: str = "run", ax: Any = None,
@@ -86,7 +82,7 @@ def plot_frame(frame: Frame, pose: Sequence[float], segments: Iterable[Any], tra
     world = transform_points(tuple(pose), scan.xy) if len(scan) else np.zeros((0, 2))
     cls = np.full(len(scan), None, dtype=object)
     for s in segments:
-        beams = _segment_beams(int(s.first_beam), int(s.last_beam), len(scan))
+        beams = segment_beam_range(int(s.first_beam), int(s.last_beam), len(scan))
         cls[beams] = s.pred_class if s.pred_class in ("mp", "sp") else "so"
     for name in ("so", None, "sp", "mp"):
         sel = np.array([c == name for c in cls], dtype=bool) & scan.valid

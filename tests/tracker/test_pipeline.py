@@ -131,3 +131,10 @@ def test_a_gap_in_the_recording_starts_over(tmp_path):
     after = {r["track"] for r in tracks if int(r["frame"]) == 15}
     assert before, "tracks exist before the gap"
     assert not before & after, "no track survives the gap (ids are never reused)"
+
+
+def test_evaluate_labels_segments_as_the_detector_does(oracle_out):
+    out, summary = oracle_out
+    again = evaluate_outputs(out, simulate("hall", seed=21, duration=6))
+    assert again["detection"]["n_ex"] == summary.metrics["detection"]["n_ex"]
+    assert again["detection"]["confusion_so_mp_sp"] == summary.metrics["detection"]["confusion_so_mp_sp"]
