@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -106,28 +105,33 @@ def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
 
 
 def _metric_series(out: Path):
-    """Cumulative precision / recall of leg segments over time from segments.csv (when it has
-    true classes)."""
+    """Cumulative precision / recall of leg segments over time, from segments.csv (when it has
+    true classes), counted by :class:`tracker.evaluation.DetectionScorer`."""
     import csv
+    from types import SimpleNamespace
 
-    path = out / "segments.csv"
+    from tracker.evaluation import DetectionScorer
+
+    scorer = DetectionScorer()
     stamps, prec, rec = [], [], []
-    tp = fp = fn = 0
+
+    def close(stamp: float) -> None:
+        d = scorer.as_dict()
+        stamps.append(stamp)
+        prec.append(d["precision"])
+        rec.append(d["recall"])
+
     last = None
-    with open(path, newline="") as f:
+    with open(out / "segments.csv", newline="") as f:
         for r in csv.DictReader(f):
             if not r["true_class"]:
                 continue
             if last is not None and r["frame"] != last[0]:
-                stamps.append(last[1])
-                prec.append(tp / (tp + fp) if tp + fp else math.nan)
-                rec.append(tp / (tp + fn) if tp + fn else math.nan)
+                close(last[1])
             last = (r["frame"], float(r["stamp"]))
-            t = r["true_class"] in ("mp", "sp")
-            p = r["pred_class"] in ("mp", "sp")
-            tp += t and p
-            fp += p and not t
-            fn += t and not p
+            scorer.add([SimpleNamespace(true_class=r["true_class"], pred_class=r["pred_class"] or None)])
+    if last is not None:
+        close(last[1])
     if not stamps:
         return None
     return stamps, {"precision (legs)": prec, "recall (legs)": rec}

@@ -57,18 +57,14 @@ class PipelineConfig:
 
 
 def _package_configs() -> dict[str, type]:
-    """The config dataclass of each package that has one (imported lazily)."""
-    out: dict[str, type] = {}
-    for key, module, name in (("odometry", "odometry", "OdometryConfig"),
-                              ("detection", "detection", "DetectionConfig"),
-                              ("tracker", "tracker.config", "TrackerConfig"),
-                              ("learning", "learning", "LearningConfig")):
-        try:
-            mod = __import__(module, fromlist=[name])
-            out[key] = getattr(mod, name)
-        except (ImportError, AttributeError):
-            continue
-    return out
+    """The config dataclass of each package, by its table name (imported lazily)."""
+    from detection import DetectionConfig
+    from learning import LearningConfig
+    from odometry import OdometryConfig
+    from tracker.config import TrackerConfig
+
+    return {"odometry": OdometryConfig, "detection": DetectionConfig, "tracker": TrackerConfig,
+            "learning": LearningConfig}
 
 
 @dataclass
