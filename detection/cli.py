@@ -50,49 +50,18 @@ def register(sub: Any) -> None:
     p.set_defaults(func=cmd_detect)
 
 
-def pose_source(mode: str) -> Callable[[Any], tuple[float, float, float]]:
-    """A function frame -> robot pose in the world (first-frame) frame for ``mode``.
+def pose_source(mode: str, source: str | None = None) -> Callable[[Any], tuple[float, float, float]]:
+    """A function frame -> robot pose in the world frame, from
+    ``odometry.LaserOdometry(mode).register(frame)`` (``kiss``, ``wheel`` or ``truth``);
+    ``source`` names the run in error messages."""
+    from odometry import LaserOdometry
 
-    Uses ``odometry.LaserOdometry(mode).register(frame)``; without the odometry package, the
-    modes ``truth`` (``frame.truth.robot_pose``) and ``wheel`` (odometry relative to the first
-    frame) still work.
-    """
-    from detection.errors import DetectionError
-    from recordings.errors import where
+    odo = LaserOdometry(mode=mode, source=source)
 
-    try:
-        from odometry import LaserOdometry  # type: ignore[attr-defined]
-    except ImportError:
-        LaserOdometry = None
-    if LaserOdometry is not None:
-        odo = LaserOdometry(mode=mode)
-
-        def registered(frame: Any) -> tuple[float, float, float]:
-            res = odo.register(frame)
-            return (float(res.pose[0]), float(res.pose[1]), float(res.pose[2]))
-        return registered
-    if mode == "kiss":
-        raise DetectionError("--odometry kiss needs the odometry package (not available); "
-                             "use --odometry wheel or truth")
-    first: list[tuple[float, float, float]] = []
-
-    def fallback(frame: Any) -> tuple[float, float, float]:
-        if mode == "truth":
-            if frame.truth is None or frame.truth.robot_pose is None:
-                raise DetectionError(f"{where(None, frame=frame.index, field='truth.robot_pose')}: "
-                                     f"--odometry truth needs ground-truth robot poses")
-            return tuple(float(v) for v in frame.truth.robot_pose)  # type: ignore[return-value]
-        if frame.odometry is None:
-            raise DetectionError(f"{where(None, frame=frame.index, field='odometry')}: "
-                                 f"--odometry wheel needs wheel odometry")
-        x, y, th = (float(v) for v in frame.odometry)
-        if not first:
-            first.append((x, y, th))
-        x0, y0, t0 = first[0]
-        c, s = math.cos(t0), math.sin(t0)
-        dx, dy = x - x0, y - y0
-        return (c * dx + s * dy, -s * dx + c * dy, (th - t0 + math.pi) % (2 * math.pi) - math.pi)
-    return fallback
+    def registered(frame: Any) -> tuple[float, float, float]:
+        res = odo.register(frame)
+        return (float(res.pose[0]), float(res.pose[1]), float(res.pose[2]))
+    return registered
 
 
 def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
@@ -149,7 +118,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
         raise DetectionError(f"{csv_path}: exists (use --overwrite)")
     out.mkdir(parents=True, exist_ok=True)
     classifier, rules_used = load_classifier(args.rules, config)
-    poses = pose_source(args.odometry)
+    poses = pose_source(args.odometry, str(args.run))
     detector = PeopleDetector(config, classifier)
     meta = {"run": str(args.run), "odometry": args.odometry, "rules": rules_used,
             "config": config.to_dict(), "columns": list(CSV_COLUMNS)}
