@@ -43,13 +43,8 @@ from typing import Any
 import numpy as np
 
 from detection.qftr import MP, SLOPE, SP, Rule, RuleArrays
-from recordings.errors import QftrackError
 
-try:  # the detection package's error module (detection engineer); same hierarchy either way
-    from detection.errors import RuleFileError
-except ImportError:  # pragma: no cover - until detection/errors.py defines it
-    class RuleFileError(QftrackError):  # type: ignore[no-redef]
-        """A rule file cannot be read or does not validate."""
+from detection.errors import RuleFileError
 
 __all__ = [
     "FORMAT_VERSION",

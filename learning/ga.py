@@ -255,16 +255,13 @@ class QFTRLearner:
         self.fitness_pop_ = lr.fitness_pop
         self.ga_seconds_ = ga.seconds
         self.n_iter_ = cfg.max_iterations
-        try:
-            self.rules_ = to_rule_base(lr, examples, {
-                "method": m.name, "config": cfg.to_dict(),
-                "random_state": self.random_state if isinstance(self.random_state, int) else None,
-                "training": {"n_ex": examples.n_ex, "rows": len(examples),
-                             "fitness_pop": lr.fitness_pop,
-                             "sources": examples.provenance.get("sources", [])}},
-                min_psi=cfg.min_psi)
-        except ImportError:  # detection.rules not available: keep the arrays
-            self.rules_ = lr.rules
+        self.rules_ = to_rule_base(lr, examples, {
+            "method": m.name, "config": cfg.to_dict(),
+            "random_state": self.random_state if isinstance(self.random_state, int) else None,
+            "training": {"n_ex": examples.n_ex, "rows": len(examples),
+                         "fitness_pop": lr.fitness_pop,
+                         "sources": examples.provenance.get("sources", [])}},
+            min_psi=cfg.min_psi)
         return self
 
     def _check_fitted(self) -> None:
