@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from recordings.model import CLASS_CODES, NO_RETURN, Frame, MergedScan, transform_points
+from recordings.truth import segment_true_class as recordings_segment_true_class
 
 from detection.errors import DetectionError
 from detection.segmentation import Segments
@@ -30,14 +31,15 @@ _NAMES = {v: k for k, v in CLASS_CODES.items()}
 
 
 def segment_true_class(beam_class: np.ndarray) -> str | None:
-    """Majority class of one segment's beams (``CLASS_CODES``; None if no beam has a class)."""
+    """Majority class of one segment's beams (``CLASS_CODES``; None if no beam has a class).
+
+    The vote itself is :func:`recordings.truth.segment_true_class` (which says ``so`` where this
+    says None); :func:`_majority` is its vectorized form over every segment of a frame.
+    """
     codes = np.asarray(beam_class)
-    codes = codes[codes != NO_RETURN]
-    if codes.size == 0:
+    if not np.any(codes != NO_RETURN):
         return None
-    counts = {c: int(np.count_nonzero(codes == c)) for c in _TIE_ORDER}
-    best = max(_TIE_ORDER, key=lambda c: (counts[c], -_TIE_ORDER.index(c)))
-    return _NAMES[best] if counts[best] else None
+    return recordings_segment_true_class(codes)
 
 
 def _majority(beam_class: np.ndarray, segments: Segments) -> list[str | None]:
