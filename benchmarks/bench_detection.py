@@ -11,15 +11,13 @@ Prints, per simulated scenario:
   number of true leg segments the coarse size prefilter dropped (must be 0);
 * per-frame time of the whole front end (``PeopleDetector.detect``: merge, segmentation,
   features, grid update, P_new patterns of the candidates, summaries, truth classes,
-  records), and of ``KissICP.register_frame`` on the same
-  scans (720 beams), measured interleaved frame by frame in one run (wall-clock medians and
-  process CPU time per frame, the latter insensitive to other processes on a shared
-  machine); ratios detect / KISS;
-* the CPU time of the two heaviest stages (grid update, P_new at the candidate cells) in the
-  package's numpy code and in numba versions (when numba is installed; it is not a
-  dependency): P_new the same definition (checked equal), the grid update a per-beam walk
-  from the exact laser origin (the numpy code walks precomputed traversals). numba would be
-  justified only at >= 3x on the whole front end.
+  records) with the numpy engine (the reference code) and the numba engine (the default,
+  :mod:`detection._kernels`), of the whole detector with the shipped default rule base
+  (``QFTRClassifier``), and of ``KissICP.register_frame`` on the same scans (720 beams),
+  measured interleaved frame by frame in one run (wall-clock medians and process CPU time
+  per frame, the latter insensitive to other processes on a shared machine); ratios to KISS;
+* the CPU ms per frame of each stage (``PeopleDetector.stage_times``) of every detector,
+  and the numba / numpy front end speed-up (issue 4: numba is acceptable at >= 3x).
 """
 
 from __future__ import annotations
@@ -94,158 +92,28 @@ def quality(frames, poses):
     return auc(pos, neg), auc(pos2, neg2), len(pos), len(neg), dropped
 
 
-# --- numba variants of the two heaviest stages, to check whether numba would buy >= 3x ----
-# (it does not: see the printout; the package therefore stays pure numpy)
-
-def _trace_update_py(grid, seen, token, origins, hits, weak, cell_size, free_margin, i0, j0,
-                     l_free, l_occ, l_occ_weak, l_min, l_max):  # pragma: no cover - compiled below
-    """Inverse sensor model on ``grid`` (N × N float32 log-odds), once per cell per scan:
-    hits first (they win; strong hits before ``weak`` ones, which add ``l_occ_weak``), then
-    the cells crossed by each beam (samples every cell side up to ``free_margin`` short of
-    the hit). ``seen`` (N × N int32) marks the cells done in this scan with ``token``."""
-    n = grid.shape[0]
-    nb = hits.shape[0]
-    for rnd in range(2):
-        for b in range(nb):
-            if weak[b] != rnd:
-                continue
-            ci = int(math.floor(hits[b, 0] / cell_size)) - i0
-            cj = int(math.floor(hits[b, 1] / cell_size)) - j0
-            if 0 <= ci < n and 0 <= cj < n and seen[ci, cj] != token:
-                seen[ci, cj] = token
-                v = grid[ci, cj] + (l_occ if rnd == 0 else l_occ_weak)
-                grid[ci, cj] = v if v < l_max else l_max
-    for b in range(nb):
-        dx = hits[b, 0] - origins[b, 0]
-        dy = hits[b, 1] - origins[b, 1]
-        r = math.hypot(dx, dy)
-        if r <= 0:
-            continue
-        count = int(math.ceil(max(r - free_margin, 0.0) / cell_size))
-        ux = dx * (1.0 / r)
-        uy = dy * (1.0 / r)
-        ox = origins[b, 0] / cell_size - i0
-        oy = origins[b, 1] / cell_size - j0
-        for k in range(count):
-            px = ox + k * ux
-            py = oy + k * uy
-            if px < 0 or py < 0 or px >= n or py >= n:
-                continue
-            ci = int(px)
-            cj = int(py)
-            if seen[ci, cj] != token:
-                seen[ci, cj] = token
-                v = grid[ci, cj] + l_free
-                grid[ci, cj] = v if v > l_min else l_min
-
-
-def _pnew_cells_py(ring, slots, cells, W, out):  # pragma: no cover - compiled below
-    """out[c, w, a] = P_occ(t)·(1 − max over the (2w+1)² square of P_occ(t − λ)) with the
-    grids ring[slots[0]] (current) and ring[slots[a]] (λ = a), log-odds in."""
-    n = cells.shape[0]
-    cur = slots[0]
-    for c in range(n):
-        i = cells[c, 0]
-        j = cells[c, 1]
-        p_now = 1.0 / (1.0 + math.exp(-float(ring[cur, i, j])))
-        for a in range(1, slots.shape[0]):
-            g = ring[slots[a]]
-            m = g[i, j]
-            out[c, 0, a - 1] = p_now * (1.0 - 1.0 / (1.0 + math.exp(-float(m))))
-            for w in range(1, W + 1):
-                for l in range(j - w, j + w + 1):
-                    v = g[i - w, l]
-                    if v > m:
-                        m = v
-                    v = g[i + w, l]
-                    if v > m:
-                        m = v
-                for k in range(i - w + 1, i + w):
-                    v = g[k, j - w]
-                    if v > m:
-                        m = v
-                    v = g[k, j + w]
-                    if v > m:
-                        m = v
-                out[c, w, a - 1] = p_now * (1.0 - 1.0 / (1.0 + math.exp(-float(m))))
-
-
-
-def numba_stages(frames, poses):
-    """CPU ms per frame of the grid update and of P_new at the candidate cells, numpy (the
-    package) vs numba versions of the same definitions, on the same frames."""
-    try:
-        import numba
-    except ImportError:
-        return None
-    trace = numba.njit(cache=False)(_trace_update_py)
-    pcells = numba.njit(cache=False)(_pnew_cells_py)
-    from detection import PeopleDetector
-    from detection.pnew import pnew_at_cells
-    det = PeopleDetector()
-    seen = np.zeros((det.grids.n_cells,) * 2, np.int32)
-    t_np_u = t_nb_u = t_np_p = t_nb_p = 0.0
-    n = 0
-    for f, p in zip(frames, poses):
-        g = det.grids
-        before = g.ring[g.slot(0)].copy() if g.available_lags or g._count else None
-        d = det.detect(f, p)  # the numpy update (timed below on a replay)
-        if before is None or not len(d.candidate_index):
-            continue
-        from detection.detector import _beams_world
-        scan = f.merged()
-        hits, origins = _beams_world(f, scan, p)
-        segs = d.segmentation
-        iso = np.zeros(len(scan), bool)
-        iso[segs.first_beam[segs.n_points == 1]] = True
-        weak = iso[scan.valid]
-        grid = before.copy()
-        c0 = time.process_time()
-        from detection.grid import beam_cells
-        free, occ, occw = beam_cells(origins, hits, g.cell_size, g.config.free_margin, g.origin,
-                                     g.n_cells, weak)
-        flat = grid.reshape(-1)
-        b, bw = flat[occ], flat[occw]
-        flat[free] = np.maximum(flat[free] + np.float32(g.l_free), np.float32(g.l_min))
-        flat[occw] = np.minimum(bw + np.float32(g.l_occ_weak), np.float32(g.l_max))
-        flat[occ] = np.minimum(b + np.float32(g.l_occ), np.float32(g.l_max))
-        t_np_u += time.process_time() - c0
-        grid2 = before.copy()
-        n += 1
-        c0 = time.process_time()
-        trace(grid2, seen, np.int32(n), origins, hits, weak.astype(np.uint8), g.cell_size,
-              float(g.config.free_margin), g.origin[0], g.origin[1], np.float32(g.l_free),
-              np.float32(g.l_occ), np.float32(g.l_occ_weak), np.float32(g.l_min),
-              np.float32(g.l_max))
-        t_nb_u += time.process_time() - c0 if n > 1 else 0.0
-        from recordings.model import transform_points
-        pts = transform_points(p, scan.xy[segs.beams])
-        cells = np.unique(g.local_cells(pts)[np.repeat(np.isin(np.arange(len(segs)), d.candidate_index), segs.n_points)], axis=0)
-        W = det.config.windows
-        c0 = time.process_time()
-        ref = pnew_at_cells(g, cells, W)
-        t_np_p += time.process_time() - c0
-        out = np.full_like(ref, np.nan)
-        slots = np.array([g.slot(lag) for lag in range(0, g.available_lags + 1)])
-        c0 = time.process_time()
-        pcells(g.ring, slots, cells, W, out)
-        t_nb_p += time.process_time() - c0 if n > 1 else 0.0
-        assert np.allclose(out, ref, atol=1e-5, equal_nan=True)
-    n1 = max(n - 1, 1)
-    return {"update numpy": 1000 * t_np_u / n, "update numba": 1000 * t_nb_u / n1,
-            "pnew numpy": 1000 * t_np_p / n, "pnew numba": 1000 * t_nb_p / n1}
-
-
 def speed(frames, poses):
+    """Per-frame cost of the detector engines and of KISS-ICP, interleaved frame by frame.
+
+    Returns (wall medians ms, CPU means ms, per-stage CPU means ms per detector)."""
     from kiss_icp.kiss_icp import KissICP
 
     from detection import PeopleDetector
-    engines = ["numpy"]
-    dets = {e: PeopleDetector() for e in engines}
-    for e in engines:  # compile / warm up, then start over
-        for f, p in zip(frames[:3], poses[:3]):
-            dets[e].detect(f, p)
-        dets[e].reset()
+    from detection._kernels import HAVE_NUMBA
+    from detection.qftr import QFTRClassifier
+    from detection.rules import default_rules_path, load_rules
+    base = load_rules(default_rules_path())
+    n_rules = len(base.rules)
+    engines = {"front end numpy": ("numpy", None)}
+    if HAVE_NUMBA:
+        engines["front end numba"] = ("numba", None)
+    engines[f"detector+QFTR({n_rules})"] = ("auto", QFTRClassifier(base))
+    dets = {k: PeopleDetector(engine=e, classifier=cl) for k, (e, cl) in engines.items()}
+    for d in dets.values():  # compile / warm up, then start over
+        for f, p in zip(frames[:12], poses[:12]):
+            d.detect(f, p)
+        d.reset()
+        d.stage_times = {}
     kiss = {th: KissICP(kiss_config(th)) for th in (1, 0)}
     clouds = []
     for f in frames:
@@ -263,12 +131,14 @@ def speed(frames, poses):
         cpu[name].append(time.process_time() - c)
 
     for f, p, c in zip(frames, poses, clouds):
-        for e in engines:
-            timed(e, lambda: dets[e].detect(f, p))
+        for k in engines:
+            timed(k, lambda: dets[k].detect(f, p))
         for th, name in ((1, "kiss 1 thread"), (0, "kiss auto threads")):
             timed(name, lambda: kiss[th].register_frame(c, np.zeros(len(c))))
+    stages = {k: {s: 1000 * v / len(frames) for s, v in d.stage_times.items()}
+              for k, d in dets.items()}
     return ({k: 1000 * statistics.median(v) for k, v in wall.items()},
-            {k: 1000 * sum(v) / len(v) for k, v in cpu.items()})
+            {k: 1000 * sum(v) / len(v) for k, v in cpu.items()}, stages)
 
 
 def main() -> None:
@@ -291,22 +161,21 @@ def main() -> None:
         err = np.hypot(*(np.array(kp)[:, :2] - np.array(truth)[:, :2]).T)
         print(f"  kiss poses : AUC(average_pnew, mp vs rest) = {a:.4f}   (>= 2 points: {a2:.4f})"
               f"   [{how}; final position error {err[-1]:.3f} m, max {err.max():.3f} m]")
-        med, cpu = speed(frames, truth)
+        med, cpu, stages = speed(frames, truth)
         for k in med:
-            line = f"  {k:18s} wall median {med[k]:7.3f} ms   CPU mean {cpu[k]:7.3f} ms"
+            line = f"  {k:22s} wall median {med[k]:7.3f} ms   CPU mean {cpu[k]:7.3f} ms"
             if not k.startswith("kiss"):
-                line += (f"   ratio detect/KISS (1 thread): wall {med[k] / med['kiss 1 thread']:5.2f},"
+                line += (f"   ratio /KISS (1 thread): wall {med[k] / med['kiss 1 thread']:5.2f},"
                          f" CPU {cpu[k] / cpu['kiss 1 thread']:5.2f};  (auto threads) wall "
                          f"{med[k] / med['kiss auto threads']:5.2f}")
             print(line)
-        nb = numba_stages(frames, truth)
-        if nb is None:
-            print("  (numba not installed: no numba comparison)")
-        else:
-            print(f"  numba check, CPU ms/frame: grid update numpy {nb['update numpy']:.3f} vs "
-                  f"numba {nb['update numba']:.3f} ({nb['update numpy'] / nb['update numba']:.2f}x); "
-                  f"P_new numpy {nb['pnew numpy']:.3f} vs numba {nb['pnew numba']:.3f} "
-                  f"({nb['pnew numpy'] / nb['pnew numba']:.2f}x)")
+        for k, st in stages.items():
+            print(f"    stages CPU ms/frame, {k}: "
+                  + ", ".join(f"{s} {v:.3f}" for s, v in st.items()))
+        if "front end numba" in cpu:
+            print(f"  numba front end vs numpy front end (CPU): "
+                  f"{cpu['front end numpy'] / cpu['front end numba']:.2f}x faster "
+                  f"(issue 4: numba acceptable at >= 3x)")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ when one is plugged in (``classifier.classify(batch) -> Classification(cls, dof,
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -99,13 +100,21 @@ class PeopleDetector:
     classifier
         Anything with ``classify(batch) -> Classification(cls, dof, psi)`` (e.g.
         ``detection.qftr.QFTRClassifier``); None leaves ``pred_class`` None.
+    engine
+        ``"auto"`` (numba when installed), ``"numba"`` or ``"numpy"`` (the reference code):
+        the grid update and P_new kernels (:mod:`detection._kernels`); same results.
     """
 
-    def __init__(self, config: DetectionConfig | None = None, classifier: Classifier | None = None) -> None:
+    def __init__(self, config: DetectionConfig | None = None, classifier: Classifier | None = None,
+                 engine: str = "auto") -> None:
         self.config = config or DetectionConfig()
         self.classifier = classifier
-        self.grids = OccupancyGrids(self.config)
+        self.grids = OccupancyGrids(self.config, engine=engine)
+        self.engine = self.grids.engine
         self._last_stamp: float | None = None
+        #: set to a dict to accumulate the CPU seconds of each stage of :meth:`detect`
+        #: (``merge``, ``segments``, ``grid``, ``pnew``, ``classify``, ``records``; benchmarks)
+        self.stage_times: dict[str, float] | None = None
 
     def reset(self) -> None:
         """Forget the grids (start of a new run)."""
@@ -130,8 +139,19 @@ class PeopleDetector:
 
     def _detect(self, frame: Frame, pose: tuple[float, float, float]) -> Detections:
         c = self.config
+        times = self.stage_times
+        t0 = time.process_time() if times is not None else 0.0
+
+        def lap(name: str) -> None:
+            nonlocal t0
+            if times is not None:
+                t = time.process_time()
+                times[name] = times.get(name, 0.0) + (t - t0)
+                t0 = t
+
         pose = _check_pose(frame, pose)
         scan = frame.merged()
+        lap("merge")
         flags: list[str] = []
         # 1. segmentation of the merged scan at range jumps (paper §3)
         segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps, jump_threshold=c.jump_threshold)
@@ -139,6 +159,7 @@ class PeopleDetector:
         feats = segment_features(segs, scan.xy, scan.ranges, wraps=scan.wraps,
                                  leg_radius=(c.leg_radius_min, c.leg_radius_max))
         # 3. occupancy grids: add this scan in the world frame
+        lap("segments")
         if self._last_stamp is not None and frame.stamp < self._last_stamp:
             flags.append("time_backwards")
             self.grids.reset()
@@ -150,6 +171,7 @@ class PeopleDetector:
         self._last_stamp = frame.stamp
         if not scan.valid.any():
             flags.append("no_valid_beam")
+        lap("grid")
         # 4. candidates: coarse size prefilter, inside the grid window
         point_world = transform_points(pose, scan.xy[segs.beams]) if len(segs) else np.zeros((0, 2))
         point_cells = self.grids.local_cells(point_world)
@@ -165,6 +187,7 @@ class PeopleDetector:
         batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
                                feats.width[cand_idx], pnew, cand_idx)
         avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
+        lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)
         dof = np.full(len(cand_idx), np.nan)
@@ -176,9 +199,11 @@ class PeopleDetector:
                 raise DetectionError(f"classifier returned {codes.shape[0]} classes / "
                                      f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
             pred = [CLASS_NAMES.get(int(k)) for k in codes]
+        lap("classify")
         # 7. the records
         true = segment_true_classes(frame, scan, segs, feats.leg_centre)
         segments = _records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
+        lap("records")
         return Detections(frame.index, frame.stamp, pose, segments, batch, cand_idx, segs, tuple(flags))
 
 

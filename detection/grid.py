@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from detection import _kernels
 from detection.config import DetectionConfig
 from detection.errors import DetectionError
 
@@ -143,10 +144,15 @@ class OccupancyGrids:
     config
         Uses ``cell_size``, ``grid_size``, ``lags``, ``recenter_distance``, ``p_occ``,
         ``p_free``, ``p_min``, ``p_max``, ``free_margin``, ``max_translation``, ``max_rotation``.
+    engine
+        ``"numba"`` (one compiled walk per beam, :func:`detection._kernels.grid_update`),
+        ``"numpy"`` (:func:`beam_cells` and fancy-indexed adds: the reference) or ``"auto"``
+        (numba when installed). Both give the same grids.
     """
 
-    def __init__(self, config: DetectionConfig | None = None) -> None:
+    def __init__(self, config: DetectionConfig | None = None, engine: str = "auto") -> None:
         self.config = config or DetectionConfig()
+        self.engine = _kernels.resolve_engine(engine)
         c = self.config
         self.cell_size = float(c.cell_size)
         self.n_cells = c.grid_cells
@@ -157,6 +163,9 @@ class OccupancyGrids:
         self.l_min = logit(c.p_min)
         self.l_max = logit(c.p_max)
         self._ring = np.zeros((self.lags + 1, self.n_cells, self.n_cells), np.float32)
+        # numba engine: per cell, the number of the last update that changed it
+        self._mark = np.zeros(self.n_cells * self.n_cells if self.engine == "numba" else 0, np.uint8)
+        self._token = 0
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -290,14 +299,14 @@ class OccupancyGrids:
         x, y, th = (float(v) for v in pose)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
             raise DetectionError(f"occupancy grid: field 'pose': not finite: {pose!r}")
-        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
-        hits = np.asarray(hits, dtype=np.float64).reshape(-1, 2)
+        origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 2)
+        hits = np.ascontiguousarray(hits, dtype=np.float64).reshape(-1, 2)
         if origins.shape != hits.shape:
             raise DetectionError(f"occupancy grid: field 'hits': shape {hits.shape} does not "
                                  f"match field 'origins' {origins.shape}")
         if not (np.isfinite(origins).all() and np.isfinite(hits).all()):
             raise DetectionError("occupancy grid: field 'hits': non-finite beam end points")
-        weak = np.zeros(hits.shape[0], bool) if weak is None else np.asarray(weak, bool)
+        weak = np.zeros(hits.shape[0], bool) if weak is None else np.ascontiguousarray(weak, bool)
         if weak.shape != (hits.shape[0],):
             raise DetectionError(f"occupancy grid: field 'weak': shape {weak.shape}, need "
                                  f"({hits.shape[0]},)")
@@ -311,10 +320,23 @@ class OccupancyGrids:
         self._slot = new
         self._count += 1
         self._pose = (x, y, th)
+        flat = self._ring[new].reshape(-1)
+        self._last_beams = (origins, hits)
+        self._last_weak = weak
+        if self.engine == "numba":
+            self._token += 1
+            if self._token > 255:
+                self._mark.fill(0)
+                self._token = 1
+            T, ca, sa = traversal_table(self.n_cells)
+            _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
+                                 self.cell_size, self.config.free_margin, self.origin,
+                                 self.n_cells, T, ca, sa, self.l_free, self.l_occ,
+                                 self.l_occ_weak, self.l_min, self.l_max)
+            return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
                                          weak)
-        flat = self._ring[new].reshape(-1)
         before, before_weak = flat[occ], flat[occ_weak]
         # each crossed cell once (repeated indices write one value), then hits win,
         # strong hits over weak ones
@@ -322,8 +344,6 @@ class OccupancyGrids:
         lmax = np.float32(self.l_max)
         flat[occ_weak] = np.minimum(before_weak + np.float32(self.l_occ_weak), lmax)
         flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
-        self._last_beams = (origins, hits)
-        self._last_weak = weak
         return jumped
 
     def push_logodds(self, logodds: np.ndarray) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import maximum_filter
 
+from detection import _kernels
 from detection.errors import DetectionError
 from detection.grid import OccupancyGrids, sigmoid
 
@@ -67,6 +68,11 @@ def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.
     if A == 0:
         return out
     slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
+    if grids.engine == "numba":
+        # the same nested maxima of log-odds, compiled; the sigmoid as below (bit-identical)
+        m = _kernels.patch_max(ring, slots, cells, W)  # (n, W + 1, A)
+        out[:, :, :A] = p_now[:, None, None] * (1.0 - sigmoid(m.astype(np.float64)))
+        return out
     k = 2 * W + 1
     # every (2W+1)² window of every past grid as a view, window axes first: the gather
     # below yields one row per window cell, (k, k, A, n) -> (k², A·n)
@@ -119,6 +125,9 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
     flat = cells[:, 0] * grids.n_cells + cells[:, 1]
     uniq, inverse = np.unique(flat, return_inverse=True)
     ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
+    if grids.engine == "numba":
+        _kernels.scatter_patterns(pnew_at_cells(grids, ucells, W), inverse, n_points, out)
+        return out
     values = pnew_at_cells(grids, ucells, W)[inverse]  # (sum n_points, W+1, Λ)
     owner = np.repeat(np.arange(n), n_points)
     h = np.arange(flat.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)

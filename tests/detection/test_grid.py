@@ -61,12 +61,13 @@ def _random_scan(rng, pose, n=90):
     return origins, hits
 
 
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("seed", range(4))
-def test_update_matches_reference(seed):
+def test_update_matches_reference(seed, engine):
     rng = np.random.default_rng(seed)
     cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3,
                           p_occ=0.9, p_occ_isolated=0.7)
-    g = OccupancyGrids(cfg)
+    g = OccupancyGrids(cfg, engine=engine)
     pose = (0.0, 0.0, 0.0)
     expected = None
     mismatched = touched = 0

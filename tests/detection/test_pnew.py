@@ -39,18 +39,19 @@ def test_pnew_grid_matches_eq2_loops(w):
                 assert fast[i, j] == pytest.approx(eq1(p_now, p_ref, i, j), abs=1e-12)
 
 
-def _random_grids(seed, lags=4, pushes=6, grid_size=2.0):
+def _random_grids(seed, lags=4, pushes=6, grid_size=2.0, engine="auto"):
     rng = np.random.default_rng(seed)
     cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.5, lags=lags)
-    g = OccupancyGrids(cfg)
+    g = OccupancyGrids(cfg, engine=engine)
     for _ in range(pushes):
         g.push_logodds(rng.uniform(logit(cfg.p_min), logit(cfg.p_max), (g.n_cells, g.n_cells)))
     return g, rng
 
 
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("seed", range(3))
-def test_pnew_at_cells_matches_eq2_on_random_grids(seed):
-    g, rng = _random_grids(seed)
+def test_pnew_at_cells_matches_eq2_on_random_grids(seed, engine):
+    g, rng = _random_grids(seed, engine=engine)
     W = 3
     cells = rng.integers(W, g.n_cells - W, size=(25, 2))
     fast = pnew_at_cells(g, cells, W)
@@ -63,8 +64,9 @@ def test_pnew_at_cells_matches_eq2_on_random_grids(seed):
                 assert fast[n, w, lag - 1] == pytest.approx(eq2(p_now, p_ref, i, j, w), abs=1e-6)
 
 
-def test_missing_lags_are_nan_and_cells_near_border_rejected():
-    g, rng = _random_grids(0, lags=5, pushes=3)
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_missing_lags_are_nan_and_cells_near_border_rejected(engine):
+    g, rng = _random_grids(0, lags=5, pushes=3, engine=engine)
     out = pnew_at_cells(g, np.array([[10, 10]]), 2)
     assert np.isfinite(out[:, :, :2]).all() and np.isnan(out[:, :, 2:]).all()
     with pytest.raises(DetectionError, match="border"):
@@ -73,8 +75,9 @@ def test_missing_lags_are_nan_and_cells_near_border_rejected():
         pnew_at_cells(g, np.array([[10, g.n_cells + 3]]), 2)
 
 
-def test_segment_patterns_eq3_and_summaries_eq16_17():
-    g, rng = _random_grids(7)
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_segment_patterns_eq3_and_summaries_eq16_17(engine):
+    g, rng = _random_grids(7, engine=engine)
     W = 4
     n_points = np.array([3, 1, 6])
     cells = rng.integers(W, g.n_cells - W, size=(n_points.sum(), 2))

@@ -1,0 +1,115 @@
+"""The numba engine (detection._kernels) against the numpy reference code: identical grids,
+P_new patterns and detections (bit for bit), and engine selection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from detection import DetectionConfig, DetectionError, PeopleDetector
+from detection._kernels import ENGINES, resolve_engine
+from detection.grid import OccupancyGrids, logit
+from detection.pnew import pnew_at_cells, segment_patterns
+from recordings.simulate import simulate
+
+pytest.importorskip("numba")
+
+
+def _scan(rng, pose, n, r_max):
+    """Random beams from a laser near the robot; some hits far outside a small window."""
+    x, y, th = pose
+    ang = rng.uniform(-math.pi, math.pi, n)
+    r = rng.uniform(0.05, r_max, n)
+    mount = np.array([x + 0.1 * math.cos(th), y + 0.1 * math.sin(th)])
+    origins = np.tile(mount, (n, 1))
+    hits = origins + np.column_stack((r * np.cos(ang), r * np.sin(ang)))
+    return origins, hits
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_grid_update_engines_identical_on_random_scans(seed):
+    """Random walks with recentering, a pose jump (reset), weak beams, hits outside the
+    window and beams along the axes: the two engines give the same log-odds, bit for bit."""
+    rng = np.random.default_rng(seed)
+    cfg = DetectionConfig(grid_size=5.0, recenter_distance=1.0, lags=3, p_occ_isolated=0.7)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    pose = (0.0, 0.0, 0.0)
+    for k in range(12):
+        step = 3.0 if k == 6 else 0.3  # frame 6 jumps: both reset
+        pose = (pose[0] + rng.normal(0, step), pose[1] + rng.normal(0, step),
+                pose[2] + rng.normal(0, 0.2))
+        origins, hits = _scan(rng, pose, 200, 6.0)
+        hits[:8] = origins[:8] + np.array([[1, 0], [-1, 0], [0, 1], [0, -1]] * 2) * 1.3
+        weak = rng.random(len(hits)) < 0.2
+        assert a.update(pose, origins, hits, weak) == b.update(pose, origins, hits, weak)
+        assert a.origin == b.origin
+        assert np.array_equal(a.ring, b.ring)
+    assert (a.ring[a.slot(0)] != 0).sum() > 1000  # the scans did change the grid
+
+
+def test_grid_update_token_wraps_around():
+    """The numba engine's per-scan cell marks (uint8 tokens) survive more than 255 scans."""
+    cfg = DetectionConfig(grid_size=3.0, recenter_distance=1.0, lags=2)
+    rng = np.random.default_rng(4)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    for k in range(300):
+        pose = (0.01 * math.sin(k), 0.0, 0.0)
+        origins, hits = _scan(rng, pose, 20, 1.4)
+        a.update(pose, origins, hits)
+        b.update(pose, origins, hits)
+    assert np.array_equal(a.ring, b.ring)
+
+
+def _grids(seed, engine):
+    rng = np.random.default_rng(seed)
+    cfg = DetectionConfig(grid_size=2.0, recenter_distance=0.5, lags=5)
+    g = OccupancyGrids(cfg, engine)
+    for _ in range(4):  # 3 past grids of 5: the last lags are NaN
+        g.push_logodds(rng.uniform(logit(cfg.p_min), logit(cfg.p_max), (g.n_cells, g.n_cells)))
+    return g
+
+
+@pytest.mark.parametrize("W", [0, 1, 4])
+def test_pnew_engines_identical(W):
+    a, b = _grids(1, "numpy"), _grids(1, "numba")
+    rng = np.random.default_rng(W)
+    cells = rng.integers(W, a.n_cells - W, size=(40, 2))
+    pa, pb = pnew_at_cells(a, cells, W), pnew_at_cells(b, cells, W)
+    assert np.isnan(pa[:, :, 3:]).all()
+    assert np.array_equal(pa, pb, equal_nan=True)
+    n_points = np.array([5, 1, 12, 22])
+    cells = rng.integers(W, a.n_cells - W, size=(n_points.sum(), 2))
+    cells[3] = cells[2]
+    Pa, Pb = segment_patterns(a, cells, n_points, W), segment_patterns(b, cells, n_points, W)
+    assert Pa.shape == (4, W + 1, 5, 22)
+    assert np.array_equal(Pa, Pb, equal_nan=True)
+
+
+@pytest.mark.parametrize("scenario", ["office", "hall"])
+def test_detector_engines_identical_on_simulated_runs(scenario):
+    frames = list(simulate(scenario, seed=3, duration=2.0))
+    a, b = PeopleDetector(engine="numpy"), PeopleDetector(engine="numba")
+    assert (a.engine, b.engine) == ("numpy", "numba")
+    n_cand = 0
+    for f in frames:
+        pose = f.truth.robot_pose
+        da, db = a.detect(f, pose), b.detect(f, pose)
+        assert np.array_equal(a.grids.ring, b.grids.ring)
+        assert np.array_equal(da.batch.pnew, db.batch.pnew, equal_nan=True)
+        assert np.array_equal(da.candidate_index, db.candidate_index)
+        assert [vars(s) for s in da.segments].__repr__() == [vars(s) for s in db.segments].__repr__()
+        n_cand += len(da.candidate_index)
+    assert n_cand > 100
+
+
+def test_engine_selection():
+    assert set(ENGINES) == {"auto", "numba", "numpy"}
+    assert resolve_engine("auto") == "numba"
+    assert PeopleDetector().engine == "numba"
+    assert PeopleDetector(engine="numpy").grids.engine == "numpy"
+    with pytest.raises(DetectionError, match="engine.*'cuda'"):
+        OccupancyGrids(engine="cuda")
+    with pytest.raises(DetectionError, match="engine"):
+        PeopleDetector(engine="fast")
