@@ -88,6 +88,10 @@ def seed_rules(examples: ExampleSet, config: LearningConfig,
     G[:, 8:12] = _triangle(b.width[pos], config.prec_width, lo[8], hi[8])
     G[:, WINDOW] = min(config.w0, b.windows - 1)
     G[:, 13:17] = _triangle(examples.average_pnew[pos], config.prec_pnew, 0.0, 1.0)
+    if config.seed_fs == "eq18":  # keep the side of the average that Q_s^l counts (Eq. 18)
+        mp = examples.cls[pos] == 1
+        G[mp, 15:17] = 1.0
+        G[~mp, 13:15] = 0.0
     G[:, Q_S] = examples.q_s[pos]
     G[:, Q_TAU] = 0.0
     G[:, 19:23] = _triangle(examples.t_pnew[pos].astype(float), config.prec_lag, lo[19], hi[19])

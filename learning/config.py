@@ -42,6 +42,16 @@ class LearningConfig:
     # ψ reaches min_psi; used by fitness_pop (best population, +S) and saved in the rule base.
     # 0 = the paper's inference (any ψ > 0 fires).
     min_psi: float = 0.0
+    # learn the inference threshold on the training set (DESIGN §6 Decision, not the paper):
+    # each population's fitness_pop (Eq. 27) is taken at the ψ threshold that maximises it on
+    # the training rows; the best population keeps its threshold, +S rescales it, and the
+    # rule base stores it (``min_psi`` is then only a floor). False = the fixed ``min_psi``.
+    learn_min_psi: bool = False
+    # seeding of F_s (§5.1): "triangle" (the paper: a triangle centred on average_pnew) or
+    # "eq18" (DESIGN §6 Decision: the side of average_pnew that Eq. 18's Q_s counts is kept,
+    # F_s = (avg − prec, avg, 1, 1) for mp and (0, 0, avg, avg + prec) for sp, so that the
+    # seeded rule covers its own example; see chromosome.seed_rules).
+    seed_fs: str = "triangle"
 
     def __post_init__(self) -> None:
         checks = [
@@ -58,6 +68,8 @@ class LearningConfig:
             ("prec_lag", self.prec_lag > 0), ("w0", self.w0 >= 0),
             ("min_psi", isinstance(self.min_psi, (int, float))
              and not isinstance(self.min_psi, bool) and 0.0 <= self.min_psi < float("inf")),
+            ("learn_min_psi", isinstance(self.learn_min_psi, bool)),
+            ("seed_fs", self.seed_fs in ("triangle", "eq18")),
         ]
         for name, ok in checks:
             if not ok:

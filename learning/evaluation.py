@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from detection.qftr import PreparedBatch
 
 __all__ = ["RuleStats", "cheap_cover", "dof_rows", "rule_stats", "token_competition",
-           "fitness", "evaluate_population", "classify", "errors", "fitness_pop"]
+           "fitness", "evaluate_population", "classify", "soundness", "decide", "best_threshold", "errors", "fitness_pop"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,14 +137,11 @@ def evaluate_population(dof: np.ndarray, rule_cls: np.ndarray,
     return st, fitness(st, seized), owner
 
 
-def classify(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
-             aggregation: str, min_psi: float = 0.0) -> np.ndarray:
-    """Rule-base inference (Eq. 25–26, DESIGN §5): class codes (n,).
+def soundness(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
+              aggregation: str) -> tuple[np.ndarray, np.ndarray]:
+    """ψ (3, n) per class (Eq. 25–26) and the best single φ per class (3, n).
 
-    φ = DOF·δ; ψ_C = max (``"M"``) or sum (``"A"``) of φ over the rules of class C; the class
-    is argmax ψ, ``so`` (0) when every ψ is 0; a tie goes to the class whose best single
-    rule has the higher φ, a remaining tie to mp. ``min_psi`` is the inference threshold of
-    :func:`detection.qftr.infer` (``so`` unless max ψ ≥ min_psi; 0 is the paper's inference).
+    φ = DOF·δ; ψ_C = max (``"M"``) or sum (``"A"``) of φ over the rules of class C.
     """
     n = dof.shape[1]
     phi = dof * np.asarray(delta, float)[:, None]
@@ -155,7 +152,73 @@ def classify(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
         if rows.shape[0]:
             top[c] = rows.max(axis=0)
             psi[c] = top[c] if aggregation == "M" else rows.sum(axis=0)
+    return psi, top
+
+
+def classify(dof: np.ndarray, rule_cls: np.ndarray, delta: np.ndarray,
+             aggregation: str, min_psi: float = 0.0) -> np.ndarray:
+    """Rule-base inference (Eq. 25–26, DESIGN §5): class codes (n,).
+
+    φ = DOF·δ; ψ_C = max (``"M"``) or sum (``"A"``) of φ over the rules of class C; the class
+    is argmax ψ, ``so`` (0) when every ψ is 0; a tie goes to the class whose best single
+    rule has the higher φ, a remaining tie to mp. ``min_psi`` is the inference threshold of
+    :func:`detection.qftr.infer` (``so`` unless max ψ ≥ min_psi; 0 is the paper's inference).
+    """
+    psi, top = soundness(dof, rule_cls, delta, aggregation)
     return decide(psi, top, min_psi)
+
+
+def best_threshold(psi: np.ndarray, top: np.ndarray, ex_cls: np.ndarray,
+                   floor: float = 0.0) -> tuple[float, float, int, int]:
+    """The inference threshold that maximises fitness_pop (Eq. 27) on these rows.
+
+    **Decision** (DESIGN §6, learned threshold): a row is a person only if its largest ψ
+    reaches the threshold ``t`` (:func:`decide`). Every cut between two consecutive distinct
+    values of max ψ over the rows is tried (and ``t = floor``, the fixed threshold); a cut is
+    placed at the geometric mean of the two values around it (ψ spans decades: δ = 10^−fp),
+    so that it lies inside the gap the training rows leave. Ties go to the lowest threshold
+    (the closest to the paper's inference).
+
+    Returns
+    -------
+    t, fitness_pop, #fp, #fn at that threshold.
+    """
+    ex_cls = np.asarray(ex_cls)
+    n_ex = int(np.count_nonzero(ex_cls > 0))
+    base = decide(psi, top, 0.0)  # the class each row gets if it passes the threshold
+    m = np.maximum(psi[1], psi[2])
+    fires = base > 0
+    wrong_if_fire = (base != ex_cls) & fires  # a negative or the other person class
+    wrong_if_not = ex_cls > 0  # a positive left as so is a false negative
+    live = fires & (m >= floor)
+    # rows below the floor never fire
+    fixed_wrong = int(np.count_nonzero(wrong_if_not & ~live))
+    mv = m[live]
+    order = np.argsort(mv, kind="stable")
+    mv = mv[order]
+    wf = wrong_if_fire[live][order].astype(np.int64)
+    wn = wrong_if_not[live][order].astype(np.int64)
+    # cut k: rows order[:k] do not fire, order[k:] fire (k = 0: all live rows fire)
+    k_all = np.arange(mv.size + 1)
+    err = (np.concatenate([[0], np.cumsum(wn)])
+           + np.concatenate([np.cumsum(wf[::-1])[::-1], [0]]))
+    valid = np.ones(mv.size + 1, bool)  # a cut must fall between distinct values
+    valid[1:-1] = mv[1:] > mv[:-1]
+    err = np.where(valid, err, np.iinfo(np.int64).max)
+    k = int(k_all[np.argmin(err)])  # first minimum: the lowest threshold
+    if k == 0:
+        t = float(floor)
+    elif k == mv.size:
+        t = float(mv[-1]) * 2.0 + 1e-300  # nothing fires
+    else:
+        t = float(np.sqrt(mv[k - 1] * mv[k]))
+        if not t > mv[k - 1]:  # underflow of the product: the upper value still fires
+            t = float(mv[k])
+    n_wrong = int(err[k]) + fixed_wrong
+    pred = decide(psi, top, t)
+    n_fp, n_fn = errors(pred, ex_cls)
+    assert n_fp + n_fn == n_wrong, (n_fp, n_fn, n_wrong)
+    return t, (1.0 - n_wrong / n_ex if n_ex else 0.0), n_fp, n_fn
 
 
 def decide(psi: np.ndarray, top: np.ndarray, min_psi: float = 0.0) -> np.ndarray:

@@ -151,10 +151,11 @@ def run_task(task: Task, examples: ExampleSet, folds: np.ndarray, config: Learni
                     "best_iteration": lr.iteration, "seconds": round(seconds, 3),
                     "cpu_seconds": round(cpu, 3),
                     "ga_seconds": round(ga.seconds, 3),
+                    "min_psi": lr.min_psi,
                     "train": evaluate_rules(lr.rules, train, m.weights, m.aggregation,
-                                            config.min_psi),
+                                            lr.min_psi),
                     "test": evaluate_rules(lr.rules, test, m.weights, m.aggregation,
-                                           config.min_psi),
+                                           lr.min_psi),
                     "test_min_psi": evaluate_rules(lr.rules, test, m.weights, m.aggregation,
                                                    PROPOSED_MIN_PSI)})
     return out

@@ -29,7 +29,8 @@ from detection.qftr import RuleArrays, prepare_batch
 from learning.chromosome import domains_for, seed_rules, to_rules
 from learning.config import METHODS, LearningConfig, Method, parse_method
 from learning.errors import LearningError
-from learning.evaluation import (classify, dof_rows, evaluate_population, fitness_pop)
+from learning.evaluation import (best_threshold, classify, dof_rows, evaluate_population,
+                                 fitness_pop, soundness)
 from learning.examples import ExampleSet
 from learning.operators import breed, select
 from learning.selection import select_subset
@@ -51,6 +52,7 @@ class BestPopulation:
     dof: np.ndarray  # (R, n) on the training rows
     fitness_pop: float
     iteration: int
+    min_psi: float = 0.0  # the inference threshold fitness_pop was taken at
 
 
 @dataclass(eq=False)
@@ -87,12 +89,17 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
                                  "fitness_pop": {}}
         for inf in inferences:
             delta = st.confidence if inf[1] == "W" else np.ones(G.shape[0])
-            f, _, _ = fitness_pop(classify(D, C, delta, inf[0], config.min_psi), ex_cls)
+            t = config.min_psi
+            if config.learn_min_psi:
+                t, f, _, _ = best_threshold(*soundness(D, C, delta, inf[0]), ex_cls,
+                                            config.min_psi)
+            else:
+                f, _, _ = fitness_pop(classify(D, C, delta, inf[0], t), ex_cls)
             entry["fitness_pop"][inf] = f
             b = result.best.get(inf)
             if b is None or f > b.fitness_pop:
                 result.best[inf] = BestPopulation(G.copy(), C.copy(), fit.copy(),
-                                                  st.confidence.copy(), D, f, iteration)
+                                                  st.confidence.copy(), D, f, iteration, t)
         result.history.append(entry)
         if callback is not None:
             callback(entry)
@@ -141,6 +148,7 @@ class LearnedRules:
     fitness_pop: float  # on the training set, Eq. 27
     iteration: int  # the GA iteration of the best population
     ga_rules: int  # #R before the subset selection
+    min_psi: float = 0.0  # inference threshold (config.min_psi, or learned on training)
 
 
 def learn_methods(train: ExampleSet, methods: Sequence[str | Method], config: LearningConfig,
@@ -164,18 +172,25 @@ def learn_methods(train: ExampleSet, methods: Sequence[str | Method], config: Le
         b = ga.best[m.inference]
         keep = np.ones(b.genes.shape[0], bool)
         fit_pop = b.fitness_pop
+        t = b.min_psi
         if m.subset:
             mrng = np.random.default_rng([base, METHODS.index(m.name)])
             delta = b.confidence if m.weights == "W" else np.ones(b.genes.shape[0])
             keep, fit_pop = select_subset(b.dof, b.cls, delta, b.fitness, m.aggregation,
                                           train.cls, mrng, radius=config.radius_nbhood,
                                           max_restarts=config.max_restarts,
-                                          flips=config.ils_flips, min_psi=config.min_psi)
+                                          flips=config.ils_flips, min_psi=t)
+            if config.learn_min_psi and keep.any():  # the threshold of the kept rules
+                t2, f2, _, _ = best_threshold(*soundness(b.dof[keep], b.cls[keep],
+                                                         delta[keep], m.aggregation),
+                                              train.cls, config.min_psi)
+                if f2 > fit_pop + 1e-12:
+                    t, fit_pop = t2, f2
         idx = np.flatnonzero(keep)
         idx = idx[np.argsort(-b.fitness[idx], kind="stable")]
         out[m.name] = LearnedRules(m.name, to_rules(b.genes[idx], b.cls[idx], b.confidence[idx]),
                                    b.fitness[idx], float(fit_pop), b.iteration,
-                                   int(b.genes.shape[0]))
+                                   int(b.genes.shape[0]), float(t))
     return out, ga
 
 
@@ -261,7 +276,7 @@ class QFTRLearner:
             "training": {"n_ex": examples.n_ex, "rows": len(examples),
                          "fitness_pop": lr.fitness_pop,
                          "sources": examples.provenance.get("sources", [])}},
-            min_psi=cfg.min_psi)
+            min_psi=lr.min_psi)
         return self
 
     def _check_fitted(self) -> None:
@@ -277,7 +292,7 @@ class QFTRLearner:
             return np.zeros(len(examples), np.int64)
         pred, _, _ = infer(dof_matrix(self.rule_arrays_, examples.batch), self.rule_arrays_,
                            self.method_.weights, self.method_.aggregation,
-                           self.config_.min_psi)
+                           self.learned_.min_psi)
         return pred
 
     def score(self, examples: ExampleSet) -> float:

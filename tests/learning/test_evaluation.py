@@ -98,3 +98,48 @@ def test_fitness_pop_counts_as_design_says():
     f, n_fp, n_fn = fitness_pop(pred, ex)
     assert (n_fp, n_fn) == (2, 1)
     assert f == pytest.approx(1 - 3 / 4)
+
+
+def _best_threshold_reference(psi, top, ex_cls, floor):
+    """Brute force: every threshold among floor, the values of max ψ and midpoints."""
+    from learning.evaluation import decide
+    m = np.maximum(psi[1], psi[2])
+    vals = np.unique(np.concatenate([[floor], m[m >= floor]]))
+    cands = np.concatenate([vals, (vals[1:] + vals[:-1]) / 2, [vals[-1] * 2 + 1]])
+    return max(fitness_pop(decide(psi, top, t), ex_cls)[0] for t in cands if t >= floor)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_best_threshold_matches_brute_force(seed):
+    from learning.evaluation import best_threshold, decide, soundness
+    rng = np.random.default_rng(seed)
+    R, n = 7, 60
+    dof = np.where(rng.random((R, n)) < 0.3, rng.random((R, n)), 0.0)
+    dof[:, :5] = dof[:, 5:10]  # repeated columns: ties between rows
+    cls = rng.integers(1, 3, R)
+    delta = 10.0 ** -rng.integers(0, 6, R).astype(float)
+    ex = rng.integers(0, 3, n)
+    for agg in "MA":
+        psi, top = soundness(dof, cls, delta, agg)
+        np.testing.assert_array_equal(classify(dof, cls, delta, agg), decide(psi, top))
+        for floor in (0.0, 1e-3):
+            t, f, n_fp, n_fn = best_threshold(psi, top, ex, floor)
+            assert t >= floor
+            assert f == pytest.approx(_best_threshold_reference(psi, top, ex, floor))
+            assert (n_fp, n_fn) == errors(decide(psi, top, t), ex)
+            assert f >= fitness_pop(decide(psi, top, floor), ex)[0]
+
+
+def test_best_threshold_hand_made():
+    from learning.evaluation import best_threshold, soundness
+    # one mp rule; rows: positives with φ 0.9 and 0.5, negatives with φ 1e-4 and 0.01
+    ex = np.array([1, 1, 0, 0])
+    dof = np.array([[0.9, 0.5, 1e-4, 0.01]])
+    psi, top = soundness(dof, np.array([1]), np.ones(1), "A")
+    t, f, n_fp, n_fn = best_threshold(psi, top, ex)
+    assert t == pytest.approx(np.sqrt(0.01 * 0.5))  # inside the gap, geometric mean
+    assert (f, n_fp, n_fn) == (1.0, 0, 0)
+    # no gap to exploit: the paper's inference (threshold 0) is kept
+    t0, f0, _, _ = best_threshold(*soundness(np.array([[0.9, 0.5, 0.0, 0.0]]), np.array([1]),
+                                             np.ones(1), "A"), ex)
+    assert (t0, f0) == (0.0, 1.0)

@@ -107,3 +107,44 @@ def test_bad_input(data):
     with pytest.raises(LearningError, match="mix selection"):
         learn_methods(train, ["TAW", "UAW"], LearningConfig(), np.random.default_rng(0))
     assert parse_method("taw + s").name == "TAW+S"
+
+
+def test_learned_threshold_is_stored_and_used(data):
+    train, test = data
+    cfg = LearningConfig(max_iterations=8, population=40, learn_min_psi=True)
+    ln = QFTRLearner("TAW+S", random_state=3, config=cfg).fit(train)
+    t = ln.rules_.min_psi
+    assert t == ln.learned_.min_psi >= 0.0
+    from learning.ga import evaluate_rules
+    for ex in (train, test):
+        assert ln.score(ex) == pytest.approx(evaluate_rules(ln.rule_arrays_, ex, "W", "A", t)["correct"])
+    assert ln.score(train) == pytest.approx(100 * ln.fitness_pop_)
+    # the learned threshold is the best one for the training set: no fixed one does better
+    from learning.evaluation import dof_rows
+    for fixed in (0.0, 1e-6, 1e-3, 0.05, 0.5):
+        assert ln.score(train) >= evaluate_rules(ln.rule_arrays_, train, "W", "A", fixed)["correct"] - 1e-9
+    with pytest.raises(LearningError, match="learn_min_psi"):
+        LearningConfig(learn_min_psi=1)
+    with pytest.raises(LearningError, match="seed_fs"):
+        LearningConfig(seed_fs="square")
+
+
+def test_eq18_seeding_keeps_the_counted_side(data):
+    train, _ = data
+    cfg = LearningConfig(seed_fs="eq18")
+    G, C = seed_rules(train, cfg, domains_for(train, cfg))
+    pos = train.cls > 0
+    avg = train.average_pnew[pos]
+    mp, sp = C == 1, C == 2
+    np.testing.assert_allclose(G[mp, 14], avg[mp])
+    assert np.all(G[mp, 15:17] == 1.0)
+    np.testing.assert_allclose(G[sp, 15], avg[sp])
+    assert np.all(G[sp, 13:15] == 0.0)
+    assert np.all(np.diff(G[:, 13:17], axis=1) >= 0)
+    # every seeded rule covers its own example at least as well as the paper's triangle
+    tri, _ = seed_rules(train, LearningConfig(), domains_for(train, cfg))
+    ex = train.take(np.flatnonzero(pos))
+    d18 = np.diag(dof_rows(to_rules(G, C), ex.batch))
+    dtri = np.diag(dof_rows(to_rules(tri, C), ex.batch))
+    assert np.all(d18 >= dtri - 1e-12)
+    assert np.count_nonzero(d18 > 0) >= np.count_nonzero(dtri > 0)
