@@ -35,12 +35,17 @@ class JPDAResult:
     approximate_clusters: int = 0
 
 
-def association_weights(loglik: np.ndarray, inside: np.ndarray, p_detect: float,
+def association_weights(loglik: np.ndarray, inside: np.ndarray, p_detect: float | np.ndarray,
                         p_gate: float, clutter_density: float) -> tuple[np.ndarray, np.ndarray]:
-    """Weights ``w`` (T, M) (zero outside the gate) and ``w0`` (T,) of the joint-event probability."""
+    """Weights ``w`` (T, M) (zero outside the gate) and ``w0`` (T,) of the joint-event probability.
+
+    ``p_detect`` is one P_D for every track or one per track (T,) (e.g. lower for a track
+    predicted to be hidden behind a closer person).
+    """
+    pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (loglik.shape[0],))
     with np.errstate(over="ignore"):
-        w = np.where(inside, p_detect * np.exp(loglik) / clutter_density, 0.0)
-    w0 = np.full(loglik.shape[0], 1.0 - p_detect * p_gate)
+        w = np.where(inside, pd[:, None] * np.exp(loglik) / clutter_density, 0.0)
+    w0 = 1.0 - pd * p_gate
     return w, w0
 
 
@@ -78,7 +83,15 @@ def event_count(w: np.ndarray) -> float:
 
 
 def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact JPDA marginals of one cluster by depth-first enumeration of its joint events.
+    """Exact JPDA marginals of one cluster: the sum over all its joint events.
+
+    The sum is organised as a dynamic programme over the tracks in order, with the set of
+    candidates already taken as the state (a bit mask): ``F_t(S)`` sums the weights of the
+    partial events of tracks ``< t`` that use exactly the candidates ``S``, ``G_t(S)`` those
+    of tracks ``≥ t`` that avoid ``S``; then ``β_t0 ∝ Σ_S F_t(S) w_t0 G_{t+1}(S)`` and
+    ``β_tj ∝ Σ_{S ∌ j} F_t(S) w_tj G_{t+1}(S ∪ {j})`` — the same numbers as enumerating
+    every event, at a cost that grows with the reachable candidate sets instead of the
+    events. A single track needs no programme: ``β ∝ (w_t0, w_t1, …)``.
 
     Parameters
     ----------
@@ -89,37 +102,52 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     beta (t, m), beta0 (t,), rows summing to 1.
     """
     t_n, m_n = w.shape
-    options = [np.flatnonzero(w[t] > 0) for t in range(t_n)]
-    beta = np.zeros((t_n, m_n))
-    beta0 = np.zeros(t_n)
-    choice = [-1] * t_n
-    used = np.zeros(m_n, bool)
     # Scale the weights per track so that products stay in range.
     scale = np.maximum(w0, w.max(axis=1) if m_n else w0)
     ws, w0s = w / scale[:, None], w0 / scale
-    total = 0.0
+    if t_n == 1:
+        total = w0s[0] + ws[0].sum()
+        return ws / total, w0s / total
+    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(ws[t] > 0)]
+               for t in range(t_n)]
+    miss = [float(v) for v in w0s]
+    forward: list[dict[int, float]] = [{0: 1.0}]
+    for t in range(t_n):
+        nxt: dict[int, float] = {}
+        for mask, p in forward[t].items():
+            nxt[mask] = nxt.get(mask, 0.0) + p * miss[t]
+            for _, wt, bit in options[t]:
+                if not mask & bit:
+                    k = mask | bit
+                    nxt[k] = nxt.get(k, 0.0) + p * wt
+        forward.append(nxt)
+    backward: list[dict[int, float]] = [{} for _ in range(t_n + 1)]
 
-    def rec(t: int, p: float) -> None:
-        nonlocal total
+    def g(t: int, mask: int) -> float:
         if t == t_n:
-            total += p
-            for k, c in enumerate(choice):
-                if c < 0:
-                    beta0[k] += p
-                else:
-                    beta[k, c] += p
-            return
-        choice[t] = -1
-        rec(t + 1, p * w0s[t])
-        for j in options[t]:
-            if not used[j]:
-                used[j] = True
-                choice[t] = int(j)
-                rec(t + 1, p * ws[t, j])
-                used[j] = False
-        choice[t] = -1
+            return 1.0
+        memo = backward[t]
+        v = memo.get(mask)
+        if v is None:
+            v = miss[t] * g(t + 1, mask)
+            for _, wt, bit in options[t]:
+                if not mask & bit:
+                    v += wt * g(t + 1, mask | bit)
+            memo[mask] = v
+        return v
 
-    rec(0, 1.0)
+    total = g(0, 0)
+    beta = np.zeros((t_n, m_n))
+    beta0 = np.zeros(t_n)
+    for t in range(t_n):
+        b0 = 0.0
+        row = beta[t]
+        for mask, p in forward[t].items():
+            b0 += p * miss[t] * g(t + 1, mask)
+            for j, wt, bit in options[t]:
+                if not mask & bit:
+                    row[j] += p * wt * g(t + 1, mask | bit)
+        beta0[t] = b0
     return beta / total, beta0 / total
 
 

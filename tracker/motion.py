@@ -19,32 +19,56 @@ vectors: every ``z`` goes in as ``z.reshape(-1, 1)``.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from typing import Sequence
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-__all__ = ["H", "cv_model", "static_model", "pda_update", "repair_covariance", "CVMotion",
+__all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
+           "repair_covariances", "repair_motions", "update_pda_many", "CVMotion",
            "IMMMotion", "make_motion"]
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 _LOG2PI = math.log(2 * math.pi)
 
 
-def cv_model(dt: float, accel_sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Constant-velocity transition ``F`` and discrete white-noise acceleration ``Q``."""
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
+@lru_cache(maxsize=64)
+def _cv_model(dt: float, accel_sigma: float) -> tuple[np.ndarray, np.ndarray]:
     F = np.eye(4)
     F[0, 2] = F[1, 3] = dt
     Q = Q_discrete_white_noise(dim=2, dt=dt, var=accel_sigma ** 2, block_size=2,
                                order_by_dim=False)
-    return F, Q
+    return _frozen(F, Q)  # type: ignore[return-value]
+
+
+def cv_model(dt: float, accel_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity transition ``F`` and discrete white-noise acceleration ``Q``.
+
+    Cached per ``(dt, accel_sigma)`` (every track of a frame shares one step length): the
+    arrays are read-only.
+    """
+    return _cv_model(float(dt), float(accel_sigma))
+
+
+@lru_cache(maxsize=64)
+def _static_model(dt: float, static_sigma: float, speed_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    F = np.diag([1.0, 1.0, 0.0, 0.0])
+    Q = np.diag([static_sigma ** 2 * dt, static_sigma ** 2 * dt, speed_sigma ** 2, speed_sigma ** 2])
+    return _frozen(F, Q)  # type: ignore[return-value]
 
 
 def static_model(dt: float, static_sigma: float, speed_sigma: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """Near-constant-position transition: position random walk, velocity reset to ~0."""
-    F = np.diag([1.0, 1.0, 0.0, 0.0])
-    Q = np.diag([static_sigma ** 2 * dt, static_sigma ** 2 * dt, speed_sigma ** 2, speed_sigma ** 2])
-    return F, Q
+    """Near-constant-position transition: position random walk, velocity reset to ~0
+    (cached, read-only arrays)."""
+    return _static_model(float(dt), float(static_sigma), float(speed_sigma))
 
 
 def repair_covariance(P: np.ndarray, min_eigenvalue: float = 1e-9) -> tuple[np.ndarray, bool]:
@@ -57,18 +81,48 @@ def repair_covariance(P: np.ndarray, min_eigenvalue: float = 1e-9) -> tuple[np.n
     """
     if not np.all(np.isfinite(P)):
         return P, False
-    scale = max(float(np.max(np.abs(P))), 1e-300)
-    if np.max(np.abs(P - P.T)) <= 1e-9 * scale:
-        try:
-            np.linalg.cholesky(P)
-            return P, False
-        except np.linalg.LinAlgError:
-            pass
+    if _spd(P[None])[0]:
+        return P, False
     S = 0.5 * (P + P.T)
     w, V = np.linalg.eigh(S)
     floor = max(min_eigenvalue, 1e-12 * float(max(w.max(), 0.0)))
     w = np.maximum(w, floor)
     return (V * w) @ V.T, True
+
+
+def _spd(Ps: np.ndarray) -> np.ndarray:
+    """Which of the stacked matrices ``Ps`` (K, n, n) pass the test of :func:`repair_covariance`
+    (finite, symmetric to 1e-9 relative, Cholesky succeeds); one LAPACK call when all pass."""
+    scale = np.maximum(np.abs(Ps).max(axis=(1, 2)), 1e-300)
+    ok = np.abs(Ps - Ps.transpose(0, 2, 1)).max(axis=(1, 2)) <= 1e-9 * scale
+    ok &= np.isfinite(scale)
+    if ok.all():
+        try:
+            np.linalg.cholesky(Ps)
+            return ok
+        except np.linalg.LinAlgError:
+            pass
+    for k in np.flatnonzero(ok):
+        try:
+            np.linalg.cholesky(Ps[k])
+        except np.linalg.LinAlgError:
+            ok[k] = False
+    return ok
+
+
+def repair_covariances(Ps: np.ndarray, min_eigenvalue: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`repair_covariance` of a stack (K, n, n): the repaired stack and a changed mask (K,).
+
+    The cheap test (one batched Cholesky) runs first; only failing matrices are repaired.
+    """
+    ok = _spd(Ps)
+    changed = np.zeros(len(Ps), bool)
+    if ok.all():
+        return Ps, changed
+    out = Ps.copy()
+    for k in np.flatnonzero(~ok):
+        out[k], changed[k] = repair_covariance(Ps[k], min_eigenvalue)
+    return out, changed
 
 
 def pda_update(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
@@ -87,29 +141,126 @@ def pda_update(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
     (m,). The posterior is the mixture ``β₀·N(x, P) + Σ β_j N(x_j, P_j)`` (x_j, P_j the
     Kalman posterior of measurement j, Joseph form) reduced to its mean and covariance.
     """
-    m = len(zs)
-    if m == 0:
+    if len(zs) == 0:
         return x.copy(), P.copy(), np.empty(0)
-    PHt = P[:, :2]  # P Hᵀ
-    S = P[None, :2, :2] + Rs  # (m, 2, 2)
-    Sinv = np.linalg.inv(S)
-    K = PHt[None] @ Sinv  # (m, 4, 2)
-    y = zs - x[:2]  # (m, 2)
-    xs = x[None] + np.einsum("mij,mj->mi", K, y)  # (m, 4)
-    IKH = np.eye(4)[None] - K @ H[None]
-    Ps = IKH @ P[None] @ IKH.transpose(0, 2, 1) + K @ Rs @ K.transpose(0, 2, 1)
+    xs, Ps, loglik = pda_update_batch(x[None], P[None], zs, Rs, beta0, betas)
+    return xs[0], Ps[0], loglik[0]
+
+
+def pda_update_batch(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
+                     beta0: float, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`pda_update` of K Gaussians at once (e.g. the modes of one IMM) with the same
+    measurements and association probabilities: x (K, 4), P (K, 4, 4) → x_post (K, 4),
+    P_post (K, 4, 4), loglik (K, m)."""
+    K, m = len(x), len(zs)
+    if m == 0:
+        return x.copy(), P.copy(), np.empty((K, 0))
     w = np.concatenate(([beta0], betas))
-    w = w / w.sum()
-    X = np.concatenate((x[None], xs))
-    Pc = np.concatenate((P[None], Ps))
-    x_post = w @ X
-    dX = X - x_post
-    P_post = np.einsum("k,kij->ij", w, Pc) + np.einsum("k,ki,kj->ij", w, dX, dX)
-    P_post = 0.5 * (P_post + P_post.T)
-    det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
-    d2 = np.einsum("mi,mij,mj->m", y, Sinv, y)
+    return _pda(x, P, np.broadcast_to(zs, (K, m, 2)), np.broadcast_to(Rs, (K, m, 2, 2)),
+                np.broadcast_to(w / w.sum(), (K, m + 1)))
+
+
+def _pda(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
+         w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PDA update of N Gaussians x (N, 4), P (N, 4, 4), each with its own measurements
+    zs (N, m, 2), Rs (N, m, 2, 2) and normalised weights w (N, m + 1) (missed first; a
+    zero weight pads a short measurement list)."""
+    S = P[:, None, :2, :2] + Rs  # (N, m, 2, 2)
+    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
+    det = a * d - b * c
+    Sinv = np.empty_like(S)
+    Sinv[..., 0, 0], Sinv[..., 1, 1] = d / det, a / det
+    Sinv[..., 0, 1], Sinv[..., 1, 0] = -b / det, -c / det
+    K_gain = P[:, None, :, :2] @ Sinv  # (N, m, 4, 2) = P Hᵀ S⁻¹
+    y = zs - x[:, None, :2]  # (N, m, 2)
+    xs = x[:, None] + (K_gain @ y[..., None])[..., 0]  # (N, m, 4)
+    IKH = np.broadcast_to(np.eye(4), K_gain.shape[:2] + (4, 4)).copy()
+    IKH[..., :2] -= K_gain
+    Ps = IKH @ P[:, None] @ IKH.swapaxes(-1, -2) + K_gain @ Rs @ K_gain.swapaxes(-1, -2)
+    X = np.concatenate((x[:, None], xs), axis=1)  # (N, m+1, 4)
+    Pc = np.concatenate((P[:, None], Ps), axis=1)
+    x_post = np.einsum("Nk,Nki->Ni", w, X)
+    dX = X - x_post[:, None]
+    P_post = np.einsum("Nk,Nkij->Nij", w, Pc) + np.einsum("Nk,Nki,Nkj->Nij", w, dX, dX)
+    P_post = 0.5 * (P_post + P_post.swapaxes(-1, -2))
+    y0, y1 = y[..., 0], y[..., 1]
+    d2 = (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det
     loglik = -0.5 * d2 - 0.5 * np.log(det) - _LOG2PI
     return x_post, P_post, loglik
+
+
+def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, Rs: np.ndarray,
+                    beta0: np.ndarray, betas: np.ndarray, loglik_combined: np.ndarray) -> None:
+    """The JPDA update (:meth:`IMMMotion.update_pda` / :meth:`CVMotion.update_pda`) of many
+    tracks in one vectorised pass, without the covariance repair (call :func:`repair_motions`).
+
+    Parameters
+    ----------
+    motions : T motion models, all of one class.
+    zs : (T, m, 2), Rs : (T, m, 2, 2) each track's candidates, padded to a common m with
+    weight 0; beta0 : (T,); betas : (T, m) (0 on padding); loglik_combined : (T, m) the
+    log-likelihoods under each track's combined prediction (the gate's), any finite value
+    on padding.
+    """
+    T, m = betas.shape
+    if T == 0:
+        return
+    w = np.concatenate((beta0[:, None], betas), axis=1)
+    w = w / w.sum(axis=1, keepdims=True)
+    if isinstance(motions[0], CVMotion):
+        if m:
+            X = np.array([mo.kf.x[:, 0] for mo in motions])
+            P = np.array([mo.kf.P for mo in motions])
+            xp, Pp, _ = _pda(X, P, zs, Rs, w)
+            for k in np.flatnonzero((betas > 0).any(axis=1)):
+                mo = motions[k]
+                mo.kf.x = xp[k].reshape(-1, 1)
+                mo.kf.P = Pp[k]
+        return
+    cbar = np.array([mo.imm.cbar for mo in motions])  # (T, 2)
+    if m:
+        X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions]).reshape(2 * T, 4)
+        P = np.array([(mo.cv.P, mo.static.P) for mo in motions]).reshape(2 * T, 4, 4)
+        xp, Pp, loglik = _pda(X, P, np.repeat(zs, 2, axis=0), np.repeat(Rs, 2, axis=0),
+                              np.repeat(w, 2, axis=0))
+        with np.errstate(divide="ignore"):
+            log_b0 = np.log(beta0)
+            log_b = np.log(betas)
+        terms = np.concatenate((np.repeat(log_b0, 2)[:, None],
+                                np.repeat(log_b, 2, axis=0) + loglik
+                                - np.repeat(loglik_combined, 2, axis=0)), axis=1)
+        top = terms.max(axis=1)
+        finite = np.isfinite(top)
+        safe = np.where(finite, top, 0.0)
+        with np.errstate(invalid="ignore"):
+            logL = np.where(finite, safe + np.log(np.exp(terms - safe[:, None]).sum(axis=1)), 0.0)
+        logL = logL.reshape(T, 2)
+        mu = cbar * np.exp(logL - logL.max(axis=1, keepdims=True))
+    else:
+        mu = cbar.copy()
+    mu /= mu.sum(axis=1, keepdims=True)
+    has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
+    for k, mo in enumerate(motions):
+        if has[k]:
+            mo.cv.x, mo.static.x = xp[2 * k].reshape(-1, 1), xp[2 * k + 1].reshape(-1, 1)
+            mo.cv.P, mo.static.P = Pp[2 * k], Pp[2 * k + 1]
+        mo.imm.mu = mu[k]
+        mo.imm._compute_mixing_probabilities()
+        mo.imm._compute_state_estimate()
+        mo.imm.x_post = mo.imm.x.copy()
+        mo.imm.P_post = mo.imm.P.copy()
+        mo.observed = bool(beta0[k] < 0.5)
+
+
+@lru_cache(maxsize=64)
+def _mode_transition(rate: float, dt: float) -> np.ndarray:
+    """IMM mode transition matrix for one step (read-only, cached)."""
+    p = 1.0 - math.exp(-rate * dt)
+    p = min(max(p, 1e-6), 0.5)
+    return _frozen(np.array([[1 - p, p], [p, 1 - p]]))[0]
+
+
+_EYE2 = _frozen(np.eye(2))[0]
 
 
 def _new_kf(z: np.ndarray, R: np.ndarray, speed_sigma: float) -> KalmanFilter:
@@ -143,27 +294,37 @@ class CVMotion:
     def p_cv(self) -> float:
         return float("nan")
 
-    def predict(self, dt: float) -> None:
+    def predict(self, dt: float, repair: bool = True) -> None:
         F, Q = cv_model(dt, self.accel_sigma)
         self.kf.predict(F=F, Q=Q)
-        self._repair()
+        if repair:
+            self._repair()
 
-    def update(self, z: np.ndarray, R: np.ndarray) -> None:
+    def update(self, z: np.ndarray, R: np.ndarray, repair: bool = True) -> None:
         self.kf.update(np.asarray(z, dtype=np.float64).reshape(-1, 1), R=R)
-        self._repair()
+        if repair:
+            self._repair()
 
     def update_pda(self, zs: np.ndarray, Rs: np.ndarray, beta0: float, betas: np.ndarray,
-                   loglik_combined: np.ndarray | None = None) -> None:
+                   loglik_combined: np.ndarray | None = None, repair: bool = True) -> None:
         x, P, _ = pda_update(self.x, self.kf.P, zs, Rs, beta0, betas)
         self.kf.x = x.reshape(-1, 1)
         self.kf.P = P
-        self._repair()
+        if repair:
+            self._repair()
 
     def _repair(self) -> None:
-        P, changed = repair_covariance(self.kf.P)
-        if changed:
-            self.kf.P = P
-            self.repaired = True
+        repair_motions([self])
+
+    def covariances(self) -> list[np.ndarray]:
+        """The covariances the repair watches (the filter's)."""
+        return [self.kf.P]
+
+    def set_covariance(self, k: int, P: np.ndarray) -> None:
+        self.kf.P = P
+
+    def finish_repair(self) -> None:
+        pass
 
 
 class IMMMotion:
@@ -189,9 +350,7 @@ class IMMMotion:
 
 
     def _transition(self, dt: float) -> np.ndarray:
-        p = 1.0 - math.exp(-self.rate * dt)
-        p = min(max(p, 1e-6), 0.5)
-        return np.array([[1 - p, p], [p, 1 - p]])
+        return _mode_transition(float(self.rate), float(dt))
 
     @property
     def x(self) -> np.ndarray:
@@ -205,64 +364,97 @@ class IMMMotion:
     def p_cv(self) -> float:
         return float(self.imm.mu[0])
 
-    def predict(self, dt: float) -> None:
+    def predict(self, dt: float, repair: bool = True) -> None:
         """IMM prediction; after an unobserved frame the modes do not switch (a coasting
-        track keeps walking at its speed instead of drifting towards the static mode)."""
-        self.imm.M = self._transition(dt) if self.observed else np.eye(2)
+        track keeps walking at its speed instead of drifting towards the static mode).
+        With ``repair=False`` the caller repairs the covariances (:func:`repair_motions`)."""
+        self.imm.M = self._transition(dt) if self.observed else _EYE2
         self.imm._compute_mixing_probabilities()  # filterpy caches cbar/omega from M
         self.cv.F, self.cv.Q = cv_model(dt, self.accel_sigma)
         self.static.F, self.static.Q = static_model(dt, self.static_sigma)
         self.imm.predict()
-        self._repair()
+        if repair:
+            self._repair()
 
-    def update(self, z: np.ndarray, R: np.ndarray) -> None:
+    def update(self, z: np.ndarray, R: np.ndarray, repair: bool = True) -> None:
         for f in (self.cv, self.static):
             f.R = R
         self.imm.update(np.asarray(z, dtype=np.float64).reshape(-1, 1))
         self.observed = True
-        self._repair()
+        if repair:
+            self._repair()
 
     def update_pda(self, zs: np.ndarray, Rs: np.ndarray, beta0: float, betas: np.ndarray,
-                   loglik_combined: np.ndarray | None = None) -> None:
+                   loglik_combined: np.ndarray | None = None, repair: bool = True) -> None:
         """JPDA update of every mode with the same association probabilities (IMM-JPDA).
 
         The mode likelihood is ``Λ_r = β₀ + Σ_j β_j N_r(z_j) / N(z_j)``, with ``N_r`` the
         likelihood under mode r and ``N`` under the combined prediction the β's came from:
         with one sure measurement it is the plain IMM likelihood, with none it is flat.
         """
-        if loglik_combined is None:
-            _, _, loglik_combined = pda_update(self.x, self.imm.P, zs, Rs, beta0, betas)
-        logL = np.empty(2)
-        for r, f in enumerate((self.cv, self.static)):
-            x, P, loglik = pda_update(f.x[:, 0], f.P, zs, Rs, beta0, betas)
-            f.x = x.reshape(-1, 1)
-            f.P = P
+        cv, st = self.cv, self.static
+        if len(zs):
+            if loglik_combined is None:
+                _, _, loglik_combined = pda_update(self.x, self.imm.P, zs, Rs, beta0, betas)
+            xs, Ps, loglik = pda_update_batch(np.stack((cv.x[:, 0], st.x[:, 0])),
+                                              np.stack((cv.P, st.P)), zs, Rs, beta0, betas)
+            cv.x, st.x = xs[0].reshape(-1, 1), xs[1].reshape(-1, 1)
+            cv.P, st.P = Ps[0], Ps[1]
             with np.errstate(divide="ignore"):
-                terms = np.concatenate(([math.log(beta0) if beta0 > 0 else -np.inf],
-                                        np.log(betas) + loglik - loglik_combined))
-            top = terms.max()
-            logL[r] = top + math.log(np.exp(terms - top).sum()) if np.isfinite(top) else 0.0
-        mu = self.imm.cbar * np.exp(logL - logL.max())
+                terms = np.concatenate((np.full((2, 1), math.log(beta0) if beta0 > 0 else -np.inf),
+                                        np.log(betas)[None] + loglik - loglik_combined[None]),
+                                       axis=1)
+            top = terms.max(axis=1)
+            finite = np.isfinite(top)
+            safe = np.where(finite, top, 0.0)
+            logL = np.where(finite, safe + np.log(np.exp(terms - safe[:, None]).sum(axis=1)), 0.0)
+            mu = self.imm.cbar * np.exp(logL - logL.max())
+        else:  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
+            mu = self.imm.cbar.copy()
         self.imm.mu = mu / mu.sum()
         self.imm._compute_mixing_probabilities()
         self.imm._compute_state_estimate()
         self.imm.x_post = self.imm.x.copy()
         self.imm.P_post = self.imm.P.copy()
         self.observed = beta0 < 0.5
-        self._repair()
+        if repair:
+            self._repair()
 
     def _repair(self) -> None:
-        for f in (self.cv, self.static):
-            P, changed = repair_covariance(f.P)
-            if changed:
-                f.P = P
-                self.repaired = True
-        P, changed = repair_covariance(self.imm.P)
-        if changed:
+        repair_motions([self])
+
+    def covariances(self) -> list[np.ndarray]:
+        """The covariances the repair watches: each mode's and the combined one."""
+        return [self.cv.P, self.static.P, self.imm.P]
+
+    def set_covariance(self, k: int, P: np.ndarray) -> None:
+        if k == 2:
             self.imm.P = P
-            self.repaired = True
+        else:
+            (self.cv, self.static)[k].P = P
+
+    def finish_repair(self) -> None:
         mu = np.clip(self.imm.mu, 1e-6, 1.0)  # keep both modes alive
         self.imm.mu = mu / mu.sum()
+
+
+def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
+    """Repair the covariances of many tracks' motion models at once (:func:`repair_covariances`:
+    one batched Cholesky test, eigenvalue clipping only where it fails); flags ``repaired``."""
+    if not motions:
+        return
+    mats = [m.covariances() for m in motions]
+    fixed, changed = repair_covariances(np.stack([P for ms in mats for P in ms]))
+    if changed.any():
+        k = 0
+        for m, ms in zip(motions, mats):
+            for i in range(len(ms)):
+                if changed[k]:
+                    m.set_covariance(i, fixed[k])
+                    m.repaired = True
+                k += 1
+    for m in motions:
+        m.finish_repair()
 
 
 def make_motion(z: np.ndarray, R: np.ndarray, *, motion_model: str, accel_sigma: float,

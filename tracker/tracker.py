@@ -16,6 +16,7 @@ from tracker.config import TrackerConfig
 from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.legs import leg_covariances, person_candidates
+from tracker.motion import repair_motions, update_pda_many
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
@@ -57,12 +58,12 @@ class MultiTargetTracker:
         self.events = []
         legs, dt = self._check(measurements, stamp)      # validate at the boundary
         for track in self._tracks:                       # predict to this stamp
-            track.motion.predict(dt)
+            track.motion.predict(dt, repair=False)
+        repair_motions([t.motion for t in self._tracks])  # one batched SPD test
         candidates = self._candidates(legs)              # legs -> person candidates
         g = self._gate(candidates)                       # Mahalanobis χ² gate
         beta, beta0, assigned = self._associate(g)       # JPDA marginals or GNN pairs
-        for t, track in enumerate(self._tracks):         # update or coast
-            self._update(track, t, candidates, legs, g, beta, beta0, assigned, dt, stamp)
+        self._update_all(candidates, legs, g, beta, beta0, assigned, dt, stamp)  # or coast
         self._delete(candidates, sensor)                 # misses, covariance, duplicates
         self._initiate(candidates, legs, beta, assigned, stamp)  # unexplained candidates
         self._stamp = stamp
@@ -150,38 +151,67 @@ class MultiTargetTracker:
                                "by belief propagation")
         return result.beta, result.beta0, np.full(T, -1, dtype=np.intp)
 
-    def _update(self, track: TrackState, t: int, candidates: list[PersonCandidate],
-                legs: list[LegMeasurement], g: Gate, beta: np.ndarray, beta0: np.ndarray,
-                assigned: np.ndarray, dt: float, stamp: float) -> None:
+    def _update_all(self, candidates: list[PersonCandidate], legs: list[LegMeasurement], g: Gate,
+                    beta: np.ndarray, beta0: np.ndarray, assigned: np.ndarray, dt: float,
+                    stamp: float) -> None:
+        """Update every track (GNN: filterpy's own update; JPDA: one vectorised PDA pass over
+        all tracks, :func:`tracker.motion.update_pda_many`), then count hits and votes."""
         c = self.config
-        track.stamp = stamp
-        track.flags = []
+        T = len(self._tracks)
+        if T == 0:
+            return
+        used_all: list[list[int]] = []
+        hits: list[bool] = []
+        votes: list[tuple[float, float]] = []
         if c.association == "gnn":
-            j = int(assigned[t])
-            hit = j >= 0
-            if hit:
-                track.motion.update(candidates[j].z, candidates[j].R)
-                used = [j]
-                vm, vs = candidates[j].votes_moving, candidates[j].votes_static
-            else:  # coast: no measurement (still repairs the covariance, holds the modes)
-                track.motion.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
-                used, vm, vs = [], 0.0, 0.0
+            for t, track in enumerate(self._tracks):
+                j = int(assigned[t])
+                if j >= 0:
+                    track.motion.update(candidates[j].z, candidates[j].R, repair=False)
+                    used_all.append([j])
+                    votes.append((candidates[j].votes_moving, candidates[j].votes_static))
+                else:  # coast: no measurement (holds the modes)
+                    track.motion.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0,
+                                            np.empty(0), repair=False)
+                    used_all.append([])
+                    votes.append((0.0, 0.0))
+                hits.append(j >= 0)
         else:
-            js = np.flatnonzero(beta[t] > 1e-9)
-            b = beta[t, js]
-            if len(js):
-                track.motion.update_pda(np.array([candidates[j].z for j in js]),
-                                        np.array([candidates[j].R for j in js]),
-                                        float(beta0[t]), b, g.loglik[t, js])
-            else:
-                track.motion.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
-            hit = 1.0 - float(beta0[t]) >= c.hit_probability
-            used = [int(js[np.argmax(b)])] if hit else []
-            vm = float(sum(bj * candidates[j].votes_moving for j, bj in zip(js, b)))
-            vs = float(sum(bj * candidates[j].votes_static for j, bj in zip(js, b)))
-        track.legs = tuple(legs[i] for j in used for i in candidates[j].legs)
-        record_frame(track, hit, c)
-        fuse_votes(track, dt, vm, vs, c)
+            sel = [np.flatnonzero(beta[t] > 1e-9) for t in range(T)]
+            m = max((len(js) for js in sel), default=0)
+            zs = np.zeros((T, m, 2))
+            Rs = np.broadcast_to(np.eye(2), (T, m, 2, 2)).copy()
+            b = np.zeros((T, m))
+            ll = np.zeros((T, m))
+            b0 = np.ones(T)
+            for t, js in enumerate(sel):
+                k = len(js)
+                if k:
+                    zs[t, :k] = [candidates[j].z for j in js]
+                    Rs[t, :k] = [candidates[j].R for j in js]
+                    b[t, :k] = beta[t, js]
+                    ll[t, :k] = g.loglik[t, js]
+                    b0[t] = beta0[t]
+            groups: dict[type, list[int]] = {}
+            for t, track in enumerate(self._tracks):
+                groups.setdefault(type(track.motion), []).append(t)
+            for idx in groups.values():
+                update_pda_many([self._tracks[t].motion for t in idx], zs[idx], Rs[idx], b0[idx],
+                                b[idx], ll[idx])
+            for t, js in enumerate(sel):
+                bt = b[t, :len(js)]
+                hit = 1.0 - float(beta0[t]) >= c.hit_probability
+                hits.append(hit)
+                used_all.append([int(js[np.argmax(bt)])] if hit else [])
+                votes.append((float(sum(bj * candidates[j].votes_moving for j, bj in zip(js, bt))),
+                              float(sum(bj * candidates[j].votes_static for j, bj in zip(js, bt)))))
+        repair_motions([t.motion for t in self._tracks])
+        for track, used, hit, (vm, vs) in zip(self._tracks, used_all, hits, votes):
+            track.stamp = stamp
+            track.flags = []
+            track.legs = tuple(legs[i] for j in used for i in candidates[j].legs)
+            record_frame(track, hit, c)
+            fuse_votes(track, dt, vm, vs, c)
 
     def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None) -> None:
         c = self.config
