@@ -108,9 +108,15 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if t_n == 1:
         total = w0s[0] + ws[0].sum()
         return ws / total, w0s / total
-    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(ws[t] > 0)]
+    # A candidate gated by one track only never conflicts: it needs no bit, and a track's
+    # private candidates act as one option of summed weight (split back at the end), which
+    # folds into the "missed" weight of the programme.
+    gated = ws > 0
+    shared = gated.sum(axis=0) > 1
+    private = np.where(gated & ~shared[None, :], ws, 0.0).sum(axis=1)
+    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(gated[t] & shared)]
                for t in range(t_n)]
-    miss = [float(v) for v in w0s]
+    miss = [float(v) for v in w0s + private]
     forward: list[dict[int, float]] = [{0: 1.0}]
     for t in range(t_n):
         nxt: dict[int, float] = {}
@@ -147,7 +153,12 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             for j, wt, bit in options[t]:
                 if not mask & bit:
                     row[j] += p * wt * g(t + 1, mask | bit)
-        beta0[t] = b0
+        beta0[t] = b0  # missed or one of the private candidates
+        mine = gated[t] & ~shared
+        if private[t] > 0:
+            share = b0 / (w0s[t] + private[t])
+            row[mine] = share * ws[t, mine]
+            beta0[t] = share * w0s[t]
     return beta / total, beta0 / total
 
 

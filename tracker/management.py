@@ -124,7 +124,9 @@ def deletion_reason(track: TrackState, config: TrackerConfig) -> str | None:
     limit = config.max_misses_occluded if track.occluded else config.max_misses
     if track.misses >= limit:
         return f"{track.misses} misses" + (" (occluded)" if track.occluded else "")
-    sigma = math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2])[-1]), 0.0))
+    a, b, d = float(P[0, 0]), 0.5 * float(P[0, 1] + P[1, 0]), float(P[1, 1])
+    top = 0.5 * (a + d) + math.sqrt(0.25 * (a - d) ** 2 + b * b)  # largest eigenvalue (2×2)
+    sigma = math.sqrt(max(top, 0.0))
     if sigma > config.max_position_sigma:
         return f"position sigma {sigma:.2f} m"
     return None

@@ -27,7 +27,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
 __all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
-           "repair_covariances", "repair_motions", "update_pda_many", "CVMotion",
+           "repair_covariances", "repair_motions", "predict_many", "update_pda_many", "CVMotion",
            "IMMMotion", "make_motion"]
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
@@ -436,6 +436,54 @@ class IMMMotion:
     def finish_repair(self) -> None:
         mu = np.clip(self.imm.mu, 1e-6, 1.0)  # keep both modes alive
         self.imm.mu = mu / mu.sum()
+
+
+def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
+    """Predict many tracks to the same step ``dt``, without the covariance repair (call
+    :func:`repair_motions`).
+
+    For IMM tracks the mixing of :meth:`filterpy.kalman.IMMEstimator.predict` (mixing
+    probabilities ``ω_ij = M_ij μ_i / c̄_j``, mixed means and covariances) and its combined
+    estimate are computed for all tracks at once; each mode is still propagated by its
+    filterpy :meth:`KalmanFilter.predict`. Same numbers as :meth:`IMMMotion.predict`.
+    """
+    imms = [m for m in motions if isinstance(m, IMMMotion)]
+    for m in motions:
+        if not isinstance(m, IMMMotion):
+            m.predict(dt, repair=False)
+    if not imms:
+        return
+    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
+    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
+    cbar = np.einsum("ti,tij->tj", mu, M)
+    omega = M * mu[:, :, None] / cbar[:, None, :]
+    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
+    P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
+    Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
+    dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
+    Pm = np.einsum("tji,tjkl->tikl", omega, P) + np.einsum("tji,tijk,tijl->tikl", omega, dX, dX)
+    models = (cv_model(dt, imms[0].accel_sigma), static_model(dt, imms[0].static_sigma))
+    for k, m in enumerate(imms):
+        m.imm.M, m.imm.cbar, m.imm.omega = M[k], cbar[k], omega[k]
+        if m.accel_sigma != imms[0].accel_sigma or m.static_sigma != imms[0].static_sigma:
+            models_k = (cv_model(dt, m.accel_sigma), static_model(dt, m.static_sigma))
+        else:
+            models_k = models
+        for i, (f, (F, Q)) in enumerate(zip((m.cv, m.static), models_k)):
+            f.x = Xm[k, i].reshape(-1, 1)
+            f.P = Pm[k, i]
+            f.F, f.Q = F, Q
+            f.predict()
+    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])
+    P = np.array([(m.cv.P, m.static.P) for m in imms])
+    x = np.einsum("ti,tik->tk", mu, X)
+    d = X - x[:, None]
+    Pc = np.einsum("ti,tikl->tkl", mu, P) + np.einsum("ti,tik,til->tkl", mu, d, d)
+    for k, m in enumerate(imms):
+        m.imm.x = x[k].reshape(-1, 1)
+        m.imm.P = Pc[k]
+        m.imm.x_prior = m.imm.x.copy()
+        m.imm.P_prior = m.imm.P.copy()
 
 
 def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:

@@ -16,7 +16,7 @@ from tracker.config import TrackerConfig
 from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.legs import leg_covariances, person_candidates
-from tracker.motion import repair_motions, update_pda_many
+from tracker.motion import predict_many, repair_motions, update_pda_many
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
@@ -42,6 +42,7 @@ class MultiTargetTracker:
     def __init__(self, config: TrackerConfig | None = None):
         self.config = config or TrackerConfig()
         self._threshold = gate_threshold(self.config.gate_probability)
+        self._guide_threshold = gate_threshold(0.99)
         self._tracks: list[TrackState] = []
         self._next_id = 1
         self._stamp: float | None = None
@@ -57,8 +58,7 @@ class MultiTargetTracker:
         """
         self.events = []
         legs, dt = self._check(measurements, stamp)      # validate at the boundary
-        for track in self._tracks:                       # predict to this stamp
-            track.motion.predict(dt, repair=False)
+        predict_many([t.motion for t in self._tracks], dt)  # predict to this stamp
         repair_motions([t.motion for t in self._tracks])  # one batched SPD test
         candidates = self._candidates(legs)              # legs -> person candidates
         g = self._gate(candidates)                       # Mahalanobis χ² gate
@@ -123,7 +123,7 @@ class MultiTargetTracker:
         return person_candidates(legs, c.pairing_distance, c.pair_sigma, c.lone_sigma,
                                  centres=centres, covariances=covs, leg_spread=spread,
                                  penalty=penalty,
-                                 guide_threshold=gate_threshold(0.99),
+                                 guide_threshold=self._guide_threshold,
                                  max_separation=c.max_leg_separation)
 
     def _gate(self, candidates: list[PersonCandidate]) -> Gate:
