@@ -26,25 +26,38 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["ENGINES", "HAVE_NUMBA", "grid_update", "patch_max", "resolve_engine",
-           "scatter_patterns"]
+__all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
+           "patch_max", "pnew_summary", "resolve_engine", "saturated", "scatter_patterns"]
+
+CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
 
 try:
     import numba
     HAVE_NUMBA = True
+    _jit = numba.njit(cache=True, nogil=True)  # compiled on first call, cached on disk
 except ImportError:  # pragma: no cover - numba is a dependency; the numpy path remains
     numba = None
     HAVE_NUMBA = False
 
+    def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
+        return fn
 
+
+@_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
-                    table, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max):  # pragma: no cover - compiled
+                    table, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max, dirty, bit,
+                    sat):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
     ``mark`` (N·N uint8) holds, per cell, the token of the last scan that changed it; a cell is
     changed at most once per scan. ``table`` is the (n_ang, K) int32 traversal table of
     :func:`detection.grid.traversal_table`; ``ca``, ``sa`` its direction cosines/sines.
-    Returns the number of cells changed.
+    ``dirty`` (a uint64 bit mask per chunk of ``2**CHUNK_BITS`` consecutive flat cells) gets
+    ``bit`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
+    where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
+    (``max(l_min + l_free, l_min) = l_min``), so the walk skips it reading only the bitmap (N²/8
+    bytes, cache-resident) instead of the grid; kept up to date here. Returns the number of
+    cells changed.
     """
     nb = hits.shape[0]
     K = table.shape[1]
@@ -62,9 +75,14 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
             c = hi * N + hj
             if mark[c] != token:
                 mark[c] = token
-                v = flat[c] + lo
-                flat[c] = v if v < l_max else l_max
-                changed += 1
+                old = flat[c]
+                v = old + lo
+                v = v if v < l_max else l_max
+                if v != old:
+                    flat[c] = v
+                    dirty[c >> CHUNK_BITS] |= bit
+                    sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
+                    changed += 1
     scale = n_ang / (2.0 * math.pi)
     cbs = np.empty(nb)
     sbs = np.empty(nb)
@@ -116,14 +134,55 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                 kf = np.float64(k)
                 c = (np.int64(np.floor(0.5 + kf * cb)) * N + np.int64(np.floor(0.5 + kf * sb))
                      + base)
+                if (sat[c >> 3] >> (c & 7)) & 1:
+                    continue
                 if mark[c] != token:
                     mark[c] = token
-                    v = flat[c] + l_free
-                    flat[c] = v if v > l_min else l_min
-                    changed += 1
+                    old = flat[c]
+                    v = old + l_free
+                    v = v if v > l_min else l_min
+                    if v != old:
+                        flat[c] = v
+                        dirty[c >> CHUNK_BITS] |= bit
+                        if v == l_min:
+                            sat[c >> 3] |= np.uint8(1 << (c & 7))
+                        changed += 1
     return changed
 
 
+@_jit
+def _saturated_py(flat, l_min, sat):  # pragma: no cover - compiled
+    """The bitmap ``sat`` (bit c: ``sat[c >> 3] >> (c & 7)``) of the cells at ``l_min``."""
+    sat[:] = 0
+    for c in range(flat.shape[0]):
+        if flat[c] == l_min:
+            sat[c >> 3] |= np.uint8(1 << (c & 7))
+
+
+@_jit
+def _copy_dirty_py(dst, src, dirty, slot):  # pragma: no cover - compiled
+    """Prepare ring slot ``slot`` (flat float32 ``dst``) as a copy of the newest grid ``src``:
+    copy the chunks of ``2**CHUNK_BITS`` cells whose ``dirty`` bit mask (bit r: the update
+    that wrote slot r changed the chunk) has a bit other than ``slot``'s; then clear
+    ``slot``'s bits (its coming update sets them anew). Returns the chunks copied."""
+    C = dirty.shape[0]
+    n = dst.shape[0]
+    size = 1 << CHUNK_BITS
+    keep = ~(np.uint64(1) << np.uint64(slot))
+    copied = 0
+    for k in range(C):
+        d = dirty[k]
+        if d & keep:
+            lo = k * size
+            hi = min(lo + size, n)
+            for c in range(lo, hi):
+                dst[c] = src[c]
+            copied += 1
+        dirty[k] = d & keep
+    return copied
+
+
+@_jit
 def _patch_max_py(ring, slots, cells, W, out):  # pragma: no cover - compiled
     """``out[c, w, a] = max`` of ``ring[slots[a]]`` over the square of half-size ``w`` around
     local cell ``cells[c]`` (log-odds; the cells lie at least W inside the window).
@@ -154,6 +213,7 @@ def _patch_max_py(ring, slots, cells, W, out):  # pragma: no cover - compiled
                 out[c, w, a] = m
 
 
+@_jit
 def _scatter_patterns_py(values, inverse, n_points, out):  # pragma: no cover - compiled
     """``out[i, :, :A, h] = values[inverse[offset_i + h]]`` for every point h of segment i."""
     n = n_points.shape[0]
@@ -166,6 +226,151 @@ def _scatter_patterns_py(values, inverse, n_points, out):  # pragma: no cover - 
                 for a in range(A):
                     out[i, w, a, h] = values[u, w, a]
             p += 1
+
+
+@_jit
+def _candidate_cells_py(xy, beams, offsets, width, x, y, c, s, cell_size, i0, j0, N, margin,
+                        max_width, min_points, max_points, idmap):  # pragma: no cover - compiled
+    """The coarse size prefilter and the distinct grid cells of the candidates' points.
+
+    Segment ``m`` (beams ``beams[offsets[m]:offsets[m+1]]`` of the robot-frame points ``xy``)
+    is a candidate when every point's cell (world point ``(x + c·px − s·py, y + s·px + c·py)``,
+    as :func:`recordings.model.transform_points`) lies ``margin`` cells inside the window and
+    its width and point count are within bounds. Returns the candidate mask, the distinct
+    cells of the candidates' points (in order of first appearance) and, per candidate point,
+    its row in those cells. ``idmap`` (N·N int32, all −1) is left all −1.
+    """
+    M = offsets.shape[0] - 1
+    P = beams.shape[0]
+    cand = np.zeros(M, np.bool_)
+    cells = np.empty((P, 2), np.int64)
+    for m in range(M):
+        ok = True
+        for p in range(offsets[m], offsets[m + 1]):
+            b = beams[p]
+            px = xy[b, 0]
+            py = xy[b, 1]
+            wx = x + c * px - s * py
+            wy = y + s * px + c * py
+            ci = np.int64(np.floor(wx / cell_size)) - i0
+            cj = np.int64(np.floor(wy / cell_size)) - j0
+            cells[p, 0] = ci
+            cells[p, 1] = cj
+            if ci < margin or cj < margin or ci >= N - margin or cj >= N - margin:
+                ok = False
+        n = offsets[m + 1] - offsets[m]
+        cand[m] = ok and width[m] <= max_width and n >= min_points and n <= max_points
+    inverse = np.empty(P, np.int64)
+    ucells = np.empty((P, 2), np.int64)
+    q = 0
+    u = 0
+    for m in range(M):
+        if not cand[m]:
+            continue
+        for p in range(offsets[m], offsets[m + 1]):
+            f = cells[p, 0] * N + cells[p, 1]
+            if idmap[f] < 0:
+                idmap[f] = u
+                ucells[u, 0] = cells[p, 0]
+                ucells[u, 1] = cells[p, 1]
+                u += 1
+            inverse[q] = idmap[f]
+            q += 1
+    for k in range(u):
+        idmap[ucells[k, 0] * N + ucells[k, 1]] = -1
+    return cand, ucells[:u].copy(), inverse[:q].copy()
+
+
+@_jit
+def _pairwise_block(a, lo, n):  # pragma: no cover - compiled
+    """numpy's pairwise summation of ``a[lo:lo + n]`` for n <= 128: a plain loop below 8
+    elements, else 8 accumulators combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@_jit
+def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """The sum of ``a[lo:lo + n]`` in the order ``np.sum`` adds a contiguous axis: blocks of
+    at most 128 (:func:`_pairwise_block`), larger spans split at ``n2 = n//2 − (n//2) % 8`` and
+    the halves added (numpy recurses; this walks the same tree with explicit stacks)."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    los = np.empty(64, np.int64)
+    ns = np.empty(64, np.int64)
+    st = np.zeros(64, np.int64)
+    vals = np.empty(64)
+    sp = 0
+    vp = 0
+    los[0] = lo
+    ns[0] = n
+    while sp >= 0:
+        l0, m = los[sp], ns[sp]
+        if m <= 128:
+            vals[vp] = _pairwise_block(a, l0, m)
+            vp += 1
+            sp -= 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        if st[sp] == 0:
+            st[sp] = 1
+            sp += 1
+            los[sp], ns[sp], st[sp] = l0, n2, 0
+        elif st[sp] == 1:
+            st[sp] = 2
+            sp += 1
+            los[sp], ns[sp], st[sp] = l0 + n2, m - n2, 0
+        else:
+            vals[vp - 2] = vals[vp - 2] + vals[vp - 1]
+            vp -= 1
+            sp -= 1
+    return vals[0]
+
+
+@_jit
+def _summary_py(pnew, n_points, window, avg, lag):  # pragma: no cover - compiled
+    """Eq. 16–17 as :func:`detection.pnew.pnew_summary` (NaN padding summed as 0, in numpy's
+    order; lags without a reference grid skipped; the first maximising lag)."""
+    n, L, H = pnew.shape[0], pnew.shape[2], pnew.shape[3]
+    row = np.empty(H)
+    for i in range(n):
+        best = -math.inf
+        arg = -1
+        for j in range(L):
+            if math.isnan(pnew[i, window, j, 0]):
+                continue
+            for h in range(H):
+                v = pnew[i, window, j, h]
+                row[h] = 0.0 if math.isnan(v) else v
+            t = _pairwise_sum(row, 0, H)
+            if arg < 0 or t > best:
+                best = t
+                arg = j
+        if arg >= 0:
+            avg[i] = best / n_points[i]
+            lag[i] = arg + 1
 
 
 ENGINES = ("auto", "numba", "numpy")
@@ -183,39 +388,66 @@ def resolve_engine(engine: str) -> str:
     return engine
 
 
-_COMPILED: dict[str, Callable[..., Any]] = {}
-
-
-def _kernel(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-    if name not in _COMPILED:
-        if not HAVE_NUMBA:  # pragma: no cover
-            raise RuntimeError("numba is not installed")
-        _COMPILED[name] = numba.njit(cache=True, nogil=True)(fn)
-    return _COMPILED[name]
-
-
 def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndarray,
                 hits: np.ndarray, weak: np.ndarray, cell_size: float, free_margin: float,
                 grid_origin: tuple[int, int], n_cells: int, table: np.ndarray, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
-                l_max: float) -> int:
+                l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray) -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
 
     ``flat`` is the newest grid as a flat float32 view, ``mark`` a uint8 array of the same
     size, ``token`` (1..255) a value not in ``mark``. Returns the cells changed.
     """
     f32 = np.float32
-    return int(_kernel("grid_update", _grid_update_py)(
+    return int(_grid_update_py(
         flat, mark, np.uint8(token), origins, hits, weak.view(np.uint8), float(cell_size),
         float(free_margin), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
         np.int64(n_cells), table, np.int64(table.shape[0]), ca, sa, f32(l_free), f32(l_occ),
-        f32(l_occ_weak), f32(l_min), f32(l_max)))
+        f32(l_occ_weak), f32(l_min), f32(l_max), dirty, np.uint64(1) << np.uint64(slot), sat))
+
+
+def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
+    """Recompute the bitmap ``sat`` of the cells of a flat grid at ``l_min``."""
+    _saturated_py(flat, np.float32(l_min), sat)
+
+
+def copy_dirty(dst: np.ndarray, src: np.ndarray, dirty: np.ndarray, slot: int) -> int:
+    """Copy into ``dst`` (ring slot ``slot``) the chunks of ``src`` that the updates of the
+    other slots changed (``dirty`` uint64 bit masks, see ``_copy_dirty_py``)."""
+    return int(_copy_dirty_py(dst, src, dirty, np.int64(slot)))
+
+
+def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, width: np.ndarray,
+                    pose: tuple[float, float, float], cell_size: float,
+                    grid_origin: tuple[int, int], n_cells: int, margin: int, max_width: float,
+                    min_points: int, max_points: int,
+                    idmap: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(candidate mask (M,), distinct cells (u, 2), row of every candidate point) — see
+    ``_candidate_cells_py``."""
+    x, y, th = pose
+    return _candidate_cells_py(
+        np.ascontiguousarray(xy, np.float64), beams.astype(np.int64), offsets.astype(np.int64),
+        np.ascontiguousarray(width, np.float64), float(x), float(y), math.cos(th), math.sin(th),
+        float(cell_size), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
+        np.int64(n_cells), np.int64(margin), float(max_width), np.int64(min_points),
+        np.int64(max_points), idmap)
+
+
+def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """average_pnew (Eq. 16) and t_pnew (Eq. 17), as :func:`detection.pnew.pnew_summary`."""
+    n = pnew.shape[0]
+    avg = np.full(n, np.nan)
+    lag = np.full(n, np.nan)
+    if n and pnew.shape[3]:
+        _summary_py(pnew, np.asarray(n_points, np.int64), np.int64(window),
+                                        avg, lag)
+    return avg, lag
 
 
 def patch_max(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int) -> np.ndarray:
     """(n, W + 1, len(slots)) float32: max log-odds of every square of half-size w = 0..W."""
     out = np.empty((cells.shape[0], windows + 1, slots.shape[0]), np.float32)
-    _kernel("patch_max", _patch_max_py)(ring, slots.astype(np.int64), cells.astype(np.int64),
+    _patch_max_py(ring, slots.astype(np.int64), cells.astype(np.int64),
                                          np.int64(windows), out)
     return out
 
@@ -223,5 +455,5 @@ def patch_max(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: i
 def scatter_patterns(values: np.ndarray, inverse: np.ndarray, n_points: np.ndarray,
                      out: np.ndarray) -> None:
     """Copy per-cell values (u, W + 1, A) into the padded patterns ``out`` (n, W + 1, Λ, H)."""
-    _kernel("scatter_patterns", _scatter_patterns_py)(values, inverse.astype(np.int64),
+    _scatter_patterns_py(values, inverse.astype(np.int64),
                                                        n_points.astype(np.int64), out)

@@ -24,7 +24,8 @@ from detection.errors import DetectionError
 from detection.features import SegmentFeatures, segment_features
 from detection.grid import OccupancyGrids
 from detection.patterns import SegmentBatch
-from detection.pnew import pnew_summary, segment_patterns
+from detection import _kernels
+from detection.pnew import patterns_of_cells, pnew_summary, segment_patterns
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
@@ -112,6 +113,7 @@ class PeopleDetector:
         self.grids = OccupancyGrids(self.config, engine=engine)
         self.engine = self.grids.engine
         self._last_stamp: float | None = None
+        self._idmap: np.ndarray | None = None  # numba engine: cell -> row scratch (all -1)
         #: set to a dict to accumulate the CPU seconds of each stage of :meth:`detect`
         #: (``merge``, ``segments``, ``grid``, ``pnew``, ``classify``, ``records``; benchmarks)
         self.stage_times: dict[str, float] | None = None
@@ -173,20 +175,34 @@ class PeopleDetector:
             flags.append("no_valid_beam")
         lap("grid")
         # 4. candidates: coarse size prefilter, inside the grid window
-        point_world = transform_points(pose, scan.xy[segs.beams]) if len(segs) else np.zeros((0, 2))
-        point_cells = self.grids.local_cells(point_world)
-        inside = self.grids.inside(point_cells, margin=c.windows)
-        seg_inside = np.logical_and.reduceat(inside, segs.offsets[:-1]) if len(segs) else np.zeros(0, bool)
-        cand = (seg_inside & (feats.width <= c.candidate_max_width)
-                & (feats.n_points >= c.candidate_min_points)
-                & (feats.n_points <= c.candidate_max_points))
-        cand_idx = np.flatnonzero(cand).astype(np.int64)
         # 5. P_new patterns of the candidates (Eq. 1–3) and their summaries (Eq. 16–17)
-        owner_cand = np.repeat(cand, feats.n_points)
-        pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx], c.windows)
+        if self.engine == "numba":
+            if self._idmap is None:
+                self._idmap = np.full(self.grids.n_cells ** 2, -1, np.int32)
+            cand, ucells, inverse = _kernels.candidate_cells(
+                scan.xy, segs.beams, segs.offsets, feats.width, pose, self.grids.cell_size,
+                self.grids.origin, self.grids.n_cells, c.windows, c.candidate_max_width,
+                c.candidate_min_points, c.candidate_max_points, self._idmap)
+            cand_idx = np.flatnonzero(cand).astype(np.int64)
+            pnew = patterns_of_cells(self.grids, ucells, inverse, feats.n_points[cand_idx],
+                                     c.windows)
+        else:
+            point_world = (transform_points(pose, scan.xy[segs.beams]) if len(segs)
+                           else np.zeros((0, 2)))
+            point_cells = self.grids.local_cells(point_world)
+            inside = self.grids.inside(point_cells, margin=c.windows)
+            seg_inside = (np.logical_and.reduceat(inside, segs.offsets[:-1]) if len(segs)
+                          else np.zeros(0, bool))
+            cand = (seg_inside & (feats.width <= c.candidate_max_width)
+                    & (feats.n_points >= c.candidate_min_points)
+                    & (feats.n_points <= c.candidate_max_points))
+            cand_idx = np.flatnonzero(cand).astype(np.int64)
+            owner_cand = np.repeat(cand, feats.n_points)
+            pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx],
+                                    c.windows)
         batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
                                feats.width[cand_idx], pnew, cand_idx)
-        avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
+        avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window, self.engine)
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)

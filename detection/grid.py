@@ -166,12 +166,24 @@ class OccupancyGrids:
         # numba engine: per cell, the number of the last update that changed it
         self._mark = np.zeros(self.n_cells * self.n_cells if self.engine == "numba" else 0, np.uint8)
         self._token = 0
+        # numba engine: per chunk of cells, bit r set when the update that wrote ring slot r
+        # changed it; a new slot copies only the chunks changed since the grid it overwrites
+        # (all bits set: unknown, copy everything). More than 64 slots: plain full copies.
+        chunks = -(-self.n_cells * self.n_cells // (1 << _kernels.CHUNK_BITS))
+        self._track = self.engine == "numba" and self.lags + 1 <= 64
+        self._dirty = np.zeros(chunks if self.engine == "numba" else 0, np.uint64)
+        # numba engine: a bit per cell, set when the newest grid's cell is at l_min
+        self._sat = np.zeros(-(-self.n_cells ** 2 // 8) if self.engine == "numba" else 0, np.uint8)
+        self._sat_stale = False
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget every grid (all cells unknown); the next update starts a new history."""
         self._ring.fill(0.0)
+        self._dirty.fill(0)  # every slot holds the same (empty) grid
+        self._sat.fill(0)
+        self._sat_stale = False
         self._slot = 0
         self._count = 0  # grids stored since the last reset (current included)
         self._pose: tuple[float, float, float] | None = None
@@ -271,6 +283,8 @@ class OccupancyGrids:
         if math.hypot(x - cx, y - cy) <= self.config.recenter_distance:
             return
         di, dj = ci - i0, cj - j0
+        self._dirty.fill(np.iinfo(np.uint64).max)  # the slots' differences moved with the window
+        self._sat_stale = True
         if abs(di) >= n or abs(dj) >= n:
             self._ring.fill(0.0)
         else:
@@ -316,7 +330,13 @@ class OccupancyGrids:
         self._recenter(x, y)
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         if self._count:
-            self._ring[new] = self._ring[self._slot]
+            if self._track:
+                # slot ``new`` holds the grid Λ + 1 updates back: copy only what the other
+                # slots' updates changed since
+                _kernels.copy_dirty(self._ring[new].reshape(-1), self._ring[self._slot].reshape(-1),
+                                    self._dirty, new)
+            else:
+                self._ring[new] = self._ring[self._slot]
         self._slot = new
         self._count += 1
         self._pose = (x, y, th)
@@ -329,10 +349,14 @@ class OccupancyGrids:
                 self._mark.fill(0)
                 self._token = 1
             T, ca, sa = traversal_table(self.n_cells)
+            if self._sat_stale:
+                _kernels.saturated(flat, self.l_min, self._sat)
+                self._sat_stale = False
             _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
                                  self.cell_size, self.config.free_margin, self.origin,
                                  self.n_cells, T, ca, sa, self.l_free, self.l_occ,
-                                 self.l_occ_weak, self.l_min, self.l_max)
+                                 self.l_occ_weak, self.l_min, self.l_max, self._dirty,
+                                 new % 64, self._sat)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
@@ -357,6 +381,8 @@ class OccupancyGrids:
                                  f"({self.n_cells}, {self.n_cells})")
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
+        self._dirty.fill(np.iinfo(np.uint64).max)
+        self._sat_stale = True
         self._slot = new
         self._count += 1
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))

@@ -23,7 +23,7 @@ from detection import _kernels
 from detection.errors import DetectionError
 from detection.grid import OccupancyGrids, sigmoid
 
-__all__ = ["pnew_grid", "pnew_at_cells", "segment_patterns", "pnew_summary"]
+__all__ = ["pnew_grid", "pnew_at_cells", "patterns_of_cells", "segment_patterns", "pnew_summary"]
 
 
 def pnew_grid(p_now: np.ndarray, p_ref: np.ndarray, w: int) -> np.ndarray:
@@ -126,8 +126,7 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
     uniq, inverse = np.unique(flat, return_inverse=True)
     ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
     if grids.engine == "numba":
-        _kernels.scatter_patterns(pnew_at_cells(grids, ucells, W), inverse, n_points, out)
-        return out
+        return patterns_of_cells(grids, ucells, inverse, n_points, W)
     values = pnew_at_cells(grids, ucells, W)[inverse]  # (sum n_points, W+1, Λ)
     owner = np.repeat(np.arange(n), n_points)
     h = np.arange(flat.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
@@ -135,12 +134,36 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
     return out
 
 
-def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.ndarray,
+                      n_points: np.ndarray, windows: int) -> np.ndarray:
+    """:func:`segment_patterns` from the distinct cells ``ucells`` (u, 2) of the points and the
+    row ``inverse[p]`` of every point in them (numba engine: a compiled scatter)."""
+    n_points = np.asarray(n_points, dtype=np.int64)
+    n, W, L = n_points.shape[0], int(windows), grids.lags
+    H = int(n_points.max()) if n else 0
+    out = np.full((n, W + 1, L, H), np.nan)
+    if n == 0:
+        return out
+    values = pnew_at_cells(grids, ucells, W)
+    if grids.engine == "numba":
+        _kernels.scatter_patterns(values, inverse, n_points, out)
+        return out
+    owner = np.repeat(np.arange(n), n_points)
+    h = np.arange(inverse.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
+    out[owner, :, :, h] = values[inverse]
+    return out
+
+
+def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int,
+                 engine: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """average_pnew (Eq. 16) and t_pnew (Eq. 17) at window half-size ``window``.
 
     ``average_pnew = max_λ Σ_h P[w, λ, h] / nPoints``; ``t_pnew`` is the maximising lag λ
-    (1..Λ; the smallest on ties). Both are NaN when no lag is available yet.
+    (1..Λ; the smallest on ties). Both are NaN when no lag is available yet. ``engine``
+    ``"numba"`` gives the same values (numpy's summation order) from one compiled loop.
     """
+    if _kernels.resolve_engine(engine) == "numba":
+        return _kernels.pnew_summary(pnew, n_points, window)
     n = pnew.shape[0]
     avg = np.full(n, np.nan)
     lag = np.full(n, np.nan)

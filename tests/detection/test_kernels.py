@@ -49,6 +49,23 @@ def test_grid_update_engines_identical_on_random_scans(seed):
     assert (a.ring[a.slot(0)] != 0).sum() > 1000  # the scans did change the grid
 
 
+@pytest.mark.parametrize("lags", [1, 70])
+def test_grid_update_engines_identical_short_and_long_rings(lags):
+    """Λ = 1 (two slots) and Λ = 70 (beyond the 64 slots whose changes the numba engine
+    tracks: full copies) with a recentering walk: every slot identical."""
+    rng = np.random.default_rng(lags)
+    cfg = DetectionConfig(grid_size=3.0, recenter_distance=0.5, lags=lags)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    for k in range(80):
+        pose = (0.05 * k, 0.02 * k, 0.1 * k)
+        origins, hits = _scan(rng, pose, 30, 2.0)
+        a.update(pose, origins, hits)
+        b.update(pose, origins, hits)
+        if k % 9 == 0:
+            assert np.array_equal(a.ring, b.ring)
+    assert np.array_equal(a.ring, b.ring)
+
+
 def test_grid_update_token_wraps_around():
     """The numba engine's per-scan cell marks (uint8 tokens) survive more than 255 scans."""
     cfg = DetectionConfig(grid_size=3.0, recenter_distance=1.0, lags=2)
