@@ -2,6 +2,12 @@
 
     nice python benchmarks/bench_learning.py [--out DIR] [--workers 2] [--runs 10]
         [--folds 5] [--iterations 100] [--population 200] [--datasets office,hall,legs]
+        [--learn-min-psi] [--full-lags] [--paper-taw]
+
+``--learn-min-psi`` learns the inference threshold on each training fold (DESIGN §6
+Decision); ``--full-lags`` builds the example sets from frames where every lag exists
+(DESIGN §6 Decision; the datasets get a ``_fl`` suffix); ``--paper-taw`` also runs TAW with
+the paper's inference (threshold 0) on the same folds and seeds, for a side-by-side figure.
 
 Datasets (built once into DIR, then reused):
 
@@ -53,12 +59,12 @@ def dataset_sources(name: str) -> tuple[list[str], dict]:
     raise SystemExit(f"unknown dataset {name!r}")
 
 
-def get_dataset(name: str, out: Path) -> Path:
-    path = out / f"{name}.npz"
+def get_dataset(name: str, out: Path, full_lags: bool = False) -> Path:
+    path = out / f"{name}{'_fl' if full_lags else ''}.npz"
     if not path.exists():
         sources, kw = dataset_sources(name)
         t0 = time.perf_counter()
-        ex = build_examples(sources, **kw)
+        ex = build_examples(sources, full_lags=full_lags, **kw)
         ex.provenance["command"] = f"benchmarks/bench_learning.py dataset {name}"
         save_examples(path, ex)
         print(f"[{name}] built in {time.perf_counter() - t0:.1f} s from {sources[:2]}"
@@ -111,15 +117,23 @@ def main() -> int:
     ap.add_argument("--datasets", default="office,hall,legs")
     ap.add_argument("--methods", default="all")
     ap.add_argument("--skip-timing", action="store_true", help="skip the single GA run timing")
+    ap.add_argument("--learn-min-psi", action="store_true",
+                    help="learn the inference threshold on each training fold")
+    ap.add_argument("--full-lags", action="store_true",
+                    help="example sets from frames where every lag exists")
+    ap.add_argument("--paper-taw", action="store_true",
+                    help="also TAW with the paper's inference (side by side)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = LearningConfig(max_iterations=args.iterations, population=args.population)
+    cfg = LearningConfig(max_iterations=args.iterations, population=args.population,
+                         learn_min_psi=args.learn_min_psi)
+    print(f"configuration: {cfg.to_dict()}; full_lags {args.full_lags}")
     names = [n for n in args.datasets.split(",") if n]
     if "legs" in names and not LEGS.is_dir():
         print(f"[legs] skipped: {LEGS} not found")
         names.remove("legs")
-    paths = {n: get_dataset(n, out) for n in names}
+    paths = {n: get_dataset(n, out, args.full_lags) for n in names}
     for n, p in paths.items():
         ex = load_examples(p)
         c = ex.class_counts()
@@ -143,7 +157,8 @@ def main() -> int:
         spec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=methods,
                               seed=0, config=cfg)
         t0 = time.perf_counter()
-        recs = run_experiment(spec, out / f"exp_{n}", workers=args.workers, progress=True)
+        tag = ("_fl" if args.full_lags else "") + ("_lt" if args.learn_min_psi else "")
+        recs = run_experiment(spec, out / f"exp_{n}{tag}", workers=args.workers, progress=True)
         wall = time.perf_counter() - t0
         first = {}
         for r in recs:  # one record per GA run (task)
@@ -170,6 +185,21 @@ def main() -> int:
                   f"σrun {taw['test %correct'][2]:.2f}){verdict}")
             best = max(rows, key=lambda r: r["test %correct"][0])
             print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
+        if args.learn_min_psi:
+            for m in ("TAW", "TAW+S"):
+                ts = [r["min_psi"] for r in recs if r["method"] == m and "min_psi" in r]
+                if ts:
+                    print(f"[{n}] {m} learned thresholds: median {np.median(ts):.3g}, "
+                          f"range {min(ts):.3g}..{max(ts):.3g}, zero in {ts.count(0.0)}/{len(ts)}")
+        if args.paper_taw and args.learn_min_psi:
+            pspec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=("TAW",),
+                                   seed=0, config=cfg.replace(learn_min_psi=False))
+            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}",
+                                  workers=args.workers, progress=True)
+            prow = summarize(prec, ("TAW",))[0]
+            print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
+                  f"{prow['test %correct'][0]:.2f} vs learned threshold "
+                  f"{taw['test %correct'][0] if taw else float('nan'):.2f}")
         # the proposed inference variant (ψ threshold), on the records that carry it
         for m in methods:
             v = [r["test_min_psi"]["correct"] for r in recs if r["method"] == m and "test_min_psi" in r]

@@ -31,6 +31,9 @@ def register(sub: Any) -> None:
     p.add_argument("--w0", type=int, default=3,
                    help="window half-size of the summary values (Eq. 16-18; default 3); "
                         "learn from these examples with the same w0 in the [learning] table")
+    p.add_argument("--full-lags", action="store_true",
+                   help="keep only segments whose pattern has every lag (leaves out the "
+                        "first Λ frames of a run, where reference grids are missing)")
     p.add_argument("--config", default=None, help="TOML file with a [detection] table")
     p.set_defaults(func=_examples)
 
@@ -47,6 +50,9 @@ def register(sub: Any) -> None:
                    help="inference threshold: a segment is a person only when its largest "
                         "soundness ψ reaches T (used by the GA's fitness_pop and the rule "
                         "subset selection, and saved in the rule file; default 0, the paper)")
+    p.add_argument("--learn-min-psi", action="store_true",
+                   help="learn the inference threshold on the training examples (the one "
+                        "that maximises training %%correct; --min-psi is then its floor)")
     p.add_argument("--out", required=True, help="rule file (.json)")
     p.add_argument("--plot", default=None, help="progress plot (default: OUT with .progress.png)")
     p.add_argument("--no-plot", action="store_true")
@@ -69,6 +75,8 @@ def register(sub: Any) -> None:
     p.add_argument("--iterations", type=int, default=None)
     p.add_argument("--population", type=int, default=None)
     p.add_argument("--config", default=None, help="TOML file with a [learning] table")
+    p.add_argument("--learn-min-psi", action="store_true",
+                   help="learn the inference threshold on each training fold")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_experiment)
 
@@ -85,8 +93,9 @@ def _learning_config(args: argparse.Namespace) -> Any:
     t = getattr(args, "min_psi", None)
     if t is not None and not (0.0 <= t < float("inf")):
         raise LearningError(f"--min-psi {t}: must be a number >= 0")
+    learn_t = True if getattr(args, "learn_min_psi", False) else None
     return cfg.replace(max_iterations=args.iterations, population=args.population,
-                       min_psi=t)
+                       min_psi=t, learn_min_psi=learn_t)
 
 
 def _learning_table(path: str) -> dict[str, Any]:
@@ -118,7 +127,7 @@ def _examples(args: argparse.Namespace) -> int:
         ex = build_examples(args.runs, detection_config=det_cfg, odometry=args.odometry,
                             max_frames=args.max_frames, stride=args.stride,
                             min_points=args.min_points, w0=args.w0,
-                            progress=bar.update)
+                            full_lags=args.full_lags, progress=bar.update)
     ex.provenance["command"] = "qftrack " + shlex.join(sys.argv[1:])
     path = save_examples(args.out, ex)
     counts = ex.class_counts()

@@ -374,7 +374,8 @@ def _candidate_rows(det: Any) -> list[int]:
 
 def build_examples(sources: Iterable[Source | str], *, detection_config: Any = None,
                    odometry: str = "auto", w0: int = 3, max_frames: int | None = None,
-                   stride: int = 1, min_points: int = 3, progress: Any = None) -> ExampleSet:
+                   stride: int = 1, min_points: int = 3, full_lags: bool = False,
+                   engine: str = "auto", progress: Any = None) -> ExampleSet:
     """Run the detector over labelled runs and collect the example set (Eq. 15–18).
 
     Every candidate segment whose true class is ``mp``/``sp`` becomes an example, every
@@ -390,6 +391,12 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     wall fragment, so such rows only add an error floor (on the simulated office about a
     third of the static-leg segments have one or two points). Learned rules then never cover
     them (the nPoints domain starts at ``min_points``) and the detector calls them ``so``.
+
+    **Decision** (``full_lags``, off by default): keep only rows whose pattern has every lag
+    λ = 1..Λ (a reference grid for each), i.e. leave out the first Λ frames of a run and of
+    every restart, where Eq. 16–17's maximum over t' runs over fewer lags than the rules were
+    learned for. ``engine`` is the detector's grid/P_new engine (``auto``, ``numba``,
+    ``numpy``; same results).
     """
     if stride < 1:
         raise LearningError(f"stride must be at least 1, got {stride}")
@@ -401,7 +408,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     described: list[dict[str, Any]] = []
     skipped = 0
     for r, src in enumerate(parse_source(s) if isinstance(s, str) else s for s in sources):
-        detector = PeopleDetector(config)
+        detector = PeopleDetector(config, engine=engine)
         pose_of = _pose_source(odometry)
         n_frames = 0
         run = _open_source(src)
@@ -430,7 +437,8 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
                 if not keep:
                     continue
                 sub = det.batch.take(np.asarray(keep))
-                has_lag = ~np.all(np.isnan(sub.pnew), axis=(1, 2, 3))
+                lag_ok = ~np.all(np.isnan(sub.pnew), axis=(1, 3))  # (n, Λ) at any window
+                has_lag = lag_ok.all(axis=1) if full_lags else lag_ok.any(axis=1)
                 skipped += int(np.count_nonzero(~has_lag))
                 if not has_lag.any():
                     continue
@@ -464,6 +472,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     prov = {"version": FORMAT_VERSION, "sources": described, "w0": w0,
             "windows": batch.windows, "lags": batch.lags, "detection": cfg,
             "odometry": odometry, "skipped_no_lag": skipped, "min_points": min_points,
+            "full_lags": full_lags,
             "created_by": f"qftrack {__version__}"}
     return ExampleSet(batch, cls, np.asarray(cols["run"], np.int64),
                       np.asarray(cols["frame"], np.int64), np.asarray(cols["stamp"], float),

@@ -53,6 +53,13 @@ def test_learn_writes_a_rule_file_with_provenance_and_a_plot(syn, tmp_path):
                  "--population", "20", "--min-psi", "0.001", "--out", str(out3),
                  "--no-plot"]) == 0
     assert load_rules(out3).min_psi == 0.001
+    # a learned threshold: stored in the rule file, at least the --min-psi floor
+    out4 = tmp_path / "rules4.json"
+    assert main(["learn", syn, "--method", "TAW", "--seed", "3", "--iterations", "2",
+                 "--population", "20", "--learn-min-psi", "--min-psi", "1e-6", "--out",
+                 str(out4), "--no-plot"]) == 0
+    b4 = load_rules(out4)
+    assert b4.min_psi >= 1e-6 and b4.provenance["config"]["learn_min_psi"] is True
     assert main(["learn", syn, "--min-psi", "-1", "--out", str(out3), "--no-plot"]) == 2
     assert "--min-psi -1.0: must be a number >= 0" in main.err
     # a [learning] w0 that differs from the example sets' summary window is refused
@@ -84,6 +91,16 @@ def test_examples_from_a_short_simulated_run(tmp_path):
     assert ex.provenance["sources"][0]["kind"] == "sim"
     assert ex.batch.n_points.min() >= 3
     assert "qftrack examples" in ex.provenance["command"]
+    # --full-lags: only rows whose pattern has every lag (the first Λ frames are left out)
+    out2 = tmp_path / "office_full.npz"
+    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--full-lags", "--out",
+                 str(out2)]) == 0
+    full = load_examples(out2)
+    assert full.provenance["full_lags"] is True and 0 < full.n_ex < ex.n_ex
+    lag_ok = ~np.all(np.isnan(full.batch.pnew), axis=(1, 3))
+    assert lag_ok.all()
+    assert not (~np.all(np.isnan(ex.batch.pnew), axis=(1, 3))).all()
+    assert full.frame.min() >= full.batch.lags
 
 
 def test_bad_input(tmp_path):
