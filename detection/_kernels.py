@@ -27,7 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "patch_max", "pnew_summary", "resolve_engine", "saturated", "scatter_patterns"]
+           "PatchCache", "fill_patterns", "patch_max", "patch_max_cached", "pnew_summary", "resolve_engine", "saturated"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
 
@@ -183,28 +183,31 @@ def _copy_dirty_py(dst, src, dirty, slot):  # pragma: no cover - compiled
 
 
 @_jit
-def _patch_max_py(ring, slots, cells, W, out):  # pragma: no cover - compiled
-    """``out[c, w, a] = max`` of ``ring[slots[a]]`` over the square of half-size ``w`` around
-    local cell ``cells[c]`` (log-odds; the cells lie at least W inside the window).
+def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover - compiled
+    """``out[c, w, a] = max`` of grid ``slots[a]`` of the flat ring (slot s holds cells
+    ``s·NN .. s·NN + NN − 1``, rows of N) over the square of half-size ``w`` around local cell
+    ``cells[c]`` (log-odds; the cells lie at least W inside the window).
 
-    Per cell and grid: the maxima of the 2W + 1 rows over the column spans ``j − w..j + w``
-    grown outwards from the centre column (``row[r, w]``), then the squares as the maxima of
-    the rows ``i − w..i + w`` of ``row[·, w]``; branch-free ``max``."""
+    Per grid and cell: the maxima of the 2W + 1 rows over the spans ``j − w..j + w`` grown
+    outwards from the centre column (``row[r, w]``), then the maxima of the rows
+    ``i − w..i + w`` of ``row[·, w]``. Branch-free ``max``; unsigned indices (no wraparound
+    checks)."""
     n = cells.shape[0]
     A = slots.shape[0]
     k = 2 * W + 1
-    row = np.empty((k, W + 1), ring.dtype)
+    row = np.empty((k, W + 1), ring_flat.dtype)
+    uN = np.uint64(N)
     for a in range(A):
-        g = ring[slots[a]]
+        base = np.uint64(slots[a]) * np.uint64(NN)
         for c in range(n):
-            i = cells[c, 0]
-            j = cells[c, 1]
+            p0 = base + np.uint64(cells[c, 0] - W) * uN + np.uint64(cells[c, 1])
             for r in range(k):
-                gr = g[i - W + r]
-                m = gr[j]
+                p = p0 + np.uint64(r) * uN
+                m = ring_flat[p]
                 row[r, 0] = m
                 for w in range(1, W + 1):
-                    m = max(m, max(gr[j - w], gr[j + w]))
+                    uw = np.uint64(w)
+                    m = max(m, max(ring_flat[p - uw], ring_flat[p + uw]))
                     row[r, w] = m
             for w in range(W + 1):
                 m = row[W, w]
@@ -214,18 +217,88 @@ def _patch_max_py(ring, slots, cells, W, out):  # pragma: no cover - compiled
 
 
 @_jit
-def _scatter_patterns_py(values, inverse, n_points, out):  # pragma: no cover - compiled
-    """``out[i, :, :A, h] = values[inverse[offset_i + h]]`` for every point h of segment i."""
-    n = n_points.shape[0]
-    Wp, A = values.shape[1], values.shape[2]
+def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, cmap, e_cell,
+                         e_epoch, e_lo, e_hi, e_vals, next_e):  # pragma: no cover - compiled
+    """:func:`_patch_max_py` (``slots[a]``: the grid a + 1 frames back) with a cache across
+    frames: a stored grid never changes while it is in the ring, so the maxima of a cell's
+    squares in the grid with id ``g`` (``cur_id`` − lag, counted since the last reset) can be
+    kept and reused next frame, where that grid is one lag further back; only the grids not yet
+    seen around the cell are read (one per frame for a cell that stays a candidate).
+
+    Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``, ``e_cell[e] = f``, valid in
+    ``e_epoch[e] == epoch``; the caller bumps ``epoch`` whenever the stored grids change
+    otherwise: reset, window shift, pushed grids) holds the maxima of grid ids
+    ``e_lo[e]..e_hi[e]`` at ``e_vals[e, w, id % S]``; entries are recycled round-robin."""
+    n = cells.shape[0]
+    A = slots.shape[0]
+    S = e_vals.shape[2]
+    E = e_cell.shape[0]
+    k = 2 * W + 1
+    row = np.empty((k, W + 1), ring_flat.dtype)
+    uN = np.uint64(N)
+    for c in range(n):
+        i = cells[c, 0]
+        j = cells[c, 1]
+        f = i * N + j
+        e = cmap[f]
+        if e < 0 or e_cell[e] != f or e_epoch[e] != epoch:
+            e = next_e[0]
+            next_e[0] = (e + 1) % E
+            cmap[f] = e
+            e_cell[e] = f
+            e_epoch[e] = epoch
+            e_lo[e] = 1
+            e_hi[e] = 0
+        for a in range(A):
+            gid = cur_id - (a + 1)
+            slot_v = gid % S
+            if e_lo[e] <= gid and gid <= e_hi[e]:
+                for w in range(W + 1):
+                    out[c, w, a] = e_vals[e, w, slot_v]
+                continue
+            p0 = (np.uint64(slots[a]) * np.uint64(NN) + np.uint64(i - W) * uN + np.uint64(j))
+            for r in range(k):
+                p = p0 + np.uint64(r) * uN
+                m = ring_flat[p]
+                row[r, 0] = m
+                for w in range(1, W + 1):
+                    uw = np.uint64(w)
+                    m = max(m, max(ring_flat[p - uw], ring_flat[p + uw]))
+                    row[r, w] = m
+            for w in range(W + 1):
+                m = row[W, w]
+                for r in range(W - w, W + w + 1):
+                    m = max(m, row[r, w])
+                out[c, w, a] = m
+                e_vals[e, w, slot_v] = m
+        if A > 0:
+            e_lo[e] = cur_id - A
+            e_hi[e] = cur_id - 1
+
+
+@_jit
+def _fill_patterns_py(p_now, s, inverse, n_points, out):  # pragma: no cover - compiled
+    """Every element of the padded patterns ``out`` (n, W + 1, Λ, H): for point h of segment i
+    (its distinct cell ``u = inverse[offset_i + h]``) and lag a < A = ``s.shape[2]``,
+    ``P_new = p_now[u] · (1 − s[u, w, a])`` (Eq. 2 with ``s`` the sigmoid of the square's max
+    log-odds); NaN for lags a >= A and for h >= n_points[i]."""
+    n, Wp, L, H = out.shape
+    A = s.shape[2]
+    nan = np.nan
     p = 0
     for i in range(n):
-        for h in range(n_points[i]):
-            u = inverse[p]
-            for w in range(Wp):
-                for a in range(A):
-                    out[i, w, a, h] = values[u, w, a]
-            p += 1
+        for h in range(H):
+            if h < n_points[i]:
+                u = inverse[p + h]
+                pn = p_now[u]
+                for w in range(Wp):
+                    for a in range(L):
+                        out[i, w, a, h] = pn * (1.0 - s[u, w, a]) if a < A else nan
+            else:
+                for w in range(Wp):
+                    for a in range(L):
+                        out[i, w, a, h] = nan
+        p += n_points[i]
 
 
 @_jit
@@ -445,15 +518,46 @@ def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int) -> tuple[n
 
 
 def patch_max(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int) -> np.ndarray:
-    """(n, W + 1, len(slots)) float32: max log-odds of every square of half-size w = 0..W."""
+    """(n, W + 1, len(slots)) float32: max log-odds of every square of half-size w = 0..W
+    around each cell in the grids ``ring[slots]`` (``ring`` C-contiguous (S, N, N))."""
+    S, N, _ = ring.shape
     out = np.empty((cells.shape[0], windows + 1, slots.shape[0]), np.float32)
-    _patch_max_py(ring, slots.astype(np.int64), cells.astype(np.int64),
-                                         np.int64(windows), out)
+    _patch_max_py(ring.reshape(-1), np.int64(N * N), np.int64(N), np.asarray(slots, np.int64),
+                  np.asarray(cells, np.int64), np.int64(windows), out)
     return out
 
 
-def scatter_patterns(values: np.ndarray, inverse: np.ndarray, n_points: np.ndarray,
-                     out: np.ndarray) -> None:
-    """Copy per-cell values (u, W + 1, A) into the padded patterns ``out`` (n, W + 1, Λ, H)."""
-    _scatter_patterns_py(values, inverse.astype(np.int64),
-                                                       n_points.astype(np.int64), out)
+class PatchCache:
+    """Storage of :func:`patch_max_cached` for one :class:`detection.grid.OccupancyGrids`."""
+
+    def __init__(self, n_cells: int, windows: int, slots: int, capacity: int = 4096) -> None:
+        self.windows = int(windows)
+        self.cmap = np.full(n_cells * n_cells, -1, np.int32)
+        self.e_cell = np.full(capacity, -1, np.int64)
+        self.e_epoch = np.full(capacity, -1, np.int64)
+        self.e_lo = np.ones(capacity, np.int64)
+        self.e_hi = np.zeros(capacity, np.int64)
+        self.e_vals = np.zeros((capacity, windows + 1, slots), np.float32)
+        self.next_e = np.zeros(1, np.int64)
+
+
+def patch_max_cached(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int,
+                     cur_id: int, epoch: int, cache: PatchCache) -> np.ndarray:
+    """:func:`patch_max` reusing the maxima of the previous frames (see
+    ``_patch_max_cached_py``); ``slots[a]`` is the grid a + 1 frames back, ``cur_id`` the id of
+    the newest grid."""
+    S, N, _ = ring.shape
+    out = np.empty((cells.shape[0], windows + 1, slots.shape[0]), np.float32)
+    _patch_max_cached_py(ring.reshape(-1), np.int64(N * N), np.int64(N),
+                         np.asarray(slots, np.int64), np.asarray(cells, np.int64),
+                         np.int64(windows), out, np.int64(cur_id), np.int64(epoch), cache.cmap,
+                         cache.e_cell, cache.e_epoch, cache.e_lo, cache.e_hi, cache.e_vals,
+                         cache.next_e)
+    return out
+
+
+def fill_patterns(p_now: np.ndarray, s: np.ndarray, inverse: np.ndarray, n_points: np.ndarray,
+                  out: np.ndarray) -> None:
+    """Write the padded patterns ``out`` (n, W + 1, Λ, H) from the distinct cells' P_occ(t)
+    ``p_now`` (u,) and square maxima sigmoids ``s`` (u, W + 1, A) (see ``_fill_patterns_py``)."""
+    _fill_patterns_py(p_now, s, np.asarray(inverse, np.int64), np.asarray(n_points, np.int64), out)

@@ -175,12 +175,17 @@ class OccupancyGrids:
         # numba engine: a bit per cell, set when the newest grid's cell is at l_min
         self._sat = np.zeros(-(-self.n_cells ** 2 // 8) if self.engine == "numba" else 0, np.uint8)
         self._sat_stale = False
+        # numba engine: P_new square maxima kept across frames (detection.pnew); valid within
+        # one epoch, which ends whenever the stored grids change other than by a new update
+        self._epoch = 0
+        self._patch_cache: _kernels.PatchCache | None = None
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget every grid (all cells unknown); the next update starts a new history."""
         self._ring.fill(0.0)
+        self._epoch += 1
         self._dirty.fill(0)  # every slot holds the same (empty) grid
         self._sat.fill(0)
         self._sat_stale = False
@@ -218,6 +223,25 @@ class OccupancyGrids:
     def probability(self, lag: int = 0) -> np.ndarray:
         """P_occ of every cell of the window, ``lag`` frames back (a new array)."""
         return sigmoid(self.logodds(lag).astype(np.float64))
+
+    def patch_cache(self, windows: int) -> "_kernels.PatchCache":
+        """numba engine: the cross-frame cache of P_new square maxima for window ``windows``
+        (see :func:`detection._kernels.patch_max_cached`; valid with :attr:`grid_id` and
+        :attr:`epoch`)."""
+        if self._patch_cache is None or self._patch_cache.windows != windows:
+            self._patch_cache = _kernels.PatchCache(self.n_cells, windows, self.lags + 1)
+            self._epoch += 1
+        return self._patch_cache
+
+    @property
+    def grid_id(self) -> int:
+        """The number of grids stored since the last reset (the newest grid's id)."""
+        return self._count
+
+    @property
+    def epoch(self) -> int:
+        """Incremented whenever stored grids change other than by a new frame's update."""
+        return self._epoch
 
     @property
     def ring(self) -> np.ndarray:
@@ -285,6 +309,7 @@ class OccupancyGrids:
         di, dj = ci - i0, cj - j0
         self._dirty.fill(np.iinfo(np.uint64).max)  # the slots' differences moved with the window
         self._sat_stale = True
+        self._epoch += 1
         if abs(di) >= n or abs(dj) >= n:
             self._ring.fill(0.0)
         else:
@@ -383,6 +408,7 @@ class OccupancyGrids:
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
         self._dirty.fill(np.iinfo(np.uint64).max)
         self._sat_stale = True
+        self._epoch += 1
         self._slot = new
         self._count += 1
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))

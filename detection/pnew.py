@@ -137,17 +137,33 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
 def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.ndarray,
                       n_points: np.ndarray, windows: int) -> np.ndarray:
     """:func:`segment_patterns` from the distinct cells ``ucells`` (u, 2) of the points and the
-    row ``inverse[p]`` of every point in them (numba engine: a compiled scatter)."""
+    row ``inverse[p]`` of every point in them (numba engine: compiled square maxima and one
+    pass writing the padded array; the sigmoids in numpy, so the values are bit-identical)."""
     n_points = np.asarray(n_points, dtype=np.int64)
     n, W, L = n_points.shape[0], int(windows), grids.lags
     H = int(n_points.max()) if n else 0
-    out = np.full((n, W + 1, L, H), np.nan)
     if n == 0:
-        return out
-    values = pnew_at_cells(grids, ucells, W)
+        return np.full((n, W + 1, L, H), np.nan)
     if grids.engine == "numba":
-        _kernels.scatter_patterns(values, inverse, n_points, out)
+        # the same operations as pnew_at_cells, the padded array written in one pass
+        if not grids.inside(ucells, margin=W).all():
+            raise DetectionError(f"patterns_of_cells: field 'ucells': a cell lies within {W} "
+                                 f"cells of the grid window's border or outside it")
+        ring = grids.ring
+        A = grids.available_lags
+        p_now = sigmoid(ring[grids.slot(0), ucells[:, 0], ucells[:, 1]].astype(np.float64))
+        slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
+        if A:
+            cache = grids.patch_cache(W)
+            m = _kernels.patch_max_cached(ring, slots, ucells, W, grids.grid_id, grids.epoch,
+                                          cache)
+        else:
+            m = np.zeros((ucells.shape[0], W + 1, 0), np.float32)
+        out = np.empty((n, W + 1, L, H))
+        _kernels.fill_patterns(p_now, sigmoid(m.astype(np.float64)), inverse, n_points, out)
         return out
+    out = np.full((n, W + 1, L, H), np.nan)
+    values = pnew_at_cells(grids, ucells, W)
     owner = np.repeat(np.arange(n), n_points)
     h = np.arange(inverse.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
     out[owner, :, :, h] = values[inverse]

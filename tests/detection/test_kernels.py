@@ -104,6 +104,36 @@ def test_pnew_engines_identical(W):
     assert np.array_equal(Pa, Pb, equal_nan=True)
 
 
+def test_patterns_engines_identical_across_frames_resets_and_window_shifts():
+    """The numba engine keeps square maxima across frames: cells that stay (and come back),
+    window shifts, a reset (pose jump) and pushed grids must not reuse stale values."""
+    rng = np.random.default_rng(11)
+    cfg = DetectionConfig(grid_size=4.0, recenter_distance=0.6, lags=4)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    pose = (0.0, 0.0, 0.0)
+    keep = rng.integers(10, a.n_cells - 10, size=(6, 2))
+    for k in range(40):
+        pose = (pose[0] + 0.12, pose[1] + rng.normal(0, 0.05), pose[2] + 0.1)
+        if k == 25:
+            pose = (pose[0] + 3.0, pose[1], pose[2])  # jump: reset
+        origins, hits = _scan(rng, pose, 120, 3.0)
+        if k == 30:
+            pushed = a.logodds(0) + 0.1
+            for g in (a, b):
+                g.push_logodds(pushed)
+        else:
+            a.update(pose, origins, hits)
+            b.update(pose, origins, hits)
+        fresh = rng.integers(10, a.n_cells - 10, size=(8, 2))
+        cells = np.concatenate((keep, fresh, keep[:2]))
+        n_points = np.array([4, 2, 8, 2])
+        for W in (4, 2):
+            Pa = segment_patterns(a, cells, n_points, W)
+            Pb = segment_patterns(b, cells, n_points, W)
+            assert np.array_equal(Pa, Pb, equal_nan=True), (k, W)
+    assert np.isfinite(Pa).any()
+
+
 @pytest.mark.parametrize("scenario", ["office", "hall"])
 def test_detector_engines_identical_on_simulated_runs(scenario):
     frames = list(simulate(scenario, seed=3, duration=2.0))
