@@ -45,7 +45,9 @@ class TrackerConfig:
         ``confirm_hits`` of ``confirm_window`` frames confirm a track (M of N);
         ``max_misses`` consecutive misses delete a confirmed track,
         ``max_misses_occluded`` when it is occluded by a closer track (needs the sensor
-        position), ``tentative_max_misses`` a tentative one; ``max_position_sigma``
+        position; default 11 frames, a little over a second at 10 Hz: a hidden walker's
+        constant-velocity prediction is rarely within half a metre of it much longer, and
+        15 cost MOTA on hall), ``tentative_max_misses`` a tentative one; ``max_position_sigma``
         (m): deleted when the position standard deviation grows past it;
         ``hit_probability``: a JPDA frame counts as a hit when 1 − β₀ reaches it;
         ``initiation_threshold``: a candidate starts a track when the association
@@ -87,7 +89,7 @@ class TrackerConfig:
     confirm_hits: int = 3
     confirm_window: int = 5
     max_misses: int = 5
-    max_misses_occluded: int = 15
+    max_misses_occluded: int = 11
     tentative_max_misses: int = 2
     max_position_sigma: float = 1.5
     hit_probability: float = 0.5
