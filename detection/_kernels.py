@@ -27,7 +27,8 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "PatchCache", "fill_patterns", "patch_max", "patch_max_cached", "pnew_summary", "resolve_engine", "saturated"]
+           "PatchCache", "feature_sums", "fill_patterns", "patch_max", "patch_max_cached", "pnew_summary", "resolve_engine", "saturated",
+           "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
 
@@ -236,6 +237,7 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
     k = 2 * W + 1
     row = np.empty((k, W + 1), ring_flat.dtype)
     uN = np.uint64(N)
+    computed = 0
     for c in range(n):
         i = cells[c, 0]
         j = cells[c, 1]
@@ -271,9 +273,11 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
                     m = max(m, row[r, w])
                 out[c, w, a] = m
                 e_vals[e, w, slot_v] = m
+            computed += 1
         if A > 0:
             e_lo[e] = cur_id - A
             e_hi[e] = cur_id - 1
+    return computed
 
 
 @_jit
@@ -281,24 +285,122 @@ def _fill_patterns_py(p_now, s, inverse, n_points, out):  # pragma: no cover - c
     """Every element of the padded patterns ``out`` (n, W + 1, Λ, H): for point h of segment i
     (its distinct cell ``u = inverse[offset_i + h]``) and lag a < A = ``s.shape[2]``,
     ``P_new = p_now[u] · (1 − s[u, w, a])`` (Eq. 2 with ``s`` the sigmoid of the square's max
-    log-odds); NaN for lags a >= A and for h >= n_points[i]."""
+    log-odds); NaN for lags a >= A and for h >= n_points[i]. Written in memory order."""
     n, Wp, L, H = out.shape
     A = s.shape[2]
     nan = np.nan
     p = 0
     for i in range(n):
-        for h in range(H):
-            if h < n_points[i]:
-                u = inverse[p + h]
-                pn = p_now[u]
-                for w in range(Wp):
-                    for a in range(L):
-                        out[i, w, a, h] = pn * (1.0 - s[u, w, a]) if a < A else nan
-            else:
-                for w in range(Wp):
-                    for a in range(L):
+        m = n_points[i]
+        for w in range(Wp):
+            for a in range(L):
+                if a < A:
+                    for h in range(m):
+                        u = inverse[p + h]
+                        out[i, w, a, h] = p_now[u] * (1.0 - s[u, w, a])
+                    for h in range(m, H):
                         out[i, w, a, h] = nan
-        p += n_points[i]
+                else:
+                    for h in range(H):
+                        out[i, w, a, h] = nan
+        p += m
+
+
+@_jit
+def _segment_py(r, v, wraps, thr):  # pragma: no cover - compiled
+    """:func:`detection.segmentation.segment_scan` in one pass: (status, first, last,
+    n_points, beams, offsets); status 1 when a valid beam has a non-finite range."""
+    n = r.shape[0]
+    z = np.zeros(0, np.int64)
+    any_valid = False
+    for i in range(n):
+        if v[i]:
+            any_valid = True
+            if not math.isfinite(r[i]):
+                return 1, z, z, z, z, np.zeros(1, np.int64)
+    if n == 0 or not any_valid:
+        return 0, z, z, z, z, np.zeros(1, np.int64)
+    link = np.empty(max(n - 1, 0), np.bool_)
+    all_linked = True
+    for i in range(n - 1):
+        link[i] = v[i] and v[i + 1] and abs(r[i + 1] - r[i]) <= thr
+        all_linked = all_linked and link[i]
+    wrap_link = wraps and n > 1 and v[n - 1] and v[0] and abs(r[0] - r[n - 1]) <= thr
+    if wrap_link and all_linked:
+        one = np.zeros(1, np.int64)
+        return (0, one, np.full(1, n - 1, np.int64), np.full(1, n, np.int64),
+                np.arange(n).astype(np.int64), np.array([0, n], np.int64))
+    first = np.empty(n, np.int64)
+    last = np.empty(n, np.int64)
+    K = 0
+    L = 0
+    for i in range(n):
+        if v[i] and (i == 0 or not link[i - 1]):
+            first[K] = i
+            K += 1
+        if v[i] and (i == n - 1 or not link[i]):
+            last[L] = i
+            L += 1
+    if wrap_link:  # the run ending at n-1 continues with the run starting at 0 (K >= 2)
+        f2 = np.empty(K - 1, np.int64)
+        l2 = np.empty(K - 1, np.int64)
+        for k in range(K - 2):
+            f2[k] = first[k + 1]
+            l2[k] = last[k + 1]
+        f2[K - 2] = first[K - 1]
+        l2[K - 2] = last[0]
+        first = f2
+        last = l2
+        K -= 1
+    else:
+        first = first[:K].copy()
+        last = last[:K].copy()
+    n_points = np.empty(K, np.int64)
+    offsets = np.empty(K + 1, np.int64)
+    offsets[0] = 0
+    for k in range(K):
+        n_points[k] = last[k] - first[k] + 1 if last[k] >= first[k] else last[k] + n - first[k] + 1
+        offsets[k + 1] = offsets[k] + n_points[k]
+    beams = np.empty(offsets[K], np.int64)
+    for k in range(K):
+        for q in range(n_points[k]):
+            beams[offsets[k] + q] = (first[k] + q) % n
+    return 0, first, last, n_points, beams, offsets
+
+
+@_jit
+def _feature_sums_py(xy, ranges, first, last, beams, offsets, wraps):  # pragma: no cover - compiled
+    """gap (paper §3, as :func:`detection.features.segment_features`) and the coordinate sums
+    of every segment's points in ``np.add.reduceat``'s order (first point + the pairwise sum
+    of the rest)."""
+    M = first.shape[0]
+    gap = np.empty(M)
+    sums = np.empty((M, 2))
+    for m in range(M):
+        rf = ranges[first[m]]
+        rl = ranges[last[m]]
+        if wraps:
+            left = abs(rf - ranges[last[(m - 1) % M]])
+            right = abs(rl - ranges[first[(m + 1) % M]])
+        else:
+            left = abs(rf - ranges[last[m - 1]]) if m > 0 else np.nan
+            right = abs(rl - ranges[first[m + 1]]) if m < M - 1 else np.nan
+        if math.isnan(left):
+            g = right
+        elif math.isnan(right):
+            g = left
+        else:
+            g = max(left, right)
+        gap[m] = 0.0 if math.isnan(g) else g
+    col = np.empty(beams.shape[0])
+    for d in range(2):
+        for p in range(beams.shape[0]):
+            col[p] = xy[beams[p], d]
+        for m in range(M):
+            lo = offsets[m]
+            cnt = offsets[m + 1] - lo
+            sums[m, d] = col[lo] if cnt == 1 else col[lo] + _pairwise_sum(col, lo + 1, cnt - 1)
+    return gap, sums
 
 
 @_jit
@@ -527,6 +629,20 @@ def patch_max(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: i
     return out
 
 
+def segment(ranges: np.ndarray, valid: np.ndarray, wraps: bool, jump_threshold: float):
+    """``(status, first, last, n_points, beams, offsets)`` of ``_segment_py``."""
+    return _segment_py(np.ascontiguousarray(ranges, np.float64), np.ascontiguousarray(valid, np.bool_),
+                       bool(wraps), float(jump_threshold))
+
+
+def feature_sums(xy: np.ndarray, ranges: np.ndarray, first: np.ndarray, last: np.ndarray,
+                 beams: np.ndarray, offsets: np.ndarray, wraps: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(gap, sums)`` of ``_feature_sums_py``."""
+    return _feature_sums_py(np.ascontiguousarray(xy, np.float64),
+                            np.ascontiguousarray(ranges, np.float64), first, last, beams, offsets,
+                            bool(wraps))
+
+
 class PatchCache:
     """Storage of :func:`patch_max_cached` for one :class:`detection.grid.OccupancyGrids`."""
 
@@ -539,6 +655,7 @@ class PatchCache:
         self.e_hi = np.zeros(capacity, np.int64)
         self.e_vals = np.zeros((capacity, windows + 1, slots), np.float32)
         self.next_e = np.zeros(1, np.int64)
+        self.computed = 0  # (cell, grid) square maxima read from the grids in the last call
 
 
 def patch_max_cached(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int,
@@ -548,7 +665,7 @@ def patch_max_cached(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, win
     the newest grid."""
     S, N, _ = ring.shape
     out = np.empty((cells.shape[0], windows + 1, slots.shape[0]), np.float32)
-    _patch_max_cached_py(ring.reshape(-1), np.int64(N * N), np.int64(N),
+    cache.computed = _patch_max_cached_py(ring.reshape(-1), np.int64(N * N), np.int64(N),
                          np.asarray(slots, np.int64), np.asarray(cells, np.int64),
                          np.int64(windows), out, np.int64(cur_id), np.int64(epoch), cache.cmap,
                          cache.e_cell, cache.e_epoch, cache.e_lo, cache.e_hi, cache.e_vals,

@@ -156,10 +156,11 @@ class PeopleDetector:
         lap("merge")
         flags: list[str] = []
         # 1. segmentation of the merged scan at range jumps (paper §3)
-        segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps, jump_threshold=c.jump_threshold)
+        segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps, jump_threshold=c.jump_threshold,
+                            engine=self.engine)
         # 2. features nPoints, width, gap, centroid, leg centre (robot frame)
         feats = segment_features(segs, scan.xy, scan.ranges, wraps=scan.wraps,
-                                 leg_radius=(c.leg_radius_min, c.leg_radius_max))
+                                 leg_radius=(c.leg_radius_min, c.leg_radius_max), engine=self.engine)
         # 3. occupancy grids: add this scan in the world frame
         lap("segments")
         if self._last_stamp is not None and frame.stamp < self._last_stamp:

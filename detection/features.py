@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from detection import _kernels
 from detection.segmentation import Segments
 
 __all__ = ["SegmentFeatures", "segment_features"]
@@ -43,7 +44,8 @@ class SegmentFeatures:
 
 
 def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, wraps: bool,
-                     leg_radius: tuple[float, float] = (0.03, 0.10)) -> SegmentFeatures:
+                     leg_radius: tuple[float, float] = (0.03, 0.10),
+                     engine: str = "numpy") -> SegmentFeatures:
     """nPoints, width, gap (paper §3), centroid and leg centre of every segment.
 
     Parameters
@@ -58,6 +60,10 @@ def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, 
         The scan covers the full circle (the last segment neighbours the first).
     leg_radius
         (min, max) radius of a leg for the leg-centre estimate (m).
+    engine
+        ``"numba"``: gap and the centroid sums in one compiled pass
+        (:func:`detection._kernels.feature_sums`, numpy's summation order: the same values);
+        ``"numpy"`` (the reference) or ``"auto"``.
     """
     M = len(segments)
     if M == 0:
@@ -66,6 +72,10 @@ def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, 
     first, last = segments.first_beam, segments.last_beam
     p_first, p_last = xy[first], xy[last]
     width = np.hypot(*(p_first - p_last).T)
+    if _kernels.resolve_engine(engine) == "numba":
+        gap, sums = _kernels.feature_sums(xy, ranges, first, last, segments.beams,
+                                          segments.offsets, wraps)
+        return _finish(segments, width, gap, sums, leg_radius)
     r_first, r_last = ranges[first], ranges[last]
     if wraps:
         left = np.abs(r_first - np.roll(r_last, 1))
@@ -79,6 +89,12 @@ def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, 
     gap = np.where(np.isnan(gap), 0.0, gap)
     pts = xy[segments.beams]
     sums = np.add.reduceat(pts, segments.offsets[:-1], axis=0)
+    return _finish(segments, width, gap, sums, leg_radius)
+
+
+def _finish(segments: Segments, width: np.ndarray, gap: np.ndarray, sums: np.ndarray,
+            leg_radius: tuple[float, float]) -> SegmentFeatures:
+    """Centroid and leg centre from the coordinate sums."""
     centroid = sums / segments.n_points[:, None]
     rho = np.clip(width / 2.0, leg_radius[0], leg_radius[1])
     norm = np.hypot(centroid[:, 0], centroid[:, 1])

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from detection import _kernels
 from detection.errors import DetectionError
 
 __all__ = ["Segments", "segment_scan", "segment_beam_range", "segments_from_ranges"]
@@ -71,7 +72,7 @@ def _empty(n: int) -> Segments:
 
 
 def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
-                 jump_threshold: float) -> Segments:
+                 jump_threshold: float, engine: str = "numpy") -> Segments:
     """Split a scan into segments at range jumps and invalid beams (paper §3).
 
     Parameters
@@ -84,6 +85,9 @@ def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
         The beams cover the full circle: beam ``n - 1`` neighbours beam ``0``.
     jump_threshold : float
         A new segment starts where ``|r[i+1] - r[i]|`` exceeds this (m).
+    engine : str
+        ``"numpy"`` (vectorized, the reference), ``"numba"`` (one compiled pass,
+        :func:`detection._kernels.segment`; the same segments) or ``"auto"``.
 
     Returns
     -------
@@ -98,6 +102,12 @@ def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
     if not (np.isfinite(jump_threshold) and jump_threshold > 0):
         raise DetectionError(f"segment_scan: field 'jump_threshold' must be > 0, got {jump_threshold!r}")
     n = r.shape[0]
+    if _kernels.resolve_engine(engine) == "numba":
+        status, first, last, n_points, beams, offsets = _kernels.segment(r, v, wraps, jump_threshold)
+        if status:
+            raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a "
+                                 "non-finite range")
+        return Segments(first, last, n_points, beams, offsets, n)
     if n == 0 or not v.any():
         return _empty(n)
     rv = np.where(v, r, 0.0)

@@ -10,7 +10,9 @@ import pytest
 
 from detection import DetectionConfig, DetectionError, PeopleDetector
 from detection._kernels import ENGINES, resolve_engine
+from detection.features import segment_features
 from detection.grid import OccupancyGrids, logit
+from detection.segmentation import segment_scan
 from detection.pnew import pnew_at_cells, segment_patterns
 from recordings.simulate import simulate
 
@@ -149,6 +151,50 @@ def test_detector_engines_identical_on_simulated_runs(scenario):
         assert [vars(s) for s in da.segments].__repr__() == [vars(s) for s in db.segments].__repr__()
         n_cand += len(da.candidate_index)
     assert n_cand > 100
+
+
+def _assert_same_segments(a, b):
+    for name in ("first_beam", "last_beam", "n_points", "beams", "offsets"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.n_beams == b.n_beams
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_segmentation_and_features_engines_identical(seed):
+    """Random scans with runs of invalid beams, jumps, wrapping or not, long segments (> 128
+    points: numpy's pairwise summation blocks), single beams: identical segments and
+    features, bit for bit."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([1, 2, 7, 300, 720]))
+    ranges = np.repeat(rng.uniform(0.5, 8.0, n // 3 + 1), 3)[:n] + rng.normal(0, 0.03, n)
+    if seed == 5:
+        ranges = 3.0 + 0.001 * np.arange(n)  # one long smooth run
+    valid = rng.random(n) > (0.0 if seed >= 4 else 0.1)
+    ranges[~valid] = np.nan
+    ang = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    xy = np.column_stack((ranges * np.cos(ang), ranges * np.sin(ang)))
+    for wraps in (False, True):
+        a = segment_scan(ranges, valid, wraps=wraps, jump_threshold=0.15, engine="numpy")
+        b = segment_scan(ranges, valid, wraps=wraps, jump_threshold=0.15, engine="numba")
+        _assert_same_segments(a, b)
+        fa = segment_features(a, xy, ranges, wraps=wraps, engine="numpy")
+        fb = segment_features(b, xy, ranges, wraps=wraps, engine="numba")
+        for name in ("n_points", "width", "gap", "centroid", "leg_centre"):
+            assert np.array_equal(getattr(fa, name), getattr(fb, name)), (wraps, name)
+    if seed == 5:
+        assert len(a) == 1 and a.n_points[0] == n
+
+
+def test_segmentation_engines_edge_cases():
+    for ranges, valid in [(np.zeros(0), np.zeros(0, bool)), (np.full(5, np.nan), np.zeros(5, bool)),
+                          (np.array([1.0, 1.05, 3.0, 3.02, 1.04]), np.ones(5, bool))]:
+        for wraps in (False, True):
+            _assert_same_segments(
+                segment_scan(ranges, valid, wraps=wraps, jump_threshold=0.15, engine="numpy"),
+                segment_scan(ranges, valid, wraps=wraps, jump_threshold=0.15, engine="numba"))
+    with pytest.raises(DetectionError, match="non-finite range"):
+        segment_scan(np.array([1.0, np.inf]), np.ones(2, bool), wraps=False,
+                     jump_threshold=0.15, engine="numba")
 
 
 def test_engine_selection():
