@@ -8,7 +8,12 @@
    classify the candidate segments with the QFTR rule base (or, with ``detector="truth"``, take
    the legs the ground truth says are visible: the oracle detector);
 3. **tracking** — pair legs into person candidates and update the filterpy KF/IMM tracks with
-   JPDA or GNN association.
+   JPDA or GNN association. A candidate segment the rules call ``so`` near a confirmed track's
+   predicted position (with some P_new) is given to the tracker as a leg of unknown class
+   (track-aided legs, ``pipeline.aid_radius``); the segment's class stays the rules' own.
+
+The merged scan of a frame is computed once per step (odometry, detection and the people mask
+all read it).
 
 :func:`run_pipeline` streams a whole run through it and writes the outputs as they are produced
 (``poses.csv``, ``segments.csv``, ``tracks.csv`` flushed every frame; ``config.toml`` first;
@@ -21,10 +26,12 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import os
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -32,7 +39,7 @@ from typing import Any, Callable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, compose_poses, invert_pose, transform_points
+from recordings.model import Frame, MergedScan, compose_poses, invert_pose, merge_scans, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import segment_rows
@@ -71,6 +78,12 @@ class FrameResult:
     tracks: list[Any]  # tracker.Track
 
 
+def _fixed(v: float) -> str:
+    """A position or velocity to the micrometre (``%.6g`` would round 12.3456789 m to 0.1 mm)."""
+    v = float(v)
+    return "" if math.isnan(v) else f"{v:.6f}"
+
+
 def _fmt(v: Any) -> str:
     if v is None:
         return ""
@@ -83,6 +96,147 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+class _MergedOnce(Frame):
+    """A :class:`recordings.model.Frame` whose :meth:`merged` scan is computed once (the
+    odometry, the detector and the people mask each ask for it)."""
+
+    @functools.cached_property
+    def _merged_scan(self) -> MergedScan:
+        return merge_scans(self.scans, self.truth)
+
+    def merged(self) -> MergedScan:
+        return self._merged_scan
+
+
+def _merged_once(frame: Frame) -> Frame:
+    if isinstance(frame, _MergedOnce) or type(frame) is not Frame:
+        return frame
+    copy = object.__new__(_MergedOnce)
+    copy.__dict__.update(frame.__dict__)
+    return copy
+
+
+class TrackingStage:
+    """Stage 3 of the pipeline: track-aided legs, then :class:`tracker.MultiTargetTracker`.
+
+    The same object runs in the pipeline's process (``pipeline.workers = 1``) or in a second
+    process (``workers = 2``, see :class:`_TrackingWorker`); either way it sees the frames in
+    order and keeps the previous frame's tracks for the track-aided legs.
+    """
+
+    def __init__(self, tracker_config: Any, pipeline_config: Any) -> None:
+        from tracker.tracker import MultiTargetTracker
+
+        self.tracker = MultiTargetTracker(tracker_config)
+        self.pipeline = pipeline_config
+        self._tracks: list[Any] = []
+        self._stamp: float | None = None
+
+    def step(self, measurements: list[Any], aid_pool: list[Any], stamp: float,
+             sensor: tuple[float, float]) -> tuple[list[Any], list[Any]]:
+        """Track one frame; return the tracks and every leg given to the tracker."""
+        legs = measurements + self.aided_legs(aid_pool, stamp) if aid_pool else measurements
+        tracks = self.tracker.step(legs, stamp, sensor=sensor)
+        self._tracks, self._stamp = tracks, stamp
+        return tracks, legs
+
+    def aided_legs(self, pool: list[Any], stamp: float) -> list[Any]:
+        """The legs of ``pool`` (candidate segments the rules call ``so``, with enough P_new)
+        within ``aid_radius`` of a confirmed track's position predicted (constant velocity) to
+        ``stamp``."""
+        confirmed = [t for t in self._tracks if t.confirmed]
+        if not confirmed or self._stamp is None:
+            return []
+        dt = max(0.0, stamp - self._stamp)
+        txy = np.array([(t.x + t.vx * dt, t.y + t.vy * dt) for t in confirmed])
+        r2 = self.pipeline.aid_radius ** 2
+        return [m for m in pool if float(((txy - (m.x, m.y)) ** 2).sum(axis=1).min()) <= r2]
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self._tracks, self._stamp = [], None
+
+
+def _worker_main(conn: Any, tracker_config: Any, pipeline_config: Any) -> None:
+    """The loop of the tracking process: ``("step", args)`` → ``("ok", (tracks, legs))``,
+    ``("reset", None)``, ``None`` = stop. Errors go back as ``("error", exc)``."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    stage = TrackingStage(tracker_config, pipeline_config)
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            break
+        kind, args = msg
+        if kind == "reset":
+            stage.reset()
+            continue
+        try:
+            conn.send(("ok", stage.step(*args)))
+        except QftrackError as exc:
+            conn.send(("error", exc))
+    conn.close()
+
+
+class _TrackingWorker:
+    """A :class:`TrackingStage` in a second process: :meth:`submit` frame k, then the
+    pipeline detects frame k + 1 while the worker tracks frame k; :meth:`result` returns the
+    results in order. At most ``depth`` frames are in flight."""
+
+    def __init__(self, tracker_config: Any, pipeline_config: Any) -> None:
+        import multiprocessing as mp
+
+        methods = mp.get_all_start_methods()
+        ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_worker_main, args=(child, tracker_config, pipeline_config),
+                                 daemon=True, name="qftrack-tracking")
+        self._proc.start()
+        child.close()
+        self.pending = 0
+
+    def submit(self, *args: Any) -> None:
+        self._conn.send(("step", args))
+        self.pending += 1
+
+    def reset(self) -> None:
+        self._conn.send(("reset", None))
+
+    def result(self) -> tuple[list[Any], list[Any]]:
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
+            raise PipelineError("the tracking process ended unexpectedly") from None
+        self.pending -= 1
+        if kind == "error":
+            raise value
+        return value
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(timeout=10)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+        self._conn.close()
+
+
+@dataclass
+class _Front:
+    """What stages 1–2 produced for one frame (before tracking)."""
+
+    frame: Frame
+    pose: tuple[float, float, float]
+    pose_flags: tuple[str, ...]
+    detections: Any
+    measurements: list[Any]
+    aid_pool: list[Any]
+
+
 class Pipeline:
     """Odometry → detection → tracking for one run, frame by frame.
 
@@ -92,13 +246,16 @@ class Pipeline:
         The full :class:`tracker.settings.Config` (defaults when None). ``config.pipeline``
         chooses the odometry mode, the detector (``qftr`` or the ``truth`` oracle), the
         association (``jpda`` / ``gnn``) and the rule file.
+
+    :meth:`step` runs the three stages in this process; :func:`run_pipeline` with
+    ``pipeline.workers = 2`` runs :meth:`front` here and the :class:`TrackingStage` in a
+    second process, one frame behind (the same results, frame for frame).
     """
 
     def __init__(self, config: Config | None = None) -> None:
         from detection import DetectionConfig, PeopleDetector
         from odometry import LaserOdometry, OdometryConfig
         from tracker.config import TrackerConfig
-        from tracker.tracker import MultiTargetTracker
 
         self.config = config = config or Config()
         p = config.pipeline
@@ -117,7 +274,8 @@ class Pipeline:
             self.rules_path = Path(used) if used else None
         self.odometry = LaserOdometry(mode=p.odometry, config=odo_cfg)
         self.detector = PeopleDetector(det_cfg, classifier)
-        self.tracker = MultiTargetTracker(trk_cfg)
+        self.tracking = TrackingStage(trk_cfg, p)
+        self.tracker = self.tracking.tracker
         self._exclude_xy = np.zeros((0, 2))  # world leg positions of the previous frame
         self._mask_radius = 0.35
         self._last_pose: tuple[float, float, float] | None = None
@@ -127,18 +285,29 @@ class Pipeline:
     # -- one frame ---------------------------------------------------------------------------
     def step(self, frame: Frame) -> FrameResult:
         """Process one frame (the frames of a run in time order)."""
+        f = self.front(frame)
+        if "gap" in f.frame.flags:
+            self.tracking.reset()
+        tracks, legs = self.tracking.step(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2])
+        return FrameResult(f.frame, f.pose, f.pose_flags, f.detections, legs, tracks)
+
+    def front(self, frame: Frame) -> _Front:
+        """Stages 1 and 2 of :meth:`step`: odometry and detection (a ``gap`` frame resets
+        them; the caller resets the tracking stage)."""
         from tracker.oracle import truth_legs
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
+        frame = _merged_once(frame)
         if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
-            self.reset()
+            self._reset_front()
         # 1. odometry, people of the previous frame masked out of the registration
         exclude = self._exclude_mask(frame) if p.mask_people else None
         result = self.odometry.register(frame, exclude=exclude)
         pose = (float(result.pose[0]), float(result.pose[1]), float(result.pose[2]))
         # 2. detection: grids, segments, P_new, QFTR classes
         detections = self.detector.detect(frame, pose)
+        pool: list[Any] = []
         if p.detector == "truth":
             if frame.truth is None:
                 raise PipelineError(f"frame {frame.index}: --detector truth needs ground truth, "
@@ -151,18 +320,26 @@ class Pipeline:
                                            s.pred_class, float(s.dof) if math.isfinite(s.dof) else 1.0,
                                            segment=s)
                             for s in detections.legs()]
-        # 3. tracking in the world frame
-        tracks = self.tracker.step(measurements, frame.stamp, sensor=(pose[0], pose[1]))
+            if p.aid_radius > 0:  # candidates for track-aided legs (chosen by the tracking stage)
+                pool = [LegMeasurement(float(s.leg_centre_world[0]), float(s.leg_centre_world[1]),
+                                       None, p.aid_score, segment=s)
+                        for s in detections.segments
+                        if s.is_candidate and s.pred_class not in ("mp", "sp")
+                        and s.average_pnew >= p.aid_min_pnew]
+        # the legs the detector found (not the track-aided ones) are masked in the next frame
         self._exclude_xy = np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2)
         self._last_pose, self._last_odom = pose, frame.odometry
-        return FrameResult(frame, pose, tuple(result.flags), detections, measurements, tracks)
+        return _Front(frame, pose, tuple(result.flags), detections, measurements, pool)
 
     def reset(self) -> None:
         """Forget the map of the registration, the grids, the tracks (ids keep counting) and the
         previous frame: after a gap in the recording nothing before carries over."""
+        self._reset_front()
+        self.tracking.reset()
+
+    def _reset_front(self) -> None:
         self.odometry.reset()
         self.detector.reset()
-        self.tracker.reset()
         self._exclude_xy = np.zeros((0, 2))
         self._last_pose = self._last_odom = None
 
@@ -244,8 +421,8 @@ class _Outputs:
             legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
                             if getattr(m.segment, "index", None) is not None)
             P = t.covariance
-            self.tracks.writerow([fr.index, f"{fr.stamp:.6f}", t.id, _fmt(t.x), _fmt(t.y), _fmt(t.vx),
-                                  _fmt(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])),
+            self.tracks.writerow([fr.index, f"{fr.stamp:.6f}", t.id, _fixed(t.x), _fixed(t.y),
+                                  _fixed(t.vx), _fixed(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])),
                                   _fmt(float(P[1, 1])), "moving" if t.moving else "static",
                                   _fmt(t.p_moving), _fmt(bool(t.confirmed)), t.status, legs])
         for f in self._files:
@@ -284,6 +461,10 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     row (flushed every frame), and ``metrics.json`` at the end when the run has ground truth —
     also when interrupted (Ctrl-C re-raises after the outputs are closed and complete).
     ``on_frame`` sees every :class:`FrameResult` (plots, animations).
+
+    With ``config.pipeline.workers = 2`` the tracking stage runs in a second process, one frame
+    behind odometry + detection (two cores busy; the same results). Outputs are written, the
+    evaluator fed and ``on_frame`` called in frame order once a frame is tracked.
     """
     from tracker.evaluation import StreamingEvaluator
 
@@ -306,26 +487,51 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
+    worker = _TrackingWorker(pipeline.tracking.tracker.config, config.pipeline) \
+        if config.pipeline.workers > 1 else None
+    pending: deque[_Front] = deque()  # detected, being tracked in the worker
     t0 = time.perf_counter()
     n = 0
     interrupted = False
+
+    def finish(r: FrameResult) -> None:
+        nonlocal n
+        outputs.write(r)
+        if evaluator is not None and r.frame.truth is not None:
+            evaluator.add(r, pipeline.alignment(r.frame, r.pose))
+        n += 1
+        if bar is not None:
+            bar.update(1)
+        if on_frame is not None:
+            on_frame(r)
+
+    def finish_pending() -> None:
+        f = pending.popleft()
+        tracks, legs = worker.result()
+        finish(FrameResult(f.frame, f.pose, f.pose_flags, f.detections, legs, tracks))
+
     try:
-        for frame in run:
-            if max_frames is not None and n >= max_frames:
+        for k, frame in enumerate(run):
+            if max_frames is not None and k >= max_frames:
                 break
-            r = pipeline.step(frame)
-            outputs.write(r)
-            if evaluator is not None and frame.truth is not None:
-                evaluator.add(r, pipeline.alignment(frame, r.pose))
-            n += 1
-            if bar is not None:
-                bar.update(1)
-            if on_frame is not None:
-                on_frame(r)
+            if worker is None:
+                finish(pipeline.step(frame))
+                continue
+            f = pipeline.front(frame)
+            if "gap" in f.frame.flags:
+                worker.reset()
+            worker.submit(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2])
+            pending.append(f)
+            if len(pending) > 1:  # frame k is tracked while frame k + 1 is detected
+                finish_pending()
+        while pending:
+            finish_pending()
     except KeyboardInterrupt:
         interrupted = True
         raise
     finally:
+        if worker is not None:  # frames still in flight are dropped: the outputs end with frame n - 1
+            worker.close()
         outputs.close()
         if bar is not None:
             bar.close()

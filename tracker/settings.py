@@ -26,7 +26,19 @@ from typing import Any
 
 from recordings.errors import QftrackError
 
-__all__ = ["ConfigError", "PipelineConfig", "Config", "load_config", "dump_config", "config_from_dict"]
+__all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS", "load_config", "dump_config",
+           "config_from_dict"]
+
+#: Tracker parameters the pipeline uses unless a ``[tracker]`` table says otherwise, chosen for
+#: the QFTR detector's legs (the tracker's own defaults suit the oracle's): the rules rarely call
+#: a static object a leg (leg precision ≈ 0.99), so far fewer false candidates per m² than the
+#: generic 0.01; a larger acceleration noise follows walking people through the frames in which
+#: the rules miss both legs; and a confirmed track dies after 3 misses, not 5 (with the
+#: track-aided legs a followed person is rarely missed 3 times, a lost track coasts less).
+#: Simulated ``hall``, 60 s, kiss odometry, default rules, JPDA, mean MOTA over seeds 1–6:
+#: tracker defaults 0.686 → these 0.701 → with track-aided legs 0.721 (the pipeline
+#: benchmark measures seeds 1 and 2; seeds 3–6 were the check).
+PIPELINE_TRACKER_DEFAULTS: dict[str, Any] = {"clutter_density": 0.002, "accel_sigma": 2.0, "max_misses": 3}
 
 
 class ConfigError(QftrackError):
@@ -44,6 +56,17 @@ class PipelineConfig:
     mask_people: bool = True  # leave the previous frame's leg detections out of registration
     match_radius: float = 0.5  # m, CLEAR MOT match radius of the metrics
     truth_topic: str = ""  # bag topic holding ground truth ("" = the reader's choice)
+    # track-aided legs: a candidate segment the rules call ``so`` still becomes a leg of unknown
+    # class when it lies within ``aid_radius`` m of a confirmed track's predicted position and its
+    # average P_new reaches ``aid_min_pnew`` (a person the tracker follows whose leg the rules
+    # missed in this frame); 0 = off. Segment classes in segments.csv and the detection figures
+    # stay the rules' own.
+    aid_radius: float = 0.5
+    aid_min_pnew: float = 0.3
+    aid_score: float = 0.5  # the score (class confidence) such a leg carries
+    # 1 = every stage in this process; 2 = the tracking stage in a second process, one frame
+    # behind odometry + detection (uses two cores; the same results frame for frame)
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if self.odometry not in ("kiss", "wheel", "truth"):
@@ -54,6 +77,18 @@ class PipelineConfig:
             raise ConfigError(f"pipeline.association must be jpda or gnn, not {self.association!r}")
         if not (self.match_radius > 0 and math.isfinite(self.match_radius)):
             raise ConfigError(f"pipeline.match_radius must be a positive number, not {self.match_radius!r}")
+        if isinstance(self.workers, bool) or self.workers not in (1, 2):
+            raise ConfigError(f"pipeline.workers must be 1 or 2, not {self.workers!r}")
+        for name in ("aid_radius", "aid_min_pnew", "aid_score"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0) or (name != "aid_radius" and v > 1):
+                raise ConfigError(f"pipeline.{name} must be a number in "
+                                  f"{'[0, inf)' if name == 'aid_radius' else '[0, 1]'}, not {v!r}")
+
+
+def _section_defaults(key: str) -> dict[str, Any]:
+    """Defaults the pipeline puts under a package table (the table's own keys win)."""
+    return dict(PIPELINE_TRACKER_DEFAULTS) if key == "tracker" else {}
 
 
 def _package_configs() -> dict[str, type]:
@@ -76,7 +111,8 @@ class Config:
 
     def __post_init__(self) -> None:
         for key, cls in _package_configs().items():
-            self.sections.setdefault(key, cls())
+            if key not in self.sections:
+                self.sections[key] = cls(**_section_defaults(key))
 
     def __getattr__(self, name: str) -> Any:
         sections = self.__dict__.get("sections", {})
@@ -147,8 +183,12 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
     if unknown:
         raise ConfigError(f"{source}: unknown table(s) {', '.join(unknown)} "
                           f"(known: pipeline, {', '.join(sorted(known))})")
+    for key in ("pipeline", *known):
+        if not isinstance(data.get(key, {}), dict):
+            raise ConfigError(f"{source}: {key} must be a table ([{key}]), not {data[key]!r}")
     pipeline = _build(PipelineConfig, data.get("pipeline", {}), f"{source}: [pipeline]")
-    sections = {key: _build(cls, data.get(key, {}), f"{source}: [{key}]") for key, cls in known.items()}
+    sections = {key: _build(cls, {**_section_defaults(key), **data.get(key, {})}, f"{source}: [{key}]")
+                for key, cls in known.items()}
     return Config(pipeline=pipeline, sections=sections)
 
 

@@ -1,0 +1,113 @@
+"""The pipeline's stages: track-aided legs, the merged scan computed once, the tracking stage in a
+second process (the same results as in one), the pipeline's tracker defaults."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+
+from recordings.simulate import simulate
+from tracker.config import TrackerConfig
+from tracker.pipeline import Pipeline, TrackingStage, _merged_once, run_pipeline
+from tracker.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError, PipelineConfig,
+                              config_from_dict)
+from tracker.types import LegMeasurement, Track
+
+
+def _config(**pipeline):
+    c = Config()
+    c.pipeline = dataclasses.replace(c.pipeline, **pipeline)
+    return c
+
+
+def _read(path):
+    with open(path, newline="") as f:
+        return list(csv.reader(f))
+
+
+def _track(x, y, vx, vy, confirmed=True):
+    return Track(id=1, stamp=0.0, x=x, y=y, vx=vx, vy=vy, covariance=np.eye(4), moving=True,
+                 p_moving=0.9, confirmed=confirmed, status="confirmed")
+
+
+def test_aided_legs_are_the_pool_legs_near_a_confirmed_tracks_prediction():
+    stage = TrackingStage(TrackerConfig(), PipelineConfig(aid_radius=0.5))
+    stage._tracks, stage._stamp = [_track(0.0, 0.0, 1.0, 0.0), _track(5.0, 5.0, 0.0, 0.0, False)], 0.0
+    pool = [LegMeasurement(1.1, 0.0),   # 0.1 m from the prediction (1, 0) after 1 s
+            LegMeasurement(0.0, 0.0),   # where the track was: 1 m from its prediction
+            LegMeasurement(5.0, 5.0)]   # on a tentative track
+    assert stage.aided_legs(pool, 1.0) == [pool[0]]
+    assert stage.aided_legs(pool, 0.0) == [pool[1]]
+    stage.reset()
+    assert stage.aided_legs(pool, 1.0) == []
+
+
+def test_the_merged_scan_is_computed_once_and_equals_the_frames():
+    frame = next(iter(simulate("office", seed=3, duration=0.2)))
+    once = _merged_once(frame)
+    assert once.merged() is once.merged()
+    assert np.array_equal(once.merged().ranges, frame.merged().ranges, equal_nan=True)
+    assert once.index == frame.index and once.scans is frame.scans and once.truth is frame.truth
+
+
+def test_the_pipeline_uses_its_tracker_defaults_unless_the_table_says_otherwise():
+    assert Config().tracker == TrackerConfig(**PIPELINE_TRACKER_DEFAULTS)
+    c = config_from_dict({"tracker": {"accel_sigma": 1.0}})
+    assert c.tracker.accel_sigma == 1.0
+    assert c.tracker.clutter_density == PIPELINE_TRACKER_DEFAULTS["clutter_density"]
+    with pytest.raises(ConfigError, match="tracker must be a table"):
+        config_from_dict({"tracker": 3})
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("workers", 3, "workers must be 1 or 2"),
+    ("aid_radius", -1.0, "aid_radius must be a number"),
+    ("aid_min_pnew", 1.5, "aid_min_pnew must be a number"),
+])
+def test_bad_pipeline_values_are_named(field, value, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict({"pipeline": {field: value}})
+
+
+def test_the_tracking_process_gives_the_same_outputs_as_one_process(tmp_path):
+    outs = []
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        summary = run_pipeline(simulate("hall", seed=31, duration=4), out,
+                               _config(odometry="wheel", workers=workers))
+        outs.append((out, summary))
+    (one, s1), (two, s2) = outs
+    assert s1.frames == s2.frames == 41
+    for name in ("tracks.csv", "poses.csv", "segments.csv"):
+        assert _read(one / name) == _read(two / name), name
+    assert len(_read(one / "tracks.csv")) > 10
+    assert s1.metrics["mota"] == s2.metrics["mota"]
+
+
+def test_an_interrupted_run_with_the_tracking_process_keeps_complete_outputs(tmp_path):
+    def stop(result):
+        if result.frame.index == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_pipeline(simulate("office", seed=2, duration=2), tmp_path,
+                     _config(detector="truth", odometry="truth", workers=2), on_frame=stop)
+    poses = _read(tmp_path / "poses.csv")[1:]
+    assert [int(r[0]) for r in poses] == list(range(6))
+    tracks = _read(tmp_path / "tracks.csv")[1:]
+    assert max(int(r[0]) for r in tracks) <= 5
+
+
+def test_a_pipeline_step_gives_the_tracker_the_aided_legs_too():
+    pipe = Pipeline(_config(odometry="wheel", aid_radius=0.5, aid_min_pnew=0.0))
+    aided = 0
+    for frame in simulate("hall", seed=32, duration=3):
+        r = pipe.step(frame)
+        rules = {id(s) for s in r.detections.legs()}
+        extra = [m for m in r.measurements if id(m.segment) not in rules]
+        assert all(m.cls is None and m.segment.pred_class not in ("mp", "sp") for m in extra)
+        aided += len(extra)
+    assert aided > 0
