@@ -58,6 +58,16 @@ class OdometryConfig:
     along_track_weight : float
         Extra weight of the registration's translation correction along the direction of
         travel (the wheel step's direction); 0 keeps the distance the wheels measured.
+    velocity_fusion : bool
+        Predict the rotation of a step as a blend of the wheel rotation and the rotation of a
+        constant angular velocity (that of the last accepted step), weighted by the inverse of
+        their running squared errors against the accepted steps (wheel odometry that lags the
+        scans or slips in turns is trusted less; good wheel odometry keeps most of the weight).
+    velocity_max_dt, velocity_min_dt : float
+        Steps longer than ``velocity_max_dt`` (s) keep the wheel prediction; steps shorter than
+        ``velocity_min_dt`` (s) do not update the angular velocity.
+    velocity_ema : float
+        Smoothing factor (0, 1] of the running squared errors.
     normal_radius : float
         Neighbouring beams farther apart than this (m) do not define a normal.
     anchor : str
@@ -87,18 +97,22 @@ class OdometryConfig:
     degeneracy_full: float = 0.3
     translation_weight: float = 1.0
     along_track_weight: float = 1.0
+    velocity_fusion: bool = True
+    velocity_max_dt: float = 0.3
+    velocity_min_dt: float = 0.05
+    velocity_ema: float = 0.05
     normal_radius: float = 0.3
     anchor: str = "auto"
 
     def __post_init__(self) -> None:
-        positive = ("voxel_size", "max_range", "convergence", "normal_radius")
+        positive = ("voxel_size", "max_range", "convergence", "normal_radius", "velocity_max_dt")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th")
+                  "min_motion_th", "velocity_min_dt")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -116,6 +130,12 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise OdometryError(f"odometry config: field 'threads': {self.threads!r} must be an integer >= 0")
+        if not (isinstance(self.velocity_ema, (int, float)) and 0.0 < self.velocity_ema <= 1.0):
+            raise OdometryError(f"odometry config: field 'velocity_ema': {self.velocity_ema!r} "
+                                f"must be in (0, 1]")
+        if not isinstance(self.velocity_fusion, bool):
+            raise OdometryError(f"odometry config: field 'velocity_fusion': "
+                                f"{self.velocity_fusion!r} must be true or false")
         if not 0.0 <= self.along_track_weight <= 1.0:
             raise OdometryError(f"odometry config: field 'along_track_weight': "
                                 f"{self.along_track_weight!r} must be in [0, 1]")

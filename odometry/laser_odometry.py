@@ -106,6 +106,11 @@ class LaserOdometry:
         self._ref: tuple[Pose2D, Pose2D] | None = None  # (odometry, map pose) at the last fresh reading
         self._last_step = Pose2D()  # last accepted step (constant-velocity prediction)
         self._last_stamp: float | None = None
+        self._prev_stamp = math.nan
+        self._omega: float | None = None  # angular velocity of the last accepted step (rad/s)
+        # running squared rotation errors (rad²) of the wheel and constant-velocity predictions
+        self._var = (1e-6, 1e-4)
+        self._pred: tuple[float, float] | None = None
         self._kiss = None
         if self.mode == "kiss":
             from kiss_icp.kiss_icp import KissICP
@@ -146,10 +151,28 @@ class LaserOdometry:
             pose = self._register_kiss(frame, exclude, step, has_step, flags)
         if self._pose is not None:
             self._last_step = self._pose.between(pose)
+            if self.mode == "kiss":
+                self._update_rotation_model(stamp, flags)
+        self._prev_stamp = stamp
         self._pose = pose
         return OdometryResult(pose, tuple(flags))
 
     # -- stages ----------------------------------------------------------------------------
+
+    def _update_rotation_model(self, stamp: float, flags: list[str]) -> None:
+        """Angular velocity of the last accepted step and the running squared errors of the
+        wheel and constant-velocity rotation predictions against it."""
+        cfg = self.config
+        dt = stamp - self._prev_stamp
+        if not math.isfinite(dt) or dt <= 0.0:
+            return
+        th = self._last_step.theta
+        if self._pred is not None and "fallback_wheel" not in flags and "few_points" not in flags:
+            g = cfg.velocity_ema
+            self._var = ((1.0 - g) * self._var[0] + g * (self._pred[0] - th) ** 2,
+                         (1.0 - g) * self._var[1] + g * (self._pred[1] - th) ** 2)
+        if dt >= cfg.velocity_min_dt:
+            self._omega = th / dt
 
     def _wheel_step(self, frame: Frame) -> tuple[Pose2D, bool]:
         """The wheel-odometry step since the previous frame, or the last step when unknown."""
@@ -207,6 +230,8 @@ class LaserOdometry:
         #    twice); a repeated reading predicts no motion; no odometry: constant velocity
         last_local = Pose2D.from_se3(kiss.last_pose)
         odom, fresh = self._odom_now, not self._odom_stale
+        stamp = float(frame.stamp)
+        self._pred = None
         if self._pose is None:
             guess = Pose2D()
         elif odom is not None and self._ref is not None:
@@ -223,6 +248,18 @@ class LaserOdometry:
         if xy.shape[0] < cfg.min_points:
             flags.append("few_points")
             return self._accept(guess, guess, None)
+        # 1b. fuse the wheel rotation with a constant-angular-velocity rotation, each weighted
+        #     by the inverse of its running squared error against the accepted steps (wheel
+        #     odometry that lags the scans or slips in turns gets a small weight)
+        if cfg.velocity_fusion and self._pose is not None and has_step and self._omega is not None:
+            dtn = stamp - self._prev_stamp
+            if 0.0 < dtn <= cfg.velocity_max_dt:
+                sg = last_local.between(guess)
+                th_cv = self._omega * dtn
+                a = self._var[0] / (self._var[0] + self._var[1])
+                self._pred = (sg.theta, th_cv)
+                guess = last_local @ Pose2D(sg.x, sg.y, (1.0 - a) * sg.theta + a * th_cv)
+                step = last_local.between(guess)
         points = np.column_stack((xy, np.zeros(xy.shape[0])))
         if cfg.deskew:
             counts = np.array([sc.beams for sc in frame.scans])
@@ -234,8 +271,9 @@ class LaserOdometry:
             return self._accept(guess, guess, map_points)
         # 2. align to the local map from the prediction
         sigma = kiss.adaptive_threshold.get_threshold()
+        T0 = guess.to_se3()
         T = kiss.registration.align_points_to_map(
-            points=source, voxel_map=kiss.local_map, initial_guess=guess.to_se3(),
+            points=source, voxel_map=kiss.local_map, initial_guess=T0,
             max_correspondance_distance=3 * sigma, kernel=sigma)
         correction = guess.between(Pose2D.from_se3(T))
         # 3. check against the wheel step and the corridor test, fuse
