@@ -12,13 +12,16 @@ resuming with another configuration is refused, naming the fields that differ.
 ``results.jsonl`` lines after the header::
 
     {"method": "TAW+S", "fold": 0, "run": 3, "seed": [0, 0, 3, 0], "ga_rules": 91,
-     "best_iteration": 87, "seconds": 4.1,
+     "best_iteration": 87, "seconds": 4.1, "min_psi": 0.0,
      "train": {"n_rules": 12, "fp": 3, "fn": 9, "correct": 98.6, "n_ex": 880},
      "test": {...}}
 
 Tables (``table.md``, ``table.csv``): per method, #R, training #fp/#fn/%correct and test
 #fp/#fn/%correct, each as mean x̄, σ_cv (standard deviation of the per-fold means) and
 σ̄_run (mean over folds of the standard deviation over runs), as in the paper.
+
+``min_psi`` is the inference threshold the rule base was scored with: ``config.min_psi``, or
+the one learned on the training fold when ``config.learn_min_psi`` (DESIGN §6 Decision).
 """
 
 from __future__ import annotations

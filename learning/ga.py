@@ -12,6 +12,15 @@ of several inference methods at once, and the experiments run one GA per selecti
 fold and run for all eight methods that share it (the paper's Tables 3–4 show the shared
 trajectories: TMW and TAW have identical training columns).
 
+**Decision** (DESIGN §6, ``LearningConfig.learn_min_psi``, off by default = the paper): the
+inference threshold of :func:`detection.qftr.infer` is learned with the rules. At every
+check of the best population, fitness_pop (Eq. 27) is taken at the ψ threshold that
+maximises it on the training rows (:func:`learning.evaluation.best_threshold`); the best
+population keeps that threshold, +S searches its subsets at it and then re-learns it for the
+kept rules, and the rule base stores it (``RuleBase.min_psi``). Why: with W weights a rule
+that covers f training negatives still decides alone with δ = 10^−f; on the simulated office
+these low-confidence votes were most of the test false positives.
+
 :class:`QFTRLearner` is the scikit-learn-style face: ``fit(examples)`` returns ``self``;
 ``rules_`` (a :class:`detection.rules.RuleBase`), ``rule_arrays_``, ``history_``.
 """
