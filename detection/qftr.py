@@ -525,22 +525,61 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
     n = gap.shape[0]
     R = window.shape[0]
     L = pnew.shape[2]
+    # cheap propositions (5)-(7) of every pair first, branch-free over the segments: the
+    # same min(μ_gap, μ_nPoints, μ_width) as evaluating them one after the other
+    cheap = np.empty((R, n))
+    kf = npts.astype(np.float64)
+    for r in range(R):
+        g0, g1, g2, g3 = t_gap[r, 0], t_gap[r, 1], t_gap[r, 2], t_gap[r, 3]
+        n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
+        w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
+        row = cheap[r]
+        for i in range(n):
+            row[i] = min(min(_mu_bf(gap[i], g0, g1, g2, g3), _mu_bf(kf[i], n0, n1, n2, n3)),
+                         _mu_bf(width[i], w0, w1, w2, w3))
     for i in range(n):
-        g = gap[i]
         k = float(npts[i])
-        wd = width[i]
         for r in range(R):
-            c = _mu_k(g, t_gap[r, 0], t_gap[r, 1], t_gap[r, 2], t_gap[r, 3])
-            if c <= 0.0:
-                continue
-            c = min(c, _mu_k(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]))
-            if c <= 0.0:
-                continue
-            c = min(c, _mu_k(wd, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+            c = cheap[r, i]
             if c <= 0.0 or npts[i] == 0:
                 continue
             w = window[r]
             a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+            if q_tau[r] <= 0.0:
+                # Eq. 13 (∃): DOF = min(c, max_λ min(FS_λ, μ_Fτ(λ))), evaluated with exact
+                # shortcuts: a lag whose μ_Fτ cannot raise the maximum is skipped, the lags
+                # stop once the maximum reaches c, and a lag's sum of μ_Fs stops once FS is
+                # surely 1 (Σμ / k ≥ q_s with a margin; the rest of the row is still checked
+                # for missing values)
+                q = q_s[r]
+                thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
+                best = 0.0
+                seen = False
+                for j in range(L):
+                    m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                    if m <= 0.0 or (seen and m <= best):
+                        continue
+                    tot = 0.0
+                    ok = True
+                    full = False
+                    for h in range(npts[i]):
+                        v = pnew[i, w, j, h]
+                        if not math.isfinite(v):
+                            ok = False
+                            break
+                        if not full:
+                            tot += _mu_k(v, a, b, cc, d)
+                            full = tot >= thr
+                    if not ok:
+                        continue
+                    fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
+                    seen = True
+                    best = max(best, min(fs, m))
+                    if best >= c:
+                        break
+                if seen:
+                    out[r, i] = min(c, best)
+                continue
             num = 0.0
             den = 0.0
             best = 0.0
@@ -589,6 +628,16 @@ def _mu_k(x: float, a: float, b: float, c: float, d: float) -> float:  # pragma:
     return 0.0
 
 
+def _mu_bf(x: float, a: float, b: float, c: float, d: float) -> float:  # pragma: no cover
+    """:func:`_mu_k` without branches (selects in its order of precedence; the unused ratio
+    may divide by zero, harmless with numba's numpy error model)."""
+    up = (x - a) / (b - a)
+    dn = (d - x) / (d - c)
+    r = dn if (c < x) & (x < d) else 0.0
+    r = up if (a < x) & (x < b) else r
+    return 1.0 if (b <= x) & (x <= c) else r
+
+
 def _q_k(p: float, q: float, slope: float) -> float:  # pragma: no cover
     if p <= q - slope:
         return 0.0
@@ -608,10 +657,14 @@ def _numba_kernel() -> Any:
         except ImportError:
             _KERNEL.append(None)
         else:
-            global _mu_k, _q_k
-            _mu_k = numba.njit(cache=True, inline="always")(_mu_k)
-            _q_k = numba.njit(cache=True, inline="always")(_q_k)
-            _KERNEL.append(numba.njit(cache=True)(_dof_kernel_py))
+            global _mu_k, _mu_bf, _q_k
+            # error_model="numpy": float division without zero checks (no division by zero
+            # can happen here), which lets the compiler turn the membership branches into
+            # selects; the same operations, the same results
+            _mu_k = numba.njit(cache=True, inline="always", error_model="numpy")(_mu_k)
+            _q_k = numba.njit(cache=True, inline="always", error_model="numpy")(_q_k)
+            _mu_bf = numba.njit(cache=True, inline="always", error_model="numpy")(_mu_bf)
+            _KERNEL.append(numba.njit(cache=True, error_model="numpy")(_dof_kernel_py))
     return _KERNEL[0]
 
 
@@ -651,8 +704,72 @@ def _check_min_psi(min_psi: float) -> float:
     return v
 
 
+def _infer_kernel_py(dof, delta, cls, aggregate_sum, min_psi, out_cls, out_dof,
+                     psi):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """:func:`infer`'s numpy code as loops over the DOF rows, in the same order of operations:
+    φ = DOF·δ; ψ_C the max or the sum of φ over the rules of class C in rule order (numpy
+    adds the rows of ``phi[idx]`` one after another); the first rule with the largest φ.
+    ``psi`` is (3, n) here."""
+    R, n = dof.shape
+    best_phi = np.zeros((3, n))
+    best_dof = np.zeros((3, n))
+    first = np.ones(3, np.bool_)
+    for r in range(R):
+        c = cls[r]
+        if c != 1 and c != 2:
+            continue
+        dl = delta[r]
+        row = dof[r]
+        pc = psi[c]
+        bp = best_phi[c]
+        bd = best_dof[c]
+        if first[c]:
+            first[c] = False
+            for i in range(n):
+                ph = row[i] * dl
+                pc[i] = ph
+                bp[i] = ph
+                bd[i] = row[i]
+            continue
+        for i in range(n):
+            ph = row[i] * dl
+            if aggregate_sum:
+                pc[i] = pc[i] + ph
+            elif ph > pc[i]:
+                pc[i] = ph
+            if ph > bp[i]:
+                bp[i] = ph
+                bd[i] = row[i]
+    for i in range(n):
+        pm = psi[1, i]
+        ps = psi[2, i]
+        k = 1 if (pm > ps or (pm == ps and best_phi[1, i] >= best_phi[2, i])) else 2
+        top = max(pm, ps)
+        if top > 0 and top >= min_psi:
+            out_cls[i] = k
+            out_dof[i] = best_dof[k, i]
+        else:
+            out_cls[i] = 0
+            out_dof[i] = 0.0
+
+
+_INFER: list[Any] = []
+
+
+def _infer_numba() -> Any:
+    """The compiled :func:`_infer_kernel_py`, or None without numba."""
+    if not _INFER:
+        try:
+            import numba
+        except ImportError:
+            _INFER.append(None)
+        else:
+            _INFER.append(numba.njit(cache=True)(_infer_kernel_py))
+    return _INFER[0]
+
+
 def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
-          aggregation: str = "M", min_psi: float = 0.0
+          aggregation: str = "M", min_psi: float = 0.0, *, backend: str = "auto"
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rule base inference (Eq. 25–26, DESIGN §5), vectorized over segments.
 
@@ -671,6 +788,9 @@ def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
     dof_best : (n,) float64, the DOF of the rule with the highest φ of the chosen class
         (the first such rule; 0 for so)
     psi : (n, 3) float64, ψ per class code (column 0, so, is always 0)
+
+    ``backend`` ``"numba"`` runs the same operations as one compiled loop (identical
+    results), ``"numpy"`` the vectorized code, ``"auto"`` numba when installed.
     """
     _check_method(weights, aggregation)
     min_psi = _check_min_psi(min_psi)
@@ -680,6 +800,19 @@ def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
         raise ValueError(f"DOF matrix has shape {dof.shape}, expected ({R}, n)")
     n = dof.shape[1]
     delta = np.ones(R) if weights == "N" else np.asarray(rules.confidence, dtype=np.float64)
+    if backend not in ("auto", "numpy", "numba"):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'numba', not {backend!r}")
+    kernel = _infer_numba() if backend != "numpy" else None
+    if backend == "numba" and kernel is None:
+        raise ValueError("backend 'numba' needs numba installed")
+    if kernel is not None:
+        cls_out = np.zeros(n, np.int64)
+        dof_best = np.zeros(n)
+        psi_t = np.zeros((3, n))
+        kernel(np.ascontiguousarray(dof), np.ascontiguousarray(delta),
+               np.ascontiguousarray(rules.cls, np.int64), aggregation == "A", min_psi, cls_out,
+               dof_best, psi_t)
+        return cls_out, dof_best, np.ascontiguousarray(psi_t.T)
     phi = dof * delta[:, None]
     psi = np.zeros((n, 3))
     best_phi = np.zeros((n, 3))
@@ -753,7 +886,8 @@ class QFTRClassifier:
         """Classify every segment of ``batch`` (Eq. 25–26)."""
         dof = self.dof_matrix(batch)
         cls, best, psi = infer(dof, self.rule_arrays, str(self.weights), str(self.aggregation),
-                               float(self.min_psi))  # type: ignore[arg-type]
+                               float(self.min_psi),  # type: ignore[arg-type]
+                               backend="numpy" if self.backend == "numpy" else "auto")
         return Classification(cls=cls, dof=best, psi=psi)
 
 

@@ -221,6 +221,11 @@ def test_infer_agrees_with_reference(seed: int, weights: str, aggregation: str,
     ref = infer_reference(dof, rules, weights, aggregation)
     for a, b in zip(fast, ref):
         np.testing.assert_allclose(a, b, atol=1e-12)
+    # the compiled and the vectorized inference agree bit for bit
+    for t in (0.0, 0.3):
+        for a, b in zip(infer(dof, rules, weights, aggregation, t, backend="numpy"),
+                        infer(dof, rules, weights, aggregation, t, backend="numba")):
+            assert np.array_equal(a, b)
     # with an inference threshold (ψ values themselves are thresholds: ties at the edge)
     t = float(rng.choice([0.0, 0.25, 0.5, rng.random()]))
     fast_t = infer(dof, rules, weights, aggregation, min_psi=t)
