@@ -240,15 +240,30 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
         mu = cbar.copy()
     mu /= mu.sum(axis=1, keepdims=True)
     has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
+    X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions])  # (T, 2, 4)
+    P = np.array([(mo.cv.P, mo.static.P) for mo in motions])  # (T, 2, 4, 4)
+    if has.any():
+        X[has] = xp.reshape(T, 2, 4)[has]
+        P[has] = Pp.reshape(T, 2, 4, 4)[has]
+    # filterpy's IMMEstimator._compute_mixing_probabilities and _compute_state_estimate,
+    # for all tracks at once
+    M = np.array([mo.imm.M for mo in motions])
+    cbar_new = np.einsum("ti,tij->tj", mu, M)
+    omega = M * mu[:, :, None] / cbar_new[:, None, :]
+    x = np.einsum("ti,tik->tk", mu, X)
+    dX = X - x[:, None]
+    Pc = np.einsum("ti,tikl->tkl", mu, P) + np.einsum("ti,tik,til->tkl", mu, dX, dX)
+    for k in np.flatnonzero(has):
+        mo = motions[k]
+        mo.cv.x, mo.static.x = X[k, 0].reshape(-1, 1), X[k, 1].reshape(-1, 1)
+        mo.cv.P, mo.static.P = P[k, 0], P[k, 1]
     for k, mo in enumerate(motions):
-        if has[k]:
-            mo.cv.x, mo.static.x = xp[2 * k].reshape(-1, 1), xp[2 * k + 1].reshape(-1, 1)
-            mo.cv.P, mo.static.P = Pp[2 * k], Pp[2 * k + 1]
-        mo.imm.mu = mu[k]
-        mo.imm._compute_mixing_probabilities()
-        mo.imm._compute_state_estimate()
-        mo.imm.x_post = mo.imm.x.copy()
-        mo.imm.P_post = mo.imm.P.copy()
+        imm = mo.imm
+        imm.mu, imm.cbar, imm.omega = mu[k], cbar_new[k], omega[k]
+        imm.x = x[k].reshape(-1, 1)
+        imm.P = Pc[k]
+        imm.x_post = imm.x.copy()
+        imm.P_post = Pc[k].copy()
         mo.observed = bool(beta0[k] < 0.5)
 
 

@@ -177,34 +177,35 @@ class MultiTargetTracker:
                     votes.append((0.0, 0.0))
                 hits.append(j >= 0)
         else:
-            sel = [np.flatnonzero(beta[t] > 1e-9) for t in range(T)]
-            m = max((len(js) for js in sel), default=0)
-            zs = np.zeros((T, m, 2))
-            Rs = np.broadcast_to(np.eye(2), (T, m, 2, 2)).copy()
-            b = np.zeros((T, m))
-            ll = np.zeros((T, m))
-            b0 = np.ones(T)
-            for t, js in enumerate(sel):
-                k = len(js)
-                if k:
-                    zs[t, :k] = [candidates[j].z for j in js]
-                    Rs[t, :k] = [candidates[j].R for j in js]
-                    b[t, :k] = beta[t, js]
-                    ll[t, :k] = g.loglik[t, js]
-                    b0[t] = beta0[t]
+            mask = beta > 1e-9  # (T, M): the candidates each track is updated with
+            counts = mask.sum(axis=1)
+            m = int(counts.max()) if mask.size else 0
+            idx = np.argsort(~mask, axis=1, kind="stable")[:, :m]  # selected first, in order
+            valid = np.arange(m)[None, :] < counts[:, None]
+            M_ = len(candidates)
+            Z = np.array([cd.z for cd in candidates]).reshape(M_, 2)
+            R = np.array([cd.R for cd in candidates]).reshape(M_, 2, 2)
+            zs = np.where(valid[..., None], Z[idx] if M_ else 0.0, 0.0)
+            Rs = np.where(valid[..., None, None], R[idx] if M_ else 0.0, np.eye(2))
+            rows = np.arange(T)[:, None]
+            b = np.where(valid, beta[rows, idx], 0.0)
+            ll = np.where(valid, g.loglik[rows, idx], 0.0)
+            b0 = np.where(counts > 0, beta0, 1.0)
             groups: dict[type, list[int]] = {}
             for t, track in enumerate(self._tracks):
                 groups.setdefault(type(track.motion), []).append(t)
-            for idx in groups.values():
-                update_pda_many([self._tracks[t].motion for t in idx], zs[idx], Rs[idx], b0[idx],
-                                b[idx], ll[idx])
-            for t, js in enumerate(sel):
-                bt = b[t, :len(js)]
-                hit = 1.0 - float(beta0[t]) >= c.hit_probability
-                hits.append(hit)
-                used_all.append([int(js[np.argmax(bt)])] if hit else [])
-                votes.append((float(sum(bj * candidates[j].votes_moving for j, bj in zip(js, bt))),
-                              float(sum(bj * candidates[j].votes_static for j, bj in zip(js, bt)))))
+            for members in groups.values():
+                update_pda_many([self._tracks[t].motion for t in members], zs[members],
+                                Rs[members], b0[members], b[members], ll[members])
+            vm_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_moving for cd in candidates])
+                      if M_ else np.zeros(T))
+            vs_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_static for cd in candidates])
+                      if M_ else np.zeros(T))
+            hit_all = 1.0 - beta0 >= c.hit_probability
+            best = np.argmax(np.where(mask, beta, -1.0), axis=1) if M_ else np.zeros(T, np.intp)
+            hits = [bool(h) for h in hit_all]
+            used_all = [[int(best[t])] if hit_all[t] else [] for t in range(T)]
+            votes = [(float(vm_all[t]), float(vs_all[t])) for t in range(T)]
         repair_motions([t.motion for t in self._tracks])
         for track, used, hit, (vm, vs) in zip(self._tracks, used_all, hits, votes):
             track.stamp = stamp
