@@ -181,7 +181,45 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
               f"{r[7]:7.2f} |             {r[8]:6.3f} {r[9]:6.3f} {r[10]:6.3f}")
     print("  ratio = throughput(pipeline) / throughput(KISS-ICP alone) = time(KISS) / time(pipeline);"
           " target >= 0.5")
+    bench_two_processes(frames, info, path, clouds, kc, work)
     bench_breakdown(frames, clouds, kc)
+
+
+def kiss_pass(frames: list, clouds: dict, kc: Any, threads: int) -> float:
+    """Wall seconds of KISS-ICP alone registering every frame (a fresh map)."""
+    from kiss_icp.kiss_icp import KissICP
+
+    kc = kc.model_copy(deep=True) if hasattr(kc, "model_copy") else kc
+    kc.registration.max_num_threads = threads
+    kiss = KissICP(kc)
+    empty = np.zeros(0, dtype=np.float64)
+    t = time.perf_counter()
+    for f in frames:
+        kiss.register_frame(clouds[f.index], empty)
+    return time.perf_counter() - t
+
+
+def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: Any, work: Path) -> None:
+    """End to end, not interleaved: ``pipeline.workers`` 1 and 2 (the tracking stage in a second
+    process runs while the next frame is detected, so interleaving KISS-ICP frame by frame
+    would hide tracking under KISS-ICP's time). KISS-ICP alone runs right before and right after
+    each pipeline run (mean of the two), with 1 thread (the project's KISSConfig) and with 2
+    (the same two cores the 2-process pipeline may use)."""
+    run_info = dataclasses.replace(info, has_truth=False)
+    print(f"  end to end, not interleaved (jpda, no truth; KISS-ICP alone before and after each run):")
+    print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}")
+    n = len(frames)
+    for workers in (1, 2, 1, 2):
+        k1 = [kiss_pass(frames, clouds, kc, 1)]
+        k2 = [kiss_pass(frames, clouds, kc, 2)]
+        cfg = make_config()
+        cfg.pipeline = dataclasses.replace(cfg.pipeline, workers=workers)
+        summary, _ = pipeline_once(frames, run_info, path, cfg, work, "speed2")
+        k1.append(kiss_pass(frames, clouds, kc, 1))
+        k2.append(kiss_pass(frames, clouds, kc, 2))
+        pw, w1, w2 = summary.seconds, statistics.mean(k1), statistics.mean(k2)
+        print(f"  {'pipeline, workers = ' + str(workers):28s} {n / pw:9.1f} | {n / w1:10.1f} {w1 / pw:6.3f} | "
+              f"{n / w2:10.1f} {w2 / pw:6.3f}", flush=True)
 
 
 def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:

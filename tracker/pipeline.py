@@ -376,9 +376,14 @@ class Pipeline:
         scan = frame.merged()
         if not len(scan):
             return None
-        world = transform_points(tuple(predicted), np.nan_to_num(scan.xy, nan=1e9))
-        d2 = ((world[:, None, :] - self._exclude_xy[None, :, :]) ** 2).sum(-1).min(axis=1)
-        mask = (d2 <= self._mask_radius ** 2) & scan.valid
+        # the few legs into the robot frame (not the hundreds of beams into the world)
+        legs = transform_points(invert_pose(tuple(predicted)), self._exclude_xy)
+        xy = scan.xy
+        r2 = self._mask_radius ** 2
+        mask = np.zeros(len(xy), dtype=bool)
+        for lx, ly in legs:
+            mask |= (xy[:, 0] - lx) ** 2 + (xy[:, 1] - ly) ** 2 <= r2  # NaN (no return) is False
+        mask &= scan.valid
         return mask if mask.any() else None
 
 
