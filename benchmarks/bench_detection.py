@@ -74,12 +74,20 @@ def kiss_poses(frames):
 
 
 def quality(frames, poses):
+    """AUCs with the default (numba) engine; also whether the numpy reference engine gives
+    bit-identical patterns and records on every frame."""
     from detection import PeopleDetector
     det = PeopleDetector()
+    ref = PeopleDetector(engine="numpy")
     pos, neg, pos2, neg2 = [], [], [], []
     dropped = 0
+    identical = True
     for f, p in zip(frames, poses):
         d = det.detect(f, p)
+        r = ref.detect(f, p)
+        identical = identical and (np.array_equal(d.batch.pnew, r.batch.pnew, equal_nan=True)
+                                   and repr([vars(s) for s in d.segments])
+                                   == repr([vars(s) for s in r.segments]))
         for s in d.segments:
             if not s.is_candidate:
                 dropped += s.true_class in ("mp", "sp")
@@ -89,7 +97,7 @@ def quality(frames, poses):
             (pos if s.true_class == "mp" else neg).append(s.average_pnew)
             if s.n_points >= 2:
                 (pos2 if s.true_class == "mp" else neg2).append(s.average_pnew)
-    return auc(pos, neg), auc(pos2, neg2), len(pos), len(neg), dropped
+    return auc(pos, neg), auc(pos2, neg2), len(pos), len(neg), dropped, identical
 
 
 def speed(frames, poses):
@@ -153,14 +161,16 @@ def main() -> None:
         truth = [f.truth.robot_pose for f in frames]
         beams = frames[0].merged().__len__()
         print(f"== {sc}: {len(frames)} frames, {beams} beams, seed {args.seed}")
-        a, a2, npos, nneg, dropped = quality(frames, truth)
+        a, a2, npos, nneg, dropped, same = quality(frames, truth)
         print(f"  true poses : AUC(average_pnew, mp vs rest) = {a:.4f}   (>= 2 points: {a2:.4f})"
-              f"   mp {npos}, rest {nneg}, true legs dropped by the prefilter: {dropped}")
+              f"   mp {npos}, rest {nneg}, true legs dropped by the prefilter: {dropped};"
+              f" numba engine == numpy engine on every frame: {same}")
         kp, how = kiss_poses(frames)
-        a, a2, npos, nneg, dropped = quality(frames, kp)
+        a, a2, npos, nneg, dropped, same = quality(frames, kp)
         err = np.hypot(*(np.array(kp)[:, :2] - np.array(truth)[:, :2]).T)
         print(f"  kiss poses : AUC(average_pnew, mp vs rest) = {a:.4f}   (>= 2 points: {a2:.4f})"
-              f"   [{how}; final position error {err[-1]:.3f} m, max {err.max():.3f} m]")
+              f"   [{how}; final position error {err[-1]:.3f} m, max {err.max():.3f} m];"
+              f" engines identical: {same}")
         med, cpu, stages = speed(frames, truth)
         for k in med:
             line = f"  {k:22s} wall median {med[k]:7.3f} ms   CPU mean {cpu[k]:7.3f} ms"
@@ -172,6 +182,11 @@ def main() -> None:
         for k, st in stages.items():
             print(f"    stages CPU ms/frame, {k}: "
                   + ", ".join(f"{s} {v:.3f}" for s, v in st.items()))
+        for k, st in stages.items():  # issue 4's list: segmentation, features, grid, P_new
+            core = st["segments"] + st["grid"] + st["pnew"]
+            print(f"  {k}: segmentation + features + grid update + P_new (issue 4's front end"
+                  f" list, without merge / truth / records) {core:.3f} ms CPU = "
+                  f"{core / cpu['kiss 1 thread']:.2f} x KISS (1 thread)")
         if "front end numba" in cpu:
             print(f"  numba front end vs numpy front end (CPU): "
                   f"{cpu['front end numpy'] / cpu['front end numba']:.2f}x faster "

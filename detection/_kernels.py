@@ -46,13 +46,14 @@ except ImportError:  # pragma: no cover - numba is a dependency; the numpy path 
 
 @_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
-                    table, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max, dirty, bit,
+                    K, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max, dirty, bit,
                     sat):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
     ``mark`` (N·N uint8) holds, per cell, the token of the last scan that changed it; a cell is
-    changed at most once per scan. ``table`` is the (n_ang, K) int32 traversal table of
-    :func:`detection.grid.traversal_table`; ``ca``, ``sa`` its direction cosines/sines.
+    changed at most once per scan. The traversals are those of the (n_ang, K) table of
+    :func:`detection.grid.traversal_table` (recomputed per sample, not read); ``ca``, ``sa``
+    its direction cosines/sines.
     ``dirty`` (a uint64 bit mask per chunk of ``2**CHUNK_BITS`` consecutive flat cells) gets
     ``bit`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
     where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
@@ -61,7 +62,6 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     cells changed.
     """
     nb = hits.shape[0]
-    K = table.shape[1]
     changed = 0
     # hits first: strong ones (round 0) win over weak ones (round 1)
     for rnd in range(2):
@@ -565,7 +565,7 @@ def resolve_engine(engine: str) -> str:
 
 def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndarray,
                 hits: np.ndarray, weak: np.ndarray, cell_size: float, free_margin: float,
-                grid_origin: tuple[int, int], n_cells: int, table: np.ndarray, ca: np.ndarray,
+                grid_origin: tuple[int, int], n_cells: int, K: int, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
                 l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray) -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
@@ -577,7 +577,7 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
     return int(_grid_update_py(
         flat, mark, np.uint8(token), origins, hits, weak.view(np.uint8), float(cell_size),
         float(free_margin), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
-        np.int64(n_cells), table, np.int64(table.shape[0]), ca, sa, f32(l_free), f32(l_occ),
+        np.int64(n_cells), np.int64(K), np.int64(ca.shape[0]), ca, sa, f32(l_free), f32(l_occ),
         f32(l_occ_weak), f32(l_min), f32(l_max), dirty, np.uint64(1) << np.uint64(slot), sat))
 
 

@@ -31,7 +31,8 @@ from detection import _kernels
 from detection.config import DetectionConfig
 from detection.errors import DetectionError
 
-__all__ = ["OccupancyGrids", "beam_cells", "logit", "sigmoid"]
+__all__ = ["OccupancyGrids", "beam_cells", "logit", "sigmoid", "traversal_directions",
+           "traversal_table"]
 
 
 def logit(p: float) -> float:
@@ -62,6 +63,19 @@ def traversal_table(n_cells: int, n_angles: int = TRAVERSAL_ANGLES) -> tuple[np.
         dj = np.floor(0.5 + k[None, :] * sa[:, None]).astype(np.int32)
         _TABLES[key] = (di * np.int32(n_cells) + dj, ca, sa)
     return _TABLES[key]
+
+
+_DIRS: dict[tuple[int, int], tuple[int, np.ndarray, np.ndarray]] = {}
+
+
+def traversal_directions(n_cells: int, n_angles: int = TRAVERSAL_ANGLES) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(K, cos, sin)`` of :func:`traversal_table` without the table itself (the numba engine
+    recomputes its entries ``floor(0.5 + k · (cos, sin))`` with the same float64 operations)."""
+    key = (int(n_cells), int(n_angles))
+    if key not in _DIRS:
+        a = (2.0 * math.pi / n_angles) * np.arange(n_angles)
+        _DIRS[key] = (int(math.ceil(n_cells * math.sqrt(2.0))) + 2, np.cos(a), np.sin(a))
+    return _DIRS[key]
 
 
 def beam_exit(oi: np.ndarray, oj: np.ndarray, ca: np.ndarray, sa: np.ndarray, n_cells: int) -> np.ndarray:
@@ -373,13 +387,13 @@ class OccupancyGrids:
             if self._token > 255:
                 self._mark.fill(0)
                 self._token = 1
-            T, ca, sa = traversal_table(self.n_cells)
+            K, ca, sa = traversal_directions(self.n_cells)
             if self._sat_stale:
                 _kernels.saturated(flat, self.l_min, self._sat)
                 self._sat_stale = False
             _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
                                  self.cell_size, self.config.free_margin, self.origin,
-                                 self.n_cells, T, ca, sa, self.l_free, self.l_occ,
+                                 self.n_cells, K, ca, sa, self.l_free, self.l_occ,
                                  self.l_occ_weak, self.l_min, self.l_max, self._dirty,
                                  new % 64, self._sat)
             return jumped
