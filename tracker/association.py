@@ -194,7 +194,22 @@ def jpda(w: np.ndarray, w0: np.ndarray, max_events: int = 20000) -> JPDAResult:
     beta = np.zeros((T, M))
     beta0 = np.ones(T)
     exact = approx = 0
-    for ts, js in clusters(w > 0):
+    gated = w > 0
+    # A track none of whose candidates is gated by another track is a cluster of its own:
+    # its marginals are w_tj / (w_t0 + Σ_j w_tj), computed for all such tracks at once.
+    alone = ~(gated & (gated.sum(axis=0) > 1)[None, :]).any(axis=1)
+    if alone.any():
+        wa = w[alone]
+        scale = np.maximum(w0[alone], wa.max(axis=1) if M else w0[alone])
+        total = (w0[alone] + wa.sum(axis=1)) / scale
+        beta[alone] = wa / scale[:, None] / total[:, None]
+        beta0[alone] = w0[alone] / scale / total
+        exact += int((alone & gated.any(axis=1)).sum())
+    rest = np.flatnonzero(~alone)
+    if len(rest) == 0:
+        return JPDAResult(beta, beta0, exact, approx)
+    for ts, js in clusters(gated[rest]):
+        ts = rest[ts]
         if len(js) == 0:
             continue
         sub = w[np.ix_(ts, js)]

@@ -95,7 +95,7 @@ def fuse_votes(track: TrackState, dt: float, votes_moving: float, votes_static: 
     """
     decay = math.exp(-dt / config.vote_memory) if dt > 0 else 1.0
     L = decay * track.vote_logodds + config.vote_weight * (votes_moving - votes_static)
-    track.vote_logodds = float(np.clip(L, -config.vote_clip, config.vote_clip))
+    track.vote_logodds = float(min(max(L, -config.vote_clip), config.vote_clip))
     track.p_moving = moving_probability(track, config)
 
 

@@ -218,33 +218,32 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
                 mo.kf.P = Pp[k]
         return
     cbar = np.array([mo.imm.cbar for mo in motions])  # (T, 2)
-    if m:
-        X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions]).reshape(2 * T, 4)
-        P = np.array([(mo.cv.P, mo.static.P) for mo in motions]).reshape(2 * T, 4, 4)
-        xp, Pp, loglik = _pda(X, P, np.repeat(zs, 2, axis=0), np.repeat(Rs, 2, axis=0),
-                              np.repeat(w, 2, axis=0))
+    X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions])  # (T, 2, 4)
+    P = np.array([(mo.cv.P, mo.static.P) for mo in motions])  # (T, 2, 4, 4)
+    has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
+    mu = cbar.copy()  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
+    if has.any():
+        h = np.flatnonzero(has)
+        n = len(h)
+        xp, Pp, loglik = _pda(X[h].reshape(2 * n, 4), P[h].reshape(2 * n, 4, 4),
+                              np.repeat(zs[h], 2, axis=0), np.repeat(Rs[h], 2, axis=0),
+                              np.repeat(w[h], 2, axis=0))
         with np.errstate(divide="ignore"):
-            log_b0 = np.log(beta0)
-            log_b = np.log(betas)
+            log_b0 = np.log(beta0[h])
+            log_b = np.log(betas[h])
         terms = np.concatenate((np.repeat(log_b0, 2)[:, None],
                                 np.repeat(log_b, 2, axis=0) + loglik
-                                - np.repeat(loglik_combined, 2, axis=0)), axis=1)
+                                - np.repeat(loglik_combined[h], 2, axis=0)), axis=1)
         top = terms.max(axis=1)
         finite = np.isfinite(top)
         safe = np.where(finite, top, 0.0)
         with np.errstate(invalid="ignore"):
             logL = np.where(finite, safe + np.log(np.exp(terms - safe[:, None]).sum(axis=1)), 0.0)
-        logL = logL.reshape(T, 2)
-        mu = cbar * np.exp(logL - logL.max(axis=1, keepdims=True))
-    else:
-        mu = cbar.copy()
+        logL = logL.reshape(n, 2)
+        mu[h] = cbar[h] * np.exp(logL - logL.max(axis=1, keepdims=True))
+        X[h] = xp.reshape(n, 2, 4)
+        P[h] = Pp.reshape(n, 2, 4, 4)
     mu /= mu.sum(axis=1, keepdims=True)
-    has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
-    X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions])  # (T, 2, 4)
-    P = np.array([(mo.cv.P, mo.static.P) for mo in motions])  # (T, 2, 4, 4)
-    if has.any():
-        X[has] = xp.reshape(T, 2, 4)[has]
-        P[has] = Pp.reshape(T, 2, 4, 4)[has]
     # filterpy's IMMEstimator._compute_mixing_probabilities and _compute_state_estimate,
     # for all tracks at once
     M = np.array([mo.imm.M for mo in motions])
@@ -337,9 +336,6 @@ class CVMotion:
 
     def set_covariance(self, k: int, P: np.ndarray) -> None:
         self.kf.P = P
-
-    def finish_repair(self) -> None:
-        pass
 
 
 class IMMMotion:
@@ -448,10 +444,6 @@ class IMMMotion:
         else:
             (self.cv, self.static)[k].P = P
 
-    def finish_repair(self) -> None:
-        mu = np.clip(self.imm.mu, 1e-6, 1.0)  # keep both modes alive
-        self.imm.mu = mu / mu.sum()
-
 
 def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     """Predict many tracks to the same step ``dt``, without the covariance repair (call
@@ -516,8 +508,12 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
                     m.set_covariance(i, fixed[k])
                     m.repaired = True
                 k += 1
-    for m in motions:
-        m.finish_repair()
+    imms = [m for m in motions if isinstance(m, IMMMotion)]
+    if imms:  # keep both IMM modes alive (IMMMotion.finish_repair, for all at once)
+        mu = np.clip(np.array([m.imm.mu for m in imms]), 1e-6, 1.0)
+        mu /= mu.sum(axis=1, keepdims=True)
+        for m, row in zip(imms, mu):
+            m.imm.mu = row
 
 
 def make_motion(z: np.ndarray, R: np.ndarray, *, motion_model: str, accel_sigma: float,
