@@ -108,6 +108,13 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if t_n == 1:
         total = w0s[0] + ws[0].sum()
         return ws / total, w0s / total
+    if t_n == 2:  # closed form: events (0,0), (j,0), (0,k), (j,k) with j ≠ k
+        a, b = ws
+        a0, b0 = w0s
+        sa, sb = a.sum(), b.sum()
+        total = a0 * b0 + a0 * sb + b0 * sa + sa * sb - float(a @ b)
+        beta = np.stack((a * (b0 + sb - b), b * (a0 + sa - a))) / total
+        return beta, np.array([a0 * (b0 + sb), b0 * (a0 + sa)]) / total
     # A candidate gated by one track only never conflicts: it needs no bit, and a track's
     # private candidates act as one option of summed weight (split back at the end), which
     # folds into the "missed" weight of the programme.

@@ -249,11 +249,13 @@ def person_candidates(legs: Sequence[LegMeasurement], pairing_distance: float,
     groups += [(rest[i],) for i in range(len(rest)) if i not in paired]
     groups.sort(key=lambda g: g[0])
     out = []
+    R_pair, R_lone = np.eye(2) * pair_sigma ** 2, np.eye(2) * lone_sigma ** 2
     for g in groups:
-        sigma = pair_sigma if len(g) == 2 else lone_sigma
-        R = lone_R.get(g[0], np.eye(2) * sigma ** 2) if len(g) == 1 else np.eye(2) * sigma ** 2
+        if len(g) == 2:
+            R, z = R_pair.copy(), 0.5 * (xy[g[0]] + xy[g[1]])
+        else:
+            R, z = lone_R.get(g[0], R_lone).copy(), xy[g[0]].copy()
         vm = sum(float(legs[i].score) for i in g if legs[i].cls == "mp")
         vs = sum(float(legs[i].score) for i in g if legs[i].cls == "sp")
-        out.append(PersonCandidate(z=xy[list(g)].mean(axis=0), R=R, legs=g,
-                                   votes_moving=vm, votes_static=vs))
+        out.append(PersonCandidate(z=z, R=R, legs=g, votes_moving=vm, votes_static=vs))
     return out
