@@ -151,9 +151,11 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
     pipeline_once(frames[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
 
     rows = []
-    for label, association, with_truth in (("pipeline jpda, no truth", "jpda", False),
-                                           ("pipeline gnn, no truth", "gnn", False),
-                                           ("pipeline jpda + evaluator", "jpda", True)):
+    worker_cpu = math.nan
+    for label, association, with_truth, workers in (("pipeline jpda, no truth", "jpda", False, 1),
+                                                    ("pipeline gnn, no truth", "gnn", False, 1),
+                                                    ("pipeline jpda + evaluator", "jpda", True, 1),
+                                                    ("jpda, workers 2 (main CPU)*", "jpda", False, 2)):
         kiss = KissICP(kc)
         kw: list[float] = []
         kcpu: list[float] = []
@@ -165,8 +167,14 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
             kcpu.append(time.process_time() - c)
 
         run_info = info if with_truth else dataclasses.replace(info, has_truth=False)
-        summary, run = pipeline_once(frames, run_info, path, make_config(association=association),
-                                     work, "speed", before_frame=register)
+        cfg = make_config(association=association)
+        cfg.pipeline = dataclasses.replace(cfg.pipeline, workers=workers)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        summary, run = pipeline_once(frames, run_info, path, cfg, work, "speed", before_frame=register)
+        if workers == 2:  # the tracking process, reaped at the end of the run
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            worker_cpu = 1000 * ((after.ru_utime + after.ru_stime) -
+                                 (children.ru_utime + children.ru_stime)) / len(frames)
         n = len(run.wall)
         assert n == len(kw) == len(frames), (n, len(kw))
         pw, pc = sum(run.wall), sum(run.cpu)
@@ -181,6 +189,10 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
               f"{r[7]:7.2f} |             {r[8]:6.3f} {r[9]:6.3f} {r[10]:6.3f}")
     print("  ratio = throughput(pipeline) / throughput(KISS-ICP alone) = time(KISS) / time(pipeline);"
           " target >= 0.5")
+    print(f"  * workers 2: the tracking process ran {worker_cpu:.2f} CPU ms per frame beside the main "
+          "process; its wall columns are not fair (tracking of frame k overlaps KISS-ICP's frame k + 1),"
+          " its cpu ratio is the ratio with a free second core as long as the tracking process needs "
+          "less CPU per frame than the main one")
     bench_two_processes(frames, info, path, clouds, kc, work)
     bench_breakdown(frames, clouds, kc)
 

@@ -36,8 +36,8 @@ __all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS
 #: the rules miss both legs; and a confirmed track dies after 3 misses, not 5 (with the
 #: track-aided legs a followed person is rarely missed 3 times, a lost track coasts less).
 #: Simulated ``hall``, 60 s, kiss odometry, default rules, JPDA, mean MOTA over seeds 1–6:
-#: tracker defaults 0.686 → these 0.701 → with track-aided legs 0.721 (the pipeline
-#: benchmark measures seeds 1 and 2; seeds 3–6 were the check).
+#: tracker defaults 0.686 → these 0.704 → with the track-aided legs (``PipelineConfig.aid_*``)
+#: 0.723; truth odometry 0.673 → 0.707 (the pipeline benchmark measures seeds 1 and 2).
 PIPELINE_TRACKER_DEFAULTS: dict[str, Any] = {"clutter_density": 0.002, "accel_sigma": 2.0, "max_misses": 3}
 
 
