@@ -23,7 +23,6 @@ Prints, per simulated scenario:
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 

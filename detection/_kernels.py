@@ -1,22 +1,29 @@
-"""numba kernels of the detection front end's two heaviest stages (DESIGN §4).
+"""numba kernels of the detection front end (DESIGN §4), the engine ``"numba"``.
 
 Each kernel computes exactly what the numpy code of the package computes (the numpy path
-stays the reference and the fallback; ``tests/detection/test_kernels.py`` checks them equal):
+stays the reference and the fallback; ``tests/detection/test_kernels.py`` checks them equal
+bit for bit; transcendental functions stay in numpy where numpy's vectorized versions and
+libm differ in the last bit):
 
+* :func:`segment`, :func:`feature_sums` — segmentation at range jumps and the gap / centroid
+  sums of :mod:`detection.features` (numpy's ``reduceat`` summation order) in one pass each;
 * :func:`grid_update` — the inverse sensor model of :meth:`detection.grid.OccupancyGrids.update`
-  fused with :func:`detection.grid.beam_cells`: the same precomputed traversals (direction
-  bin, sample count, window exit), then, once per cell per scan, strong hits
-  (``+ l_occ``), weak hits (``+ l_occ_weak``) and crossed cells (``+ l_free``) in that order of
-  precedence, clamped like the numpy update. One walk per beam instead of index arrays.
-* :func:`patch_max` — the nested maxima of paper Eq. 2 (the max-filter identity
-  ``min_{k,l} P(t)(1 − P(t')) = P(t)(1 − max_{k,l} P(t'))``): for every cell and past grid,
-  the largest log-odds of the squares of half-size ``w = 0..W``. The sigmoid stays in numpy
-  (numpy's vectorized ``exp`` and libm's differ in the last bit), so P_new is bit-identical.
-* :func:`scatter_patterns` — the values of the distinct cells copied into the NaN-padded
-  ``pnew[i, w, λ−1, h]`` array of :class:`detection.patterns.SegmentBatch`.
+  fused with :func:`detection.grid.beam_cells`: the same traversals (direction bin, sample
+  count, window exit), then, once per cell per scan, strong hits, weak hits and crossed cells
+  in that order of precedence, clamped like the numpy update; crossed cells already at the
+  lower clamp are skipped through a bitmap (they cannot change), and the chunks of cells that
+  changed are recorded so that the next ring slot copies only those (:func:`copy_dirty`);
+* :func:`candidate_cells` — the coarse size prefilter and the distinct cells of the
+  candidates' points;
+* :func:`patch_max_cached` — the nested maxima of paper Eq. 2 (the max-filter identity
+  ``min_{k,l} P(t)(1 − P(t')) = P(t)(1 − max_{k,l} P(t'))``) for every candidate cell and past
+  grid, kept across frames (a stored grid never changes while in the ring: a cell that stays
+  a candidate reads one new grid per frame instead of Λ); the sigmoid is applied in numpy;
+* :func:`fill_patterns` — the NaN-padded ``pnew[i, w, λ−1, h]`` of
+  :class:`detection.patterns.SegmentBatch` written in one pass;
+* :func:`pnew_summary` — Eq. 16–17 with numpy's pairwise summation order.
 
-``HAVE_NUMBA`` tells whether numba imports; the kernels are compiled on first use (and cached
-on disk by numba).
+``HAVE_NUMBA`` tells whether numba imports; the kernels compile on first use (cached on disk).
 """
 
 from __future__ import annotations

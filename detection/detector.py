@@ -5,6 +5,12 @@ range jumps, compute the segment features, add the scan to the occupancy grids (
 robot pose from odometry), pick the candidate segments (coarse size prefilter), compute their
 P_new patterns (Eq. 1–3) and summary values (Eq. 16–17), and hand the batch to the classifier
 when one is plugged in (``classifier.classify(batch) -> Classification(cls, dof, psi)``).
+
+``PeopleDetector(engine="auto")`` runs the compiled kernels of :mod:`detection._kernels`
+(segmentation, gap and centroid sums, grid update, candidate cells, P_new square maxima kept
+across frames, padded patterns, Eq. 16–17 summaries) when numba is installed, else the numpy
+reference code; both give bit-identical detections (``tests/detection/test_kernels.py``).
+Set ``detector.stage_times = {}`` to accumulate the CPU seconds of each stage.
 """
 
 from __future__ import annotations

@@ -19,6 +19,14 @@ every stored grid) shifts by whole cells; cells that enter it are unknown (P = 0
 A pose jump larger than ``max_translation`` / ``max_rotation`` between consecutive frames
 resets the grids (the world would otherwise smear): :meth:`OccupancyGrids.update` returns
 ``True`` and the detector flags the frame ``"grid_reset"``.
+
+Two engines compute the same grids bit for bit (``tests/detection/test_kernels.py``): the
+numpy reference (:func:`beam_cells` index arrays and fancy-indexed adds; a new ring slot is a
+full copy of the newest grid) and the numba default (:mod:`detection._kernels`): one walk per
+beam over the same traversals, crossed cells already at ``logit(p_min)`` skipped through a
+bitmap (a crossing beam cannot change them), and a new ring slot copies only the chunks of
+64 cells changed since the grid it overwrites (per-chunk bit masks of the slots' updates).
+The ring is read-only for callers (:meth:`OccupancyGrids.logodds` views, :attr:`ring`).
 """
 
 from __future__ import annotations
