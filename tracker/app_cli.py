@@ -36,6 +36,8 @@ def _config(args: argparse.Namespace):
                if v is not None}
     if args.truth_topic:
         changes["truth_topic"] = args.truth_topic
+    if getattr(args, "workers", None) is not None:
+        changes["workers"] = args.workers
     if changes:
         config.pipeline = dataclasses.replace(config.pipeline, **changes)
     return config
@@ -244,6 +246,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--truth-topic", help="bag topic holding ground truth")
     p.add_argument("--truth-csv", help="ground truth from a CSV annotation file")
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    p.add_argument("--workers", type=int, choices=(1, 2),
+                   help="2 = track in a second process while the next frame is detected "
+                        "(two cores; the same outputs); default 1 or the config's pipeline.workers")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_track)
 

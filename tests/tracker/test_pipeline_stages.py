@@ -111,3 +111,14 @@ def test_a_pipeline_step_gives_the_tracker_the_aided_legs_too():
         assert all(m.cls is None and m.segment.pred_class not in ("mp", "sp") for m in extra)
         aided += len(extra)
     assert aided > 0
+
+
+def test_track_cli_takes_workers_and_records_them(tmp_path):
+    from tracker.cli import main
+    from tracker.settings import load_config
+
+    out = tmp_path / "w2"
+    assert main(["track", "--out", str(out), "--max-frames", "15", "--workers", "2", "--quiet"]) == 0
+    assert load_config(out / "config.toml").pipeline.workers == 2
+    assert {int(r[0]) for r in _read(out / "tracks.csv")[1:]} <= set(range(15))
+    assert len(_read(out / "poses.csv")) == 16
