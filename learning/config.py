@@ -52,8 +52,6 @@ class LearningConfig:
     # F_s = (avg − prec, avg, 1, 1) for mp and (0, 0, avg, avg + prec) for sp, so that the
     # seeded rule covers its own example; see chromosome.seed_rules).
     seed_fs: str = "triangle"
-    # rule confidence: "paper" (Eq. 21, 10^−fp) or "per_tp" (experimental, 10^−fp/tp)
-    confidence: str = "paper"
 
     def __post_init__(self) -> None:
         checks = [
@@ -72,7 +70,6 @@ class LearningConfig:
              and not isinstance(self.min_psi, bool) and 0.0 <= self.min_psi < float("inf")),
             ("learn_min_psi", isinstance(self.learn_min_psi, bool)),
             ("seed_fs", self.seed_fs in ("triangle", "eq18")),
-            ("confidence", self.confidence in ("paper", "per_tp")),
         ]
         for name, ok in checks:
             if not ok:

@@ -67,16 +67,11 @@ def dof_rows(rules: RuleArrays, batch: "SegmentBatch | PreparedBatch") -> np.nda
     return dof_matrix(rules, batch)
 
 
-def rule_stats(dof: np.ndarray, rule_cls: np.ndarray, ex_cls: np.ndarray,
-               confidence_mode: str = "paper") -> RuleStats:
+def rule_stats(dof: np.ndarray, rule_cls: np.ndarray, ex_cls: np.ndarray) -> RuleStats:
     """tp, fp, fn, confidence, support and fitness_raw of each rule (Eq. 21–23).
 
     ``#tp`` counts rows of the rule's class with DOF > 0, ``#fp`` rows of any other class
     (the other person class and the negatives), ``#fn = n_ex^{C_j} − #tp``.
-
-    ``confidence_mode``: ``"paper"`` — confidence = 10^−fp (Eq. 21); ``"per_tp"`` (an
-    experimental variant, not the paper) — 10^−fp/max(tp, 1), false positives counted per
-    true positive, so a rule that covers many examples may cover a few negatives.
     """
     ex_cls = np.asarray(ex_cls)
     rule_cls = np.asarray(rule_cls)
@@ -92,7 +87,7 @@ def rule_stats(dof: np.ndarray, rule_cls: np.ndarray, ex_cls: np.ndarray,
         fp = np.where(n_fp > 0, n_fp + fpd / np.maximum(n_fp, 1), 0.0)
     n_class = np.array([np.count_nonzero(ex_cls == c) for c in range(3)], float)
     fn = n_class[rule_cls] - n_tp
-    confidence = 10.0 ** (-fp) if confidence_mode == "paper" else 10.0 ** (-fp / np.maximum(tp, 1.0))
+    confidence = 10.0 ** (-fp)
     denom = tp + fn
     support = np.where(denom > 0, tp / np.where(denom > 0, denom, 1.0), 0.0)
     return RuleStats(n_tp, tpd, tp, n_fp, fpd, fp, fn, confidence, support,
@@ -134,10 +129,10 @@ def fitness(stats: RuleStats, seized: np.ndarray) -> np.ndarray:
     return np.where(cov > 0, stats.fitness_raw * seized / np.maximum(cov, 1), 0.0)
 
 
-def evaluate_population(dof: np.ndarray, rule_cls: np.ndarray, ex_cls: np.ndarray,
-                        confidence_mode: str = "paper") -> tuple[RuleStats, np.ndarray, np.ndarray]:
+def evaluate_population(dof: np.ndarray, rule_cls: np.ndarray,
+                        ex_cls: np.ndarray) -> tuple[RuleStats, np.ndarray, np.ndarray]:
     """Stats, fitness (Eq. 24) and token owners of a population."""
-    st = rule_stats(dof, rule_cls, ex_cls, confidence_mode)
+    st = rule_stats(dof, rule_cls, ex_cls)
     seized, owner = token_competition(dof, rule_cls, ex_cls, st.fitness_raw)
     return st, fitness(st, seized), owner
 

@@ -90,7 +90,7 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
     # initial population: pop_maxSize random picks
     pick = rng.choice(EG.shape[0], size=min(config.population, EG.shape[0]), replace=False)
     G, C, D = EG[pick], EC[pick], ED[pick]
-    st, fit, owner = evaluate_population(D, C, ex_cls, config.confidence)
+    st, fit, owner = evaluate_population(D, C, ex_cls)
     result = GAResult(best={})
 
     def check_best(iteration: int) -> None:  # §5.6, Eq. 27
@@ -124,12 +124,12 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
         OD = dof_rows(to_rules(OG, OC), pb)
         evaluations += OG.shape[0] * n_rows
         G2, C2, D2 = np.vstack([G, OG]), np.concatenate([C, OC]), np.vstack([D, OD])
-        _, fit2, _ = evaluate_population(D2, C2, ex_cls, config.confidence)
+        _, fit2, _ = evaluate_population(D2, C2, ex_cls)
         # resize (§5.5): drop null fitness, keep the best pop_maxSize
         alive = np.flatnonzero(fit2 > 0)
         keep = alive[np.argsort(-fit2[alive], kind="stable")][:config.population]
         G, C, D = G2[keep], C2[keep], D2[keep]
-        st, fit, owner = evaluate_population(D, C, ex_cls, config.confidence)
+        st, fit, owner = evaluate_population(D, C, ex_cls)
         # refill from the examples population with rules covering unseized examples
         deficit = config.population - G.shape[0]
         if deficit > 0:
@@ -140,7 +140,7 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
                 if cand.size:
                     add = rng.choice(cand, size=min(deficit, cand.size), replace=False)
                     G, C, D = np.vstack([G, EG[add]]), np.concatenate([C, EC[add]]), np.vstack([D, ED[add]])
-                    st, fit, owner = evaluate_population(D, C, ex_cls, config.confidence)
+                    st, fit, owner = evaluate_population(D, C, ex_cls)
         check_best(it + 1)
     result.seconds = time.perf_counter() - t0
     result.dof_evaluations = evaluations

@@ -143,22 +143,3 @@ def test_best_threshold_hand_made():
     t0, f0, _, _ = best_threshold(*soundness(np.array([[0.9, 0.5, 0.0, 0.0]]), np.array([1]),
                                              np.ones(1), "A"), ex)
     assert (t0, f0) == (0.0, 1.0)
-
-
-def test_per_tp_confidence_variant():
-    # rows: 4 mp, 2 negatives; one mp rule covering 4 tp (DOF 1) and 1 negative (DOF 0.5)
-    ex = np.array([1, 1, 1, 1, 0, 0])
-    dof = np.array([[1.0, 1.0, 1.0, 1.0, 0.5, 0.0]])
-    paper = rule_stats(dof, np.array([1]), ex)
-    per = rule_stats(dof, np.array([1]), ex, "per_tp")
-    tp, fp = 4 + 4 / 4, 1 + 0.5
-    assert paper.confidence[0] == pytest.approx(10 ** -fp)
-    assert per.confidence[0] == pytest.approx(10 ** (-fp / tp))
-    assert per.confidence[0] > paper.confidence[0]
-    # without false positives both are 1
-    clean = rule_stats(dof[:, :4], np.array([1]), ex[:4], "per_tp")
-    assert clean.confidence[0] == 1.0
-    from learning.config import LearningConfig
-    from learning.errors import LearningError
-    with pytest.raises(LearningError, match="confidence"):
-        LearningConfig(confidence="ratio")
