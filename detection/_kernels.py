@@ -227,7 +227,8 @@ def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover -
 @_jit
 def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, cmap, e_cell,
                          e_epoch, e_lo, e_hi, e_vals, next_e):  # pragma: no cover - compiled
-    """:func:`_patch_max_py` (``slots[a]``: the grid a + 1 frames back) with a cache across
+    """:func:`_patch_max_py` (``slots[q]``: the grid q frames back, ``slots[0]`` the newest,
+    whose maxima are only cached; ``out[c, w, q − 1]`` for q >= 1) with a cache across
     frames: a stored grid never changes while it is in the ring, so the maxima of a cell's
     squares in the grid with id ``g`` (``cur_id`` − lag, counted since the last reset) can be
     kept and reused next frame, where that grid is one lag further back; only the grids not yet
@@ -238,7 +239,7 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
     otherwise: reset, window shift, pushed grids) holds the maxima of grid ids
     ``e_lo[e]..e_hi[e]`` at ``e_vals[e, w, id % S]``; entries are recycled round-robin."""
     n = cells.shape[0]
-    A = slots.shape[0]
+    A = slots.shape[0] - 1
     S = e_vals.shape[2]
     E = e_cell.shape[0]
     k = 2 * W + 1
@@ -258,14 +259,17 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
             e_epoch[e] = epoch
             e_lo[e] = 1
             e_hi[e] = 0
-        for a in range(A):
-            gid = cur_id - (a + 1)
+        # q = 0: the newest grid (cached for the next frames, where it is lag 1, 2, ...:
+        # read now while it is warm from the update), q >= 1: the grid q frames back
+        for q in range(A + 1):
+            gid = cur_id - q
             slot_v = gid % S
             if e_lo[e] <= gid and gid <= e_hi[e]:
-                for w in range(W + 1):
-                    out[c, w, a] = e_vals[e, w, slot_v]
+                if q > 0:
+                    for w in range(W + 1):
+                        out[c, w, q - 1] = e_vals[e, w, slot_v]
                 continue
-            p0 = (np.uint64(slots[a]) * np.uint64(NN) + np.uint64(i - W) * uN + np.uint64(j))
+            p0 = (np.uint64(slots[q]) * np.uint64(NN) + np.uint64(i - W) * uN + np.uint64(j))
             for r in range(k):
                 p = p0 + np.uint64(r) * uN
                 m = ring_flat[p]
@@ -278,12 +282,12 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
                 m = row[W, w]
                 for r in range(W - w, W + w + 1):
                     m = max(m, row[r, w])
-                out[c, w, a] = m
+                if q > 0:
+                    out[c, w, q - 1] = m
                 e_vals[e, w, slot_v] = m
             computed += 1
-        if A > 0:
-            e_lo[e] = cur_id - A
-            e_hi[e] = cur_id - 1
+        e_lo[e] = cur_id - A
+        e_hi[e] = cur_id
     return computed
 
 
@@ -668,10 +672,10 @@ class PatchCache:
 def patch_max_cached(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int,
                      cur_id: int, epoch: int, cache: PatchCache) -> np.ndarray:
     """:func:`patch_max` reusing the maxima of the previous frames (see
-    ``_patch_max_cached_py``); ``slots[a]`` is the grid a + 1 frames back, ``cur_id`` the id of
-    the newest grid."""
+    ``_patch_max_cached_py``); ``slots[q]`` is the grid q frames back (q = 0..A, the result
+    has the A lags 1..A), ``cur_id`` the id of the newest grid."""
     S, N, _ = ring.shape
-    out = np.empty((cells.shape[0], windows + 1, slots.shape[0]), np.float32)
+    out = np.empty((cells.shape[0], windows + 1, slots.shape[0] - 1), np.float32)
     cache.computed = _patch_max_cached_py(ring.reshape(-1), np.int64(N * N), np.int64(N),
                          np.asarray(slots, np.int64), np.asarray(cells, np.int64),
                          np.int64(windows), out, np.int64(cur_id), np.int64(epoch), cache.cmap,

@@ -155,8 +155,8 @@ def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.nda
         slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
         if A:
             cache = grids.patch_cache(W)
-            m = _kernels.patch_max_cached(ring, slots, ucells, W, grids.grid_id, grids.epoch,
-                                          cache)
+            m = _kernels.patch_max_cached(ring, np.concatenate(([grids.slot(0)], slots)),
+                                          ucells, W, grids.grid_id, grids.epoch, cache)
         else:
             m = np.zeros((ucells.shape[0], W + 1, 0), np.float32)
         out = np.empty((n, W + 1, L, H))
