@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from tracker._kernels import HAVE_NUMBA, joint_event_marginals
+
 __all__ = ["JPDAResult", "association_weights", "clusters", "jpda_exact", "jpda_belief_propagation",
            "jpda", "gnn", "event_count"]
 
@@ -85,13 +87,15 @@ def event_count(w: np.ndarray) -> float:
 def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact JPDA marginals of one cluster: the sum over all its joint events.
 
-    The sum is organised as a dynamic programme over the tracks in order, with the set of
-    candidates already taken as the state (a bit mask): ``F_t(S)`` sums the weights of the
-    partial events of tracks ``< t`` that use exactly the candidates ``S``, ``G_t(S)`` those
-    of tracks ``≥ t`` that avoid ``S``; then ``β_t0 ∝ Σ_S F_t(S) w_t0 G_{t+1}(S)`` and
-    ``β_tj ∝ Σ_{S ∌ j} F_t(S) w_tj G_{t+1}(S ∪ {j})`` — the same numbers as enumerating
-    every event, at a cost that grows with the reachable candidate sets instead of the
-    events. A single track needs no programme: ``β ∝ (w_t0, w_t1, …)``.
+    One or two tracks: closed forms (``β ∝ (w_t0, w_t1, …)``; the four kinds of events of a
+    pair). Otherwise a candidate gated by one track only never conflicts, so a track's
+    private candidates fold into its "missed" weight and only the shared candidates are
+    enumerated: every joint event depth first (:func:`tracker._kernels.joint_event_marginals`,
+    numba), or without numba a dynamic programme over the tracks with the set of taken
+    candidates as the state (``F_t(S)`` sums the partial events of tracks ``< t`` using
+    exactly ``S``, ``G_t(S)`` those of tracks ``≥ t`` avoiding ``S``; ``β_t0 ∝ Σ_S F_t(S)
+    w_t0 G_{t+1}(S)``, ``β_tj ∝ Σ_{S ∌ j} F_t(S) w_tj G_{t+1}(S ∪ {j})``). Same numbers as
+    the brute-force enumeration (tests).
 
     Parameters
     ----------
@@ -115,20 +119,38 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         total = a0 * b0 + a0 * sb + b0 * sa + sa * sb - float(a @ b)
         beta = np.stack((a * (b0 + sb - b), b * (a0 + sa - a))) / total
         return beta, np.array([a0 * (b0 + sb), b0 * (a0 + sa)]) / total
-    # A candidate gated by one track only never conflicts: it needs no bit, and a track's
-    # private candidates act as one option of summed weight (split back at the end), which
-    # folds into the "missed" weight of the programme.
+    # A candidate gated by one track only never conflicts: a track's private candidates
+    # act as one option of summed weight (split back at the end), folded into its
+    # "missed" weight; only the shared candidates are enumerated.
     gated = ws > 0
     shared = gated.sum(axis=0) > 1
     private = np.where(gated & ~shared[None, :], ws, 0.0).sum(axis=1)
-    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(gated[t] & shared)]
+    miss = w0s + private
+    cols = np.flatnonzero(shared)
+    if HAVE_NUMBA:
+        b_sh, b0, total = joint_event_marginals(np.ascontiguousarray(ws[:, cols]), miss)
+    else:
+        b_sh, b0, total = _marginals_dp(ws[:, cols], miss)
+    beta = np.zeros((t_n, m_n))
+    beta[:, cols] = b_sh
+    mine = gated & ~shared[None, :]
+    share = b0 / miss  # b0: missed or one of the private candidates
+    beta = np.where(mine, share[:, None] * ws, beta)
+    return beta / total, share * w0s / total
+
+
+def _marginals_dp(ws: np.ndarray, miss: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Unnormalised JPDA marginals by the dynamic programme over taken-candidate masks
+    (see :func:`jpda_exact`); the fallback of :func:`tracker._kernels.joint_event_marginals`."""
+    t_n, m_n = ws.shape
+    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(ws[t] > 0)]
                for t in range(t_n)]
-    miss = [float(v) for v in w0s + private]
+    miss_l = [float(v) for v in miss]
     forward: list[dict[int, float]] = [{0: 1.0}]
     for t in range(t_n):
         nxt: dict[int, float] = {}
         for mask, p in forward[t].items():
-            nxt[mask] = nxt.get(mask, 0.0) + p * miss[t]
+            nxt[mask] = nxt.get(mask, 0.0) + p * miss_l[t]
             for _, wt, bit in options[t]:
                 if not mask & bit:
                     k = mask | bit
@@ -142,7 +164,7 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         memo = backward[t]
         v = memo.get(mask)
         if v is None:
-            v = miss[t] * g(t + 1, mask)
+            v = miss_l[t] * g(t + 1, mask)
             for _, wt, bit in options[t]:
                 if not mask & bit:
                     v += wt * g(t + 1, mask | bit)
@@ -156,17 +178,12 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         b0 = 0.0
         row = beta[t]
         for mask, p in forward[t].items():
-            b0 += p * miss[t] * g(t + 1, mask)
+            b0 += p * miss_l[t] * g(t + 1, mask)
             for j, wt, bit in options[t]:
                 if not mask & bit:
                     row[j] += p * wt * g(t + 1, mask | bit)
-        beta0[t] = b0  # missed or one of the private candidates
-        mine = gated[t] & ~shared
-        if private[t] > 0:
-            share = b0 / (w0s[t] + private[t])
-            row[mine] = share * ws[t, mine]
-            beta0[t] = share * w0s[t]
-    return beta / total, beta0 / total
+        beta0[t] = b0
+    return beta, beta0, total
 
 
 def jpda_belief_propagation(w: np.ndarray, w0: np.ndarray, iterations: int = 200,

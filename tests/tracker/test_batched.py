@@ -119,3 +119,18 @@ def test_jpda_shortcuts_match_brute_force(seed):
         b, b0 = jpda_exact(w, w0)
         np.testing.assert_allclose(b, b_ref, atol=1e-12)
         np.testing.assert_allclose(b0, b0_ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_jpda_without_numba_uses_the_programme_with_the_same_numbers(seed, monkeypatch):
+    import tracker.association as association
+
+    rng = np.random.default_rng(300 + seed)
+    T, M = int(rng.integers(3, 6)), int(rng.integers(2, 7))
+    w = rng.exponential(2.0, (T, M)) * (rng.random((T, M)) < 0.6)
+    w0 = rng.uniform(0.05, 0.5, T)
+    b_ref, b0_ref, _ = brute_force(w, w0)
+    monkeypatch.setattr(association, "HAVE_NUMBA", False)
+    b, b0 = association.jpda_exact(w, w0)
+    np.testing.assert_allclose(b, b_ref, atol=1e-12)
+    np.testing.assert_allclose(b0, b0_ref, atol=1e-12)
