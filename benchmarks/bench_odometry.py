@@ -6,7 +6,7 @@
 Real logs (``../shared/data/slam``, Kümmerle relations, local = t2 − t1 < 10 s): wheel
 odometry, plain KISS-ICP (voxel 0.1 m, wheel odometry as the initial guess, KISS-ICP's own
 defaults otherwise) and ``LaserOdometry("kiss")`` on the same frames, with the cost per scan
-of each and the ratio ours / plain. Simulated ``hall`` (walkers in groups up to 6 around the
+of each (process CPU time, and wall time) and the ratio ours / plain. Simulated ``hall`` (walkers in groups up to 6 around the
 robot) and ``corridor``: ATE of wheel, plain and ours. Intel beam increment: π/179 (the
 converter's) against 1° (the CARMEN convention).
 """
@@ -64,8 +64,18 @@ class PlainKiss:
         return Pose2D.from_se3(self.kiss.last_pose)
 
 
+class Cost(float):
+    """Seconds per scan: the value is the process CPU time (all threads; robust on a shared
+    machine, and fair to plain KISS-ICP's multi-threaded ICP); ``.wall`` is the wall time."""
+
+    def __new__(cls, cpu: float, wall: float) -> "Cost":
+        obj = super().__new__(cls, cpu)
+        obj.wall = wall
+        return obj
+
+
 def trajectory(frames: list[Frame], method: str, config: OdometryConfig | None = None):
-    """Poses (n, 3), seconds per scan, flag counts. ``kiss+mask``: the beams the truth says
+    """Poses (n, 3), CPU seconds per scan (a :class:`Cost`, with ``.wall``), flag counts. ``kiss+mask``: the beams the truth says
     hit people's legs are left out (what the pipeline does with the detected legs)."""
     if method == "plain":
         reg = PlainKiss()
@@ -81,7 +91,7 @@ def trajectory(frames: list[Frame], method: str, config: OdometryConfig | None =
         odo = LaserOdometry(method, config)
         step = lambda f: odo.register(f)  # noqa: E731
     poses, flags = [], {}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for f in frames:
         r = step(f)
         if method == "plain":
@@ -90,8 +100,9 @@ def trajectory(frames: list[Frame], method: str, config: OdometryConfig | None =
             poses.append(tuple(r.pose))
             for k in r.flags:
                 flags[k] = flags.get(k, 0) + 1
-    dt = (time.perf_counter() - t0) / max(len(frames), 1)
-    return np.array(poses), dt, flags
+    n = max(len(frames), 1)
+    cpu, wall = (time.process_time() - c0) / n, (time.perf_counter() - t0) / n
+    return np.array(poses), Cost(cpu, wall), flags
 
 
 def load_frames(path: Path) -> list[Frame]:
@@ -111,7 +122,7 @@ def rel_scores(frames, P, rel):
 def bench_real(names: list[str], repeat: int = 1) -> bool:
     print("== real logs: Kümmerle relations, local (t2 - t1 < 10 s) | all ==", flush=True)
     print(f"{'log':10s} {'method':7s} {'local m':>8s} {'local °':>8s} {'n':>5s} | {'all m':>7s} "
-          f"{'all °':>7s} {'n':>5s} | {'ms/scan':>7s}  flags", flush=True)
+          f"{'all °':>7s} {'n':>5s} | {'ms/scan':>7s}      {'ms/scan':>7s}       flags", flush=True)
     ok_all = True
     for name in names:
         frames = load_frames(DATA / LOGS[name])
@@ -131,7 +142,8 @@ def bench_real(names: list[str], repeat: int = 1) -> bool:
             res[method] = (P, dts, flags, loc)
             print(f"{name:10s} {method:7s} {loc.trans_mean_m:8.4f} {loc.rot_mean_deg:8.3f} "
                   f"{loc.count:5d} | {every.trans_mean_m:7.3f} {every.rot_mean_deg:7.2f} "
-                  f"{every.count:5d} | {1e3 * min(dts):7.2f}  {flags}", flush=True)
+                  f"{every.count:5d} | {1e3 * min(dts):7.2f} cpu {1e3 * min(d.wall for d in dts):7.2f} wall  {flags}",
+                  flush=True)
         w, p, k = res["wheel"][3], res["plain"][3], res["kiss"][3]
         (tw, rw), (tp, rp) = TABLE[name]
         beats_measured = (k.trans_mean_m < min(w.trans_mean_m, p.trans_mean_m)
@@ -139,11 +151,12 @@ def bench_real(names: list[str], repeat: int = 1) -> bool:
         beats_table = k.trans_mean_m < min(tw, tp) and k.rot_mean_deg < min(rw, rp)
         goal = k.trans_mean_m <= GOAL[0] and k.rot_mean_deg <= GOAL[1]
         ratio = min(res["kiss"][1]) / min(res["plain"][1])
+        ratio_wall = min(d.wall for d in res["kiss"][1]) / min(d.wall for d in res["plain"][1])
         ok_all &= beats_measured and beats_table
         print(f"{name:10s} bar: beats wheel and plain (measured here) {'YES' if beats_measured else 'NO'}; "
               f"beats README table {'YES' if beats_table else 'NO'}; goal <= {GOAL[0]} m & "
-              f"<= {GOAL[1]}° {'YES' if goal else 'NO'}; cost ratio kiss/plain {ratio:.2f} "
-              f"(target <= 1.3)", flush=True)
+              f"<= {GOAL[1]}° {'YES' if goal else 'NO'}; cost ratio kiss/plain {ratio:.2f} CPU "
+              f"({ratio_wall:.2f} wall) (target <= 1.3)", flush=True)
     return ok_all
 
 
@@ -186,7 +199,7 @@ def bench_sim(seeds: list[int]) -> bool:
             ok &= better
             print(f"{scenario:8s} seed {seed}: ATE wheel {row['wheel'][0]:.4f}  plain {row['plain'][0]:.4f}  "
                   f"kiss {row['kiss'][0]:.4f}  kiss+legs masked {row['kiss+mask'][0]:.4f}  -> kiss < wheel {'YES' if better else 'NO'}; "
-                  f"ms/scan plain {1e3 * row['plain'][1]:.2f} kiss {1e3 * row['kiss'][1]:.2f} "
+                  f"CPU ms/scan plain {1e3 * row['plain'][1]:.2f} kiss {1e3 * row['kiss'][1]:.2f} "
                   f"(ratio {row['kiss'][1] / row['plain'][1]:.2f}); flags {row['kiss'][2]}", flush=True)
     return ok
 

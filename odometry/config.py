@@ -77,15 +77,15 @@ class OdometryConfig:
     """
 
     voxel_size: float = 0.1
-    max_points_per_voxel: int = 20
+    max_points_per_voxel: int = 10
     max_range: float = 30.0
     min_range: float = 0.05
     fixed_threshold: float | None = 0.2
     initial_threshold: float = 2.0
     min_motion_th: float = 0.1
-    source_voxel: float = 0.0
+    source_voxel: float = 0.03
     max_iterations: int = 500
-    convergence: float = 1e-4
+    convergence: float = 5e-4
     deskew: bool = False
     threads: int = 1
     min_points: int = 20

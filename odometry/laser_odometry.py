@@ -52,6 +52,7 @@ class StepDiagnostics:
     correction: Pose2D = field(default_factory=Pose2D)
     lambda_min: float = 0.0
     lambda_max: float = 0.0
+    velocity_weight: float = 0.0  # weight of the constant-velocity rotation in the prediction
 
 
 def kiss_config(config: OdometryConfig):
@@ -257,6 +258,7 @@ class LaserOdometry:
                 sg = last_local.between(guess)
                 th_cv = self._omega * dtn
                 a = self._var[0] / (self._var[0] + self._var[1])
+                self.diagnostics.velocity_weight = a
                 self._pred = (sg.theta, th_cv)
                 guess = last_local @ Pose2D(sg.x, sg.y, (1.0 - a) * sg.theta + a * th_cv)
                 step = last_local.between(guess)

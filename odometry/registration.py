@@ -63,9 +63,19 @@ def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1) -> tupl
         return 0.0, 0.0, np.array([1.0, 0.0])
     t = d[ok] / length[ok, None]
     n = np.column_stack((-t[:, 1], t[:, 0]))
-    A = n.T @ n
-    w, V = np.linalg.eigh(A)
-    return float(w[0]), float(w[1]), V[:, 0]
+    # closed-form eigen-decomposition of the symmetric 2×2 Σ n nᵀ (cheaper than eigh)
+    a, b, c = float(n[:, 0] @ n[:, 0]), float(n[:, 0] @ n[:, 1]), float(n[:, 1] @ n[:, 1])
+    mean, dev = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
+    lam_min, lam_max = mean - dev, mean + dev
+    if dev <= 1e-12 * max(mean, 1e-300):
+        e = np.array([1.0, 0.0])
+    elif a >= c:
+        e = np.array([-b, a - lam_min])  # eigenvector of lam_min: (A - lam_min I) rows ⊥ e
+        e /= math.hypot(e[0], e[1])
+    else:
+        e = np.array([c - lam_min, -b])
+        e /= math.hypot(e[0], e[1])
+    return max(lam_min, 0.0), lam_max, e
 
 
 class StepCheck:

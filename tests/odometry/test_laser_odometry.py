@@ -177,3 +177,46 @@ def test_bad_mode_config_and_odometry(room_frames):
     bad = Frame(3, 0.3, f.scans, ("a", 0, 0), f.truth)
     with pytest.raises(OdometryError, match=r"frame 3, field 'odometry'"):
         LaserOdometry("kiss").register(bad)
+
+
+def turning(n: int, step: float = 0.05, seed: int = 0) -> list[tuple[float, float, float]]:
+    """A path whose turn rate changes smoothly (0.02 to 0.1 rad a frame)."""
+    p, out = Pose2D(), []
+    for i in range(n):
+        out.append(tuple(p))
+        p = p @ Pose2D(step, 0.0, 0.06 + 0.04 * math.sin(0.3 * i + seed))
+    return out
+
+
+def test_velocity_fusion_trusts_good_wheel_odometry(room_frames):
+    truth = turning(30)
+    frames = room_frames(truth, odometry=truth, noise=0.002, seed=3)
+    odo = LaserOdometry("kiss")
+    res = [odo.register(f) for f in frames]
+    assert 0.0 < odo.diagnostics.velocity_weight < 0.2
+    assert final_error(res[-1].pose, truth[-1]) < 0.02
+    assert abs(res[-1].pose.theta - truth[-1][2]) < math.radians(0.5)
+
+
+def test_velocity_fusion_distrusts_lagging_wheel_odometry(room_frames):
+    # the wheel odometry reports the pose of two frames earlier: its rotation per step is
+    # that of an earlier step, worse than a constant-angular-velocity prediction
+    truth = turning(30)
+    lagging = [truth[0], truth[0]] + truth[:-2]
+    frames = room_frames(truth, odometry=lagging, noise=0.002, seed=3)
+    fused = LaserOdometry("kiss")
+    res = [fused.register(f) for f in frames]
+    assert fused.diagnostics.velocity_weight > 0.5
+    assert abs(res[-1].pose.theta - truth[-1][2]) < math.radians(1.0)
+    plain = LaserOdometry("kiss", OdometryConfig(velocity_fusion=False))
+    [plain.register(f) for f in frames]
+    assert plain.diagnostics.velocity_weight == 0.0
+
+
+def test_velocity_fusion_config_is_checked():
+    with pytest.raises(OdometryError, match="velocity_ema"):
+        OdometryConfig(velocity_ema=0.0)
+    with pytest.raises(OdometryError, match="velocity_fusion"):
+        OdometryConfig(velocity_fusion="yes")
+    with pytest.raises(OdometryError, match="velocity_max_dt"):
+        OdometryConfig(velocity_max_dt=-1.0)
