@@ -8,7 +8,8 @@ Prints, per simulated scenario:
   people's legs (``mp``) from every other candidate segment (``sp`` legs, static objects,
   mixed pixels), with ground-truth poses and with ``kiss`` poses; also with candidates of at
   least two points (single-beam segments are mostly the simulator's mixed pixels), and the
-  number of true leg segments the coarse size prefilter dropped (must be 0);
+  number of true leg segments the coarse size prefilter dropped (must be 0), and whether the
+  numba engine's detections equal the numpy reference engine's bit for bit on every frame;
 * per-frame time of the whole front end (``PeopleDetector.detect``: merge, segmentation,
   features, grid update, P_new patterns of the candidates, summaries, truth classes,
   records) with the numpy engine (the reference code) and the numba engine (the default,
@@ -16,8 +17,10 @@ Prints, per simulated scenario:
   (``QFTRClassifier``), and of ``KissICP.register_frame`` on the same scans (720 beams),
   measured interleaved frame by frame in one run (wall-clock medians and process CPU time
   per frame, the latter insensitive to other processes on a shared machine); ratios to KISS;
-* the CPU ms per frame of each stage (``PeopleDetector.stage_times``) of every detector,
-  and the numba / numpy front end speed-up (issue 4: numba is acceptable at >= 3x).
+* the CPU ms per frame of each stage (``PeopleDetector.stage_times``) of every detector, the
+  sum of the stages the issue names (segmentation + features, grid update, P_new of the
+  candidates; without merging the scans, truth classes and records) against KISS, and the
+  numba / numpy front end speed-up (issue 4: numba is acceptable at >= 3x).
 """
 
 from __future__ import annotations

@@ -258,17 +258,17 @@ def _records(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, f
     M = len(segs)
     if M == 0:
         return []
-    cw = transform_points(pose, feats.centroid).tolist()
-    lw = transform_points(pose, feats.leg_centre).tolist()
-    avg_all = np.full(M, np.nan)
-    lag_all = np.full(M, np.nan)
-    dof_all = np.full(M, np.nan)
-    avg_all[cand_idx], lag_all[cand_idx], dof_all[cand_idx] = avg, lag, dof
+    # centroids and leg centres in the world in one transform (row-wise: the same values)
+    world = transform_points(pose, np.concatenate((feats.centroid, feats.leg_centre)))
+    cw = list(zip(world[:M, 0].tolist(), world[:M, 1].tolist()))
+    lw = list(zip(world[M:, 0].tolist(), world[M:, 1].tolist()))
+    cand_vals = np.full((3, M), np.nan)
+    cand_vals[0, cand_idx], cand_vals[1, cand_idx], cand_vals[2, cand_idx] = avg, lag, dof
+    avg_l, lag_l, dof_l = cand_vals.tolist()
     pred_all: list[str | None] = [None] * M
     for k, m in enumerate(cand_idx.tolist()):
         pred_all[m] = pred[k]
-    first, last, n = segs.first_beam.tolist(), segs.last_beam.tolist(), feats.n_points.tolist()
-    width, gap, is_c = feats.width.tolist(), feats.gap.tolist(), cand.tolist()
-    avg_l, lag_l, dof_l = avg_all.tolist(), lag_all.tolist(), dof_all.tolist()
-    return [Segment(m, first[m], last[m], n[m], width[m], gap[m], tuple(cw[m]), tuple(lw[m]),
-                    avg_l[m], lag_l[m], is_c[m], true[m], pred_all[m], dof_l[m]) for m in range(M)]
+    return [Segment(*row) for row in zip(
+        range(M), segs.first_beam.tolist(), segs.last_beam.tolist(), feats.n_points.tolist(),
+        feats.width.tolist(), feats.gap.tolist(), cw, lw, avg_l, lag_l, cand.tolist(), true,
+        pred_all, dof_l)]
