@@ -1,9 +1,11 @@
-"""numba kernels of the tracker (DESIGN §7): the exact JPDA sum over joint events.
+"""numba kernels of the tracker (DESIGN §7): the exact JPDA sum over joint events, the PDA update.
 
 :func:`joint_event_marginals` enumerates every joint event of one cluster depth first (each
 track misses or takes one free gated candidate) and sums their probabilities into the
 marginals — the definition of :func:`tracker.association.jpda_exact`, without Python
-overhead per event. ``HAVE_NUMBA`` says whether numba imports; without it the caller uses
+overhead per event. :func:`pda_many` is :func:`tracker.motion._pda` (the numpy reference)
+in loops: the Kalman posterior of every measurement (Joseph form), their mixture with the
+prior reduced to its first two moments, the log-likelihoods. ``HAVE_NUMBA`` says whether numba imports; without it the caller uses
 its pure-Python dynamic programme (same numbers). Compiled on first use, cached on disk.
 """
 
@@ -11,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "joint_event_marginals"]
+__all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many"]
 
 try:
     from numba import njit
@@ -63,5 +65,79 @@ def _joint_event_marginals(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, n
     return beta, beta0, total
 
 
-joint_event_marginals = njit(cache=True)(_joint_event_marginals) if HAVE_NUMBA \
-    else _joint_event_marginals
+def _pda_many(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
+              w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PDA update of N Gaussians x (N, 4), P (N, 4, 4) with measurements zs (N, m, 2),
+    Rs (N, m, 2, 2) and normalised weights w (N, m + 1) (missed first); H = [I 0]."""
+    N, m = zs.shape[0], zs.shape[1]
+    x_post = np.empty((N, 4))
+    P_post = np.empty((N, 4, 4))
+    loglik = np.empty((N, m))
+    log2pi = np.log(2.0 * np.pi)
+    Xs = np.empty((m + 1, 4))
+    Pk = np.empty((4, 4))
+    IKH = np.empty((4, 4))
+    for n in range(N):
+        Ps = np.empty((m + 1, 4, 4))
+        for i in range(4):
+            Xs[0, i] = x[n, i]
+            for j in range(4):
+                Ps[0, i, j] = P[n, i, j]
+        for k in range(m):
+            a = P[n, 0, 0] + Rs[n, k, 0, 0]
+            b = P[n, 0, 1] + Rs[n, k, 0, 1]
+            c = P[n, 1, 0] + Rs[n, k, 1, 0]
+            d = P[n, 1, 1] + Rs[n, k, 1, 1]
+            det = a * d - b * c
+            i00, i01, i10, i11 = d / det, -b / det, -c / det, a / det
+            y0 = zs[n, k, 0] - x[n, 0]
+            y1 = zs[n, k, 1] - x[n, 1]
+            K = np.empty((4, 2))
+            for i in range(4):
+                K[i, 0] = P[n, i, 0] * i00 + P[n, i, 1] * i10
+                K[i, 1] = P[n, i, 0] * i01 + P[n, i, 1] * i11
+                Xs[k + 1, i] = x[n, i] + K[i, 0] * y0 + K[i, 1] * y1
+            for i in range(4):
+                for j in range(4):
+                    IKH[i, j] = (1.0 if i == j else 0.0) - (K[i, j] if j < 2 else 0.0)
+            for i in range(4):  # (I − KH) P
+                for j in range(4):
+                    acc = 0.0
+                    for l in range(4):
+                        acc += IKH[i, l] * P[n, l, j]
+                    Pk[i, j] = acc
+            for i in range(4):  # … (I − KH)ᵀ + K R Kᵀ
+                for j in range(4):
+                    acc = 0.0
+                    for l in range(4):
+                        acc += Pk[i, l] * IKH[j, l]
+                    kr0 = K[i, 0] * Rs[n, k, 0, 0] + K[i, 1] * Rs[n, k, 1, 0]
+                    kr1 = K[i, 0] * Rs[n, k, 0, 1] + K[i, 1] * Rs[n, k, 1, 1]
+                    Ps[k + 1, i, j] = acc + kr0 * K[j, 0] + kr1 * K[j, 1]
+            d2 = (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det
+            loglik[n, k] = -0.5 * d2 - 0.5 * np.log(det) - log2pi
+        for i in range(4):
+            acc = 0.0
+            for k in range(m + 1):
+                acc += w[n, k] * Xs[k, i]
+            x_post[n, i] = acc
+        for i in range(4):
+            for j in range(4):
+                acc = 0.0
+                for k in range(m + 1):
+                    acc += w[n, k] * (Ps[k, i, j] + (Xs[k, i] - x_post[n, i]) * (Xs[k, j] - x_post[n, j]))
+                P_post[n, i, j] = acc
+        for i in range(4):
+            for j in range(i + 1, 4):
+                s = 0.5 * (P_post[n, i, j] + P_post[n, j, i])
+                P_post[n, i, j] = s
+                P_post[n, j, i] = s
+    return x_post, P_post, loglik
+
+
+if HAVE_NUMBA:
+    joint_event_marginals = njit(cache=True)(_joint_event_marginals)
+    pda_many = njit(cache=True)(_pda_many)
+else:  # pragma: no cover
+    joint_event_marginals = _joint_event_marginals
+    pda_many = None

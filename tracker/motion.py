@@ -26,6 +26,8 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
+from tracker._kernels import HAVE_NUMBA, pda_many
+
 __all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
            "repair_covariances", "repair_motions", "predict_many", "update_pda_many", "CVMotion",
            "IMMMotion", "make_motion"]
@@ -162,6 +164,19 @@ def pda_update_batch(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarra
 
 def _pda(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
          w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_pda_numpy` by the numba kernel :func:`tracker._kernels.pda_many` when numba
+    is there (same numbers to rounding)."""
+    if HAVE_NUMBA:
+        return pda_many(np.ascontiguousarray(x, dtype=np.float64),
+                        np.ascontiguousarray(P, dtype=np.float64),
+                        np.ascontiguousarray(zs, dtype=np.float64),
+                        np.ascontiguousarray(Rs, dtype=np.float64),
+                        np.ascontiguousarray(w, dtype=np.float64))
+    return _pda_numpy(x, P, zs, Rs, w)
+
+
+def _pda_numpy(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
+               w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PDA update of N Gaussians x (N, 4), P (N, 4, 4), each with its own measurements
     zs (N, m, 2), Rs (N, m, 2, 2) and normalised weights w (N, m + 1) (missed first; a
     zero weight pads a short measurement list)."""

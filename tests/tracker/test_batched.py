@@ -134,3 +134,25 @@ def test_jpda_without_numba_uses_the_programme_with_the_same_numbers(seed, monke
     b, b0 = association.jpda_exact(w, w0)
     np.testing.assert_allclose(b, b_ref, atol=1e-12)
     np.testing.assert_allclose(b0, b0_ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_numba_pda_kernel_equals_the_numpy_reference(seed):
+    from tracker._kernels import HAVE_NUMBA, pda_many
+    from tracker.motion import _pda_numpy
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(500 + seed)
+    N, m = int(rng.integers(1, 9)), int(rng.integers(1, 5))
+    A = rng.normal(size=(N, 4, 4))
+    P = np.einsum("nij,nkj->nik", A, A) + 0.05 * np.eye(4)
+    x = rng.normal(size=(N, 4))
+    zs = x[:, None, :2] + rng.normal(0, 0.5, (N, m, 2))
+    B = rng.normal(0, 0.2, (N, m, 2, 2))
+    Rs = np.einsum("nkij,nklj->nkil", B, B) + 0.01 * np.eye(2)
+    w = rng.dirichlet(np.ones(m + 1), N)
+    w[:, -1] *= rng.random(N) < 0.5  # some zero (padding) weights
+    w /= w.sum(axis=1, keepdims=True)
+    for got, ref in zip(pda_many(x, P, zs, Rs, w), _pda_numpy(x, P, zs, Rs, w)):
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
