@@ -8,18 +8,34 @@ candidates (legs paired by ``tracker.legs.person_candidates``), with the frames 
 of both and their ratio. Bars: MOTA >= 0.9 and state accuracy >= 0.9 with JPDA; qftrack's
 MOTA >= Stone Soup's; speed >= 10x.
 
+Tracking cost (issue 7, goal 2): CPU milliseconds per ``MultiTargetTracker.step`` (best of
+``--cost-repeats``) on the oracle legs of hall seed ``--cost-seed`` and on the very inputs the
+end-to-end pipeline gives the tracker (hall seed 3, 30 s, KISS-ICP poses, QFTR detections;
+recorded through ``tracker.pipeline.Pipeline``). With ``--baseline REV`` the ``tracker``
+package of git revision REV (e.g. 541b41a, before the speed work) is exported to a temporary
+folder and timed on the same inputs, with the same configuration, in a subprocess of the
+same run: before / after / ratio.
+
 Truth persons evaluated per frame: those with a visible leg within the last second
 (``tracker.oracle.RecentTruth``); the figures with "visible now" truth are printed too.
 Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s.
 
     nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
+        [--baseline 541b41a] [--no-cost]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -143,6 +159,96 @@ def fmt(name: str, m: dict, fps: float) -> str:
             f"GOSPA {m['gospa']:.3f}  state {m['state_accuracy']:.3f}  {fps:8.1f} frames/s")
 
 
+# -- tracking cost ----------------------------------------------------------------------------
+
+def _strip(legs):
+    """Legs without the detector's payload (pickled for the baseline subprocess)."""
+    return [[dataclasses.replace(m, segment=None) for m in frame] for frame in legs]
+
+
+def cost_inputs(seed: int) -> dict[str, dict]:
+    """The inputs timed: oracle legs of hall ``seed`` and the pipeline's own tracker inputs."""
+    frames = list(simulate("hall", seed=seed))
+    out = {f"hall seed {seed}, oracle legs": dict(
+        steps=[(m, f.stamp, f.truth.robot_pose[:2]) for f, m in
+               zip(frames, _strip([truth_legs(f) for f in frames]))],
+        config=TrackerConfig().to_dict())}
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_pipeline import make_config
+    from tracker.pipeline import Pipeline
+
+    pipe = Pipeline(make_config())
+    rec = []
+    step = pipe.tracker.step
+
+    def recording(m, stamp, sensor=None):
+        rec.append((list(m), stamp, sensor))
+        return step(m, stamp, sensor=sensor)
+
+    pipe.tracker.step = recording
+    for f in simulate("hall", seed=3, duration=30.0):
+        pipe.step(f)
+    legs = _strip([r[0] for r in rec])
+    out["pipeline inputs (hall seed 3, 30 s, QFTR)"] = dict(
+        steps=[(m, s_, sen) for m, (_, s_, sen) in zip(legs, rec)],
+        config=pipe.tracker.config.to_dict())
+    return out
+
+
+def time_steps(inputs: dict[str, dict], repeats: int) -> dict[str, tuple[float, float]]:
+    """Best CPU ms per step over ``repeats`` passes, and live tracks per frame."""
+    from dataclasses import fields
+
+    out = {}
+    for name, item in inputs.items():
+        known = {f.name for f in fields(TrackerConfig)}
+        cfg = TrackerConfig(**{k: v for k, v in item["config"].items() if k in known})
+        best, n_tracks = float("inf"), 0
+        MultiTargetTracker(cfg).step(item["steps"][0][0], 0.0)  # warm (numba kernels load)
+        for _ in range(repeats):
+            tracker = MultiTargetTracker(cfg)
+            n_tracks = 0
+            c = time.process_time()
+            for m, stamp, sensor in item["steps"]:
+                n_tracks += len(tracker.step(m, stamp, sensor=sensor))
+            best = min(best, (time.process_time() - c) / len(item["steps"]) * 1000)
+        out[name] = (best, n_tracks / len(item["steps"]))
+    return out
+
+
+def baseline_times(rev: str, path: Path, repeats: int) -> dict[str, tuple[float, float]]:
+    """:func:`time_steps` with the ``tracker`` package of git revision ``rev``."""
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(root), "archive", rev, "tracker"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, str(root)]))
+        result = subprocess.run([sys.executable, __file__, "--time-only", str(path),
+                                 "--cost-repeats", str(repeats)], env=env, check=True,
+                                capture_output=True, text=True, cwd=tmp)
+    return pickle.loads(bytes.fromhex(result.stdout.strip().splitlines()[-1]))
+
+
+def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
+    inputs = cost_inputs(seed)
+    now = time_steps(inputs, repeats)
+    before = {}
+    if baseline:
+        with tempfile.NamedTemporaryFile(suffix=".pkl", delete=False) as fh:
+            pickle.dump(inputs, fh)
+        try:
+            before = baseline_times(baseline, Path(fh.name), repeats)
+        finally:
+            os.unlink(fh.name)
+    print(f"tracking cost, CPU ms per MultiTargetTracker.step (best of {repeats}):")
+    for name, (ms, tracks) in now.items():
+        line = f"  {name:<44} now {ms:6.2f} ms  ({tracks:.1f} tracks/frame)"
+        if name in before:
+            line += f"  | {baseline}: {before[name][0]:6.2f} ms  -> {before[name][0] / ms:4.1f}x faster"
+        print(line)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
@@ -153,7 +259,19 @@ def main() -> int:
     ap.add_argument("--office-seeds", type=int, nargs="*", default=[1],
                     help="office runs (people standing still): moving/static state accuracy "
                          "with the QFTR votes fused and from the IMM alone")
+    ap.add_argument("--no-cost", action="store_true", help="skip the tracking cost section")
+    ap.add_argument("--cost-seed", type=int, default=1)
+    ap.add_argument("--cost-repeats", type=int, default=3)
+    ap.add_argument("--baseline", default=None, metavar="REV",
+                    help="git revision whose tracker package is timed on the same inputs")
+    ap.add_argument("--time-only", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.time_only:  # the baseline subprocess: time pickled inputs, print the result
+        with open(args.time_only, "rb") as fh:
+            print(pickle.dumps(time_steps(pickle.load(fh), args.cost_repeats)).hex())
+        return 0
+    if not args.no_cost:
+        bench_cost(args.cost_seed, args.cost_repeats, args.baseline)
     cfg = TrackerConfig()
     totals: dict[str, list] = {}
     for seed in args.seeds:
