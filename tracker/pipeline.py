@@ -142,9 +142,11 @@ class TrackingStage:
 
     def aided_legs(self, pool: list[Any], stamp: float) -> list[Any]:
         """The legs of ``pool`` (candidate segments the rules call ``so``, with enough P_new)
-        within ``aid_radius`` of a confirmed track's position predicted (constant velocity) to
-        ``stamp``."""
-        confirmed = [t for t in self._tracks if t.confirmed]
+        within ``aid_radius`` of a confirmed, moving track's position predicted (constant
+        velocity) to ``stamp``. Static tracks get no aid: on a moving robot false tracks sit on
+        static clutter, and aiding them kept them alive (fr079, 800 frames: confirmed
+        track-frames 1328 without aid, 1947 with aid for every confirmed track)."""
+        confirmed = [t for t in self._tracks if t.confirmed and t.moving]
         if not confirmed or self._stamp is None:
             return []
         dt = max(0.0, stamp - self._stamp)

@@ -57,10 +57,10 @@ class PipelineConfig:
     match_radius: float = 0.5  # m, CLEAR MOT match radius of the metrics
     truth_topic: str = ""  # bag topic holding ground truth ("" = the reader's choice)
     # track-aided legs: a candidate segment the rules call ``so`` still becomes a leg of unknown
-    # class when it lies within ``aid_radius`` m of a confirmed track's predicted position and its
-    # average P_new reaches ``aid_min_pnew`` (a person the tracker follows whose leg the rules
-    # missed in this frame); 0 = off. Segment classes in segments.csv and the detection figures
-    # stay the rules' own.
+    # class when it lies within ``aid_radius`` m of a confirmed, moving track's predicted
+    # position and its average P_new reaches ``aid_min_pnew`` (a person the tracker follows whose
+    # leg the rules missed in this frame); 0 = off. Segment classes in segments.csv and the
+    # detection figures stay the rules' own.
     aid_radius: float = 0.5
     aid_min_pnew: float = 0.3
     aid_score: float = 0.5  # the score (class confidence) such a leg carries

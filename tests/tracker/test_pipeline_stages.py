@@ -28,17 +28,19 @@ def _read(path):
         return list(csv.reader(f))
 
 
-def _track(x, y, vx, vy, confirmed=True):
-    return Track(id=1, stamp=0.0, x=x, y=y, vx=vx, vy=vy, covariance=np.eye(4), moving=True,
+def _track(x, y, vx, vy, confirmed=True, moving=True):
+    return Track(id=1, stamp=0.0, x=x, y=y, vx=vx, vy=vy, covariance=np.eye(4), moving=moving,
                  p_moving=0.9, confirmed=confirmed, status="confirmed")
 
 
 def test_aided_legs_are_the_pool_legs_near_a_confirmed_tracks_prediction():
     stage = TrackingStage(TrackerConfig(), PipelineConfig(aid_radius=0.5))
-    stage._tracks, stage._stamp = [_track(0.0, 0.0, 1.0, 0.0), _track(5.0, 5.0, 0.0, 0.0, False)], 0.0
+    stage._tracks, stage._stamp = [_track(0.0, 0.0, 1.0, 0.0), _track(5.0, 5.0, 0.0, 0.0, False),
+                                   _track(9.0, 9.0, 0.0, 0.0, moving=False)], 0.0
     pool = [LegMeasurement(1.1, 0.0),   # 0.1 m from the prediction (1, 0) after 1 s
             LegMeasurement(0.0, 0.0),   # where the track was: 1 m from its prediction
-            LegMeasurement(5.0, 5.0)]   # on a tentative track
+            LegMeasurement(5.0, 5.0),   # on a tentative track
+            LegMeasurement(9.0, 9.0)]   # on a static track
     assert stage.aided_legs(pool, 1.0) == [pool[0]]
     assert stage.aided_legs(pool, 0.0) == [pool[1]]
     stage.reset()
