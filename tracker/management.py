@@ -160,14 +160,16 @@ def duplicates(tracks: list[TrackState], config: TrackerConfig) -> set[int]:
     X = np.array([t.motion.x for t in tracks])
     d = np.hypot(X[:, None, 0] - X[None, :, 0], X[:, None, 1] - X[None, :, 1])
     dv = np.hypot(X[:, None, 2] - X[None, :, 2], X[:, None, 3] - X[None, :, 3])
+    tentative = np.array([not t.confirmed for t in tracks])
+    close = (tentative[None, :] & (d < config.initiation_distance)) | \
+        ((d < config.duplicate_distance) & (dv < 0.5))  # close[i, j]: j would duplicate i
+    if not close.any():
+        return out
     order = sorted(range(n), key=lambda i: tracks[i].id)
     for a_pos, i in enumerate(order):
-        if i in out:
+        if i in out or not close[i].any():
             continue
         for j in order[a_pos + 1:]:  # j younger than i
-            if j in out:
-                continue
-            if (not tracks[j].confirmed and d[i, j] < config.initiation_distance) or \
-                    (d[i, j] < config.duplicate_distance and dv[i, j] < 0.5):
+            if j not in out and close[i, j]:
                 out.add(j)
     return out
