@@ -569,7 +569,7 @@ def resolve_engine(engine: str) -> str:
         raise DetectionError(f"detection: field 'engine': {engine!r} is not one of {ENGINES}")
     if engine == "auto":
         return "numba" if HAVE_NUMBA else "numpy"
-    if engine == "numba" and not HAVE_NUMBA:  # pragma: no cover
+    if engine == "numba" and not HAVE_NUMBA:
         raise DetectionError("detection: field 'engine': numba is not installed")
     return engine
 

@@ -206,3 +206,12 @@ def test_engine_selection():
         OccupancyGrids(engine="cuda")
     with pytest.raises(DetectionError, match="engine"):
         PeopleDetector(engine="fast")
+
+
+def test_without_numba_auto_falls_back_to_numpy(monkeypatch):
+    from detection import _kernels
+    monkeypatch.setattr(_kernels, "HAVE_NUMBA", False)
+    assert resolve_engine("auto") == "numpy"
+    assert PeopleDetector().engine == "numpy"
+    with pytest.raises(DetectionError, match="numba is not installed"):
+        resolve_engine("numba")
