@@ -171,7 +171,25 @@ class Frame:
     flags: tuple[str, ...] = ()  # e.g. ("no_odometry",)
 
     def merged(self) -> "MergedScan":
-        return merge_scans(self.scans, self.truth)
+        """The frame's scans merged into one virtual scan (:func:`merge_scans`).
+
+        Computed once per frame and kept: odometry, detection, tracking and the evaluation all
+        read the same merged scan. Its arrays are read-only, so no caller can change what the
+        others see.
+        """
+        cached = self.__dict__.get("_merged")
+        if cached is None:
+            cached = merge_scans(self.scans, self.truth)
+            for value in vars(cached).values():
+                if isinstance(value, np.ndarray):
+                    value.setflags(write=False)
+            self.__dict__["_merged"] = cached  # frozen dataclass: bypass __setattr__
+        return cached
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_merged", None)  # pickles (worker processes) carry the scans, not the cache
+        return state
 
 
 @dataclass(frozen=True, eq=False)
