@@ -11,9 +11,11 @@ import math
 
 import numpy as np
 
+from odometry._kernels import HAVE_NUMBA, information_sums
 from odometry.se2 import Pose2D, wrap_angle
 
-__all__ = ["scan_points", "beam_times", "information_2d", "correct_step", "StepCheck"]
+__all__ = ["scan_points", "beam_times", "information_2d", "information_sums_reference", "correct_step",
+           "StepCheck"]
 
 
 def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: np.ndarray | None,
@@ -40,18 +42,18 @@ def beam_times(source: np.ndarray, beam: np.ndarray, counts: np.ndarray) -> np.n
     return t
 
 
-def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1) -> tuple[float, float, np.ndarray]:
-    """Eigen-decomposition of the translation information ``Σ n nᵀ`` of a scan.
+def information_sums_reference(xy: np.ndarray, max_gap: float,
+                               min_gap: float = 0.1) -> tuple[float, float, float, int]:
+    """``(Σ n_x², Σ n_x n_y, Σ n_y², count)`` of the unit normals of a scan, in numpy (the
+    reference of the numba kernel ``odometry._kernels.information_sums``).
 
-    ``xy`` are the registered points in beam order. Each point is paired with the first
-    point at least ``min_gap`` further along the scan (so that range noise does not swamp
-    the direction), and the pair, when closer than ``max_gap``, gives the unit normal ``n`` of
-    the surface between them (point-to-line ICP's Jacobian with respect to the
-    translation). Returns ``(λ_min, λ_max, e_min)``: a small ``λ_min / λ_max`` means the scan
-    does not fix the translation along ``e_min`` (a corridor).
+    ``xy`` are points in beam order. Each point is paired with the first point at least
+    ``min_gap`` further along the scan (so that range noise does not swamp the direction);
+    a pair closer than ``max_gap`` (and at least ``min_gap / 2`` apart) gives the unit normal
+    ``n`` of the surface between them.
     """
-    if xy.shape[0] < 3:
-        return 0.0, 0.0, np.array([1.0, 0.0])
+    if xy.shape[0] < 2:
+        return 0.0, 0.0, 0.0, 0
     step = np.hypot(*np.diff(xy, axis=0).T)
     s = np.concatenate(([0.0], np.cumsum(step)))
     j = np.searchsorted(s, s + min_gap)
@@ -60,20 +62,42 @@ def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1) -> tupl
     length = np.hypot(d[:, 0], d[:, 1])
     ok = (length >= 0.5 * min_gap) & (length < max_gap)
     if not ok.any():
-        return 0.0, 0.0, np.array([1.0, 0.0])
+        return 0.0, 0.0, 0.0, 0
     t = d[ok] / length[ok, None]
     n = np.column_stack((-t[:, 1], t[:, 0]))
-    # closed-form eigen-decomposition of the symmetric 2×2 Σ n nᵀ (cheaper than eigh)
-    a, b, c = float(n[:, 0] @ n[:, 0]), float(n[:, 0] @ n[:, 1]), float(n[:, 1] @ n[:, 1])
+    return (float(n[:, 0] @ n[:, 0]), float(n[:, 0] @ n[:, 1]), float(n[:, 1] @ n[:, 1]),
+            int(ok.sum()))
+
+
+def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1,
+                   fast: bool = True) -> tuple[float, float, np.ndarray]:
+    """Eigen-decomposition of the translation information ``Σ n nᵀ`` of a scan.
+
+    ``xy`` are the registered points in beam order; the normals ``n`` are those of
+    :func:`information_sums_reference` (point-to-line ICP's Jacobian with respect to the
+    translation). Returns ``(λ_min, λ_max, e_min)``: a small ``λ_min / λ_max`` means the scan
+    does not fix the translation along ``e_min`` (a corridor). ``fast`` uses the numba
+    kernel when numba is available (same numbers).
+    """
+    if xy.shape[0] < 3:
+        return 0.0, 0.0, np.array([1.0, 0.0])
+    if fast and HAVE_NUMBA:
+        a, b, c, count = information_sums(np.ascontiguousarray(xy, dtype=np.float64),
+                                          float(max_gap), float(min_gap))
+    else:
+        a, b, c, count = information_sums_reference(xy, max_gap, min_gap)
+    if count == 0:
+        return 0.0, 0.0, np.array([1.0, 0.0])
+    # closed-form eigen-decomposition of the symmetric 2×2 [[a, b], [b, c]]
     mean, dev = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
     lam_min, lam_max = mean - dev, mean + dev
     if dev <= 1e-12 * max(mean, 1e-300):
         e = np.array([1.0, 0.0])
     elif a >= c:
-        e = np.array([-b, a - lam_min])  # eigenvector of lam_min: (A - lam_min I) rows ⊥ e
+        e = np.array([-b, a - lam_min])  # (A − λ_min I) e = 0 from its first row
         e /= math.hypot(e[0], e[1])
     else:
-        e = np.array([c - lam_min, -b])
+        e = np.array([c - lam_min, -b])  # from its second row
         e /= math.hypot(e[0], e[1])
     return max(lam_min, 0.0), lam_max, e
 

@@ -87,3 +87,31 @@ def test_stale_odometry_is_not_counted_twice(room_frames):
     assert "odometry_stale" not in res[9].flags
     for k in (8, 9, 13):
         assert math.hypot(res[k].pose.x - truth[k][0], res[k].pose.y - truth[k][1]) < 0.02
+
+
+def test_information_kernel_matches_the_numpy_reference():
+    from odometry._kernels import HAVE_NUMBA, information_sums
+    from odometry.registration import information_sums_reference
+
+    assert HAVE_NUMBA
+    rng = np.random.default_rng(7)
+    for k in range(200):
+        n = int(rng.integers(2, 400))
+        xy = np.cumsum(rng.normal(0.0, 0.05, (n, 2)), axis=0)
+        if k % 4 == 0:  # nearly a straight wall
+            xy[:, 1] *= 0.01 * rng.random()
+        if k % 7 == 0:  # gaps wider than max_gap
+            xy[n // 2:] += 1.0
+        ref = information_sums_reference(xy, 0.3, 0.1)
+        fast = information_sums(xy, 0.3, 0.1)
+        assert fast[3] == ref[3]
+        assert fast[:3] == pytest.approx(ref[:3], rel=1e-12, abs=1e-12)
+        lo, hi, e = information_2d(xy, 0.3)
+        lo_r, hi_r, e_r = information_2d(xy, 0.3, fast=False)
+        assert (lo, hi) == pytest.approx((lo_r, hi_r), rel=1e-12, abs=1e-12)
+        if ref[3]:
+            A = np.array([[ref[0], ref[1]], [ref[1], ref[2]]])
+            w, V = np.linalg.eigh(A)
+            assert (lo, hi) == pytest.approx((max(w[0], 0.0), w[1]), abs=1e-9)
+            if w[1] - w[0] > 1e-6:
+                assert abs(float(e @ V[:, 0])) == pytest.approx(1.0, abs=1e-6)
