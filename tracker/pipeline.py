@@ -12,8 +12,8 @@
    predicted position (with some P_new) is given to the tracker as a leg of unknown class
    (track-aided legs, ``pipeline.aid_radius``); the segment's class stays the rules' own.
 
-The merged scan of a frame is computed once per step (odometry, detection and the people mask
-all read it).
+The merged scan of a frame is computed once (``Frame.merged`` keeps it): odometry, detection
+and the people mask all read the same one.
 
 :func:`run_pipeline` streams a whole run through it and writes the outputs as they are produced
 (``poses.csv``, ``segments.csv``, ``tracks.csv`` flushed every frame; ``config.toml`` first;
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import functools
 import json
 import math
 import os
@@ -39,7 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, MergedScan, compose_poses, invert_pose, merge_scans, transform_points
+from recordings.model import Frame, compose_poses, invert_pose, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import segment_rows
@@ -94,26 +93,6 @@ def _fmt(v: Any) -> str:
     if isinstance(v, (np.floating,)):
         return _fmt(float(v))
     return str(v)
-
-
-class _MergedOnce(Frame):
-    """A :class:`recordings.model.Frame` whose :meth:`merged` scan is computed once (the
-    odometry, the detector and the people mask each ask for it)."""
-
-    @functools.cached_property
-    def _merged_scan(self) -> MergedScan:
-        return merge_scans(self.scans, self.truth)
-
-    def merged(self) -> MergedScan:
-        return self._merged_scan
-
-
-def _merged_once(frame: Frame) -> Frame:
-    if isinstance(frame, _MergedOnce) or type(frame) is not Frame:
-        return frame
-    copy = object.__new__(_MergedOnce)
-    copy.__dict__.update(frame.__dict__)
-    return copy
 
 
 class TrackingStage:
@@ -300,7 +279,6 @@ class Pipeline:
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
-        frame = _merged_once(frame)
         if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
             self._reset_front()
         # 1. odometry, people of the previous frame masked out of the registration

@@ -1,5 +1,5 @@
-"""The pipeline's stages: track-aided legs, the merged scan computed once, the tracking stage in a
-second process (the same results as in one), the pipeline's tracker defaults."""
+"""The pipeline's stages: track-aided legs, the tracking stage in a second process (the same
+results as in one), the pipeline's tracker defaults."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 
 from recordings.simulate import simulate
 from tracker.config import TrackerConfig
-from tracker.pipeline import Pipeline, TrackingStage, _merged_once, run_pipeline
+from tracker.pipeline import Pipeline, TrackingStage, run_pipeline
 from tracker.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError, PipelineConfig,
                               config_from_dict)
 from tracker.types import LegMeasurement, Track
@@ -45,14 +45,6 @@ def test_aided_legs_are_the_pool_legs_near_a_confirmed_tracks_prediction():
     assert stage.aided_legs(pool, 0.0) == [pool[1]]
     stage.reset()
     assert stage.aided_legs(pool, 1.0) == []
-
-
-def test_the_merged_scan_is_computed_once_and_equals_the_frames():
-    frame = next(iter(simulate("office", seed=3, duration=0.2)))
-    once = _merged_once(frame)
-    assert once.merged() is once.merged()
-    assert np.array_equal(once.merged().ranges, frame.merged().ranges, equal_nan=True)
-    assert once.index == frame.index and once.scans is frame.scans and once.truth is frame.truth
 
 
 def test_the_pipeline_uses_its_tracker_defaults_unless_the_table_says_otherwise():
