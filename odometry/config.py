@@ -84,7 +84,7 @@ class OdometryConfig:
     initial_threshold: float = 2.0
     min_motion_th: float = 0.1
     source_voxel: float = 0.03
-    max_iterations: int = 500
+    max_iterations: int = 100
     convergence: float = 5e-4
     deskew: bool = False
     threads: int = 1

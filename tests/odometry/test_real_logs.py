@@ -23,13 +23,14 @@ def test_kiss_on_real_logs(name):
 
     rel = load_relations(data_file(f"slam/{name}.relations"))
     with open_run(data_file(FILES[name])) as run:
-        out = [(f.stamp, tuple(r.pose)) for f, r in poses_for_run(run, "kiss")]
-    S = np.array([s for s, _ in out])
-    P = np.array([p for _, p in out])
+        frames = list(run)
+    S = np.array([f.stamp for f in frames])
+    P = np.array([tuple(r.pose) for _, r in poses_for_run(frames, "kiss")])
+    W = np.array([tuple(r.pose) for _, r in poses_for_run(frames, "wheel")])
     e = relation_error(S, P, rel, max_span=LOCAL_SPAN_S)
+    w = relation_error(S, W, rel, max_span=LOCAL_SPAN_S)
     (tw, rw), (tp, rp) = TABLE[name]
-    # rotation beats both on every log; translation beats plain KISS-ICP on every log
-    assert e.rot_mean_deg < min(rw, rp)
-    assert e.trans_mean_m < tp
-    if name != "mit-csail":  # on mit-csail the translation stays ~5 % above the wheel's
-        assert e.trans_mean_m < tw
+    # beats the wheel odometry (as measured here and as in the table) and plain KISS-ICP
+    # (the table) in translation and rotation on every log
+    assert e.rot_mean_deg < min(rw, rp, w.rot_mean_deg)
+    assert e.trans_mean_m < min(tw, tp, w.trans_mean_m)
