@@ -4,7 +4,9 @@
 "KISS-ICP", RA-L 2023) step by step, with the prediction taken from the wheel odometry and
 two checks before the map update (DESIGN §3):
 
-    points → predict (wheel step) → align to the local map → check / fuse → update map
+    points → predict (wheel step; its rotation fused with a constant-angular-velocity
+    rotation, inverse-variance weighted by the running errors of both) → align to the
+    local map → check / fuse → update map
 
 Modes: ``"kiss"`` (registration, default), ``"wheel"`` (integrated wheel odometry) and
 ``"truth"`` (the simulator's true robot poses), so that the effect of registration on
