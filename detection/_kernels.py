@@ -191,6 +191,28 @@ def _copy_dirty_py(dst, src, dirty, slot):  # pragma: no cover - compiled
 
 
 @_jit
+def _square_maxima(ring_flat, p0, uN, W, row, maxima):  # pragma: no cover - compiled
+    """``maxima[w]`` = max of the flat ring over the square of half-size ``w`` (w = 0..W) whose
+    top row's centre cell is at ``p0`` (row stride ``uN``): the maxima of the 2W + 1 rows over
+    the spans ``j − w..j + w`` grown outwards from the centre column (``row[r, w]``), then the
+    maxima of the rows ``i − w..i + w`` of ``row[·, w]``. Branch-free ``max``; unsigned indices."""
+    k = 2 * W + 1
+    for r in range(k):
+        p = p0 + np.uint64(r) * uN
+        m = ring_flat[p]
+        row[r, 0] = m
+        for w in range(1, W + 1):
+            uw = np.uint64(w)
+            m = max(m, max(ring_flat[p - uw], ring_flat[p + uw]))
+            row[r, w] = m
+    for w in range(W + 1):
+        m = row[W, w]
+        for r in range(W - w, W + w + 1):
+            m = max(m, row[r, w])
+        maxima[w] = m
+
+
+@_jit
 def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover - compiled
     """``out[c, w, a] = max`` of grid ``slots[a]`` of the flat ring (slot s holds cells
     ``s·NN .. s·NN + NN − 1``, rows of N) over the square of half-size ``w`` around local cell
@@ -202,26 +224,16 @@ def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover -
     checks)."""
     n = cells.shape[0]
     A = slots.shape[0]
-    k = 2 * W + 1
-    row = np.empty((k, W + 1), ring_flat.dtype)
+    row = np.empty((2 * W + 1, W + 1), ring_flat.dtype)
+    maxima = np.empty(W + 1, ring_flat.dtype)
     uN = np.uint64(N)
     for a in range(A):
         base = np.uint64(slots[a]) * np.uint64(NN)
         for c in range(n):
             p0 = base + np.uint64(cells[c, 0] - W) * uN + np.uint64(cells[c, 1])
-            for r in range(k):
-                p = p0 + np.uint64(r) * uN
-                m = ring_flat[p]
-                row[r, 0] = m
-                for w in range(1, W + 1):
-                    uw = np.uint64(w)
-                    m = max(m, max(ring_flat[p - uw], ring_flat[p + uw]))
-                    row[r, w] = m
+            _square_maxima(ring_flat, p0, uN, W, row, maxima)
             for w in range(W + 1):
-                m = row[W, w]
-                for r in range(W - w, W + w + 1):
-                    m = max(m, row[r, w])
-                out[c, w, a] = m
+                out[c, w, a] = maxima[w]
 
 
 @_jit
@@ -242,8 +254,8 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
     A = slots.shape[0] - 1
     S = e_vals.shape[2]
     E = e_cell.shape[0]
-    k = 2 * W + 1
-    row = np.empty((k, W + 1), ring_flat.dtype)
+    row = np.empty((2 * W + 1, W + 1), ring_flat.dtype)
+    maxima = np.empty(W + 1, ring_flat.dtype)
     uN = np.uint64(N)
     computed = 0
     for c in range(n):
@@ -270,18 +282,9 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
                         out[c, w, q - 1] = e_vals[e, w, slot_v]
                 continue
             p0 = (np.uint64(slots[q]) * np.uint64(NN) + np.uint64(i - W) * uN + np.uint64(j))
-            for r in range(k):
-                p = p0 + np.uint64(r) * uN
-                m = ring_flat[p]
-                row[r, 0] = m
-                for w in range(1, W + 1):
-                    uw = np.uint64(w)
-                    m = max(m, max(ring_flat[p - uw], ring_flat[p + uw]))
-                    row[r, w] = m
+            _square_maxima(ring_flat, p0, uN, W, row, maxima)
             for w in range(W + 1):
-                m = row[W, w]
-                for r in range(W - w, W + w + 1):
-                    m = max(m, row[r, w])
+                m = maxima[w]
                 if q > 0:
                     out[c, w, q - 1] = m
                 e_vals[e, w, slot_v] = m
