@@ -14,7 +14,7 @@ Datasets (built once into DIR, then reused):
 * ``office`` — simulated office shaped like the paper's uscCoie (≈1100 examples of both
   classes): ``sim:office:1:9.5`` (seed 1, 9.5 s), ground-truth poses (the robot is static).
 * ``hall`` — simulated hall shaped like uFrei (≈1350 examples, moving people only):
-  ``sim:hall:1``, every 4th frame, drifting wheel odometry for the grids.
+  ``sim:hall:1``, every 3rd frame, drifting wheel odometry for the grids.
 * ``legs`` — the real leg_tracker data: the labelled legs of ``positive_*.bag`` and every
   segment of ``negative_2.bag`` as negatives.
 
@@ -52,7 +52,7 @@ def dataset_sources(name: str) -> tuple[list[str], dict]:
     if name == "office":
         return ["sim:office:1:9.5"], {"odometry": "auto"}
     if name == "hall":
-        return ["sim:hall:1"], {"odometry": "wheel", "stride": 4}
+        return ["sim:hall:1"], {"odometry": "wheel", "stride": 3}
     if name == "legs":
         pos = [f"pos:{p}" for p in sorted(LEGS.glob("positive_*_extracted.bag"))]
         return pos + [f"neg:{LEGS / 'negative_2.bag'}"], {"odometry": "none"}
