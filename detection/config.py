@@ -7,10 +7,11 @@ default that works on the simulated scenarios and the real recordings.
 from __future__ import annotations
 
 import math
-import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
+
+from recordings.configs import dataclass_from_mapping, toml_table
 
 from detection.errors import DetectionError
 
@@ -137,19 +138,9 @@ class DetectionConfig:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], *, source: str = "<config>") -> "DetectionConfig":
         """Build a config from a mapping (e.g. the ``[detection]`` table of a TOML file)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise DetectionError(f"{source}: unknown detection config field(s) {unknown}")
-        return cls(**dict(values))
+        return dataclass_from_mapping(cls, values, DetectionError, f"{source}: detection config")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "DetectionConfig":
         """Read the ``[detection]`` table of a TOML file (or the whole file if it has none)."""
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise DetectionError(f"{path}: cannot read detection config: {exc}") from exc
-        table = data.get("detection", data)
-        return cls.from_mapping(table, source=str(path))
+        return cls.from_mapping(toml_table(path, "detection", DetectionError), source=str(path))

@@ -99,10 +99,10 @@ def _learning_config(args: argparse.Namespace) -> Any:
 
 
 def _learning_table(path: str) -> dict[str, Any]:
-    import tomllib
+    from learning.errors import LearningError
+    from recordings.configs import toml_table
 
-    data = tomllib.loads(Path(path).read_text())
-    return dict(data.get("learning", data))
+    return dict(toml_table(path, "learning", LearningError))
 
 
 def _examples(args: argparse.Namespace) -> int:
@@ -115,13 +115,9 @@ def _examples(args: argparse.Namespace) -> int:
     det_cfg = None
     if args.config:
         from detection import DetectionConfig
-        import tomllib
-        try:
-            data = tomllib.loads(Path(args.config).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            from learning.errors import LearningError
-            raise LearningError(f"{args.config}: cannot read TOML: {exc}") from exc
-        det_cfg = DetectionConfig(**data.get("detection", {}))
+        from recordings.configs import read_toml
+        det_cfg = DetectionConfig.from_mapping(read_toml(args.config, LearningError).get("detection", {}),
+                                               source=args.config)
     from tqdm import tqdm
     with tqdm(unit="frame", desc="examples") as bar:
         ex = build_examples(args.runs, detection_config=det_cfg, odometry=args.odometry,

@@ -9,10 +9,11 @@ the triangles that seed the examples population.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from recordings.configs import dataclass_from_mapping, toml_table
 
 from learning.errors import LearningError
 
@@ -84,20 +85,12 @@ class LearningConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> "LearningConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise LearningError(f"{source}: unknown learning option(s) {unknown}")
-        return cls(**data)
+        return dataclass_from_mapping(cls, data, LearningError, f"{source}: learning config")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "LearningConfig":
         """Read the ``[learning]`` table (or the whole file) of a TOML file."""
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise LearningError(f"{path}: cannot read TOML: {exc}") from exc
-        return cls.from_dict(data.get("learning", data), source=str(path))
+        return cls.from_dict(toml_table(path, "learning", LearningError), source=str(path))
 
 
 @dataclass(frozen=True)

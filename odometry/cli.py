@@ -50,19 +50,11 @@ def _command(args: argparse.Namespace) -> int:
 
 
 def _load_config(path: str):
-    import tomllib
-
     from odometry.config import OdometryConfig
     from odometry.errors import OdometryError
+    from recordings.configs import read_toml
 
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise OdometryError(f"{path}: cannot read config: {exc.strerror or exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise OdometryError(f"{path}: not valid TOML: {exc}") from exc
-    table = data.get("odometry", {})
+    table = read_toml(path, OdometryError).get("odometry", {})
     if not isinstance(table, dict):
         raise OdometryError(f"{path}: field 'odometry' must be a table")
     return OdometryConfig.from_mapping(table)

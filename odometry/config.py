@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any, Mapping
+
+from recordings.configs import dataclass_from_mapping
 
 from odometry.errors import OdometryError
 
@@ -154,11 +156,7 @@ class OdometryConfig:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> "OdometryConfig":
         """Build from a mapping (e.g. the ``[odometry]`` table of a TOML file); unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise OdometryError(f"odometry config: unknown field(s) {', '.join(map(repr, unknown))}")
-        return cls(**dict(values))
+        return dataclass_from_mapping(cls, values, OdometryError, "odometry config")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

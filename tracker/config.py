@@ -6,6 +6,8 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Mapping
 
+from recordings.configs import dataclass_from_mapping
+
 from tracker.errors import TrackerError
 
 __all__ = ["TrackerConfig"]
@@ -152,11 +154,7 @@ class TrackerConfig:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = "tracker config") -> "TrackerConfig":
         """Build from a mapping (e.g. the ``[tracker]`` table of a TOML file); unknown keys fail."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise TrackerError(f"{source}: unknown field(s) {', '.join(map(repr, unknown))}")
-        return cls(**dict(values))
+        return dataclass_from_mapping(cls, values, TrackerError, source)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from recordings.configs import read_toml
 from recordings.errors import QftrackError
 
 __all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS", "load_config", "dump_config",
@@ -194,16 +194,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
 
 def load_config(path: str | Path) -> Config:
     """Read a TOML configuration file."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such configuration file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text file") from None
-    return config_from_dict(data, str(path))
+    return config_from_dict(read_toml(path, ConfigError), str(path))
 
 
 def _toml_value(v: Any) -> str:
