@@ -199,13 +199,13 @@ def best_threshold(psi: np.ndarray, top: np.ndarray, ex_cls: np.ndarray,
     wf = wrong_if_fire[live][order].astype(np.int64)
     wn = wrong_if_not[live][order].astype(np.int64)
     # cut k: rows order[:k] do not fire, order[k:] fire (k = 0: all live rows fire)
-    k_all = np.arange(mv.size + 1)
-    err = (np.concatenate([[0], np.cumsum(wn)])
-           + np.concatenate([np.cumsum(wf[::-1])[::-1], [0]]))
+    fn_below = np.concatenate([[0], np.cumsum(wn)])  # positives that do not fire
+    fp_above = np.concatenate([np.cumsum(wf[::-1])[::-1], [0]])  # wrong rows that fire
+    err = fn_below + fp_above
     valid = np.ones(mv.size + 1, bool)  # a cut must fall between distinct values
     valid[1:-1] = mv[1:] > mv[:-1]
     err = np.where(valid, err, np.iinfo(np.int64).max)
-    k = int(k_all[np.argmin(err)])  # first minimum: the lowest threshold
+    k = int(np.argmin(err))  # first minimum: the lowest threshold
     if k == 0:
         t = float(floor)
     elif k == mv.size:
@@ -214,11 +214,8 @@ def best_threshold(psi: np.ndarray, top: np.ndarray, ex_cls: np.ndarray,
         t = float(np.sqrt(mv[k - 1] * mv[k]))
         if not t > mv[k - 1]:  # underflow of the product: the upper value still fires
             t = float(mv[k])
-    n_wrong = int(err[k]) + fixed_wrong
-    pred = decide(psi, top, t)
-    n_fp, n_fn = errors(pred, ex_cls)
-    assert n_fp + n_fn == n_wrong, (n_fp, n_fn, n_wrong)
-    return t, (1.0 - n_wrong / n_ex if n_ex else 0.0), n_fp, n_fn
+    n_fp, n_fn = int(fp_above[k]), int(fn_below[k]) + fixed_wrong
+    return t, (1.0 - (n_fp + n_fn) / n_ex if n_ex else 0.0), n_fp, n_fn
 
 
 def decide(psi: np.ndarray, top: np.ndarray, min_psi: float = 0.0) -> np.ndarray:

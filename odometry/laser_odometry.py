@@ -275,9 +275,8 @@ class LaserOdometry:
             return self._accept(guess, guess, map_points)
         # 2. align to the local map from the prediction
         sigma = kiss.adaptive_threshold.get_threshold()
-        T0 = guess.to_se3()
         T = kiss.registration.align_points_to_map(
-            points=source, voxel_map=kiss.local_map, initial_guess=T0,
+            points=source, voxel_map=kiss.local_map, initial_guess=guess.to_se3(),
             max_correspondance_distance=3 * sigma, kernel=sigma)
         correction = guess.between(Pose2D.from_se3(T))
         # 3. check against the wheel step and the corridor test, fuse
