@@ -46,6 +46,15 @@ from tracker.metrics import TrackingEvaluator
 from tracker.oracle import RecentTruth, truth_legs, truth_persons
 
 
+def oracle_run(scenario: str, seed: int, duration: float):
+    """A simulated run with its oracle legs, the robot positions (the sensor of the occlusion
+    test) and the true persons seen within the last second, per frame."""
+    frames = list(simulate(scenario, seed=seed, duration=duration))
+    recent = RecentTruth(1.0)
+    return (frames, [truth_legs(f) for f in frames], [f.truth.robot_pose[:2] for f in frames],
+            [recent.persons(f) for f in frames])
+
+
 def run_qftrack(frames, legs, config: TrackerConfig, sensors):
     tracker = MultiTargetTracker(config)
     out = []
@@ -275,11 +284,7 @@ def main() -> int:
     cfg = TrackerConfig()
     totals: dict[str, list] = {}
     for seed in args.seeds:
-        frames = list(simulate("hall", seed=seed, duration=args.duration))
-        legs = [truth_legs(f) for f in frames]
-        sensors = [f.truth.robot_pose[:2] for f in frames]
-        recent = RecentTruth(1.0)
-        truth = [recent.persons(f) for f in frames]
+        frames, legs, sensors, truth = oracle_run("hall", seed, args.duration)
         visible = [truth_persons(f, visible_only=True) for f in frames]
         print(f"hall seed {seed}: {len(frames)} frames, {sum(map(len, legs))} visible legs, "
               f"{len({p.id for t in truth for p in t})} persons")
@@ -314,11 +319,7 @@ def main() -> int:
     print(f"bars: MOTA (JPDA) {np.mean([m['mota'] for m in q]):.3f} (>= 0.9), state accuracy "
           f"{np.mean([m['state_accuracy'] for m in q]):.3f} (>= 0.9)")
     for seed in args.office_seeds:
-        frames = list(simulate("office", seed=seed, duration=args.duration))
-        legs = [truth_legs(f) for f in frames]
-        sensors = [f.truth.robot_pose[:2] for f in frames]
-        recent = RecentTruth(1.0)
-        truth = [recent.persons(f) for f in frames]
+        frames, legs, sensors, truth = oracle_run("office", seed, args.duration)
         print(f"office seed {seed}: {len(frames)} frames, "
               f"{len({p.id for t in truth for p in t})} persons")
         for name, c in (("qftrack jpda, votes + IMM", cfg),
