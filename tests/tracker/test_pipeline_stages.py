@@ -4,7 +4,6 @@ results as in one), the pipeline's tracker defaults."""
 from __future__ import annotations
 
 import csv
-import dataclasses
 
 import numpy as np
 import pytest
@@ -16,11 +15,7 @@ from tracker.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError, Pi
                               config_from_dict)
 from tracker.types import LegMeasurement, Track
 
-
-def _config(**pipeline):
-    c = Config()
-    c.pipeline = dataclasses.replace(c.pipeline, **pipeline)
-    return c
+from .test_pipeline import _config
 
 
 def _read(path):
