@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "PatchCache", "feature_sums", "fill_patterns", "patch_max", "patch_max_cached", "pnew_summary", "resolve_engine", "saturated",
+           "PatchCache", "feature_sums", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
@@ -54,7 +54,7 @@ except ImportError:  # pragma: no cover - numba is a dependency; the numpy path 
 @_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
                     K, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max, dirty, bit,
-                    sat):  # pragma: no cover - compiled
+                    sat, stamp, grid_id):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
     ``mark`` (N·N uint8) holds, per cell, the token of the last scan that changed it; a cell is
@@ -65,8 +65,9 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     ``bit`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
     where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
     (``max(l_min + l_free, l_min) = l_min``), so the walk skips it reading only the bitmap (N²/8
-    bytes, cache-resident) instead of the grid; kept up to date here. Returns the number of
-    cells changed.
+    bytes, cache-resident) instead of the grid; kept up to date here. ``stamp[c]`` (int32) gets
+    ``grid_id`` (the id of the grid being written) where a value changed. Returns the number
+    of cells changed.
     """
     nb = hits.shape[0]
     changed = 0
@@ -88,6 +89,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                 v = v if v < l_max else l_max
                 if v != old:
                     flat[c] = v
+                    stamp[c] = grid_id
                     dirty[c >> CHUNK_BITS] |= bit
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
                     changed += 1
@@ -151,6 +153,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                     v = v if v > l_min else l_min
                     if v != old:
                         flat[c] = v
+                        stamp[c] = grid_id
                         dirty[c >> CHUNK_BITS] |= bit
                         if v == l_min:
                             sat[c >> 3] |= np.uint8(1 << (c & 7))
@@ -237,27 +240,52 @@ def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover -
 
 
 @_jit
-def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, cmap, e_cell,
-                         e_epoch, e_lo, e_hi, e_vals, next_e):  # pragma: no cover - compiled
-    """:func:`_patch_max_py` (``slots[q]``: the grid q frames back, ``slots[0]`` the newest,
-    whose maxima are only cached; ``out[c, w, q − 1]`` for q >= 1) with a cache across
-    frames: a stored grid never changes while it is in the ring, so the maxima of a cell's
-    squares in the grid with id ``g`` (``cur_id`` − lag, counted since the last reset) can be
-    kept and reused next frame, where that grid is one lag further back; only the grids not yet
-    seen around the cell are read (one per frame for a cell that stays a candidate).
+def _square_stamp(stamp, p0, uN, W):  # pragma: no cover - compiled
+    """The largest ``stamp`` (id of the last update that changed a cell) over the square of
+    half-size W whose top row's centre cell is at ``p0`` (row stride ``uN``)."""
+    m = np.int32(0)
+    uW = np.uint64(W)
+    for r in range(2 * W + 1):
+        p = p0 + np.uint64(r) * uN - uW
+        for k in range(2 * W + 1):
+            m = max(m, stamp[p + np.uint64(k)])
+    return m
 
-    Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``, ``e_cell[e] = f``, valid in
-    ``e_epoch[e] == epoch``; the caller bumps ``epoch`` whenever the stored grids change
-    otherwise: reset, window shift, pushed grids) holds the maxima of grid ids
-    ``e_lo[e]..e_hi[e]`` at ``e_vals[e, w, id % S]``; entries are recycled round-robin."""
+
+@_jit
+def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_cell, e_epoch,
+                    e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent, pend_val,
+                    pend_pos, counts):  # pragma: no cover - compiled
+    """First half of :func:`pnew_patterns`: the log-odds whose sigmoid is still needed.
+
+    ``slots[q]`` is the grid q frames back (q = 0..A, the newest first). For distinct cell c,
+    ``pend_val[c]`` is its log-odds in the newest grid (P_occ(t) after the sigmoid); then, for
+    every grid q whose square maxima around the cell are not cached yet, the maxima of the
+    squares of half-size w = 0..W (paper Eq. 2 by the max-filter identity), pending at
+    ``pend_pos`` (flat index into ``e_vals`` (E, S, W + 1), where the caller stores their
+    sigmoids). A stored grid never changes while in the ring, so cached maxima stay valid;
+    and grid q equals the newest grid on the whole square when no update after it changed a
+    cell of the square (``stamp`` ≤ its id): its maxima are then the newest grid's, without
+    reading grid q. Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``,
+    ``e_cell[e] = f``, valid in ``e_epoch[e] == epoch``) holds grid ids ``e_lo[e]..e_hi[e]``
+    at ``e_vals[e, id % S]``; entries are recycled round-robin, never one used in this call
+    (``e_used[e] == call``). ``ent[c]`` gets the cell's entry. ``counts`` gets the cells not
+    cached before, the past grids' square maxima read and those shared with the newest grid.
+    Returns the pending count."""
     n = cells.shape[0]
     A = slots.shape[0] - 1
-    S = e_vals.shape[2]
+    S = e_vals.shape[1]
     E = e_cell.shape[0]
-    row = np.empty((2 * W + 1, W + 1), ring_flat.dtype)
-    maxima = np.empty(W + 1, ring_flat.dtype)
+    Wp = W + 1
+    row = np.empty((2 * W + 1, Wp), ring_flat.dtype)
+    newest = np.empty(Wp, ring_flat.dtype)
+    other = np.empty(Wp, ring_flat.dtype)
     uN = np.uint64(N)
-    computed = 0
+    base0 = np.uint64(slots[0]) * np.uint64(NN)
+    for c in range(n):
+        pend_val[c] = ring_flat[base0 + np.uint64(cells[c, 0]) * uN + np.uint64(cells[c, 1])]
+    k = n
+    counts[:] = 0
     for c in range(n):
         i = cells[c, 0]
         j = cells[c, 1]
@@ -265,58 +293,97 @@ def _patch_max_cached_py(ring_flat, NN, N, slots, cells, W, out, cur_id, epoch, 
         e = cmap[f]
         if e < 0 or e_cell[e] != f or e_epoch[e] != epoch:
             e = next_e[0]
+            while e_used[e] == call:
+                e = (e + 1) % E
             next_e[0] = (e + 1) % E
+            if e_cell[e] >= 0 and cmap[e_cell[e]] == e:
+                cmap[e_cell[e]] = -1
             cmap[f] = e
             e_cell[e] = f
             e_epoch[e] = epoch
             e_lo[e] = 1
             e_hi[e] = 0
-        # q = 0: the newest grid (cached for the next frames, where it is lag 1, 2, ...:
-        # read now while it is warm from the update), q >= 1: the grid q frames back
+            counts[0] += 1
+        e_used[e] = call
+        ent[c] = e
+        off = np.uint64(i - W) * uN + np.uint64(j)
+        have_new = False
+        s_max = np.int32(-1)
         for q in range(A + 1):
             gid = cur_id - q
-            slot_v = gid % S
             if e_lo[e] <= gid and gid <= e_hi[e]:
-                if q > 0:
-                    for w in range(W + 1):
-                        out[c, w, q - 1] = e_vals[e, w, slot_v]
                 continue
-            p0 = (np.uint64(slots[q]) * np.uint64(NN) + np.uint64(i - W) * uN + np.uint64(j))
-            _square_maxima(ring_flat, p0, uN, W, row, maxima)
-            for w in range(W + 1):
-                m = maxima[w]
+            if q > 0 and s_max < 0:
+                s_max = _square_stamp(stamp, off, uN, W)
+            if q == 0 or s_max <= gid:
+                if not have_new:
+                    _square_maxima(ring_flat, base0 + off, uN, W, row, newest)
+                    have_new = True
+                vals = newest
                 if q > 0:
-                    out[c, w, q - 1] = m
-                e_vals[e, w, slot_v] = m
-            computed += 1
+                    counts[2] += 1
+            else:
+                _square_maxima(ring_flat, np.uint64(slots[q]) * np.uint64(NN) + off, uN, W,
+                               row, other)
+                vals = other
+                counts[1] += 1
+            pos = (e * S + gid % S) * Wp
+            for w in range(Wp):
+                pend_val[k] = vals[w]
+                pend_pos[k] = pos + w
+                k += 1
         e_lo[e] = cur_id - A
         e_hi[e] = cur_id
-    return computed
+    return k
 
 
 @_jit
-def _fill_patterns_py(p_now, s, inverse, n_points, out):  # pragma: no cover - compiled
-    """Every element of the padded patterns ``out`` (n, W + 1, Λ, H): for point h of segment i
-    (its distinct cell ``u = inverse[offset_i + h]``) and lag a < A = ``s.shape[2]``,
-    ``P_new = p_now[u] · (1 − s[u, w, a])`` (Eq. 2 with ``s`` the sigmoid of the square's max
-    log-odds); NaN for lags a >= A and for h >= n_points[i]. Written in memory order."""
-    n, Wp, L, H = out.shape
-    A = s.shape[2]
+def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, out,
+                  avg, lag):  # pragma: no cover - compiled
+    """Second half of :func:`pnew_patterns`: store the pending sigmoids ``sig[n:]`` in the
+    cache, then write every element of the padded patterns ``out`` (m, W + 1, Λ, H): for point
+    h of segment i (distinct cell ``u = inverse[offset_i + h]``) and lag a < A,
+    ``P_new = P_occ(t)[u] · (1 − s)`` (Eq. 2; ``sig[u]`` = P_occ(t), ``s`` the sigmoid of the
+    square's max log-odds in the grid a + 1 frames back); NaN for lags a >= A and h >=
+    n_points[i]; and Eq. 16–17 at ``window`` as :func:`_summary_py` (``avg``, ``lag``)."""
+    Wp = e_vals.shape[2]
+    S = e_vals.shape[1]
+    flat = e_vals.reshape(-1)
+    for k in range(n, sig.shape[0]):
+        flat[pend_pos[k]] = sig[k]
+    m_seg, _, L, H = out.shape
     nan = np.nan
+    rowbuf = np.empty(H)
     p = 0
-    for i in range(n):
+    for i in range(m_seg):
         m = n_points[i]
         for w in range(Wp):
             for a in range(L):
                 if a < A:
+                    g = (cur_id - a - 1) % S
                     for h in range(m):
                         u = inverse[p + h]
-                        out[i, w, a, h] = p_now[u] * (1.0 - s[u, w, a])
+                        out[i, w, a, h] = sig[u] * (1.0 - e_vals[ent[u], g, w])
                     for h in range(m, H):
                         out[i, w, a, h] = nan
                 else:
                     for h in range(H):
                         out[i, w, a, h] = nan
+        # Eq. 16-17 (numpy's nansum order over the padded row; the first maximising lag)
+        best = -math.inf
+        arg = -1
+        for a in range(A):
+            for h in range(m):
+                rowbuf[h] = out[i, window, a, h]
+            for h in range(m, H):
+                rowbuf[h] = 0.0
+            t = _pairwise_sum(rowbuf, 0, H)
+            if arg < 0 or t > best:
+                best = t
+                arg = a
+        if arg >= 0 and H > 0:
+            avg[i] = best / m
+            lag[i] = arg + 1
         p += m
 
 
@@ -581,18 +648,21 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
                 hits: np.ndarray, weak: np.ndarray, cell_size: float, free_margin: float,
                 grid_origin: tuple[int, int], n_cells: int, K: int, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
-                l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray) -> int:
+                l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray, stamp: np.ndarray,
+                grid_id: int) -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
 
     ``flat`` is the newest grid as a flat float32 view, ``mark`` a uint8 array of the same
-    size, ``token`` (1..255) a value not in ``mark``. Returns the cells changed.
+    size, ``token`` (1..255) a value not in ``mark``, ``stamp`` an int32 array of the same size
+    that gets ``grid_id`` where a cell changed. Returns the cells changed.
     """
     f32 = np.float32
     return int(_grid_update_py(
         flat, mark, np.uint8(token), origins, hits, weak.view(np.uint8), float(cell_size),
         float(free_margin), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
         np.int64(n_cells), np.int64(K), np.int64(ca.shape[0]), ca, sa, f32(l_free), f32(l_occ),
-        f32(l_occ_weak), f32(l_min), f32(l_max), dirty, np.uint64(1) << np.uint64(slot), sat))
+        f32(l_occ_weak), f32(l_min), f32(l_max), dirty, np.uint64(1) << np.uint64(slot), sat,
+        stamp, np.int32(grid_id)))
 
 
 def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
@@ -658,37 +728,61 @@ def feature_sums(xy: np.ndarray, ranges: np.ndarray, first: np.ndarray, last: np
 
 
 class PatchCache:
-    """Storage of :func:`patch_max_cached` for one :class:`detection.grid.OccupancyGrids`."""
+    """Storage of :func:`pnew_patterns` for one :class:`detection.grid.OccupancyGrids`: the
+    sigmoids of square maxima of past grids around candidate cells, kept across frames."""
 
     def __init__(self, n_cells: int, windows: int, slots: int, capacity: int = 4096) -> None:
         self.windows = int(windows)
         self.cmap = np.full(n_cells * n_cells, -1, np.int32)
         self.e_cell = np.full(capacity, -1, np.int64)
         self.e_epoch = np.full(capacity, -1, np.int64)
+        self.e_used = np.full(capacity, -1, np.int64)
         self.e_lo = np.ones(capacity, np.int64)
         self.e_hi = np.zeros(capacity, np.int64)
-        self.e_vals = np.zeros((capacity, windows + 1, slots), np.float32)
+        self.e_vals = np.zeros((capacity, slots, windows + 1), np.float64)
         self.next_e = np.zeros(1, np.int64)
-        self.computed = 0  # (cell, grid) square maxima read from the grids in the last call
+        self.calls = 0
+        #: in the last call: cells not cached before, past grids' square maxima read, and
+        #: those shared with the newest grid (no cell of the square changed since)
+        self.counts = np.zeros(3, np.int64)
+
+    @property
+    def capacity(self) -> int:
+        return int(self.e_cell.shape[0])
 
 
-def patch_max_cached(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: int,
-                     cur_id: int, epoch: int, cache: PatchCache) -> np.ndarray:
-    """:func:`patch_max` reusing the maxima of the previous frames (see
-    ``_patch_max_cached_py``); ``slots[q]`` is the grid q frames back (q = 0..A, the result
-    has the A lags 1..A), ``cur_id`` the id of the newest grid."""
+def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, inverse: np.ndarray,
+                  n_points: np.ndarray, windows: int, lags: int, cur_id: int, epoch: int,
+                  stamp: np.ndarray, cache: PatchCache,
+                  window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The padded patterns (m, W + 1, Λ, H) of :func:`detection.pnew.segment_patterns` and
+    their Eq. 16–17 summaries at ``window`` (average_pnew, t_pnew), from the distinct cells
+    ``cells`` (u, 2) of the segments' points (``inverse[p]``: the row of point p), with the
+    square maxima kept in ``cache`` across frames (see ``_pnew_maxima_py``). ``slots[q]`` is
+    the ring slot of the grid q frames back (q = 0..A), ``cur_id`` the newest grid's id,
+    ``stamp`` the per-cell id of the last update that changed the cell. The sigmoids are
+    numpy's (``detection.grid.sigmoid``), so the values equal the numpy engine's bit for bit.
+    """
+    from detection.grid import sigmoid
     S, N, _ = ring.shape
-    out = np.empty((cells.shape[0], windows + 1, slots.shape[0] - 1), np.float32)
-    cache.computed = _patch_max_cached_py(ring.reshape(-1), np.int64(N * N), np.int64(N),
-                         np.asarray(slots, np.int64), np.asarray(cells, np.int64),
-                         np.int64(windows), out, np.int64(cur_id), np.int64(epoch), cache.cmap,
-                         cache.e_cell, cache.e_epoch, cache.e_lo, cache.e_hi, cache.e_vals,
-                         cache.next_e)
-    return out
-
-
-def fill_patterns(p_now: np.ndarray, s: np.ndarray, inverse: np.ndarray, n_points: np.ndarray,
-                  out: np.ndarray) -> None:
-    """Write the padded patterns ``out`` (n, W + 1, Λ, H) from the distinct cells' P_occ(t)
-    ``p_now`` (u,) and square maxima sigmoids ``s`` (u, W + 1, A) (see ``_fill_patterns_py``)."""
-    _fill_patterns_py(p_now, s, np.asarray(inverse, np.int64), np.asarray(n_points, np.int64), out)
+    n_points = np.asarray(n_points, np.int64)
+    m, W = n_points.shape[0], int(windows)
+    H = int(n_points.max()) if m else 0
+    out = np.empty((m, W + 1, lags, H))
+    avg = np.full(m, np.nan)
+    lag = np.full(m, np.nan)
+    u = cells.shape[0]
+    A = slots.shape[0] - 1
+    cache.calls += 1
+    pend_val = np.empty(u * (1 + (A + 1) * (W + 1)))
+    pend_pos = np.empty(pend_val.shape[0], np.int64)
+    ent = np.empty(u, np.int64)
+    k = _pnew_maxima_py(ring.reshape(-1), np.int64(N * N), np.int64(N), slots, cells,
+                        np.int64(W), np.int64(cur_id), stamp, cache.cmap, cache.e_cell,
+                        cache.e_epoch, cache.e_used, np.int64(cache.calls), cache.e_lo,
+                        cache.e_hi, cache.e_vals, cache.next_e, np.int64(epoch), ent, pend_val,
+                        pend_pos, cache.counts)
+    sig = sigmoid(pend_val[:k])
+    _pnew_fill_py(sig, np.int64(u), pend_pos, cache.e_vals, ent, np.int64(cur_id), np.int64(A),
+                  inverse, n_points, np.int64(window), out, avg, lag)
+    return out, avg, lag

@@ -31,7 +31,7 @@ from detection.features import SegmentFeatures, segment_features
 from detection.grid import OccupancyGrids
 from detection.patterns import SegmentBatch
 from detection import _kernels
-from detection.pnew import patterns_of_cells, pnew_summary, segment_patterns
+from detection.pnew import patterns_and_summary, pnew_summary, segment_patterns
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
@@ -191,8 +191,9 @@ class PeopleDetector:
                 self.grids.origin, self.grids.n_cells, c.windows, c.candidate_max_width,
                 c.candidate_min_points, c.candidate_max_points, self._idmap)
             cand_idx = np.flatnonzero(cand).astype(np.int64)
-            pnew = patterns_of_cells(self.grids, ucells, inverse, feats.n_points[cand_idx],
-                                     c.windows)
+            pnew, avg, lag = patterns_and_summary(self.grids, ucells, inverse,
+                                                  feats.n_points[cand_idx], c.windows,
+                                                  c.default_window)
         else:
             point_world = (transform_points(pose, scan.xy[segs.beams]) if len(segs)
                            else np.zeros((0, 2)))
@@ -207,9 +208,9 @@ class PeopleDetector:
             owner_cand = np.repeat(cand, feats.n_points)
             pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx],
                                     c.windows)
+            avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
         batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
                                feats.width[cand_idx], pnew, cand_idx)
-        avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window, self.engine)
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)

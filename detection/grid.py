@@ -197,6 +197,9 @@ class OccupancyGrids:
         # numba engine: a bit per cell, set when the newest grid's cell is at l_min
         self._sat = np.zeros(-(-self.n_cells ** 2 // 8) if self.engine == "numba" else 0, np.uint8)
         self._sat_stale = False
+        # numba engine: per cell, the id (grid_id) of the last grid in which it changed; a
+        # stored grid equals the newest one wherever the stamps are <= its id
+        self._stamp = np.zeros(self.n_cells ** 2 if self.engine == "numba" else 0, np.int32)
         # numba engine: P_new square maxima kept across frames (detection.pnew); valid within
         # one epoch, which ends whenever the stored grids change other than by a new update
         self._epoch = 0
@@ -211,6 +214,7 @@ class OccupancyGrids:
         self._dirty.fill(0)  # every slot holds the same (empty) grid
         self._sat.fill(0)
         self._sat_stale = False
+        self._stamp.fill(0)  # ids restart at 1; every stored grid is the same (empty) grid
         self._slot = 0
         self._count = 0  # grids stored since the last reset (current included)
         self._pose: tuple[float, float, float] | None = None
@@ -246,14 +250,24 @@ class OccupancyGrids:
         """P_occ of every cell of the window, ``lag`` frames back (a new array)."""
         return sigmoid(self.logodds(lag).astype(np.float64))
 
-    def patch_cache(self, windows: int) -> "_kernels.PatchCache":
+    def patch_cache(self, windows: int, cells: int = 0) -> "_kernels.PatchCache":
         """numba engine: the cross-frame cache of P_new square maxima for window ``windows``
-        (see :func:`detection._kernels.patch_max_cached`; valid with :attr:`grid_id` and
-        :attr:`epoch`)."""
-        if self._patch_cache is None or self._patch_cache.windows != windows:
-            self._patch_cache = _kernels.PatchCache(self.n_cells, windows, self.lags + 1)
+        with room for at least ``cells`` distinct cells in one call (see
+        :func:`detection._kernels.pnew_patterns`; valid with :attr:`grid_id`, :attr:`epoch`
+        and :attr:`stamps`)."""
+        pc = self._patch_cache
+        if pc is None or pc.windows != windows or pc.capacity < 2 * cells:
+            cap = max(4096, 1 << int(math.ceil(math.log2(max(2 * cells, 1)))))
+            self._patch_cache = _kernels.PatchCache(self.n_cells, windows, self.lags + 1, cap)
             self._epoch += 1
         return self._patch_cache
+
+    @property
+    def stamps(self) -> np.ndarray:
+        """numba engine: (N·N,) int32, per cell the :attr:`grid_id` of the last grid in which
+        its value changed (0: in none since the last reset); a stored grid with id g equals
+        the newest grid at every cell whose stamp is <= g."""
+        return self._stamp
 
     @property
     def grid_id(self) -> int:
@@ -332,8 +346,12 @@ class OccupancyGrids:
         self._dirty.fill(np.iinfo(np.uint64).max)  # the slots' differences moved with the window
         self._sat_stale = True
         self._epoch += 1
+        # the stamps move with the cells (cells entering are unknown in every grid: equal)
+        stamp = self._stamp.reshape(n, n) if self.engine == "numba" else None
         if abs(di) >= n or abs(dj) >= n:
             self._ring.fill(0.0)
+            if stamp is not None:
+                stamp.fill(0)
         else:
             old = self._ring.copy()
             self._ring.fill(0.0)
@@ -342,6 +360,10 @@ class OccupancyGrids:
             src_j = slice(max(dj, 0), n + min(dj, 0))
             dst_j = slice(max(-dj, 0), n + min(-dj, 0))
             self._ring[:, dst_i, dst_j] = old[:, src_i, src_j]
+            if stamp is not None:
+                old_stamp = stamp.copy()
+                stamp.fill(0)
+                stamp[dst_i, dst_j] = old_stamp[src_i, src_j]
         self.origin = (ci, cj)
 
     def update(self, pose: tuple[float, float, float], origins: np.ndarray,
@@ -403,7 +425,7 @@ class OccupancyGrids:
                                  self.cell_size, self.config.free_margin, self.origin,
                                  self.n_cells, K, ca, sa, self.l_free, self.l_occ,
                                  self.l_occ_weak, self.l_min, self.l_max, self._dirty,
-                                 new % 64, self._sat)
+                                 new % 64, self._sat, self._stamp, self._count)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
@@ -428,6 +450,7 @@ class OccupancyGrids:
                                  f"({self.n_cells}, {self.n_cells})")
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
+        self._stamp.fill(self._count + 1)  # the pushed grid may differ anywhere
         self._dirty.fill(np.iinfo(np.uint64).max)
         self._sat_stale = True
         self._epoch += 1

@@ -23,7 +23,8 @@ from detection import _kernels
 from detection.errors import DetectionError
 from detection.grid import OccupancyGrids, sigmoid
 
-__all__ = ["pnew_grid", "pnew_at_cells", "patterns_of_cells", "segment_patterns", "pnew_summary"]
+__all__ = ["pnew_grid", "pnew_at_cells", "patterns_and_summary", "patterns_of_cells",
+           "segment_patterns", "pnew_summary"]
 
 
 def pnew_grid(p_now: np.ndarray, p_ref: np.ndarray, w: int) -> np.ndarray:
@@ -145,29 +146,40 @@ def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.nda
     if n == 0:
         return np.full((n, W + 1, L, H), np.nan)
     if grids.engine == "numba":
-        # the same operations as pnew_at_cells, the padded array written in one pass
-        if not grids.inside(ucells, margin=W).all():
-            raise DetectionError(f"patterns_of_cells: field 'ucells': a cell lies within {W} "
-                                 f"cells of the grid window's border or outside it")
-        ring = grids.ring
-        A = grids.available_lags
-        p_now = sigmoid(ring[grids.slot(0), ucells[:, 0], ucells[:, 1]].astype(np.float64))
-        slots = np.array([grids.slot(lag) for lag in range(1, A + 1)], dtype=np.int64)
-        if A:
-            cache = grids.patch_cache(W)
-            m = _kernels.patch_max_cached(ring, np.concatenate(([grids.slot(0)], slots)),
-                                          ucells, W, grids.grid_id, grids.epoch, cache)
-        else:
-            m = np.zeros((ucells.shape[0], W + 1, 0), np.float32)
-        out = np.empty((n, W + 1, L, H))
-        _kernels.fill_patterns(p_now, sigmoid(m.astype(np.float64)), inverse, n_points, out)
-        return out
+        return patterns_and_summary(grids, ucells, inverse, n_points, W, 0)[0]
     out = np.full((n, W + 1, L, H), np.nan)
     values = pnew_at_cells(grids, ucells, W)
     owner = np.repeat(np.arange(n), n_points)
     h = np.arange(inverse.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
     out[owner, :, :, h] = values[inverse]
     return out
+
+
+def patterns_and_summary(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.ndarray,
+                         n_points: np.ndarray, windows: int,
+                         window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(patterns, average_pnew, t_pnew): :func:`patterns_of_cells` and :func:`pnew_summary` at
+    ``window`` together. The numba engine computes both in two compiled passes with the
+    square maxima of past grids (as sigmoids) kept across frames and shared with the newest
+    grid where no cell of the square changed since (:func:`detection._kernels.pnew_patterns`);
+    the values equal the numpy engine's bit for bit."""
+    n_points = np.asarray(n_points, dtype=np.int64)
+    W = int(windows)
+    if grids.engine != "numba":
+        P = patterns_of_cells(grids, ucells, inverse, n_points, W)
+        return (P, *pnew_summary(P, n_points, window))
+    ucells = np.asarray(ucells, np.int64).reshape(-1, 2)
+    if n_points.shape[0] == 0:
+        return (np.full((0, W + 1, grids.lags, 0), np.nan), np.zeros(0), np.zeros(0))
+    if not grids.inside(ucells, margin=W).all():
+        raise DetectionError(f"patterns_of_cells: field 'ucells': a cell lies within {W} "
+                             f"cells of the grid window's border or outside it")
+    A = grids.available_lags
+    slots = np.array([grids.slot(lag) for lag in range(A + 1)], dtype=np.int64)
+    cache = grids.patch_cache(W, ucells.shape[0])
+    return _kernels.pnew_patterns(grids.ring, slots, ucells, np.asarray(inverse, np.int64),
+                                  n_points, W, grids.lags, grids.grid_id, grids.epoch,
+                                  grids.stamps, cache, window)
 
 
 def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int,
