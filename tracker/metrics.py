@@ -152,12 +152,23 @@ class TrackingEvaluator:
         self._tps: Counter = Counter()
         self._state_good = self._state_total = 0
 
-    def add_frame(self, truth: Iterable[Any], tracks: Sequence[Any]) -> None:
+    def add_frame(self, truth: Iterable[Any], tracks: Sequence[Any],
+                  dont_care: Iterable[Any] = ()) -> None:
         """Add one frame: ``truth`` persons (objects with ``id, x, y, moving`` such as
         :class:`recordings.model.PersonTruth`, or tuples ``(id, x, y[, moving])``) and the
-        tracker's :class:`tracker.Track` list, both in the same (world) frame."""
+        tracker's :class:`tracker.Track` list, both in the same (world) frame.
+
+        ``dont_care`` persons (same forms; e.g. persons the sensor cannot see in this frame)
+        are ignored the MOTChallenge way: they are never a miss, and a track that the
+        optimal assignment of the tracks to ``truth`` and ``dont_care`` together (within the
+        match radius) gives to one of them is neither a match nor a false positive — it is
+        left out of this frame.
+        """
         rows = _truth_rows(truth)
         hyps = [t for t in tracks if t.confirmed or not self.confirmed_only]
+        ignore = _truth_rows(dont_care)
+        if ignore and hyps:
+            hyps = self._without_dont_care(rows, ignore, hyps)
         X = np.array([(r[1], r[2]) for r in rows], dtype=np.float64).reshape(-1, 2)
         Y = np.array([(t.x, t.y) for t in hyps], dtype=np.float64).reshape(-1, 2)
         D = _dist(X, Y)
@@ -169,6 +180,15 @@ class TrackingEvaluator:
         self._frames += 1
         if self._frames - self._block_start >= self.compact_every:
             self._compact()
+
+    def _without_dont_care(self, rows: list, ignore: list, hyps: list) -> list:
+        X = np.array([(r[1], r[2]) for r in rows + ignore], dtype=np.float64).reshape(-1, 2)
+        Y = np.array([(t.x, t.y) for t in hyps], dtype=np.float64).reshape(-1, 2)
+        D = _dist(X, Y)
+        big = 1e6
+        r, c = linear_sum_assignment(np.where(D <= self.match_radius, D, big))
+        drop = {int(j) for i, j in zip(r, c) if i >= len(rows) and D[i, j] <= self.match_radius}
+        return [t for k, t in enumerate(hyps) if k not in drop]
 
     @property
     def frames(self) -> int:

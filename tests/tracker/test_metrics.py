@@ -92,3 +92,35 @@ def test_bad_metric_input():
         TrackingEvaluator(match_radius=0.0)
     with pytest.raises(TrackerError, match="truth person 0"):
         TrackingEvaluator().add_frame([(1, float("nan"), 0.0)], [])
+
+
+def test_dont_care_persons_are_neither_missed_nor_false_positives():
+    """MOTChallenge-style ignore: a hidden person costs nothing, and neither does the track
+    on it; a track far from every person is still a false positive."""
+    ev, plain = TrackingEvaluator(match_radius=0.5), TrackingEvaluator(match_radius=0.5)
+    seen, hidden = (1, 0.0, 0.0, True), (2, 3.0, 0.0, True)
+    frames = [
+        ([seen], [hidden], [track(10, 0.1, 0.0), track(20, 3.2, 0.0)]),  # 20 on the hidden one
+        ([seen], [hidden], [track(10, 0.0, 0.0)]),                       # hidden one not tracked
+        ([seen], [hidden], [track(10, 0.0, 0.0), track(30, 8.0, 0.0)]),  # 30: near nobody
+        ([seen, hidden], [], [track(10, 0.0, 0.0), track(20, 3.0, 0.1)]),  # 2 visible again
+    ]
+    for truth, dont_care, tracks in frames:
+        ev.add_frame(truth, tracks, dont_care=dont_care)
+        plain.add_frame(truth + dont_care, tracks)
+    s, p = ev.summary(), plain.summary()
+    assert (s.misses, s.false_positives, s.id_switches) == (0, 1, 0)
+    assert s.mota == pytest.approx(1 - 1 / 5)
+    assert (p.misses, p.false_positives) == (2, 1)  # counted as persons, 2 is missed twice
+    assert p.mota == pytest.approx(1 - 3 / 8)
+
+
+def test_dont_care_does_not_take_a_track_from_a_person_in_reach_of_both():
+    """The optimal assignment over persons and don't-care persons decides: a track between
+    them goes to the person when the don't-care one has its own track."""
+    ev = TrackingEvaluator(match_radius=0.5)
+    ev.add_frame([(1, 0.0, 0.0)], [track(10, 0.3, 0.0), track(20, 0.7, 0.0)],
+                 dont_care=[(2, 0.6, 0.0)])
+    s = ev.summary()
+    assert (s.misses, s.false_positives) == (0, 0)
+    assert s.motp == pytest.approx(0.3)
