@@ -13,14 +13,14 @@ full detection config. ``--plot-frame N`` also draws the Fig. 2-style panels of 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier", "segment_rows"]
+__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier", "segment_rows",
+           "segment_lines", "segment_text", "segment_values", "csv_header"]
 
 CSV_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
                "width", "gap", "average_pnew", "t_pnew", "candidate", "pred_class", "dof",
@@ -103,6 +103,43 @@ def segment_rows(det: Any) -> Iterator[list[str]]:
                _fmt(s.pred_class), _fmt(s.dof), _fmt(s.true_class)]
 
 
+def _g(v: float | None) -> str:
+    """:func:`_fmt` of an optional float: ``%.6g``, empty for None / NaN."""
+    return "" if v is None or v != v else f"{v:.6g}"
+
+
+def segment_values(det: Any) -> list[tuple]:
+    """The fields of one frame's segments as plain tuples (``index, first_beam, last_beam,
+    x, y, n_points, width, gap, average_pnew, t_pnew, is_candidate, pred_class, dof,
+    true_class``): cheap to build and to pickle; :func:`segment_text` formats them."""
+    return [(s.index, s.first_beam, s.last_beam, s.leg_centre_world[0], s.leg_centre_world[1],
+             s.n_points, s.width, s.gap, s.average_pnew, s.t_pnew, s.is_candidate, s.pred_class,
+             s.dof, s.true_class) for s in det.segments]
+
+
+def segment_text(frame_index: int, stamp: float, values: list[tuple]) -> str:
+    """The ``segments.csv`` rows of :func:`segment_values` as CSV text: the same bytes as
+    ``csv.writer`` (``\\r\\n`` line ends, no field needs quoting) writing
+    :func:`segment_rows`, with one format per row instead of a list of fields (the pipeline
+    writes ≈ 100 rows a frame)."""
+    head = f"{frame_index},{stamp:.6f},"
+    return "".join(
+        f"{head}{i},{first},{last},{x:.4f},{y:.4f},{n},{width:.4f},{gap:.4f},{_g(avg)},"
+        f"{'' if t != t else int(t)},{'1' if cand else '0'},{pred or ''},{_g(dof)},{true or ''}\r\n"
+        for i, first, last, x, y, n, width, gap, avg, t, cand, pred, dof, true in values)
+
+
+def segment_lines(det: Any) -> str:
+    """The ``segments.csv`` rows of one frame's :class:`Detections` as CSV text (see
+    :func:`segment_text`)."""
+    return segment_text(det.frame_index, det.stamp, segment_values(det))
+
+
+def csv_header(columns: tuple[str, ...]) -> str:
+    """A CSV header line as ``csv.writer`` writes it (``\\r\\n``)."""
+    return ",".join(columns) + "\r\n"
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
     from detection.config import DetectionConfig
     from detection.detector import PeopleDetector
@@ -126,15 +163,14 @@ def cmd_detect(args: argparse.Namespace) -> int:
     n_frames = n_segments = 0
     plotted = False
     with open_run(args.run) as run, open(csv_path, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(CSV_COLUMNS)
+        fh.write(csv_header(CSV_COLUMNS))
         frames = run
         if not args.no_progress and sys.stderr.isatty():
             from tqdm import tqdm
             frames = tqdm(run, total=run.info.frames, unit="frame", desc="detect")
         for frame in frames:
             det = detector.detect(frame, poses(frame))
-            writer.writerows(segment_rows(det))
+            fh.write(segment_lines(det))
             fh.flush()
             n_frames += 1
             n_segments += len(det.segments)

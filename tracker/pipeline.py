@@ -24,7 +24,6 @@ handles, the grids' window and the tracker's state.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -41,7 +40,7 @@ from recordings.errors import QftrackError
 from recordings.model import Frame, compose_poses, invert_pose, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
-from detection.cli import segment_rows
+from detection.cli import csv_header, segment_lines, segment_text, segment_values
 from tracker.settings import Config, dump_config
 
 __all__ = [
@@ -138,72 +137,159 @@ class TrackingStage:
         self._tracks, self._stamp = [], None
 
 
-def _worker_main(conn: Any, tracker_config: Any, pipeline_config: Any) -> None:
-    """The loop of the tracking process: ``("step", args)`` → ``("ok", (tracks, legs))``,
-    ``("reset", None)``, ``None`` = stop. Errors go back as ``("error", exc)``."""
+@dataclass(frozen=True)
+class _SegmentRef:
+    """What a leg carries into the tracking process instead of its :class:`detection.Segment`:
+    the segment's index in its frame (the ``legs`` column of tracks.csv) and the leg's slot in
+    the frame's list ``measurements + aid_pool`` (to give the pipeline's own objects back)."""
+
+    index: int | None
+    slot: int
+
+
+_CLASS_OF = {None: 0, "mp": 1, "sp": 2}
+_CLASS_NAME = (None, "mp", "sp")
+
+
+def _pack_legs(legs: list[Any]) -> list[tuple[float, float, int, float, int | None]]:
+    """Legs as plain tuples ``(x, y, class code, score, segment index or None)`` (cheap to
+    pickle, unlike the segments they carry)."""
+    out = []
+    for m in legs:
+        i = getattr(m.segment, "index", None)
+        out.append((float(m.x), float(m.y), _CLASS_OF[m.cls], float(m.score),
+                    None if i is None else int(i)))
+    return out
+
+
+def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], first: int = 0) -> list[Any]:
+    from tracker.types import LegMeasurement
+
+    return [LegMeasurement(x, y, _CLASS_NAME[c], score, segment=_SegmentRef(i, first + k))
+            for k, (x, y, c, score, i) in enumerate(packed)]
+
+
+def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
+    """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
+    per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
+    pool, reply))``, tracks the frame, writes its poses / segments / tracks rows (flushed) and,
+    when ``reply``, sends ``("ok", (tracks, slots))`` back (slots of the legs given to the
+    tracker in ``legs + pool``). ``None`` = stop: every frame received before it is written
+    (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
+    :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
+    stop."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     stage = TrackingStage(tracker_config, pipeline_config)
-    while True:
-        msg = conn.recv()
-        if msg is None:
-            break
-        kind, args = msg
-        if kind == "reset":
-            stage.reset()
-            continue
-        try:
-            conn.send(("ok", stage.step(*args)))
-        except QftrackError as exc:
-            conn.send(("error", exc))
-    conn.close()
+    outputs = _Outputs(Path(out_dir))
+    n = 0
+    failed = False
+    try:
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            if failed:  # after an error: wait for the stop
+                continue
+            index, stamp, sensor, gap, pose_line, segments, legs, pool, reply = msg[1]
+            measurements = _unpack_legs(legs)
+            aid_pool = _unpack_legs(pool, len(legs))
+            if gap:
+                stage.reset()
+            try:
+                tracks, given = stage.step(measurements, aid_pool, stamp, sensor)
+            except QftrackError as exc:
+                conn.send(("error", exc))
+                failed = True
+                continue
+            outputs.write_frame(pose_line, segment_text(index, stamp, segments), index, stamp, tracks)
+            n += 1
+            if reply:
+                conn.send(("ok", (tracks, [m.segment.slot for m in given])))
+        conn.send(("done", n))
+    finally:
+        outputs.close()
+        conn.close()
 
 
 class _TrackingWorker:
-    """A :class:`TrackingStage` in a second process: :meth:`submit` frame k, then the
-    pipeline detects frame k + 1 while the worker tracks frame k; :meth:`result` returns the
-    results in order. At most ``depth`` frames are in flight."""
+    """The tracking stage and the CSV outputs in a second process: :meth:`submit` frame k
+    (compact: legs and segments as tuples, the pose row as text), and the pipeline registers and detects frame
+    k + 1 while the worker tracks and writes frame k. With ``reply`` the tracks come back
+    (:meth:`result`, in order) for the evaluator and ``on_frame``; without, nothing comes
+    back until :meth:`close`."""
 
-    def __init__(self, tracker_config: Any, pipeline_config: Any) -> None:
+    def __init__(self, out_dir: Path, tracker_config: Any, pipeline_config: Any) -> None:
         import multiprocessing as mp
 
         methods = mp.get_all_start_methods()
         ctx = mp.get_context("fork" if "fork" in methods else "spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker_main, args=(child, tracker_config, pipeline_config),
+        self._proc = ctx.Process(target=_worker_main,
+                                 args=(child, str(out_dir), tracker_config, pipeline_config),
                                  daemon=True, name="qftrack-tracking")
         self._proc.start()
         child.close()
-        self.pending = 0
+        self.frames: int | None = None  # frames written, known after close()
+        self.error: BaseException | None = None
 
-    def submit(self, *args: Any) -> None:
-        self._conn.send(("step", args))
-        self.pending += 1
+    def submit(self, f: "_Front", reply: bool) -> None:
+        fr = f.frame
+        if not reply and self._conn.poll():  # an error before close(): stop now
+            self._take(self._conn.recv())
+        self._conn.send(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
+                                   _pose_line(fr, f.pose, f.pose_flags),
+                                   segment_values(f.detections) if f.detections is not None else [],
+                                   _pack_legs(f.measurements), _pack_legs(f.aid_pool), reply)))
 
-    def reset(self) -> None:
-        self._conn.send(("reset", None))
-
-    def result(self) -> tuple[list[Any], list[Any]]:
+    def _recv(self) -> tuple[str, Any]:
         try:
-            kind, value = self._conn.recv()
+            return self._conn.recv()
         except EOFError:
             raise PipelineError("the tracking process ended unexpectedly") from None
-        self.pending -= 1
+
+    def _take(self, msg: tuple[str, Any]) -> Any:
+        kind, value = msg
         if kind == "error":
             raise value
+        if kind == "done":
+            self.frames = value
         return value
 
-    def close(self) -> None:
+    def result(self, f: "_Front", value: Any = None) -> FrameResult:
+        """The :class:`FrameResult` of the oldest frame submitted with ``reply`` (``value``:
+        its reply, when already received). Its ``measurements`` are the pipeline's own legs;
+        the tracks' ``legs`` are the worker's, each carrying a :class:`_SegmentRef` (the
+        segment's index) instead of the segment (a track's legs may be of an earlier frame)."""
+        tracks, slots = self._take(self._recv()) if value is None else value
+        own = f.measurements + f.aid_pool
+        return FrameResult(f.frame, f.pose, f.pose_flags, f.detections, [own[k] for k in slots], tracks)
+
+    def close(self) -> list[Any]:
+        """Stop after the frames submitted (the worker writes them all); :attr:`frames` = the
+        frames written, :attr:`error` = the worker's error if any. Returns the replies not
+        taken by :meth:`result`, in order."""
+        replies: list[Any] = []
         try:
             self._conn.send(None)
-        except (BrokenPipeError, OSError):
-            pass
-        self._proc.join(timeout=10)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join()
-        self._conn.close()
+            while self.frames is None:
+                kind, value = self._recv()
+                if kind == "ok":
+                    replies.append(value)
+                elif kind == "error":
+                    self.error = value
+                else:
+                    self.frames = value
+        except (BrokenPipeError, OSError, PipelineError) as exc:
+            self.error = self.error or PipelineError(f"the tracking process failed: {exc}")
+        finally:
+            self._proc.join(timeout=60)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join()
+            self._conn.close()
+        return replies
 
 
 @dataclass
@@ -360,9 +446,8 @@ class Pipeline:
         legs = transform_points(invert_pose(tuple(predicted)), self._exclude_xy)
         xy = scan.xy
         r2 = self._mask_radius ** 2
-        mask = np.zeros(len(xy), dtype=bool)
-        for lx, ly in legs:
-            mask |= (xy[:, 0] - lx) ** 2 + (xy[:, 1] - ly) ** 2 <= r2  # NaN (no return) is False
+        d2 = (xy[:, 0, None] - legs[:, 0]) ** 2 + (xy[:, 1, None] - legs[:, 1]) ** 2  # beams × legs
+        mask = (d2 <= r2).any(axis=1)  # NaN (no return) is False
         mask &= scan.valid
         return mask if mask.any() else None
 
@@ -379,37 +464,55 @@ class RunSummary:
     skipped: list[str] = field(default_factory=list)
 
 
+def _pose_line(frame: Frame, pose: tuple[float, float, float], flags: tuple[str, ...]) -> str:
+    """The ``poses.csv`` row of a frame as CSV text (what ``csv.writer`` writes)."""
+    return (f"{frame.index},{frame.stamp:.6f},{pose[0]:.6f},{pose[1]:.6f},{pose[2]:.6f},"
+            f"{';'.join(dict.fromkeys(flags + frame.flags))}\r\n")
+
+
+def _g(v: float) -> str:
+    return "" if v != v else f"{v:.6g}"
+
+
+def _track_lines(index: int, stamp: float, tracks: list[Any]) -> str:
+    """The ``tracks.csv`` rows of one frame as CSV text (what ``csv.writer`` writes)."""
+    head = f"{index},{stamp:.6f},"
+    out = []
+    for t in tracks:
+        legs = ";".join(str(i) for i in (getattr(m.segment, "index", None) for m in t.legs)
+                        if i is not None)
+        P = t.covariance
+        out.append(f"{head}{t.id},{_fixed(t.x)},{_fixed(t.y)},{_fixed(t.vx)},{_fixed(t.vy)},"
+                   f"{_g(float(P[0, 0]))},{_g(float(P[0, 1]))},{_g(float(P[1, 1]))},"
+                   f"{'moving' if t.moving else 'static'},{_fmt(t.p_moving)},"
+                   f"{'1' if t.confirmed else '0'},{t.status},{legs}\r\n")
+    return "".join(out)
+
+
 class _Outputs:
-    """The output files of a run, written row by row and flushed every frame."""
+    """The CSV outputs of a run, written frame by frame as text and flushed every frame."""
 
     def __init__(self, out_dir: Path) -> None:
         self.dir = out_dir
-        self._files = []
-        self.poses = self._open("poses.csv", POSE_COLUMNS)
-        self.segments = self._open("segments.csv", SEGMENT_COLUMNS)
-        self.tracks = self._open("tracks.csv", TRACK_COLUMNS)
+        self._files = [self._open("poses.csv", POSE_COLUMNS), self._open("segments.csv", SEGMENT_COLUMNS),
+                       self._open("tracks.csv", TRACK_COLUMNS)]
 
     def _open(self, name: str, header: tuple[str, ...]) -> Any:
         f = open(self.dir / name, "w", newline="")
-        self._files.append(f)
-        w = csv.writer(f)
-        w.writerow(header)
-        return w
+        f.write(csv_header(header))
+        return f
 
     def write(self, r: FrameResult) -> None:
-        fr = r.frame
-        self.poses.writerow([fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}",
-                             f"{r.pose[2]:.6f}", ";".join(dict.fromkeys(r.pose_flags + fr.flags))])
-        if r.detections is not None:
-            self.segments.writerows(segment_rows(r.detections))
-        for t in r.tracks:
-            legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
-                            if getattr(m.segment, "index", None) is not None)
-            P = t.covariance
-            self.tracks.writerow([fr.index, f"{fr.stamp:.6f}", t.id, _fixed(t.x), _fixed(t.y),
-                                  _fixed(t.vx), _fixed(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])),
-                                  _fmt(float(P[1, 1])), "moving" if t.moving else "static",
-                                  _fmt(t.p_moving), _fmt(bool(t.confirmed)), t.status, legs])
+        self.write_frame(_pose_line(r.frame, r.pose, r.pose_flags),
+                         segment_lines(r.detections) if r.detections is not None else "",
+                         r.frame.index, r.frame.stamp, r.tracks)
+
+    def write_frame(self, pose_line: str, segment_rows: str, index: int, stamp: float,
+                    tracks: list[Any]) -> None:
+        poses, segments, tracks_f = self._files
+        poses.write(pose_line)
+        segments.write(segment_rows)
+        tracks_f.write(_track_lines(index, stamp, tracks))
         for f in self._files:
             f.flush()
 
@@ -461,7 +564,6 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if pipeline.rules_path is not None:
         header.append(f"# rules: {pipeline.rules_path}")
     (out_dir / "config.toml").write_text("\n".join(header) + "\n" + dump_config(config))
-    outputs = _Outputs(out_dir)
     evaluator: StreamingEvaluator | None = None
     if run.info.has_truth:
         evaluator = StreamingEvaluator(match_radius=config.pipeline.match_radius)
@@ -472,28 +574,26 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
-    worker = _TrackingWorker(pipeline.tracking.tracker.config, config.pipeline) \
+    worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline) \
         if config.pipeline.workers > 1 else None
-    pending: deque[_Front] = deque()  # detected, being tracked in the worker
+    outputs = _Outputs(out_dir) if worker is None else None  # else the worker writes them
+    reply = evaluator is not None or on_frame is not None  # tracks needed back in this process
+    pending: deque[_Front] = deque()  # submitted with reply, result not taken yet
     t0 = time.perf_counter()
     n = 0
     interrupted = False
 
-    def finish(r: FrameResult) -> None:
+    def finish(r: FrameResult, call: bool = True) -> None:
         nonlocal n
-        outputs.write(r)
+        if outputs is not None:
+            outputs.write(r)
         if evaluator is not None and r.frame.truth is not None:
             evaluator.add(r, pipeline.alignment(r.frame, r.pose))
         n += 1
         if bar is not None:
             bar.update(1)
-        if on_frame is not None:
+        if on_frame is not None and call:
             on_frame(r)
-
-    def finish_pending() -> None:
-        f = pending.popleft()
-        tracks, legs = worker.result()
-        finish(FrameResult(f.frame, f.pose, f.pose_flags, f.detections, legs, tracks))
 
     try:
         for k, frame in enumerate(run):
@@ -503,21 +603,27 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
                 finish(pipeline.step(frame))
                 continue
             f = pipeline.front(frame)
-            if "gap" in f.frame.flags:
-                worker.reset()
-            worker.submit(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2])
+            worker.submit(f, reply)
+            if not reply:
+                if bar is not None:
+                    bar.update(1)
+                continue
             pending.append(f)
             if len(pending) > 1:  # frame k is tracked while frame k + 1 is detected
-                finish_pending()
+                finish(worker.result(pending.popleft()))
         while pending:
-            finish_pending()
+            finish(worker.result(pending.popleft()))
     except KeyboardInterrupt:
         interrupted = True
         raise
     finally:
-        if worker is not None:  # frames still in flight are dropped: the outputs end with frame n - 1
-            worker.close()
-        outputs.close()
+        if worker is not None:  # the worker writes every frame submitted, then stops
+            for value in worker.close():
+                if pending:  # tracked after an interruption: evaluated, not shown
+                    finish(worker.result(pending.popleft(), value), call=False)
+            n = worker.frames if worker.frames is not None else n
+        if outputs is not None:
+            outputs.close()
         if bar is not None:
             bar.close()
         metrics = None
@@ -527,4 +633,6 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
             metrics["interrupted"] = interrupted
             _write_json(out_dir / "metrics.json", metrics)
         summary = RunSummary(out_dir, n, time.perf_counter() - t0, interrupted, metrics)
+    if worker is not None and worker.error is not None:
+        raise worker.error
     return summary

@@ -4,6 +4,7 @@ results as in one), the pipeline's tracker defaults."""
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -84,10 +85,15 @@ def test_an_interrupted_run_with_the_tracking_process_keeps_complete_outputs(tmp
     with pytest.raises(KeyboardInterrupt):
         run_pipeline(simulate("office", seed=2, duration=2), tmp_path,
                      _config(detector="truth", odometry="truth", workers=2), on_frame=stop)
+    # the worker writes every frame it was given: frame 5 and the one detected meanwhile
     poses = _read(tmp_path / "poses.csv")[1:]
-    assert [int(r[0]) for r in poses] == list(range(6))
+    n = len(poses)
+    assert n in (6, 7) and [int(r[0]) for r in poses] == list(range(n))
     tracks = _read(tmp_path / "tracks.csv")[1:]
-    assert max(int(r[0]) for r in tracks) <= 5
+    assert max(int(r[0]) for r in tracks) <= n - 1
+    segments = _read(tmp_path / "segments.csv")[1:]
+    assert {int(r[0]) for r in segments} <= set(range(n))
+    assert json.loads((tmp_path / "metrics.json").read_text())["frames"] == n
 
 
 def test_a_pipeline_step_gives_the_tracker_the_aided_legs_too():
