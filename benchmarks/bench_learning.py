@@ -183,6 +183,13 @@ def main() -> int:
                                               f"; goal 90: {'PASS' if v >= 90 else 'FAIL'}")
             print(f"[{n}] TAW test %correct {v:.2f} (σcv {taw['test %correct'][1]:.2f}, "
                   f"σrun {taw['test %correct'][2]:.2f}){verdict}")
+            for part in ("train", "test"):
+                es = [r[part]["errors"] for r in recs if r["method"] == "TAW" and "errors" in r[part]]
+                if es:
+                    mean = {k: np.mean([e[k] for e in es]) for k in es[0]}
+                    n_ex = np.mean([r[part]["n_ex"] for r in recs if r["method"] == "TAW"])
+                    print(f"[{n}] TAW {part} errors per fold (mean of {len(es)} tasks, n_ex "
+                          f"{n_ex:.1f}): " + ", ".join(f"{k} {v:.2f}" for k, v in mean.items()))
             best = max(rows, key=lambda r: r["test %correct"][0])
             print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
         if args.learn_min_psi:
@@ -200,6 +207,10 @@ def main() -> int:
             print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
                   f"{prow['test %correct'][0]:.2f} vs learned threshold "
                   f"{taw['test %correct'][0] if taw else float('nan'):.2f}")
+            es = [r["test"]["errors"] for r in prec if "errors" in r["test"]]
+            if es:
+                print(f"[{n}] TAW paper inference test errors per fold (mean of {len(es)} tasks): "
+                      + ", ".join(f"{k} {np.mean([e[k] for e in es]):.2f}" for k in es[0]))
         # the proposed inference variant (ψ threshold), on the records that carry it
         for m in methods:
             v = [r["test_min_psi"]["correct"] for r in recs if r["method"] == m and "test_min_psi" in r]

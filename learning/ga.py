@@ -45,7 +45,7 @@ from learning.operators import breed, select
 from learning.selection import select_subset
 
 __all__ = ["BestPopulation", "GAResult", "run_ga", "learn_methods", "LearnedRules",
-           "QFTRLearner", "evaluate_rules", "to_rule_base"]
+           "QFTRLearner", "evaluate_rules", "error_sources", "to_rule_base"]
 
 INFERENCES = ("MN", "MW", "AN", "AW")
 
@@ -219,7 +219,22 @@ def evaluate_rules(rules: RuleArrays, examples: ExampleSet, weights: str,
         pred = np.zeros(len(examples), np.int64)
     f, n_fp, n_fn = fitness_pop(pred, examples.cls)
     return {"n_rules": len(rules), "fp": n_fp, "fn": n_fn, "correct": 100.0 * f,
-            "n_ex": examples.n_ex}
+            "n_ex": examples.n_ex, "errors": error_sources(pred, examples.cls)}
+
+
+def error_sources(pred: np.ndarray, ex_cls: np.ndarray) -> dict[str, int]:
+    """Where the errors of a rule base come from (the terms of #fp + #fn, Eq. 27).
+
+    ``fp_neg``: negatives (so) called a person; ``fn_mp`` / ``fn_sp``: persons left as so;
+    ``mp_as_sp`` / ``sp_as_mp``: the other person class. #fp = fp_neg + mp_as_sp + sp_as_mp,
+    #fn = fn_mp + fn_sp.
+    """
+    pred, c = np.asarray(pred), np.asarray(ex_cls)
+    return {"fp_neg": int(np.count_nonzero((c == 0) & (pred > 0))),
+            "fn_mp": int(np.count_nonzero((c == 1) & (pred == 0))),
+            "fn_sp": int(np.count_nonzero((c == 2) & (pred == 0))),
+            "mp_as_sp": int(np.count_nonzero((c == 1) & (pred == 2))),
+            "sp_as_mp": int(np.count_nonzero((c == 2) & (pred == 1)))}
 
 
 def to_rule_base(learned: LearnedRules, examples: ExampleSet, provenance: dict[str, Any],

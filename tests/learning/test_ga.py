@@ -148,3 +148,19 @@ def test_eq18_seeding_keeps_the_counted_side(data):
     dtri = np.diag(dof_rows(to_rules(tri, C), ex.batch))
     assert np.all(d18 >= dtri - 1e-12)
     assert np.count_nonzero(d18 > 0) >= np.count_nonzero(dtri > 0)
+
+
+def test_error_sources_add_up_to_fp_and_fn():
+    from learning.evaluation import errors
+    from learning.ga import error_sources
+
+    rng = np.random.default_rng(5)
+    cls = rng.integers(0, 3, 200)
+    pred = rng.integers(0, 3, 200)
+    e = error_sources(pred, cls)
+    n_fp, n_fn = errors(pred, cls)
+    assert e["fp_neg"] + e["mp_as_sp"] + e["sp_as_mp"] == n_fp
+    assert e["fn_mp"] + e["fn_sp"] == n_fn
+    assert e["fp_neg"] == int(np.sum((cls == 0) & (pred > 0)))
+    assert error_sources(np.array([0, 2, 1]), np.array([1, 1, 2])) == {
+        "fp_neg": 0, "fn_mp": 1, "fn_sp": 0, "mp_as_sp": 1, "sp_as_mp": 1}
