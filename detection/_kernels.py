@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "PatchCache", "feature_sums", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+           "ChangeLog", "PatchCache", "feature_sums", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
@@ -52,25 +52,59 @@ except ImportError:  # pragma: no cover - numba is a dependency; the numpy path 
 
 
 @_jit
+def _log_change(c, old, head, recent, log_i, log_old, log_state):  # pragma: no cover - compiled
+    """Log that cell ``c`` changed from ``old`` in the current update (serial
+    ``log_state[1]``): entry ``log_state[0]`` (a global index, stored at ``index & (C − 1)``
+    of the ring buffers ``log_i`` (serial, cell, previous entry of the cell) and ``log_old``),
+    chained to the cell's previous change ``head[c]``; the cell joins the ``recent`` bitmap."""
+    C = log_old.shape[0]
+    t = log_state[0]
+    k = t & (C - 1)
+    log_i[k, 0] = log_state[1]
+    log_i[k, 1] = c
+    log_i[k, 2] = head[c]
+    log_old[k] = old
+    head[c] = t
+    log_state[0] = t + 1
+    recent[c >> 3] |= np.uint8(1 << (c & 7))
+
+
+@_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
-                    K, n_ang, ca, sa, l_free, l_occ, l_occ_weak, l_min, l_max, dirty, bit,
-                    sat, stamp, grid_id):  # pragma: no cover - compiled
+                    K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, dirty,
+                    slot, sat, stamp, grid_id, head, recent, log_i, log_old, log_state, exp_lo,
+                    exp_hi, S):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
-    ``mark`` (N·N uint8) holds, per cell, the token of the last scan that changed it; a cell is
+    ``mark`` (N·N uint8) holds, per cell, the token (1..255) of the last scan that changed it; a cell is
     changed at most once per scan. The traversals are those of the (n_ang, K) table of
     :func:`detection.grid.traversal_table` (recomputed per sample, not read); ``ca``, ``sa``
     its direction cosines/sines.
     ``dirty`` (a uint64 bit mask per chunk of ``2**CHUNK_BITS`` consecutive flat cells) gets
-    ``bit`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
+    bit ``slot`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
     where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
     (``max(l_min + l_free, l_min) = l_min``), so the walk skips it reading only the bitmap (N²/8
     bytes, cache-resident) instead of the grid; kept up to date here. ``stamp[c]`` (int32) gets
-    ``grid_id`` (the id of the grid being written) where a value changed. Returns the number
-    of cells changed.
+    ``grid_id`` (the id of the grid being written) where a value changed, and every change is
+    logged (:func:`_log_change`: the change log of the last updates, from which the P_new
+    kernel reads past grids' values without reading the past grids). First, the cells named
+    by the log entries ``exp_lo..exp_hi − 1`` (those of the update ``S`` updates back) leave
+    the ``recent`` bitmap when their stamp is that old. Returns the number of cells changed.
     """
+    # scalars arrive as Python numbers (cheap to dispatch); the log-odds steps are float32
+    l_free = np.float32(l_free64)
+    l_occ = np.float32(l_occ64)
+    l_occ_weak = np.float32(l_occ_weak64)
+    l_min = np.float32(l_min64)
+    l_max = np.float32(l_max64)
+    bit = np.uint64(1) << np.uint64(slot)
     nb = hits.shape[0]
     changed = 0
+    C = log_old.shape[0]
+    for g in range(exp_lo, exp_hi):
+        c = log_i[g & (C - 1), 1]
+        if stamp[c] <= grid_id - S:
+            recent[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
     # hits first: strong ones (round 0) win over weak ones (round 1)
     for rnd in range(2):
         lo = l_occ if rnd == 0 else l_occ_weak
@@ -90,6 +124,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                 if v != old:
                     flat[c] = v
                     stamp[c] = grid_id
+                    _log_change(c, old, head, recent, log_i, log_old, log_state)
                     dirty[c >> CHUNK_BITS] |= bit
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
                     changed += 1
@@ -154,6 +189,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                     if v != old:
                         flat[c] = v
                         stamp[c] = grid_id
+                        _log_change(c, old, head, recent, log_i, log_old, log_state)
                         dirty[c >> CHUNK_BITS] |= bit
                         if v == l_min:
                             sat[c >> 3] |= np.uint8(1 << (c & 7))
@@ -162,8 +198,10 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
 
 
 @_jit
-def _saturated_py(flat, l_min, sat):  # pragma: no cover - compiled
-    """The bitmap ``sat`` (bit c: ``sat[c >> 3] >> (c & 7)``) of the cells at ``l_min``."""
+def _saturated_py(flat, l_min64, sat):  # pragma: no cover - compiled
+    """The bitmap ``sat`` (bit c: ``sat[c >> 3] >> (c & 7)``) of the cells at ``l_min``
+    (as float32)."""
+    l_min = np.float32(l_min64)
     sat[:] = 0
     for c in range(flat.shape[0]):
         if flat[c] == l_min:
@@ -240,22 +278,69 @@ def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover -
 
 
 @_jit
-def _square_stamp(stamp, p0, uN, W):  # pragma: no cover - compiled
-    """The largest ``stamp`` (id of the last update that changed a cell) over the square of
-    half-size W whose top row's centre cell is at ``p0`` (row stride ``uN``)."""
-    m = np.int32(0)
-    uW = np.uint64(W)
+def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head, recent,
+                 log_i, log_old, total, serial, floor, row, best0, bestq, res,
+                 counts):  # pragma: no cover - compiled
+    """``res[k, w]``: the max log-odds over the square of half-size w around local cell (i, j)
+    in the grid ``need[k]`` frames back (k < nq), reading only the newest grid and, for the
+    cells of the square that changed within the stored grids (``recent`` bitmap and stamp),
+    their past values from the change log (:class:`ChangeLog`; from the ring for grids older
+    than ``floor``). Maxima of the cells that are the same in every needed grid (by Chebyshev
+    distance d from the centre, ``best0[d]``) and of the others per grid (``bestq[k, d]``),
+    then nested over d <= w: the same maxima as reading each grid's square (max is exact)."""
+    C = log_old.shape[0]
+    mask = C - 1
+    lim = total - C
+    gmin = cur_id - need[nq - 1]
+    ninf = -np.inf
+    for d in range(W + 1):
+        best0[d] = ninf
+        for k in range(nq):
+            bestq[k, d] = ninf
+    base0 = np.uint64(slots[0]) * np.uint64(NN)
     for r in range(2 * W + 1):
-        p = p0 + np.uint64(r) * uN - uW
-        for k in range(2 * W + 1):
-            m = max(m, stamp[p + np.uint64(k)])
-    return m
+        dr = abs(r - W)
+        rowc = (i - W + r) * N + j - W
+        for kk in range(2 * W + 1):
+            d = max(dr, abs(kk - W))
+            cc = rowc + kk
+            v = ring_flat[base0 + np.uint64(cc)]
+            if not ((recent[cc >> 3] >> (cc & 7)) & 1) or stamp[cc] <= gmin:
+                best0[d] = max(best0[d], v)
+                continue
+            st = stamp[cc]
+            # one walk down the cell's changes (newest first) for every needed grid, the
+            # newest needed first: a grid's value is the old value of the earliest change
+            # after it
+            vq = v
+            e = head[cc]
+            for k in range(nq):
+                q = need[k]
+                if q > 0 and st > cur_id - q:
+                    if cur_id - q < floor:
+                        vq = ring_flat[np.uint64(slots[q]) * np.uint64(NN) + np.uint64(cc)]
+                        counts[2] += 1
+                    else:
+                        sg = serial - q
+                        while e >= 0 and e >= lim:
+                            ke = e & mask
+                            if log_i[ke, 0] <= sg:
+                                break
+                            vq = log_old[ke]
+                            e = log_i[ke, 2]
+                bestq[k, d] = max(bestq[k, d], vq)
+    for k in range(nq):
+        m = ninf
+        for w in range(W + 1):
+            m = max(m, max(best0[w], bestq[k, w]))
+            res[k, w] = m
 
 
 @_jit
 def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_cell, e_epoch,
                     e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent, pend_val,
-                    pend_pos, counts):  # pragma: no cover - compiled
+                    pend_pos, counts, head, recent, log_i, log_old, total, serial,
+                    floor):  # pragma: no cover - compiled
     """First half of :func:`pnew_patterns`: the log-odds whose sigmoid is still needed.
 
     ``slots[q]`` is the grid q frames back (q = 0..A, the newest first). For distinct cell c,
@@ -263,14 +348,13 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     every grid q whose square maxima around the cell are not cached yet, the maxima of the
     squares of half-size w = 0..W (paper Eq. 2 by the max-filter identity), pending at
     ``pend_pos`` (flat index into ``e_vals`` (E, S, W + 1), where the caller stores their
-    sigmoids). A stored grid never changes while in the ring, so cached maxima stay valid;
-    and grid q equals the newest grid on the whole square when no update after it changed a
-    cell of the square (``stamp`` ≤ its id): its maxima are then the newest grid's, without
-    reading grid q. Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``,
-    ``e_cell[e] = f``, valid in ``e_epoch[e] == epoch``) holds grid ids ``e_lo[e]..e_hi[e]``
-    at ``e_vals[e, id % S]``; entries are recycled round-robin, never one used in this call
-    (``e_used[e] == call``). ``ent[c]`` gets the cell's entry. ``counts`` gets the cells not
-    cached before, the past grids' square maxima read and those shared with the newest grid.
+    sigmoids). A stored grid never changes while in the ring, so cached maxima stay valid; a
+    past grid's maxima come from the newest grid and the change log (:func:`_past_maxima`).
+    Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``, ``e_cell[e] = f``, valid in
+    ``e_epoch[e] == epoch``) holds grid ids ``e_lo[e]..e_hi[e]`` at ``e_vals[e, id % S]``;
+    entries are recycled round-robin, never one used in this call (``e_used[e] == call``).
+    ``ent[c]`` gets the cell's entry. ``counts`` gets the cells not cached before, the past
+    grids' square maxima made, and the changed cells' past values read from the ring.
     Returns the pending count."""
     n = cells.shape[0]
     A = slots.shape[0] - 1
@@ -278,8 +362,10 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     E = e_cell.shape[0]
     Wp = W + 1
     row = np.empty((2 * W + 1, Wp), ring_flat.dtype)
-    newest = np.empty(Wp, ring_flat.dtype)
-    other = np.empty(Wp, ring_flat.dtype)
+    best0 = np.empty(Wp, ring_flat.dtype)
+    bestq = np.empty((A + 1, Wp), ring_flat.dtype)
+    res = np.empty((A + 1, Wp), ring_flat.dtype)
+    need = np.empty(A + 1, np.int64)
     uN = np.uint64(N)
     base0 = np.uint64(slots[0]) * np.uint64(NN)
     for c in range(n):
@@ -306,30 +392,29 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
             counts[0] += 1
         e_used[e] = call
         ent[c] = e
-        off = np.uint64(i - W) * uN + np.uint64(j)
-        have_new = False
-        s_max = np.int32(-1)
+        nq = 0
         for q in range(A + 1):
             gid = cur_id - q
-            if e_lo[e] <= gid and gid <= e_hi[e]:
-                continue
-            if q > 0 and s_max < 0:
-                s_max = _square_stamp(stamp, off, uN, W)
-            if q == 0 or s_max <= gid:
-                if not have_new:
-                    _square_maxima(ring_flat, base0 + off, uN, W, row, newest)
-                    have_new = True
-                vals = newest
-                if q > 0:
-                    counts[2] += 1
-            else:
-                _square_maxima(ring_flat, np.uint64(slots[q]) * np.uint64(NN) + off, uN, W,
-                               row, other)
-                vals = other
+            if not (e_lo[e] <= gid and gid <= e_hi[e]):
+                need[nq] = q
+                nq += 1
+        if nq == 1 and need[0] == 0:  # the newest grid only (a cell that stays a candidate)
+            _square_maxima(ring_flat, base0 + np.uint64(i - W) * uN + np.uint64(j), uN, W, row,
+                           best0)
+            for w in range(Wp):
+                res[0, w] = best0[w]
+        elif nq:
+            _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head,
+                         recent, log_i, log_old, total, serial, floor, row, best0, bestq, res,
+                         counts)
+        for kq in range(nq):
+            q = need[kq]
+            gid = cur_id - q
+            if q > 0:
                 counts[1] += 1
             pos = (e * S + gid % S) * Wp
             for w in range(Wp):
-                pend_val[k] = vals[w]
+                pend_val[k] = res[kq, w]
                 pend_pos[k] = pos + w
                 k += 1
         e_lo[e] = cur_id - A
@@ -649,31 +734,32 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
                 grid_origin: tuple[int, int], n_cells: int, K: int, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
                 l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray, stamp: np.ndarray,
-                grid_id: int) -> int:
+                grid_id: int, log: "ChangeLog") -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
 
     ``flat`` is the newest grid as a flat float32 view, ``mark`` a uint8 array of the same
     size, ``token`` (1..255) a value not in ``mark``, ``stamp`` an int32 array of the same size
-    that gets ``grid_id`` where a cell changed. Returns the cells changed.
+    that gets ``grid_id`` where a cell changed; ``log`` (:class:`ChangeLog`, prepared by
+    :meth:`ChangeLog.begin`) records the changes. Returns the cells changed.
     """
-    f32 = np.float32
+    # Python scalars, not numpy ones: numba's dispatcher types those far faster
     return int(_grid_update_py(
-        flat, mark, np.uint8(token), origins, hits, weak.view(np.uint8), float(cell_size),
-        float(free_margin), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
-        np.int64(n_cells), np.int64(K), np.int64(ca.shape[0]), ca, sa, f32(l_free), f32(l_occ),
-        f32(l_occ_weak), f32(l_min), f32(l_max), dirty, np.uint64(1) << np.uint64(slot), sat,
-        stamp, np.int32(grid_id)))
+        flat, mark, int(token), origins, hits, weak.view(np.uint8), float(cell_size),
+        float(free_margin), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(K),
+        int(ca.shape[0]), ca, sa, float(l_free), float(l_occ), float(l_occ_weak), float(l_min),
+        float(l_max), dirty, int(slot), sat, stamp, int(grid_id), log.head, log.recent, log.log_i,
+        log.log_old, log.state, int(log.exp_lo), int(log.exp_hi), int(log.span)))
 
 
 def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
     """Recompute the bitmap ``sat`` of the cells of a flat grid at ``l_min``."""
-    _saturated_py(flat, np.float32(l_min), sat)
+    _saturated_py(flat, float(l_min), sat)
 
 
 def copy_dirty(dst: np.ndarray, src: np.ndarray, dirty: np.ndarray, slot: int) -> int:
     """Copy into ``dst`` (ring slot ``slot``) the chunks of ``src`` that the updates of the
     other slots changed (``dirty`` uint64 bit masks, see ``_copy_dirty_py``)."""
-    return int(_copy_dirty_py(dst, src, dirty, np.int64(slot)))
+    return int(_copy_dirty_py(dst, src, dirty, int(slot)))
 
 
 def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, width: np.ndarray,
@@ -687,9 +773,8 @@ def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, widt
     return _candidate_cells_py(
         np.ascontiguousarray(xy, np.float64), beams.astype(np.int64), offsets.astype(np.int64),
         np.ascontiguousarray(width, np.float64), float(x), float(y), math.cos(th), math.sin(th),
-        float(cell_size), np.int64(grid_origin[0]), np.int64(grid_origin[1]),
-        np.int64(n_cells), np.int64(margin), float(max_width), np.int64(min_points),
-        np.int64(max_points), idmap)
+        float(cell_size), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(margin),
+        float(max_width), int(min_points), int(max_points), idmap)
 
 
 def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
@@ -727,6 +812,95 @@ def feature_sums(xy: np.ndarray, ranges: np.ndarray, first: np.ndarray, last: np
                             bool(wraps))
 
 
+@_jit
+def _rebuild_recent_py(stamp, thr, recent):  # pragma: no cover - compiled
+    """The bitmap ``recent`` of the cells whose stamp is above ``thr``."""
+    recent[:] = 0
+    for c in range(stamp.shape[0]):
+        if stamp[c] > thr:
+            recent[c >> 3] |= np.uint8(1 << (c & 7))
+
+
+class ChangeLog:
+    """The changes of the numba engine's last grid updates, for reading past grids cheaply.
+
+    Every cell value an update changes is logged with its old value (a ring buffer of
+    ``capacity`` entries, each chained to the previous change of the same cell; ``head`` per
+    cell). A cell's value in a past grid with id g is then the newest grid's unless the cell's
+    stamp (:attr:`detection.grid.OccupancyGrids.stamps`) is above g, else the old value of its
+    earliest logged change after g — so the P_new kernel reads one grid (the newest, warm)
+    instead of up to Λ + 1. ``recent`` is a bitmap (cache-resident) of the cells that may have
+    changed within the last ``span`` updates: a cell outside it is the same in every stored
+    grid. :meth:`floor` tells from which grid id on the log is complete (older grids are read
+    from the ring: after :meth:`invalidate` (pushed grids) or when the log overflowed).
+    """
+
+    def __init__(self, n_cells: int, span: int, capacity: int = 1 << 16) -> None:
+        if capacity & (capacity - 1):
+            raise ValueError("ChangeLog: capacity must be a power of two")
+        self.span = int(span)
+        self.head = np.full(n_cells * n_cells, -1, np.int64)
+        self.recent = np.zeros(-(-n_cells * n_cells // 8), np.uint8)
+        self.log_i = np.zeros((capacity, 3), np.int64)  # serial, cell, previous entry
+        self.log_old = np.zeros(capacity, np.float32)
+        self.state = np.zeros(2, np.int64)  # entries written, serial of the current update
+        self.starts: dict[int, int] = {}  # update serial -> entries written before it
+        self.pushed = 0  # grids with a smaller id are not covered by the log
+        self.exp_lo = self.exp_hi = 0
+        self.stale = False  # ``recent`` must be rebuilt from the stamps
+
+    @property
+    def capacity(self) -> int:
+        return int(self.log_old.shape[0])
+
+    def reset(self) -> None:
+        """The grids were reset (every stamp 0)."""
+        self.recent.fill(0)
+        self.pushed = 0
+        self.stale = False
+
+    def invalidate(self, grid_id: int) -> None:
+        """Grid ``grid_id`` was stored other than by an update (every stamp set to it)."""
+        self.pushed = int(grid_id)
+        self.stale = True
+
+    def begin(self, stamp: np.ndarray, grid_id: int) -> None:
+        """Prepare the update that writes grid ``grid_id``: a new serial, the entries of the
+        update ``span`` back (their cells leave ``recent`` if unchanged since), a rebuilt
+        ``recent`` when stale or when those entries were overwritten."""
+        total = int(self.state[0])
+        serial = int(self.state[1]) + 1
+        self.state[1] = serial
+        self.starts[serial] = total
+        lo = self.starts.pop(serial - self.span, None)
+        hi = self.starts.get(serial - self.span + 1)
+        self.exp_lo = self.exp_hi = 0
+        if lo is not None and hi is not None:
+            if lo >= total - self.capacity:
+                self.exp_lo, self.exp_hi = lo, hi
+            else:
+                self.stale = True
+        self.refresh(stamp, grid_id)
+
+    def refresh(self, stamp: np.ndarray, grid_id: int) -> None:
+        """Rebuild ``recent`` from the stamps if stale (newest grid id ``grid_id``)."""
+        if self.stale:
+            _rebuild_recent_py(stamp, int(grid_id - self.span), self.recent)
+            self.stale = False
+
+    def floor(self, cur_id: int, lags: int) -> int:
+        """The smallest grid id >= ``cur_id − lags`` from which on every change is logged."""
+        total = int(self.state[0])
+        serial = int(self.state[1])
+        f = cur_id - lags
+        for q in range(1, lags + 1):
+            st = self.starts.get(serial - q + 1)
+            if st is None or st < total - self.capacity:
+                f = cur_id - q + 1
+                break
+        return max(f, self.pushed)
+
+
 class PatchCache:
     """Storage of :func:`pnew_patterns` for one :class:`detection.grid.OccupancyGrids`: the
     sigmoids of square maxima of past grids around candidate cells, kept across frames."""
@@ -753,14 +927,15 @@ class PatchCache:
 
 def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, inverse: np.ndarray,
                   n_points: np.ndarray, windows: int, lags: int, cur_id: int, epoch: int,
-                  stamp: np.ndarray, cache: PatchCache,
+                  stamp: np.ndarray, cache: PatchCache, log: ChangeLog,
                   window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The padded patterns (m, W + 1, Λ, H) of :func:`detection.pnew.segment_patterns` and
     their Eq. 16–17 summaries at ``window`` (average_pnew, t_pnew), from the distinct cells
     ``cells`` (u, 2) of the segments' points (``inverse[p]``: the row of point p), with the
     square maxima kept in ``cache`` across frames (see ``_pnew_maxima_py``). ``slots[q]`` is
     the ring slot of the grid q frames back (q = 0..A), ``cur_id`` the newest grid's id,
-    ``stamp`` the per-cell id of the last update that changed the cell. The sigmoids are
+    ``stamp`` the per-cell id of the last update that changed the cell, ``log`` the change
+    log of the last updates (past grids' values). The sigmoids are
     numpy's (``detection.grid.sigmoid``), so the values equal the numpy engine's bit for bit.
     """
     from detection.grid import sigmoid
@@ -777,12 +952,14 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
     pend_val = np.empty(u * (1 + (A + 1) * (W + 1)))
     pend_pos = np.empty(pend_val.shape[0], np.int64)
     ent = np.empty(u, np.int64)
-    k = _pnew_maxima_py(ring.reshape(-1), np.int64(N * N), np.int64(N), slots, cells,
-                        np.int64(W), np.int64(cur_id), stamp, cache.cmap, cache.e_cell,
-                        cache.e_epoch, cache.e_used, np.int64(cache.calls), cache.e_lo,
-                        cache.e_hi, cache.e_vals, cache.next_e, np.int64(epoch), ent, pend_val,
-                        pend_pos, cache.counts)
+    log.refresh(stamp, cur_id)
+    k = _pnew_maxima_py(ring.reshape(-1), N * N, N, slots, cells, W, int(cur_id), stamp,
+                        cache.cmap, cache.e_cell, cache.e_epoch, cache.e_used, cache.calls,
+                        cache.e_lo, cache.e_hi, cache.e_vals, cache.next_e, int(epoch), ent,
+                        pend_val,
+                        pend_pos, cache.counts, log.head, log.recent, log.log_i, log.log_old,
+                        int(log.state[0]), int(log.state[1]), log.floor(int(cur_id), A))
     sig = sigmoid(pend_val[:k])
-    _pnew_fill_py(sig, np.int64(u), pend_pos, cache.e_vals, ent, np.int64(cur_id), np.int64(A),
-                  inverse, n_points, np.int64(window), out, avg, lag)
+    _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, int(cur_id), A, inverse, n_points,
+                  int(window), out, avg, lag)
     return out, avg, lag

@@ -200,6 +200,10 @@ class OccupancyGrids:
         # numba engine: per cell, the id (grid_id) of the last grid in which it changed; a
         # stored grid equals the newest one wherever the stamps are <= its id
         self._stamp = np.zeros(self.n_cells ** 2 if self.engine == "numba" else 0, np.int32)
+        # numba engine: the changes of the last updates (past grids' values without reading
+        # the past grids, detection._kernels.ChangeLog)
+        self._log = (_kernels.ChangeLog(self.n_cells, self.lags + 1) if self.engine == "numba"
+                     else None)
         # numba engine: P_new square maxima kept across frames (detection.pnew); valid within
         # one epoch, which ends whenever the stored grids change other than by a new update
         self._epoch = 0
@@ -215,6 +219,8 @@ class OccupancyGrids:
         self._sat.fill(0)
         self._sat_stale = False
         self._stamp.fill(0)  # ids restart at 1; every stored grid is the same (empty) grid
+        if self._log is not None:
+            self._log.reset()
         self._slot = 0
         self._count = 0  # grids stored since the last reset (current included)
         self._pose: tuple[float, float, float] | None = None
@@ -261,6 +267,11 @@ class OccupancyGrids:
             self._patch_cache = _kernels.PatchCache(self.n_cells, windows, self.lags + 1, cap)
             self._epoch += 1
         return self._patch_cache
+
+    @property
+    def change_log(self) -> "_kernels.ChangeLog | None":
+        """numba engine: the log of the last updates' changes (None with numpy)."""
+        return self._log
 
     @property
     def stamps(self) -> np.ndarray:
@@ -352,6 +363,7 @@ class OccupancyGrids:
             self._ring.fill(0.0)
             if stamp is not None:
                 stamp.fill(0)
+                self._log.head.fill(-1)
         else:
             old = self._ring.copy()
             self._ring.fill(0.0)
@@ -364,6 +376,12 @@ class OccupancyGrids:
                 old_stamp = stamp.copy()
                 stamp.fill(0)
                 stamp[dst_i, dst_j] = old_stamp[src_i, src_j]
+                head = self._log.head.reshape(n, n)
+                old_head = head.copy()
+                head.fill(-1)
+                head[dst_i, dst_j] = old_head[src_i, src_j]
+        if self._log is not None:
+            self._log.stale = True  # the recent-change bitmap moves: rebuilt from the stamps
         self.origin = (ci, cj)
 
     def update(self, pose: tuple[float, float, float], origins: np.ndarray,
@@ -421,11 +439,12 @@ class OccupancyGrids:
             if self._sat_stale:
                 _kernels.saturated(flat, self.l_min, self._sat)
                 self._sat_stale = False
+            self._log.begin(self._stamp, self._count)
             _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
                                  self.cell_size, self.config.free_margin, self.origin,
                                  self.n_cells, K, ca, sa, self.l_free, self.l_occ,
                                  self.l_occ_weak, self.l_min, self.l_max, self._dirty,
-                                 new % 64, self._sat, self._stamp, self._count)
+                                 new % 64, self._sat, self._stamp, self._count, self._log)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
@@ -451,6 +470,8 @@ class OccupancyGrids:
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
         self._stamp.fill(self._count + 1)  # the pushed grid may differ anywhere
+        if self._log is not None:
+            self._log.invalidate(self._count + 1)
         self._dirty.fill(np.iinfo(np.uint64).max)
         self._sat_stale = True
         self._epoch += 1

@@ -179,7 +179,7 @@ def patterns_and_summary(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.
     cache = grids.patch_cache(W, ucells.shape[0])
     return _kernels.pnew_patterns(grids.ring, slots, ucells, np.asarray(inverse, np.int64),
                                   n_points, W, grids.lags, grids.grid_id, grids.epoch,
-                                  grids.stamps, cache, window)
+                                  grids.stamps, cache, grids.change_log, window)
 
 
 def pnew_summary(pnew: np.ndarray, n_points: np.ndarray, window: int,
