@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "ChangeLog", "PatchCache", "feature_sums", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+           "ChangeLog", "PatchCache", "feature_sums", "scan_front", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
@@ -438,30 +438,38 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         flat[pend_pos[k]] = sig[k]
     m_seg, _, L, H = out.shape
     nan = np.nan
+    of = out.reshape(-1)  # flat, written in memory order
+    SW = S * Wp
     rowbuf = np.empty(H)
     p = 0
+    pos = 0
     for i in range(m_seg):
         m = n_points[i]
+        # the padding first (NaN: points h >= m, lags without a grid), then point by point
+        # from its cache entry (contiguous) into the segment's block (W + 1, Λ, H)
         for w in range(Wp):
             for a in range(L):
-                if a < A:
-                    g = (cur_id - a - 1) % S
-                    for h in range(m):
-                        u = inverse[p + h]
-                        out[i, w, a, h] = sig[u] * (1.0 - e_vals[ent[u], g, w])
-                    for h in range(m, H):
-                        out[i, w, a, h] = nan
-                else:
-                    for h in range(H):
-                        out[i, w, a, h] = nan
+                lo = m if a < A else 0
+                for h in range(lo, H):
+                    of[pos + (w * L + a) * H + h] = nan
+        for h in range(m):
+            u = inverse[p + h]
+            pu = sig[u]
+            eb = ent[u] * SW
+            for a in range(A):
+                gb = eb + ((cur_id - a - 1) % S) * Wp
+                for w in range(Wp):
+                    of[pos + (w * L + a) * H + h] = pu * (1.0 - flat[gb + w])
+        wpos = pos + window * L * H
+        pos += Wp * L * H
         # Eq. 16-17 (numpy's nansum order over the padded row; the first maximising lag)
         best = -math.inf
         arg = -1
+        for h in range(m, H):
+            rowbuf[h] = 0.0
         for a in range(A):
             for h in range(m):
-                rowbuf[h] = out[i, window, a, h]
-            for h in range(m, H):
-                rowbuf[h] = 0.0
+                rowbuf[h] = of[wpos + a * H + h]
             t = _pairwise_sum(rowbuf, 0, H)
             if arg < 0 or t > best:
                 best = t
@@ -567,6 +575,70 @@ def _feature_sums_py(xy, ranges, first, last, beams, offsets, wraps):  # pragma:
             cnt = offsets[m + 1] - lo
             sums[m, d] = col[lo] if cnt == 1 else col[lo] + _pairwise_sum(col, lo + 1, cnt - 1)
     return gap, sums
+
+
+@_jit
+def _scan_front_py(r, v, wraps, thr, xy, leg_lo, leg_hi, source, mounts, x, y, c, s,
+                   hits, origins, weak):  # pragma: no cover - compiled
+    """Segmentation (:func:`_segment_py`), the features of :func:`detection.features.
+    segment_features` (``math.hypot`` is libm's ``hypot`` like ``np.hypot``; the other
+    operations in numpy's order) and the world beams of the grid update in one call.
+
+    ``hits`` / ``origins`` (n, 2) get the world end points and laser origins of the valid
+    beams in scan order (``recordings.model.transform_points``' operations with ``c, s`` the
+    cosine and sine of the heading; mount ``mounts[source[b]]``), ``weak`` whether a valid
+    beam is a single-beam segment. Returns (status, first, last, n_points, beams, offsets,
+    width, gap, centroid, leg_centre, n_valid); status 1: a valid beam has a non-finite
+    range, 2: a non-finite world point or origin."""
+    status, first, last, n_points, beams, offsets = _segment_py(r, v, wraps, thr)
+    M = first.shape[0]
+    width = np.empty(M)
+    centroid = np.empty((M, 2))
+    leg = np.empty((M, 2))
+    gap = np.empty(M)
+    nv = 0
+    if status != 0:
+        return status, first, last, n_points, beams, offsets, width, gap, centroid, leg, nv
+    if M:
+        gap, sums = _feature_sums_py(xy, r, first, last, beams, offsets, wraps)
+        k4 = math.pi / 4.0
+        for m in range(M):
+            width[m] = math.hypot(xy[first[m], 0] - xy[last[m], 0],
+                                  xy[first[m], 1] - xy[last[m], 1])
+            cx = sums[m, 0] / n_points[m]
+            cy = sums[m, 1] / n_points[m]
+            centroid[m, 0] = cx
+            centroid[m, 1] = cy
+            rho = min(max(width[m] / 2.0, leg_lo), leg_hi)
+            norm = math.hypot(cx, cy)
+            dn = norm if norm > 0 else 1.0
+            f = k4 * rho
+            leg[m, 0] = cx + f * (cx / dn)
+            leg[m, 1] = cy + f * (cy / dn)
+    n = r.shape[0]
+    single = np.zeros(n, np.bool_)
+    for m in range(M):
+        if n_points[m] == 1:
+            single[first[m]] = True
+    ok = True
+    for b in range(n):
+        if not v[b]:
+            continue
+        px = xy[b, 0]
+        py = xy[b, 1]
+        hits[nv, 0] = x + c * px - s * py
+        hits[nv, 1] = y + s * px + c * py
+        mx = mounts[source[b], 0]
+        my = mounts[source[b], 1]
+        origins[nv, 0] = x + c * mx - s * my
+        origins[nv, 1] = y + s * mx + c * my
+        weak[nv] = single[b]
+        ok = ok and (math.isfinite(hits[nv, 0]) and math.isfinite(hits[nv, 1])
+                     and math.isfinite(origins[nv, 0]) and math.isfinite(origins[nv, 1]))
+        nv += 1
+    if not ok:
+        status = 2
+    return status, first, last, n_points, beams, offsets, width, gap, centroid, leg, nv
 
 
 @_jit
@@ -771,7 +843,8 @@ def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, widt
     ``_candidate_cells_py``."""
     x, y, th = pose
     return _candidate_cells_py(
-        np.ascontiguousarray(xy, np.float64), beams.astype(np.int64), offsets.astype(np.int64),
+        np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(beams, np.int64),
+        np.ascontiguousarray(offsets, np.int64),
         np.ascontiguousarray(width, np.float64), float(x), float(y), math.cos(th), math.sin(th),
         float(cell_size), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(margin),
         float(max_width), int(min_points), int(max_points), idmap)
@@ -802,6 +875,23 @@ def segment(ranges: np.ndarray, valid: np.ndarray, wraps: bool, jump_threshold: 
     """``(status, first, last, n_points, beams, offsets)`` of ``_segment_py``."""
     return _segment_py(np.ascontiguousarray(ranges, np.float64), np.ascontiguousarray(valid, np.bool_),
                        bool(wraps), float(jump_threshold))
+
+
+def scan_front(ranges: np.ndarray, valid: np.ndarray, wraps: bool, jump_threshold: float,
+               xy: np.ndarray, leg_radius: tuple[float, float], source: np.ndarray,
+               mounts: np.ndarray, pose: tuple[float, float, float]):
+    """``(status, first, last, n_points, beams, offsets, width, gap, centroid, leg_centre,
+    hits, origins, weak)`` of ``_scan_front_py`` (world beams of the valid beams only)."""
+    x, y, th = pose
+    n = ranges.shape[0]
+    hits = np.empty((n, 2))
+    origins = np.empty((n, 2))
+    weak = np.empty(n, np.bool_)
+    out = _scan_front_py(ranges, valid, bool(wraps), float(jump_threshold), xy,
+                         float(leg_radius[0]), float(leg_radius[1]), source, mounts, float(x),
+                         float(y), math.cos(th), math.sin(th), hits, origins, weak)
+    nv = out[-1]
+    return (*out[:-1], hits[:nv], origins[:nv], weak[:nv])
 
 
 def feature_sums(xy: np.ndarray, ranges: np.ndarray, first: np.ndarray, last: np.ndarray,

@@ -161,21 +161,32 @@ class PeopleDetector:
         scan = frame.merged()
         lap("merge")
         flags: list[str] = []
-        # 1. segmentation of the merged scan at range jumps (paper §3)
-        segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps, jump_threshold=c.jump_threshold,
-                            engine=self.engine)
-        # 2. features nPoints, width, gap, centroid, leg centre (robot frame)
-        feats = segment_features(segs, scan.xy, scan.ranges, wraps=scan.wraps,
-                                 leg_radius=(c.leg_radius_min, c.leg_radius_max), engine=self.engine)
+        if self.engine == "numba":
+            # 1.-2. segments, features and the world beams in one compiled pass (the same
+            # values as below)
+            segs, feats, beams = _scan_front(frame, scan, pose, c)
+        else:
+            # 1. segmentation of the merged scan at range jumps (paper §3)
+            segs = segment_scan(scan.ranges, scan.valid, wraps=scan.wraps,
+                                jump_threshold=c.jump_threshold, engine=self.engine)
+            # 2. features nPoints, width, gap, centroid, leg centre (robot frame)
+            feats = segment_features(segs, scan.xy, scan.ranges, wraps=scan.wraps,
+                                     leg_radius=(c.leg_radius_min, c.leg_radius_max),
+                                     engine=self.engine)
+            beams = None
         # 3. occupancy grids: add this scan in the world frame
         lap("segments")
         if self._last_stamp is not None and frame.stamp < self._last_stamp:
             flags.append("time_backwards")
             self.grids.reset()
-        hits_world, origins_world = _beams_world(frame, scan, pose)
-        isolated = np.zeros(len(scan), bool)
-        isolated[segs.first_beam[segs.n_points == 1]] = True
-        if self.grids.update(pose, origins_world, hits_world, isolated[scan.valid]):
+        if beams is not None:  # checked by the kernel: finite
+            jumped = self.grids._add_scan(pose, *beams)
+        else:  # numpy engine, or a non-finite point (the update's checks name it)
+            hits_world, origins_world = _beams_world(frame, scan, pose)
+            isolated = np.zeros(len(scan), bool)
+            isolated[segs.first_beam[segs.n_points == 1]] = True
+            jumped = self.grids.update(pose, origins_world, hits_world, isolated[scan.valid])
+        if jumped:
             flags.append("grid_reset")
         self._last_stamp = frame.stamp
         if not scan.valid.any():
@@ -240,6 +251,28 @@ def _check_pose(frame: Frame, pose: Any) -> tuple[float, float, float]:
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
         raise DetectionError(f"{where(None, frame=frame.index, field='pose')}: not finite: {pose!r}")
     return (x, y, th)
+
+
+def _scan_front(frame: Frame, scan: MergedScan, pose: tuple[float, float, float],
+                c: DetectionConfig) -> tuple[Segments, SegmentFeatures,
+                                             tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+    """numba engine: segments, features and (origins, hits, weak) of the valid beams in the
+    world (None when a point is not finite: the grid update's checks then name it)."""
+    mounts = np.array([sc.mount[:2] for sc in frame.scans], dtype=np.float64).reshape(-1, 2)
+    if mounts.shape[0] == 0:
+        mounts = np.zeros((1, 2))
+    (status, first, last, n_points, beams, offsets, width, gap, centroid, leg, hits, origins,
+     weak) = _kernels.scan_front(
+        np.ascontiguousarray(scan.ranges, np.float64), np.ascontiguousarray(scan.valid, np.bool_),
+        scan.wraps, c.jump_threshold, np.ascontiguousarray(scan.xy, np.float64),
+        (c.leg_radius_min, c.leg_radius_max), np.ascontiguousarray(scan.source, np.int64),
+        mounts, pose)
+    if status == 1:
+        raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a "
+                             "non-finite range")
+    segs = Segments(first, last, n_points, beams, offsets, len(scan))
+    feats = SegmentFeatures(n_points.copy(), width, gap, centroid, leg)
+    return segs, feats, ((origins, hits, weak) if status == 0 else None)
 
 
 def _beams_world(frame: Frame, scan: MergedScan, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -246,6 +246,12 @@ class OccupancyGrids:
             raise DetectionError("occupancy grid: no scan has been added yet")
         return (self._slot - int(lag)) % (self.lags + 1)
 
+    def slots(self) -> np.ndarray:
+        """Ring indices of the grids 0..:attr:`available_lags` frames back (int64)."""
+        if self._count == 0:
+            raise DetectionError("occupancy grid: no scan has been added yet")
+        return (self._slot - np.arange(self.available_lags + 1, dtype=np.int64)) % (self.lags + 1)
+
     def logodds(self, lag: int = 0) -> np.ndarray:
         """The log-odds array (read-only view) of the grid ``lag`` frames back."""
         view = self._ring[self.slot(lag)].view()
@@ -411,7 +417,14 @@ class OccupancyGrids:
         if weak.shape != (hits.shape[0],):
             raise DetectionError(f"occupancy grid: field 'weak': shape {weak.shape}, need "
                                  f"({hits.shape[0]},)")
-        jumped = self.is_jump((x, y, th))
+        return self._add_scan((x, y, th), origins, hits, weak)
+
+    def _add_scan(self, pose: tuple[float, float, float], origins: np.ndarray, hits: np.ndarray,
+                  weak: np.ndarray) -> bool:
+        """:meth:`update` after its checks: float pose, finite C-contiguous float64 (n, 2)
+        ``origins`` and ``hits``, bool (n,) ``weak``."""
+        x, y, th = pose
+        jumped = self.is_jump(pose)
         if jumped:
             self.reset()
         self._recenter(x, y)

@@ -171,11 +171,10 @@ def patterns_and_summary(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.
     ucells = np.asarray(ucells, np.int64).reshape(-1, 2)
     if n_points.shape[0] == 0:
         return (np.full((0, W + 1, grids.lags, 0), np.nan), np.zeros(0), np.zeros(0))
-    if not grids.inside(ucells, margin=W).all():
+    if ucells.shape[0] and (ucells.min() < W or ucells.max() >= grids.n_cells - W):
         raise DetectionError(f"patterns_of_cells: field 'ucells': a cell lies within {W} "
                              f"cells of the grid window's border or outside it")
-    A = grids.available_lags
-    slots = np.array([grids.slot(lag) for lag in range(A + 1)], dtype=np.int64)
+    slots = grids.slots()
     cache = grids.patch_cache(W, ucells.shape[0])
     return _kernels.pnew_patterns(grids.ring, slots, ucells, np.asarray(inverse, np.int64),
                                   n_points, W, grids.lags, grids.grid_id, grids.epoch,

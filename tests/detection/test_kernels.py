@@ -215,3 +215,32 @@ def test_without_numba_auto_falls_back_to_numpy(monkeypatch):
     assert PeopleDetector().engine == "numpy"
     with pytest.raises(DetectionError, match="numba is not installed"):
         resolve_engine("numba")
+
+
+@pytest.mark.parametrize("capacity", [16, 256])
+def test_patterns_engines_identical_when_the_change_log_overflows(capacity):
+    """The numba engine reads past grids through a log of the last updates' changes; a log
+    too small for them (entries overwritten before they expire) must fall back to the stored
+    grids, never give stale values."""
+    from detection._kernels import ChangeLog
+    rng = np.random.default_rng(capacity)
+    cfg = DetectionConfig(grid_size=3.0, recenter_distance=0.6, lags=6)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    b._log = ChangeLog(b.n_cells, cfg.lags + 1, capacity=capacity)
+    pose = (0.0, 0.0, 0.0)
+    fallbacks = 0
+    for k in range(30):
+        pose = (pose[0] + 0.04, pose[1] + rng.normal(0, 0.02), pose[2] + 0.05)
+        n = 4 if k % 5 else 60  # mostly small scans, some that overflow the log
+        origins, hits = _scan(rng, pose, n, 1.4)
+        a.update(pose, origins, hits)
+        b.update(pose, origins, hits)
+        cells = rng.integers(5, a.n_cells - 5, size=(12, 2))
+        cells[:4] = a.local_cells(hits[:4])  # cells the scans change
+        cells = np.clip(cells, 5, a.n_cells - 6)
+        n_points = np.array([4, 3, 5])
+        Pa = segment_patterns(a, cells, n_points, 2)
+        Pb = segment_patterns(b, cells, n_points, 2)
+        assert np.array_equal(Pa, Pb, equal_nan=True), k
+        fallbacks += int(b.patch_cache(2).counts[2])
+    assert fallbacks > 0  # the overflow did send reads to the stored grids
