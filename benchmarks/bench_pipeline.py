@@ -32,6 +32,7 @@ Prints, measured in one run:
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import math
 import resource
@@ -136,10 +137,14 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
     from odometry.laser_odometry import kiss_config
 
     frames, info, path = simulated(seed, duration)
+    # the rows "no truth" get the frames without their truth, as from a real bag (with truth
+    # the detector also labels every segment's true class, evaluation work); merged before timing
+    bare = [dataclasses.replace(f, truth=None) for f in frames]
     beams = len(frames[0].merged())
     clouds = {}
-    for f in frames:
+    for f, b in zip(frames, bare):
         m = f.merged()
+        b.merged()
         xy = m.xy[m.valid]
         clouds[f.index] = np.ascontiguousarray(np.column_stack((xy, np.zeros(len(xy)))), dtype=np.float64)
     empty = np.zeros(0, dtype=np.float64)
@@ -148,7 +153,7 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
           f"(KISSConfig: voxel {kc.mapping.voxel_size} m, {kc.registration.max_num_threads} thread(s), "
           f"deskew {kc.data.deskew})")
     # warm-up: rules, numba kernels, KISS-ICP's first map
-    pipeline_once(frames[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
+    pipeline_once(bare[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
 
     rows = []
     worker_cpu = math.nan
@@ -170,7 +175,8 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
         cfg = make_config(association=association)
         cfg.pipeline = dataclasses.replace(cfg.pipeline, workers=workers)
         children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        summary, run = pipeline_once(frames, run_info, path, cfg, work, "speed", before_frame=register)
+        summary, run = pipeline_once(frames if with_truth else bare, run_info, path, cfg, work, "speed",
+                                     before_frame=register)
         if workers == 2:  # the tracking process, reaped at the end of the run
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             worker_cpu = 1000 * ((after.ru_utime + after.ru_stime) -
@@ -193,8 +199,10 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
           "process; its wall columns are not fair (tracking of frame k overlaps KISS-ICP's frame k + 1),"
           " its cpu ratio is the ratio with a free second core as long as the tracking process needs "
           "less CPU per frame than the main one")
-    bench_two_processes(frames, info, path, clouds, kc, work)
-    bench_breakdown(frames, clouds, kc)
+    print("  (rows without truth: frames without their ground truth, as from a real bag; with truth the "
+          "detector also labels each segment's true class and the evaluator scores the frame)")
+    bench_two_processes(bare, info, path, clouds, kc, work)
+    bench_breakdown(bare, clouds, kc)
 
 
 def kiss_pass(frames: list, clouds: dict, kc: Any, threads: int) -> float:
@@ -236,10 +244,12 @@ def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: An
 
 def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
     """CPU time per frame of each stage of :meth:`tracker.pipeline.Pipeline.step` (jpda, no
-    outputs), next to KISS-ICP alone, interleaved frame by frame."""
+    outputs), next to KISS-ICP alone, interleaved frame by frame; then the outputs of each
+    frame written by the text writer and by the ``csv.writer`` rows of before (interleaved),
+    and :meth:`~tracker.pipeline.Pipeline.front` alone (the main process with workers 2)."""
     from kiss_icp.kiss_icp import KissICP
 
-    from tracker.pipeline import Pipeline
+    from tracker.pipeline import Pipeline, _Outputs
 
     pipe = Pipeline(make_config())
     cpu: dict[str, float] = {"odometry (LaserOdometry.register)": 0.0,
@@ -261,14 +271,38 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
     pipe.tracker.step = timed(names[2], pipe.tracker.step)
     kiss = KissICP(kc)
     empty = np.zeros(0)
-    total = kiss_cpu = 0.0
+    total = kiss_cpu = front = 0.0
+    writers = {"text (now)": 0.0, "csv.writer rows (before)": 0.0}
+    with tempfile.TemporaryDirectory(prefix="bench_outputs_") as tmp:
+        outputs = _Outputs(Path(tmp))
+        olds = [open(Path(tmp) / f"old_{k}.csv", "w", newline="") for k in range(3)]
+        old_writers = [csv.writer(o) for o in olds]
+        try:
+            for f in frames:
+                c = time.process_time()
+                kiss.register_frame(clouds[f.index], empty)
+                kiss_cpu += time.process_time() - c
+                c = time.process_time()
+                r = pipe.step(f)
+                total += time.process_time() - c
+                c = time.process_time()
+                outputs.write(r)
+                writers["text (now)"] += time.process_time() - c
+                c = time.process_time()
+                for w, o, rows in zip(old_writers, olds, _old_rows(r)):
+                    w.writerows(rows)
+                    o.flush()
+                writers["csv.writer rows (before)"] += time.process_time() - c
+        finally:
+            outputs.close()
+            for o in olds:
+                o.close()
+    # what the main process does with workers = 2: odometry, detection, people mask, legs
+    pipe = Pipeline(make_config())
     for f in frames:
         c = time.process_time()
-        kiss.register_frame(clouds[f.index], empty)
-        kiss_cpu += time.process_time() - c
-        c = time.process_time()
-        pipe.step(f)
-        total += time.process_time() - c
+        pipe.front(f)
+        front += time.process_time() - c
     n = len(frames)
     print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
     for k, v in cpu.items():
@@ -277,6 +311,32 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
     print(f"    {'rest (people mask, measurements)':38s} {1000 * rest / n:7.2f}")
     print(f"    {'Pipeline.step total':38s} {1000 * total / n:7.2f}  ({total / kiss_cpu:5.2f} x); "
           f"KISS-ICP alone {1000 * kiss_cpu / n:.2f} ms -> step-only ratio {kiss_cpu / total:.3f}")
+    print(f"    {'Pipeline.front (workers 2: main)':38s} {1000 * front / n:7.2f}  ({front / kiss_cpu:5.2f} x; "
+          f"a separate pass, not interleaved)")
+    for k, v in writers.items():
+        print(f"    {'outputs, ' + k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x)")
+
+
+def _old_rows(r: Any) -> tuple[list, Iterator[list], Iterator[list]]:
+    """The poses, segments and tracks rows of one frame as the pipeline wrote them through
+    ``csv.writer`` before the text writer (timed for the before / after of the outputs)."""
+    from detection.cli import segment_rows
+    from tracker.pipeline import _fixed, _fmt
+
+    fr = r.frame
+
+    def tracks() -> Iterator[list]:
+        for t in r.tracks:
+            legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
+                            if getattr(m.segment, "index", None) is not None)
+            P = t.covariance
+            yield [fr.index, f"{fr.stamp:.6f}", t.id, _fixed(t.x), _fixed(t.y), _fixed(t.vx),
+                   _fixed(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])), _fmt(float(P[1, 1])),
+                   "moving" if t.moving else "static", _fmt(t.p_moving), _fmt(bool(t.confirmed)),
+                   t.status, legs]
+    poses = [[fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}", f"{r.pose[2]:.6f}",
+              ";".join(dict.fromkeys(r.pose_flags + fr.flags))]]
+    return poses, segment_rows(r.detections) if r.detections is not None else iter(()), tracks()
 
 
 # -- 2. quality ------------------------------------------------------------------------------
