@@ -8,6 +8,10 @@
 Decision); ``--full-lags`` builds the example sets from frames where every lag exists
 (DESIGN §6 Decision; the datasets get a ``_fl`` suffix); ``--paper-taw`` also runs TAW with
 the paper's inference (threshold 0) on the same folds and seeds, for a side-by-side figure.
+``--no-negatives`` is a sensitivity check only (not the issue's protocol): the example sets
+keep their mp/sp examples and drop the static-object negatives (suffix ``_noneg``), the
+literal reading of the paper's §5 ("our training and test (example) sets will only contain
+static and moving people").
 
 Datasets (built once into DIR, then reused):
 
@@ -59,7 +63,16 @@ def dataset_sources(name: str) -> tuple[list[str], dict]:
     raise SystemExit(f"unknown dataset {name!r}")
 
 
-def get_dataset(name: str, out: Path, full_lags: bool = False) -> Path:
+def get_dataset(name: str, out: Path, full_lags: bool = False,
+                no_negatives: bool = False) -> Path:
+    if no_negatives:  # sensitivity: the same set without its negatives
+        path = out / f"{name}{'_fl' if full_lags else ''}_noneg.npz"
+        if not path.exists():
+            ex = load_examples(get_dataset(name, out, full_lags))
+            pos = ex.take(np.flatnonzero(ex.positive))
+            pos.provenance["command"] = f"benchmarks/bench_learning.py dataset {name} --no-negatives"
+            save_examples(path, pos)
+        return path
     path = out / f"{name}{'_fl' if full_lags else ''}.npz"
     if not path.exists():
         sources, kw = dataset_sources(name)
@@ -123,6 +136,8 @@ def main() -> int:
                     help="example sets from frames where every lag exists")
     ap.add_argument("--paper-taw", action="store_true",
                     help="also TAW with the paper's inference (side by side)")
+    ap.add_argument("--no-negatives", action="store_true",
+                    help="sensitivity only: drop the negatives from the example sets")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,7 +148,7 @@ def main() -> int:
     if "legs" in names and not LEGS.is_dir():
         print(f"[legs] skipped: {LEGS} not found")
         names.remove("legs")
-    paths = {n: get_dataset(n, out, args.full_lags) for n in names}
+    paths = {n: get_dataset(n, out, args.full_lags, args.no_negatives) for n in names}
     for n, p in paths.items():
         ex = load_examples(p)
         c = ex.class_counts()
@@ -157,7 +172,8 @@ def main() -> int:
         spec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=methods,
                               seed=0, config=cfg)
         t0 = time.perf_counter()
-        tag = ("_fl" if args.full_lags else "") + ("_lt" if args.learn_min_psi else "")
+        neg = "_noneg" if args.no_negatives else ""
+        tag = ("_fl" if args.full_lags else "") + neg + ("_lt" if args.learn_min_psi else "")
         recs = run_experiment(spec, out / f"exp_{n}{tag}", workers=args.workers, progress=True)
         wall = time.perf_counter() - t0
         first = {}
@@ -201,7 +217,7 @@ def main() -> int:
         if args.paper_taw and args.learn_min_psi:
             pspec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=("TAW",),
                                    seed=0, config=cfg.replace(learn_min_psi=False))
-            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}",
+            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}{neg}",
                                   workers=args.workers, progress=True)
             prow = summarize(prec, ("TAW",))[0]
             print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
