@@ -78,6 +78,14 @@ class TrackerConfig:
     leg_sigma_along: float = 0.25
     leg_sigma_across: float = 0.25
     max_leg_separation: float = 0.9
+    leg_association: bool = False
+    p_leg: float = 0.8
+    option_pruning: float = 1.0
+    leg_gate_probability: float = 0.999
+    tentative_penalty: float = 0.0
+    leg_spread_along: float = 0.3
+    leg_spread_across: float = 0.15
+    stride_scale: float = 4.0
     motion_model: str = "imm"
     accel_sigma: float = 1.5
     static_sigma: float = 0.05
@@ -110,7 +118,7 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "track_guided_pairing":
+            if f.name in ("track_guided_pairing", "leg_association"):
                 if not isinstance(value, bool):
                     raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not a bool")
                 continue
@@ -132,9 +140,10 @@ class TrackerConfig:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
                                    f"got {getattr(self, name)!r}")
-        for name in ("gate_probability", "p_detect", "hit_probability"):
+        for name in ("gate_probability", "p_detect", "hit_probability", "p_leg",
+                     "leg_gate_probability"):
             v = getattr(self, name)
-            if not 0 < v < 1 and not (name != "gate_probability" and v == 1):
+            if not 0 < v < 1 and not (name in ("p_detect", "hit_probability") and v == 1):
                 raise TrackerError(f"tracker config: field {name!r}: must be in (0, 1), got {v!r}")
         for name in ("confirm_hits", "confirm_window", "max_misses", "max_misses_occluded",
                      "tentative_max_misses", "max_cluster_events"):

@@ -15,6 +15,7 @@ from tracker.association import association_weights, gnn, jpda
 from tracker.config import TrackerConfig
 from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
+from tracker.leg_association import leg_gnn, leg_jpda, leg_options
 from tracker.legs import leg_covariances, person_candidates
 from tracker.motion import predict_many, repair_motions, update_pda_many
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
@@ -43,6 +44,7 @@ class MultiTargetTracker:
         self.config = config or TrackerConfig()
         self._threshold = gate_threshold(self.config.gate_probability)
         self._guide_threshold = gate_threshold(0.99)
+        self._leg_threshold = gate_threshold(self.config.leg_gate_probability)
         self._tracks: list[TrackState] = []
         self._next_id = 1
         self._stamp: float | None = None
@@ -60,6 +62,10 @@ class MultiTargetTracker:
         legs, dt = self._check(measurements, stamp)      # validate at the boundary
         predict_many([t.motion for t in self._tracks], dt)  # predict to this stamp
         repair_motions([t.motion for t in self._tracks])  # one batched SPD test
+        if self.config.leg_association:                  # tracks take 0, 1 or 2 legs
+            self._step_legs(legs, dt, stamp, sensor)
+            self._stamp = stamp
+            return self.tracks()
         candidates = self._candidates(legs)              # legs -> person candidates
         g = self._gate(candidates)                       # Mahalanobis χ² gate
         beta, beta0, assigned = self._associate(g)       # JPDA marginals or GNN pairs
@@ -214,11 +220,14 @@ class MultiTargetTracker:
             record_frame(track, hit, c)
             fuse_votes(track, dt, vm, vs, c)
 
-    def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None) -> None:
+    def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None,
+                occluders: np.ndarray | None = None) -> None:
         c = self.config
         if sensor is not None and self._tracks:
             pos = np.array([t.motion.x[:2] for t in self._tracks])
-            others = np.concatenate([pos.reshape(-1, 2)] + [c_.z.reshape(1, 2) for c_ in candidates])
+            extra = ([occluders.reshape(-1, 2)] if occluders is not None else
+                     [c_.z.reshape(1, 2) for c_ in candidates])
+            others = np.concatenate([pos.reshape(-1, 2)] + extra)
             shadow = occluded(pos, others, sensor, c.occluder_radius)
             for t, s in zip(self._tracks, shadow):
                 t.occluded = bool(s) and t.misses > 0
@@ -252,6 +261,85 @@ class MultiTargetTracker:
             if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance for t in self._tracks):
                 continue
             track = initiate(cand, tuple(legs[i] for i in cand.legs), stamp, self._next_id, c)
+            self._next_id += 1
+            self._tracks.append(track)
+
+    # -- leg-level association ----------------------------------------------------------------
+    def _step_legs(self, legs: list[LegMeasurement], dt: float, stamp: float,
+                   sensor: tuple[float, float] | None) -> None:
+        """Associate legs, not candidates (:mod:`tracker.leg_association`), update, delete and
+        start tracks from the legs no track explains."""
+        c = self.config
+        T, n = len(self._tracks), len(legs)
+        xy = np.array([(m.x, m.y) for m in legs], dtype=np.float64).reshape(n, 2)
+        X = np.array([t.motion.x for t in self._tracks]).reshape(T, 4)
+        P = np.array([t.motion.P[:2, :2] for t in self._tracks]).reshape(T, 2, 2)
+        spread = leg_covariances(X[:, 2:], c.leg_spread_along, c.leg_spread_across)
+        opt = leg_options(xy, X[:, :2], P, spread, c.pair_sigma, c.p_leg, c.clutter_density,
+                          self._leg_threshold, c.max_leg_separation, c.option_pruning,
+                          log_prior=np.array([0.0 if t.confirmed else -c.tentative_penalty
+                                              for t in self._tracks]),
+                          stride_scale=c.stride_scale)
+        if c.association == "gnn":
+            choice = leg_gnn(opt, T, n)
+            beta = np.zeros(opt.size)
+            beta[choice[choice >= 0]] = 1.0
+            beta0 = (choice < 0).astype(float)
+        else:
+            beta, beta0, approx = leg_jpda(opt, T, n, c.max_cluster_events)
+            if approx:
+                self.events.append(f"jpda: {approx} leg cluster(s) approximated by their most "
+                                   "likely options")
+        explained = np.zeros(n)
+        if T:
+            starts = np.searchsorted(opt.track, np.arange(T + 1))
+            counts = np.diff(starts)
+            m = int(counts.max()) if opt.size else 0
+            col = np.arange(opt.size) - starts[opt.track]
+            zs = np.zeros((T, m, 2))
+            Rs = np.broadcast_to(np.eye(2), (T, m, 2, 2)).copy()
+            b = np.zeros((T, m))
+            ll = np.zeros((T, m))
+            zs[opt.track, col] = opt.z
+            Rs[opt.track, col] = opt.R
+            b[opt.track, col] = beta
+            ll[opt.track, col] = opt.loglik
+            b0 = np.where(counts > 0, beta0, 1.0)
+            groups: dict[type, list[int]] = {}
+            for t, track in enumerate(self._tracks):
+                groups.setdefault(type(track.motion), []).append(t)
+            for members in groups.values():
+                update_pda_many([self._tracks[t].motion for t in members], zs[members],
+                                Rs[members], b0[members], b[members], ll[members])
+            repair_motions([t.motion for t in self._tracks])
+            mp = np.array([m_.score if m_.cls == "mp" else 0.0 for m_ in legs] + [0.0])
+            sp = np.array([m_.score if m_.cls == "sp" else 0.0 for m_ in legs] + [0.0])
+            a_, b_ = opt.legs[:, 0], opt.legs[:, 1]  # b_ = -1 → the padding 0 at the end
+            vm = np.bincount(opt.track, beta * (mp[a_] + mp[b_]), minlength=T)
+            vs = np.bincount(opt.track, beta * (sp[a_] + sp[b_]), minlength=T)
+            np.add.at(explained, a_, beta)
+            np.add.at(explained, b_[b_ >= 0], beta[b_ >= 0])
+            hit_all = 1.0 - b0 >= c.hit_probability
+            best = np.full(T, -1)
+            for t in np.flatnonzero(counts):
+                best[t] = starts[t] + int(np.argmax(beta[starts[t]:starts[t + 1]]))
+            for t, track in enumerate(self._tracks):
+                track.stamp = stamp
+                track.flags = []
+                used = opt.legs[best[t]] if hit_all[t] and best[t] >= 0 else ()
+                track.legs = tuple(legs[i] for i in used if i >= 0)
+                record_frame(track, bool(hit_all[t]), c)
+                fuse_votes(track, dt, float(vm[t]), float(vs[t]), c)
+        free = [i for i in range(n) if explained[i] < c.initiation_threshold]
+        candidates = person_candidates([legs[i] for i in free], c.pairing_distance,
+                                       c.pair_sigma, c.lone_sigma)
+        self._delete(candidates, sensor, occluders=xy)
+        for cand in candidates:
+            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance
+                   for t in self._tracks):
+                continue
+            track = initiate(cand, tuple(legs[free[i]] for i in cand.legs), stamp,
+                             self._next_id, c)
             self._next_id += 1
             self._tracks.append(track)
 

@@ -1,0 +1,363 @@
+"""Association at the level of legs: a person track explains 0, 1 or 2 legs (DESIGN §7).
+
+Instead of pairing legs into person candidates first and associating candidates with
+tracks, every track here offers its own *options* — miss, one leg ``i``, or a pair of
+legs ``{i, j}`` — and a joint event gives each track one option with every leg used by
+at most one track (multi-detection JPDA). A wrong pre-pairing can then no longer drag a
+track onto a neighbour's legs: which legs go together is decided jointly with which track
+takes them.
+
+Measurement model of a person at ``c`` (predicted ``N(c; ĉ_t, P_t)``), each of its legs
+detected with probability ``p`` (``p_leg``): legs at ``c ± s/2`` with the stride
+``s ~ N(0, Σ_s)``, ``Σ_s = 4 Σ_leg`` (``Σ_leg`` the leg spread around the centre of
+:func:`tracker.legs.leg_covariances`, longer along a walker's heading), plus a hip noise
+``R_pair`` on the midpoint. The weights of a track's options, likelihood ratios against
+clutter of density λ (legs per m²), are
+
+* miss: ``w_t0 = (1 − p)²``,
+* one leg ``i``: ``w_ti = 2p(1 − p) · N(l_i; ĉ_t, P_t + Σ_leg + R_pair) / λ``,
+* two legs ``{i, j}``: ``w_tij = 2 p² · N(m_ij; ĉ_t, P_t + R_pair) · N(l_i − l_j; 0, Σ_s) / λ²``
+  (``m_ij`` the midpoint; the factor 2: either leg may be the left one),
+
+and ``P(θ) ∝ Π_t w_t,θ(t)`` over the joint events θ (Bar-Shalom, Daum & Huang 2009 Eq. 38
+with more than one measurement per target allowed, as in the multi-detection JPDA of
+Habtemariam et al. 2013). The marginal ``β_to`` of every option is exact inside each
+cluster of tracks that share a gated leg (dynamic programme over the set of taken legs,
+:func:`option_marginals`); a cluster with more joint events than a bound keeps only the
+most likely options of each track (bounded approximation). A track is then updated by the
+PDA update with one pseudo-measurement per option: the leg with covariance
+``Σ_leg + R_pair``, or the midpoint with ``R_pair``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+__all__ = ["LegOptions", "leg_options", "option_marginals", "frontier_width", "leg_jpda",
+           "leg_gnn", "brute_force_marginals"]
+
+_LOG2PI = math.log(2 * math.pi)
+
+
+@dataclass(frozen=True, eq=False)
+class LegOptions:
+    """The options of T tracks over n legs, flattened (K options in all).
+
+    ``track`` (K,) owning track; ``legs`` (K, 2) leg indices (second -1 for a lone leg);
+    ``z`` (K, 2) pseudo-measurement; ``R`` (K, 2, 2) its covariance; ``logw`` (K,) log
+    weight (see the module docstring); ``loglik`` (K,) ``log N(z; ĉ_t, P_t + R)`` (the
+    likelihood under the combined prediction, for the IMM mode update); ``w0`` (T,) miss
+    weights.
+    """
+
+    track: np.ndarray
+    legs: np.ndarray
+    z: np.ndarray
+    R: np.ndarray
+    logw: np.ndarray
+    loglik: np.ndarray
+    w0: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.track)
+
+
+def _mahalanobis(y: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Squared Mahalanobis distance and log-determinant of 2-vectors ``y`` (..., 2) with ``S``."""
+    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
+    det = a * d - b * c
+    y0, y1 = y[..., 0], y[..., 1]
+    return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det, np.log(det)
+
+
+def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
+                leg_spread: np.ndarray, pair_sigma: float, p_leg: float,
+                clutter_density: float, threshold: float, max_separation: float,
+                prune: float = 0.0, log_prior: np.ndarray | None = None,
+                stride_scale: float = 4.0) -> LegOptions:
+    """Every gated option of every track (vectorised over tracks × legs).
+
+    Parameters
+    ----------
+    xy : (n, 2) legs; centres : (T, 2) predicted person positions; covariances : (T, 2, 2)
+    their covariances; leg_spread : (T, 2, 2) ``Σ_leg`` per track; pair_sigma : hip noise
+    (m) of the midpoint; p_leg : detection probability of one leg; clutter_density : λ;
+    threshold : χ²₂ gate of a leg (against ``P_t + Σ_leg + R_pair``); max_separation : two
+    legs further apart are not one person; prune : options weighing less than this
+    fraction of the miss weight are dropped (they change the marginals by less than that
+    fraction, and dropping them splits crowds into smaller clusters).
+    """
+    n, T = len(xy), len(centres)
+    Rp = np.eye(2) * pair_sigma ** 2
+    w0 = np.full(T, (1.0 - p_leg) ** 2)
+    empty = LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
+                       np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
+    if n == 0 or T == 0:
+        return empty
+    R1 = leg_spread + Rp  # (T, 2, 2): a lone leg measures the centre with this
+    S1 = covariances + R1
+    d2, logdet = _mahalanobis(xy[None, :, :] - centres[:, None, :], S1[:, None])  # (T, n)
+    inside = d2 <= threshold
+    ll1 = -0.5 * d2 - 0.5 * logdet - _LOG2PI
+    tt, ii = np.nonzero(inside)
+    log_single = math.log(2 * p_leg * (1 - p_leg)) if p_leg < 1 else -np.inf
+    tracks = [tt]
+    legs = [np.column_stack((ii, np.full(len(ii), -1)))]
+    zs = [xy[ii]]
+    Rs = [R1[tt]]
+    lls = [ll1[tt, ii]]
+    logws = [log_single + ll1[tt, ii] - math.log(clutter_density)]
+    # pairs: both legs gated by the track, at most max_separation apart
+    counts = inside.sum(axis=1)
+    if (counts >= 2).any():
+        dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+        ok = np.triu(dl <= max_separation, 1)
+        pt, pi, pj = np.nonzero(inside[:, :, None] & inside[:, None, :] & ok[None])
+        if len(pt):
+            mid = 0.5 * (xy[pi] + xy[pj])
+            Sm = covariances[pt] + Rp
+            d2m, ldm = _mahalanobis(mid - centres[pt], Sm)
+            llm = -0.5 * d2m - 0.5 * ldm - _LOG2PI
+            d2s, lds = _mahalanobis(xy[pi] - xy[pj], stride_scale * leg_spread[pt])
+            lls_ = -0.5 * d2s - 0.5 * lds - _LOG2PI
+            tracks.append(pt)
+            legs.append(np.column_stack((pi, pj)))
+            zs.append(mid)
+            Rs.append(np.broadcast_to(Rp, (len(pt), 2, 2)))
+            lls.append(llm)
+            logws.append(math.log(2 * p_leg ** 2) + llm + lls_ - 2 * math.log(clutter_density))
+    track = np.concatenate(tracks)
+    logw = np.concatenate(logws)
+    if log_prior is not None:
+        logw = logw + log_prior[track]
+    keep = np.ones(len(track), bool)
+    if prune > 0 and len(track):
+        keep = logw >= math.log(w0[0] * prune)
+    order = np.flatnonzero(keep)[np.argsort(track[keep], kind="stable")]
+    return LegOptions(track[order], np.concatenate(legs)[order].astype(np.intp),
+                      np.concatenate(zs)[order], np.concatenate(Rs)[order],
+                      logw[order], np.concatenate(lls)[order], w0)
+
+
+def _masks(legs: np.ndarray, index: dict[int, int]) -> list[int]:
+    out = []
+    for a, b in legs:
+        m = 1 << index[int(a)]
+        if b >= 0:
+            m |= 1 << index[int(b)]
+        out.append(m)
+    return out
+
+
+def option_marginals(options: list[list[tuple[int, float]]], miss: list[float]
+                     ) -> tuple[list[list[float]], list[float], float]:
+    """Unnormalised marginals of one cluster by a dynamic programme over taken-leg masks.
+
+    ``options[t]`` lists ``(mask, weight)`` of track t (mask: bit set of the legs it
+    takes); ``miss[t]`` its miss weight. With ``A_t`` the legs some track ``≥ t`` can take,
+    ``F_t(S)`` (S ⊆ A_t) sums the partial events of tracks ``< t`` whose taken legs meet
+    ``A_t`` in exactly ``S``, and ``G_t(S)`` the events of tracks ``≥ t`` avoiding ``S``
+    (legs no later track wants are forgotten, which keeps the states few when the tracks
+    come in spatial order):
+    ``β_t0 ∝ Σ_S F_t(S) w_t0 G_{t+1}(S ∩ A_{t+1})``,
+    ``β_to ∝ Σ_{S ∩ o = ∅} F_t(S) w_to G_{t+1}((S ∪ o) ∩ A_{t+1})``.
+    Returns (per-option marginals, per-track miss marginals, total).
+    """
+    t_n = len(options)
+    ahead = [0] * (t_n + 1)  # A_t
+    for t in range(t_n - 1, -1, -1):
+        m = ahead[t + 1]
+        for bit, _ in options[t]:
+            m |= bit
+        ahead[t] = m
+    forward: list[dict[int, float]] = [{0: 1.0}]
+    for t in range(t_n):
+        nxt: dict[int, float] = {}
+        keep = ahead[t + 1]
+        for mask, p in forward[t].items():
+            k = mask & keep
+            nxt[k] = nxt.get(k, 0.0) + p * miss[t]
+            for bit, wt in options[t]:
+                if not mask & bit:
+                    k = (mask | bit) & keep
+                    nxt[k] = nxt.get(k, 0.0) + p * wt
+        forward.append(nxt)
+    backward: list[dict[int, float]] = [{} for _ in range(t_n + 1)]
+
+    def g(t: int, mask: int) -> float:  # mask ⊆ A_t
+        if t == t_n:
+            return 1.0
+        memo = backward[t]
+        v = memo.get(mask)
+        if v is None:
+            keep = ahead[t + 1]
+            v = miss[t] * g(t + 1, mask & keep)
+            for bit, wt in options[t]:
+                if not mask & bit:
+                    v += wt * g(t + 1, (mask | bit) & keep)
+            memo[mask] = v
+        return v
+
+    total = g(0, 0)
+    beta: list[list[float]] = []
+    beta0: list[float] = []
+    for t in range(t_n):
+        b0 = 0.0
+        keep = ahead[t + 1]
+        row = [0.0] * len(options[t])
+        for mask, p in forward[t].items():
+            b0 += p * miss[t] * g(t + 1, mask & keep)
+            for k, (bit, wt) in enumerate(options[t]):
+                if not mask & bit:
+                    row[k] += p * wt * g(t + 1, (mask | bit) & keep)
+        beta.append(row)
+        beta0.append(b0)
+    return beta, beta0, total
+
+
+def frontier_width(masks: list[list[int]]) -> int:
+    """Most legs "open" at once in :func:`option_marginals` (wanted both by a track before
+    and by one at or after some position): the states of a step are at most 2 to that."""
+    ahead, width = 0, 0
+    after = [0] * (len(masks) + 1)
+    for t in range(len(masks) - 1, -1, -1):
+        m = after[t + 1]
+        for bit in masks[t]:
+            m |= bit
+        after[t] = m
+    for t, ms in enumerate(masks):
+        width = max(width, bin(ahead & after[t]).count("1"))
+        for bit in ms:
+            ahead |= bit
+    return width
+
+
+def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, np.ndarray]:
+    """Reference: every joint event of all tracks at once (tests; exponential)."""
+    import itertools
+
+    per = [[-1] + list(np.flatnonzero(opt.track == t)) for t in range(n_tracks)]
+    w = np.exp(opt.logw)
+    beta, beta0, total = np.zeros(opt.size), np.zeros(n_tracks), 0.0
+    for event in itertools.product(*per):
+        used = [int(x) for k in event if k >= 0 for x in opt.legs[k] if x >= 0]
+        if len(used) != len(set(used)):
+            continue
+        p = 1.0
+        for t, k in enumerate(event):
+            p *= opt.w0[t] if k < 0 else w[k]
+        total += p
+        for t, k in enumerate(event):
+            if k < 0:
+                beta0[t] += p
+            else:
+                beta[k] += p
+    return beta / total, beta0 / total
+
+
+def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
+             ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Marginals ``β`` (K,) of every option and ``β₀`` (T,), and the number of clusters
+    approximated: when the dynamic programme of a cluster could have more than
+    ``max_events`` states (2 to the :func:`frontier_width`), each track keeps its most
+    likely options until the bound holds."""
+    T, K = n_tracks, opt.size
+    beta = np.zeros(K)
+    beta0 = np.ones(T)
+    if K == 0:
+        return beta, beta0, 0
+    # per-track scaling keeps the products in range
+    top = np.full(T, -np.inf)
+    np.maximum.at(top, opt.track, opt.logw)
+    log_scale = np.maximum(np.log(opt.w0), top)
+    ws = np.exp(opt.logw - log_scale[opt.track])
+    w0s = np.exp(np.log(opt.w0) - log_scale)
+    # clusters: tracks joined by a shared leg (union-find over tracks and legs)
+    parent = list(range(T + n_legs))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for t, (a, b) in zip(opt.track, opt.legs):
+        for leg in (a, b):
+            if leg >= 0:
+                ra, rb = find(int(t)), find(T + int(leg))
+                if ra != rb:
+                    parent[ra] = rb
+    groups: dict[int, list[int]] = {}
+    for t in range(T):
+        groups.setdefault(find(t), []).append(t)
+    starts = np.searchsorted(opt.track, np.arange(T + 1))
+    approx = 0
+    for ts in groups.values():
+        ks = [list(range(starts[t], starts[t + 1])) for t in ts]
+        if not any(ks):
+            continue
+        if len(ts) == 1:
+            k = ks[0]
+            total = w0s[ts[0]] + ws[k].sum()
+            beta[k] = ws[k] / total
+            beta0[ts[0]] = w0s[ts[0]] / total
+            continue
+        # tracks in order along the cluster's main axis: few legs are "open" at a time
+        centre = np.array([opt.z[k].mean(axis=0) if k else np.zeros(2) for k in ks])
+        spread = centre - centre.mean(axis=0)
+        axis = np.linalg.eigh(spread.T @ spread)[1][:, -1]
+        order = np.argsort(spread @ axis, kind="stable")
+        ts, ks = [ts[i] for i in order], [ks[i] for i in order]
+        legs_here = sorted({int(x) for k in ks for q in k for x in opt.legs[q] if x >= 0})
+        index = {leg: i for i, leg in enumerate(legs_here)}
+        masks = [_masks(opt.legs[k], index) if k else [] for k in ks]
+        if 2.0 ** frontier_width(masks) > max_events:  # bounded: most likely options only
+            approx += 1
+            keep = max(len(k) for k in ks)
+            while keep > 1:
+                keep -= 1
+                top = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
+                if 2.0 ** frontier_width([[m[i] for i in q] for m, q in zip(masks, top)]) \
+                        <= max_events:
+                    break
+            ks = [[k[i] for i in q] for k, q in zip(ks, top)]
+            masks = [[m[i] for i in q] for m, q in zip(masks, top)]
+        options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]
+        b, b0, total = option_marginals(options, [float(w0s[t]) for t in ts])
+        for t, k, row, r0 in zip(ts, ks, b, b0):
+            beta[k] = np.asarray(row) / total
+            beta0[t] = r0 / total
+    return beta, beta0, approx
+
+
+def leg_gnn(opt: LegOptions, n_tracks: int, n_legs: int) -> np.ndarray:
+    """The most probable joint event (two leg slots per track): the option index chosen by
+    each track, or -1 (miss).
+
+    Greedy: options in decreasing order of their gain over the miss, each taken when its
+    track is still free and none of its legs is taken (exact when tracks do not compete).
+    """
+    T = n_tracks
+    choice = np.full(T, -1, dtype=np.intp)
+    if opt.size == 0:
+        return choice
+    gain = opt.logw - np.log(opt.w0[opt.track])
+    order = np.argsort(-gain, kind="stable")
+    taken = np.zeros(n_legs, bool)
+    done = np.zeros(T, bool)
+    for k in order:
+        if gain[k] <= 0:
+            break
+        t = opt.track[k]
+        a, b = opt.legs[k]
+        if done[t] or taken[a] or (b >= 0 and taken[b]):
+            continue
+        choice[t] = k
+        done[t] = True
+        taken[a] = True
+        if b >= 0:
+            taken[b] = True
+    return choice
