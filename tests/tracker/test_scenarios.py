@@ -9,27 +9,31 @@ from .tracker_scenarios import Person, identities, line, run
 from tracker import MultiTargetTracker, TrackerConfig
 
 ASSOC = ["jpda", "gnn"]
+LEVELS = [False, True]  # candidates (pre-paired legs) or legs (tracker.leg_association)
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
-def test_two_people_crossing_keep_their_ids(association):
+def test_two_people_crossing_keep_their_ids(association, leg):
     people = [Person(1, line(-4, 0.0, 1.0, 0.0)), Person(2, line(4, 0.5, -1.0, 0.0), phase=1.0)]
-    hist = run(people, 80, MultiTargetTracker(TrackerConfig(association=association)))
+    hist = run(people, 80, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
     ids = identities(hist)
     assert ids == {1: {1}, 2: {2}}
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
-def test_two_people_crossing_at_an_angle(association):
+def test_two_people_crossing_at_an_angle(association, leg):
     people = [Person(1, line(-3, -3, 0.8, 0.8)), Person(2, line(3, -3.4, -0.8, 0.8), phase=2.0)]
-    hist = run(people, 75, MultiTargetTracker(TrackerConfig(association=association)))
+    hist = run(people, 75, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
     assert identities(hist) == {1: {1}, 2: {2}}
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
-def test_group_of_three_walking_together(association):
+def test_group_of_three_walking_together(association, leg):
     people = [Person(k + 1, line(-4, 0.65 * k, 1.1, 0.0), phase=0.7 * k) for k in range(3)]
-    hist = run(people, 70, MultiTargetTracker(TrackerConfig(association=association)))
+    hist = run(people, 70, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
     assert identities(hist) == {1: {1}, 2: {2}, 3: {3}}
 
 
@@ -42,11 +46,13 @@ def stop_and_go(t: float) -> tuple[float, float, bool]:
     return (t - 5.0, 0.0, True)
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("with_class", [True, False])
-def test_person_who_stops_and_walks_on(with_class):
+def test_person_who_stops_and_walks_on(with_class, leg):
     """moving → static → moving: one id, and the state follows (with the QFTR votes, or
     from the IMM mode probability alone when the detector gives no class)."""
-    hist = run([Person(1, stop_and_go)], 90, MultiTargetTracker(), with_class=with_class)
+    hist = run([Person(1, stop_and_go)], 90, MultiTargetTracker(TrackerConfig(leg_association=leg)),
+               with_class=with_class)
     assert identities(hist) == {1: {1}}
     state = {round(t, 1): tracks[0] for t, _, tracks in hist}
     settle = 0.6 if with_class else 1.2
@@ -58,10 +64,11 @@ def test_person_who_stops_and_walks_on(with_class):
     assert state[8.5].speed > 0.7
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
-def test_static_person_beside_a_moving_one(association):
+def test_static_person_beside_a_moving_one(association, leg):
     people = [Person(1, lambda t: (0.0, 0.8, False)), Person(2, line(-3, 0.0, 1.0, 0.0))]
-    hist = run(people, 60, MultiTargetTracker(TrackerConfig(association=association)),
+    hist = run(people, 60, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)),
                with_class=False)
     assert identities(hist) == {1: {1}, 2: {2}}
     late = [tracks for t, _, tracks in hist if t > 1.5]
@@ -83,15 +90,16 @@ def test_ids_are_never_reused():
     assert hist[-1][2][0].id == 1
 
 
+@pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
 @pytest.mark.parametrize("sensor", [(0.0, 0.0), None])
-def test_person_occluded_for_a_second_keeps_its_id(sensor, association):
+def test_person_occluded_for_a_second_keeps_its_id(sensor, association, leg):
     """A person walks behind a standing one, hidden for 1 s (10 frames, more than
     ``max_misses``): with the sensor position the shadow is known and the track coasts
     through it with the same id; without it the track dies and a new id follows."""
     people = [Person(1, lambda t: (2.0, 0.0, False)),
               Person(2, line(4.0, -3.0, 0.0, 1.0), hidden=lambda t: 2.5 <= t < 3.5)]
-    tracker = MultiTargetTracker(TrackerConfig(association=association))
+    tracker = MultiTargetTracker(TrackerConfig(association=association, leg_association=leg))
     hist = run(people, 60, tracker, sensor=sensor)
     ids = identities(hist)
     assert ids[1] == {1}
