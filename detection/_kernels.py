@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "ChangeLog", "PatchCache", "feature_sums", "scan_front", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+           "ChangeLog", "PatchCache", "candidate_patterns", "feature_sums", "scan_front", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
@@ -423,6 +423,48 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
 
 
 @_jit
+def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0, N, margin,
+                   max_width, min_points, max_points, idmap, ring_flat, NN, slots, W, cur_id,
+                   stamp, cmap, e_cell, e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e,
+                   epoch, counts, head, recent, log_i, log_old, total,
+                   serial, floor):  # pragma: no cover - compiled
+    """:func:`_candidate_cells_py` then :func:`_pnew_maxima_py` on the candidates' cells, in
+    one call: (candidate mask, candidate indices, their n_points, gap and width, the row of
+    every candidate point in the distinct cells, the distinct cells' count, their cache
+    entries, the pending log-odds and their positions)."""
+    cand, ucells, inverse = _candidate_cells_py(xy, beams, offsets, width, x, y, c, s,
+                                                cell_size, i0, j0, N, margin, max_width,
+                                                min_points, max_points, idmap)
+    M = cand.shape[0]
+    nc = 0
+    for m in range(M):
+        if cand[m]:
+            nc += 1
+    cand_idx = np.empty(nc, np.int64)
+    npts = np.empty(nc, np.int64)
+    gap_c = np.empty(nc)
+    width_c = np.empty(nc)
+    q = 0
+    for m in range(M):
+        if cand[m]:
+            cand_idx[q] = m
+            npts[q] = offsets[m + 1] - offsets[m]
+            gap_c[q] = gap[m]
+            width_c[q] = width[m]
+            q += 1
+    u = ucells.shape[0]
+    A = slots.shape[0] - 1
+    pend_val = np.empty(u * (1 + (A + 1) * (W + 1)))
+    pend_pos = np.empty(pend_val.shape[0], np.int64)
+    ent = np.empty(u, np.int64)
+    k = _pnew_maxima_py(ring_flat, NN, N, slots, ucells, W, cur_id, stamp, cmap, e_cell,
+                        e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent,
+                        pend_val, pend_pos, counts, head, recent, log_i, log_old, total,
+                        serial, floor)
+    return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, pend_val[:k], pend_pos[:k]
+
+
+@_jit
 def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, out,
                   avg, lag):  # pragma: no cover - compiled
     """Second half of :func:`pnew_patterns`: store the pending sigmoids ``sig[n:]`` in the
@@ -447,11 +489,8 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         m = n_points[i]
         # the padding first (NaN: points h >= m, lags without a grid), then point by point
         # from its cache entry (contiguous) into the segment's block (W + 1, Λ, H)
-        for w in range(Wp):
-            for a in range(L):
-                lo = m if a < A else 0
-                for h in range(lo, H):
-                    of[pos + (w * L + a) * H + h] = nan
+        for k in range(pos, pos + Wp * L * H):
+            of[k] = nan
         for h in range(m):
             u = inverse[p + h]
             pu = sig[u]
@@ -1053,3 +1092,45 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
     _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, int(cur_id), A, inverse, n_points,
                   int(window), out, avg, lag)
     return out, avg, lag
+
+
+def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray,
+                       width: np.ndarray, gap: np.ndarray, pose: tuple[float, float, float],
+                       margin: int, max_width: float, min_points: int, max_points: int,
+                       idmap: np.ndarray, windows: int, window: int):
+    """The numba engine's steps 4–5 of the detector in two compiled calls (numpy's sigmoid in
+    between): the coarse size prefilter (:func:`candidate_cells`) and the patterns and
+    summaries of the candidates (:func:`pnew_patterns`) on the grids
+    (:class:`detection.grid.OccupancyGrids`, numba engine, at least one scan added).
+    Returns (candidate mask, candidate indices, n_points, gap, width, patterns, average_pnew,
+    t_pnew) of the candidates."""
+    from detection.grid import sigmoid
+    x, y, th = pose
+    ring = grids.ring
+    S, N, _ = ring.shape
+    W = int(windows)
+    cache = grids.patch_cache(W, beams.shape[0])
+    cache.calls += 1
+    log = grids.change_log
+    stamp = grids.stamps
+    cur_id = grids.grid_id
+    slots = grids.slots()
+    A = slots.shape[0] - 1
+    log.refresh(stamp, cur_id)
+    i0, j0 = grids.origin
+    cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, pend_val, pend_pos = _pnew_front_py(
+        xy, beams, offsets, width, gap, float(x), float(y), math.cos(th), math.sin(th),
+        float(grids.cell_size), int(i0), int(j0), N, int(margin), float(max_width),
+        int(min_points), int(max_points), idmap, ring.reshape(-1), N * N, slots, W, cur_id,
+        stamp, cache.cmap, cache.e_cell, cache.e_epoch, cache.e_used, cache.calls, cache.e_lo,
+        cache.e_hi, cache.e_vals, cache.next_e, grids.epoch, cache.counts, log.head, log.recent,
+        log.log_i, log.log_old, int(log.state[0]), int(log.state[1]), log.floor(cur_id, A))
+    m = cand_idx.shape[0]
+    H = int(npts.max()) if m else 0
+    out = np.empty((m, W + 1, grids.lags, H))
+    avg = np.full(m, np.nan)
+    lag = np.full(m, np.nan)
+    if m:
+        _pnew_fill_py(sigmoid(pend_val), u, pend_pos, cache.e_vals, ent, cur_id, A, inverse,
+                      npts, int(window), out, avg, lag)
+    return cand, cand_idx, npts, gap_c, width_c, out, avg, lag

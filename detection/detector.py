@@ -31,7 +31,7 @@ from detection.features import SegmentFeatures, segment_features
 from detection.grid import OccupancyGrids
 from detection.patterns import SegmentBatch
 from detection import _kernels
-from detection.pnew import patterns_and_summary, pnew_summary, segment_patterns
+from detection.pnew import pnew_summary, segment_patterns
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
@@ -197,14 +197,11 @@ class PeopleDetector:
         if self.engine == "numba":
             if self._idmap is None:
                 self._idmap = np.full(self.grids.n_cells ** 2, -1, np.int32)
-            cand, ucells, inverse = _kernels.candidate_cells(
-                scan.xy, segs.beams, segs.offsets, feats.width, pose, self.grids.cell_size,
-                self.grids.origin, self.grids.n_cells, c.windows, c.candidate_max_width,
-                c.candidate_min_points, c.candidate_max_points, self._idmap)
-            cand_idx = np.flatnonzero(cand).astype(np.int64)
-            pnew, avg, lag = patterns_and_summary(self.grids, ucells, inverse,
-                                                  feats.n_points[cand_idx], c.windows,
-                                                  c.default_window)
+            cand, cand_idx, n_cand, gap_c, width_c, pnew, avg, lag = _kernels.candidate_patterns(
+                self.grids, scan.xy, segs.beams, segs.offsets, feats.width, feats.gap, pose,
+                c.windows, c.candidate_max_width, c.candidate_min_points,
+                c.candidate_max_points, self._idmap, c.windows, c.default_window)
+            batch = CandidateBatch(gap_c, n_cand, width_c, pnew, cand_idx)
         else:
             point_world = (transform_points(pose, scan.xy[segs.beams]) if len(segs)
                            else np.zeros((0, 2)))
@@ -220,8 +217,8 @@ class PeopleDetector:
             pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx],
                                     c.windows)
             avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
-        batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
-                               feats.width[cand_idx], pnew, cand_idx)
+            batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
+                                   feats.width[cand_idx], pnew, cand_idx)
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)
