@@ -35,8 +35,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-__all__ = ["LegOptions", "leg_options", "option_marginals", "frontier_width", "leg_jpda",
-           "leg_gnn", "brute_force_marginals"]
+__all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
+           "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
 _LOG2PI = math.log(2 * math.pi)
 
@@ -258,25 +258,18 @@ def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, n
     return beta / total, beta0 / total
 
 
-def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
-             ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Marginals ``β`` (K,) of every option and ``β₀`` (T,), and the number of clusters
-    approximated: when the dynamic programme of a cluster could have more than
-    ``max_events`` states (2 to the :func:`frontier_width`), each track keeps its most
-    likely options until the bound holds."""
-    T, K = n_tracks, opt.size
-    beta = np.zeros(K)
-    beta0 = np.ones(T)
-    if K == 0:
-        return beta, beta0, 0
-    # per-track scaling keeps the products in range
+def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
+    """The clusters of tracks sharing a gated leg, ready for the dynamic programmes:
+    ``(tracks, option indices per track, (mask, scaled weight) lists, scaled miss weights)``
+    for clusters of two or more tracks, the tracks alone, the scaled weights, and how many
+    clusters were bounded (see :func:`leg_jpda`)."""
+    T = n_tracks
     top = np.full(T, -np.inf)
     np.maximum.at(top, opt.track, opt.logw)
-    log_scale = np.maximum(np.log(opt.w0), top)
+    log_scale = np.maximum(np.log(opt.w0), top)  # per-track scaling keeps products in range
     ws = np.exp(opt.logw - log_scale[opt.track])
     w0s = np.exp(np.log(opt.w0) - log_scale)
-    # clusters: tracks joined by a shared leg (union-find over tracks and legs)
-    parent = list(range(T + n_legs))
+    parent = list(range(T + n_legs))  # union-find over tracks and legs
 
     def find(a: int) -> int:
         while parent[a] != a:
@@ -294,16 +287,13 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
     for t in range(T):
         groups.setdefault(find(t), []).append(t)
     starts = np.searchsorted(opt.track, np.arange(T + 1))
-    approx = 0
+    shared, alone, approx = [], [], 0
     for ts in groups.values():
         ks = [list(range(starts[t], starts[t + 1])) for t in ts]
         if not any(ks):
             continue
         if len(ts) == 1:
-            k = ks[0]
-            total = w0s[ts[0]] + ws[k].sum()
-            beta[k] = ws[k] / total
-            beta0[ts[0]] = w0s[ts[0]] / total
+            alone.append((ts[0], ks[0]))
             continue
         # tracks in order along the cluster's main axis: few legs are "open" at a time
         centre = np.array([opt.z[k].mean(axis=0) if k else np.zeros(2) for k in ks])
@@ -317,47 +307,93 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
         if 2.0 ** frontier_width(masks) > max_events:  # bounded: most likely options only
             approx += 1
             keep = max(len(k) for k in ks)
+            top_k: list = [list(range(len(k))) for k in ks]
             while keep > 1:
                 keep -= 1
-                top = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
-                if 2.0 ** frontier_width([[m[i] for i in q] for m, q in zip(masks, top)]) \
+                top_k = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
+                if 2.0 ** frontier_width([[m[i] for i in q] for m, q in zip(masks, top_k)]) \
                         <= max_events:
                     break
-            ks = [[k[i] for i in q] for k, q in zip(ks, top)]
-            masks = [[m[i] for i in q] for m, q in zip(masks, top)]
+            ks = [[k[i] for i in q] for k, q in zip(ks, top_k)]
+            masks = [[m[i] for i in q] for m, q in zip(masks, top_k)]
         options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]
-        b, b0, total = option_marginals(options, [float(w0s[t]) for t in ts])
+        shared.append((ts, ks, options, [float(w0s[t]) for t in ts]))
+    return shared, alone, ws, w0s, approx
+
+
+def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
+             ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Marginals ``β`` (K,) of every option and ``β₀`` (T,), and the number of clusters
+    approximated: when the dynamic programme of a cluster could have more than
+    ``max_events`` states (2 to the :func:`frontier_width`), each track keeps its most
+    likely options until the bound holds."""
+    beta = np.zeros(opt.size)
+    beta0 = np.ones(n_tracks)
+    if opt.size == 0:
+        return beta, beta0, 0
+    shared, alone, ws, w0s, approx = _clusters(opt, n_tracks, n_legs, max_events)
+    for t, k in alone:
+        total = w0s[t] + ws[k].sum()
+        beta[k] = ws[k] / total
+        beta0[t] = w0s[t] / total
+    for ts, ks, options, miss in shared:
+        b, b0, total = option_marginals(options, miss)
         for t, k, row, r0 in zip(ts, ks, b, b0):
             beta[k] = np.asarray(row) / total
             beta0[t] = r0 / total
     return beta, beta0, approx
 
 
-def leg_gnn(opt: LegOptions, n_tracks: int, n_legs: int) -> np.ndarray:
-    """The most probable joint event (two leg slots per track): the option index chosen by
-    each track, or -1 (miss).
+def option_map(options: list[list[tuple[int, float]]], miss: list[float]) -> list[int]:
+    """The most probable joint event of one cluster: the option index of each track (-1:
+    miss), by the dynamic programme of :func:`option_marginals` with max for sum."""
+    t_n = len(options)
+    ahead = [0] * (t_n + 1)
+    for t in range(t_n - 1, -1, -1):
+        m = ahead[t + 1]
+        for bit, _ in options[t]:
+            m |= bit
+        ahead[t] = m
+    layer: dict[int, float] = {0: 0.0}  # log probability of the best partial event
+    back: list[dict[int, tuple[int, int]]] = []
+    for t in range(t_n):
+        nxt: dict[int, float] = {}
+        ptr: dict[int, tuple[int, int]] = {}
+        keep = ahead[t + 1]
+        for mask, v in layer.items():
+            cands = [(-1, 0, miss[t])] + [(k, bit, wt) for k, (bit, wt) in enumerate(options[t])
+                                          if not mask & bit]
+            for k, bit, wt in cands:
+                if wt <= 0:
+                    continue
+                key = (mask | bit) & keep
+                val = v + math.log(wt)
+                if key not in nxt or val > nxt[key]:
+                    nxt[key] = val
+                    ptr[key] = (mask, k)
+        back.append(ptr)
+        layer = nxt
+    choice = [-1] * t_n
+    mask = max(layer, key=layer.__getitem__)
+    for t in range(t_n - 1, -1, -1):
+        mask, choice[t] = back[t][mask]
+    return choice
 
-    Greedy: options in decreasing order of their gain over the miss, each taken when its
-    track is still free and none of its legs is taken (exact when tracks do not compete).
-    """
-    T = n_tracks
-    choice = np.full(T, -1, dtype=np.intp)
+
+def leg_gnn(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000) -> np.ndarray:
+    """Global nearest neighbour with two leg slots per track: the most probable joint event
+    (:func:`option_map` per cluster; a cluster past the bound of :func:`leg_jpda` keeps its
+    tracks' likeliest options). Returns the option index chosen by each track, or -1."""
+    choice = np.full(n_tracks, -1, dtype=np.intp)
     if opt.size == 0:
         return choice
-    gain = opt.logw - np.log(opt.w0[opt.track])
-    order = np.argsort(-gain, kind="stable")
-    taken = np.zeros(n_legs, bool)
-    done = np.zeros(T, bool)
-    for k in order:
-        if gain[k] <= 0:
-            break
-        t = opt.track[k]
-        a, b = opt.legs[k]
-        if done[t] or taken[a] or (b >= 0 and taken[b]):
-            continue
-        choice[t] = k
-        done[t] = True
-        taken[a] = True
-        if b >= 0:
-            taken[b] = True
+    shared, alone, ws, w0s, _ = _clusters(opt, n_tracks, n_legs, max_events)
+    for t, k in alone:
+        best = int(np.argmax(ws[k]))
+        if ws[k][best] > w0s[t]:
+            choice[t] = k[best]
+    for ts, ks, options, miss in shared:
+        for t, k, c in zip(ts, ks, option_map(options, miss)):
+            if c >= 0:
+                choice[t] = k[c]
     return choice

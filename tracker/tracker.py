@@ -281,7 +281,7 @@ class MultiTargetTracker:
                                               for t in self._tracks]),
                           stride_scale=c.stride_scale)
         if c.association == "gnn":
-            choice = leg_gnn(opt, T, n)
+            choice = leg_gnn(opt, T, n, c.max_cluster_events)
             beta = np.zeros(opt.size)
             beta[choice[choice >= 0]] = 1.0
             beta0 = (choice < 0).astype(float)

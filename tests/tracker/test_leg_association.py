@@ -120,12 +120,29 @@ def test_large_cluster_is_bounded_and_still_a_distribution():
     assert np.all(beta >= 0) and np.all(beta0 >= 0)
 
 
-def test_leg_gnn_takes_each_leg_once():
+def test_leg_gnn_is_the_most_probable_joint_event():
+    """GNN with two leg slots per track: each leg used once, and no joint event of the
+    brute-force enumeration is more probable."""
+    import itertools
+
     rng = np.random.default_rng(5)
-    for _ in range(20):
+    for _ in range(25):
         T, n = int(rng.integers(1, 5)), int(rng.integers(0, 7))
         opt = options_of(rng, T, n)
+        if opt.size > 30:
+            continue
         choice = leg_gnn(opt, T, n)
         used = [int(x) for k in choice if k >= 0 for x in opt.legs[k] if x >= 0]
         assert len(used) == len(set(used))
         assert all(k < 0 or opt.track[k] == t for t, k in enumerate(choice))
+
+        def logp(event):
+            return sum(math.log(opt.w0[t]) if k < 0 else opt.logw[k] for t, k in enumerate(event))
+
+        best = -np.inf
+        per = [[-1] + list(np.flatnonzero(opt.track == t)) for t in range(T)]
+        for event in itertools.product(*per):
+            legs = [int(x) for k in event if k >= 0 for x in opt.legs[k] if x >= 0]
+            if len(legs) == len(set(legs)):
+                best = max(best, logp(event))
+        assert logp(choice) == pytest.approx(best, abs=1e-9)
