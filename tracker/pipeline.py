@@ -37,7 +37,7 @@ from typing import Any, Callable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, compose_poses, invert_pose, transform_points
+from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
@@ -292,6 +292,75 @@ class _TrackingWorker:
         return replies
 
 
+def _odometry_main(conn: Any, config: Config) -> None:
+    """The loop of the odometry process (``pipeline.workers = 3``): ``(frame, legs)`` →
+    ``("ok", (pose, flags))``, where ``legs`` are the world leg positions detected two frames
+    before (``mask_lag = 2``; ignored for the first two frames after a reset, as in one
+    process). ``None`` = stop. A :class:`QftrackError` goes back as ``("error", exc)``."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    pipeline = Pipeline(config, detect=False)
+    since_reset = 0
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            break
+        frame, legs = msg
+        try:
+            if "gap" in frame.flags:
+                pipeline._reset_front()
+                since_reset = 0
+            pipeline._exclude_xy = legs if since_reset >= 2 else np.zeros((0, 2))
+            since_reset += 1
+            conn.send(("ok", pipeline.register(frame)))
+        except QftrackError as exc:
+            conn.send(("error", exc))
+    conn.close()
+
+
+class _OdometryWorker:
+    """Stage 1 in a third process: :meth:`submit` frame k (of its truth only the robot pose)
+    with the legs of frame k - 2, then :meth:`result` gives the poses in order."""
+
+    def __init__(self, config: Config) -> None:
+        import multiprocessing as mp
+
+        methods = mp.get_all_start_methods()
+        ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_odometry_main, args=(child, config), daemon=True,
+                                 name="qftrack-odometry")
+        self._proc.start()
+        child.close()
+
+    def submit(self, frame: Frame, legs: np.ndarray) -> None:
+        t = frame.truth
+        if t is not None:  # the odometry reads only the true robot pose (anchor, truth mode)
+            frame = dataclasses.replace(frame, truth=FrameTruth(frame=t.frame, robot_pose=t.robot_pose))
+        self._conn.send((frame, legs))
+
+    def result(self) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
+            raise PipelineError("the odometry process ended unexpectedly") from None
+        if kind == "error":
+            raise value
+        return value
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(timeout=60)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+        self._conn.close()
+
+
 @dataclass
 class _Front:
     """What stages 1–2 produced for one frame (before tracking)."""
@@ -319,7 +388,7 @@ class Pipeline:
     second process, one frame behind (the same results, frame for frame).
     """
 
-    def __init__(self, config: Config | None = None) -> None:
+    def __init__(self, config: Config | None = None, *, detect: bool = True) -> None:
         from detection import DetectionConfig, PeopleDetector
         from odometry import LaserOdometry, OdometryConfig
         from tracker.config import TrackerConfig
@@ -334,7 +403,7 @@ class Pipeline:
             config.sections["tracker"] = trk_cfg
         self.rules_path: Path | None = None
         classifier = None
-        if p.detector == "qftr":
+        if p.detector == "qftr" and detect:
             from detection.cli import load_classifier
 
             classifier, used = load_classifier(p.rules or None, det_cfg)
@@ -343,8 +412,9 @@ class Pipeline:
         self.detector = PeopleDetector(det_cfg, classifier)
         self.tracking = TrackingStage(trk_cfg, p)
         self.tracker = self.tracking.tracker
-        self._exclude_xy = np.zeros((0, 2))  # world leg positions of the previous frame
-        self._mask_radius = 0.35
+        self._exclude_xy = np.zeros((0, 2))  # world leg positions masked in the frame registered next
+        self._legs: deque[np.ndarray] = deque(maxlen=config.pipeline.mask_lag)  # of the last frames
+        self._mask_radius = config.pipeline.mask_radius
         self._last_pose: tuple[float, float, float] | None = None
         self._last_odom: tuple[float, float, float] | None = None
         self._align: tuple[float, float, float] | None = None  # truth world -> estimated world
@@ -361,17 +431,30 @@ class Pipeline:
     def front(self, frame: Frame) -> _Front:
         """Stages 1 and 2 of :meth:`step`: odometry and detection (a ``gap`` frame resets
         them; the caller resets the tracking stage)."""
+        if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
+            self._reset_front()
+        # 1. odometry, people of ``mask_lag`` frames before masked out of the registration
+        legs = self._legs
+        self._exclude_xy = legs[0] if len(legs) == legs.maxlen else np.zeros((0, 2))
+        pose, flags = self.register(frame)
+        # 2. detection
+        return self.detect(frame, pose, flags)
+
+    def register(self, frame: Frame) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+        """Stage 1: the robot pose of ``frame``, the legs ``_exclude_xy`` masked out."""
+        exclude = self._exclude_mask(frame) if self.config.pipeline.mask_people else None
+        result = self.odometry.register(frame, exclude=exclude)
+        pose = (float(result.pose[0]), float(result.pose[1]), float(result.pose[2]))
+        self._last_pose, self._last_odom = pose, frame.odometry
+        return pose, tuple(result.flags)
+
+    def detect(self, frame: Frame, pose: tuple[float, float, float], flags: tuple[str, ...]) -> _Front:
+        """Stage 2: grids, segments, P_new, QFTR classes (or the oracle's legs), the legs for
+        the tracker and the pool of track-aided leg candidates."""
         from tracker.oracle import truth_legs
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
-        if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
-            self._reset_front()
-        # 1. odometry, people of the previous frame masked out of the registration
-        exclude = self._exclude_mask(frame) if p.mask_people else None
-        result = self.odometry.register(frame, exclude=exclude)
-        pose = (float(result.pose[0]), float(result.pose[1]), float(result.pose[2]))
-        # 2. detection: grids, segments, P_new, QFTR classes
         detections = self.detector.detect(frame, pose)
         pool: list[Any] = []
         if p.detector == "truth":
@@ -392,10 +475,9 @@ class Pipeline:
                         for s in detections.segments
                         if s.is_candidate and s.pred_class not in ("mp", "sp")
                         and s.average_pnew >= p.aid_min_pnew]
-        # the legs the detector found (not the track-aided ones) are masked in the next frame
-        self._exclude_xy = np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2)
-        self._last_pose, self._last_odom = pose, frame.odometry
-        return _Front(frame, pose, tuple(result.flags), detections, measurements, pool)
+        # the legs the detector found (not the track-aided ones) are masked mask_lag frames later
+        self._legs.append(np.array([(m.x, m.y) for m in measurements], dtype=np.float64).reshape(-1, 2))
+        return _Front(frame, pose, flags, detections, measurements, pool)
 
     def reset(self) -> None:
         """Forget the map of the registration, the grids, the tracks (ids keep counting) and the
@@ -407,6 +489,7 @@ class Pipeline:
         self.odometry.reset()
         self.detector.reset()
         self._exclude_xy = np.zeros((0, 2))
+        self._legs.clear()
         self._last_pose = self._last_odom = None
 
     def _truth_world_to_estimate(self, frame: Frame, pose: tuple[float, float, float],
@@ -552,8 +635,11 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     ``on_frame`` sees every :class:`FrameResult` (plots, animations).
 
     With ``config.pipeline.workers = 2`` the tracking stage runs in a second process, one frame
-    behind odometry + detection (two cores busy; the same results). Outputs are written, the
-    evaluator fed and ``on_frame`` called in frame order once a frame is tracked.
+    behind odometry + detection (two cores busy; the same results); that process writes the
+    CSV outputs. With ``workers = 3`` the odometry runs in a third process too, registering
+    frame k while this process detects frame k - 1 (``mask_lag = 2``: frame k's people mask is
+    made of the legs of frame k - 2; the same results as one process with ``mask_lag = 2``).
+    The evaluator is fed and ``on_frame`` called in frame order once a frame is tracked.
     """
     from tracker.evaluation import StreamingEvaluator
 
@@ -596,28 +682,49 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
         if on_frame is not None and call:
             on_frame(r)
 
+    odometry = _OdometryWorker(config) if config.pipeline.workers > 2 else None
+    registering: deque[Frame] = deque()  # sent to the odometry process, pose not taken yet
+
+    def track(f: _Front) -> None:
+        worker.submit(f, reply)
+        if not reply:
+            if bar is not None:
+                bar.update(1)
+            return
+        pending.append(f)
+        if len(pending) > 1:  # frame k is tracked while frame k + 1 is detected
+            finish(worker.result(pending.popleft()))
+
+    def detect_next() -> _Front:
+        frame = registering.popleft()
+        pose, flags = odometry.result()
+        if "gap" in frame.flags:
+            pipeline._reset_front()
+        return pipeline.detect(frame, pose, flags)
+
     try:
         for k, frame in enumerate(run):
             if max_frames is not None and k >= max_frames:
                 break
             if worker is None:
                 finish(pipeline.step(frame))
-                continue
-            f = pipeline.front(frame)
-            worker.submit(f, reply)
-            if not reply:
-                if bar is not None:
-                    bar.update(1)
-                continue
-            pending.append(f)
-            if len(pending) > 1:  # frame k is tracked while frame k + 1 is detected
-                finish(worker.result(pending.popleft()))
+            elif odometry is None:
+                track(pipeline.front(frame))
+            else:  # frame k is registered while frame k - 1 is detected: mask the legs of k - 2
+                odometry.submit(frame, pipeline._legs[-1] if pipeline._legs else np.zeros((0, 2)))
+                registering.append(frame)
+                if len(registering) > 1:
+                    track(detect_next())
+        while registering:
+            track(detect_next())
         while pending:
             finish(worker.result(pending.popleft()))
     except KeyboardInterrupt:
         interrupted = True
         raise
     finally:
+        if odometry is not None:  # frames still being registered are dropped
+            odometry.close()
         if worker is not None:  # the worker writes every frame submitted, then stops
             for value in worker.close():
                 if pending:  # tracked after an interruption: evaluated, not shown

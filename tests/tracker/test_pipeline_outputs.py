@@ -147,6 +147,7 @@ def test_the_people_mask_is_every_valid_beam_near_a_previous_leg():
     pipe = Pipeline(_config(odometry="wheel"))
     masked = 0
     for frame in simulate("hall", seed=35, duration=3):
+        pipe._exclude_xy = pipe._legs[0] if pipe._legs else np.zeros((0, 2))  # what step() masks
         got = pipe._exclude_mask(frame)
         legs, predicted = pipe._exclude_xy, pipe._predict(frame)
         scan = frame.merged()
@@ -162,3 +163,60 @@ def test_the_people_mask_is_every_valid_beam_near_a_previous_leg():
             assert got is None
         pipe.step(frame)
     assert masked > 20
+
+
+@pytest.mark.parametrize("truth", [False, True])
+def test_three_processes_give_the_one_process_outputs_with_mask_lag_2(tmp_path, truth):
+    """workers = 3 registers frame k while frame k - 1 is detected; with mask_lag = 2 (frame
+    k's mask from the legs of frame k - 2) one process gives the same bytes."""
+    run = simulate("hall", seed=36, duration=5)
+    if not truth:
+        run = _NoTruth(run)
+    outs = []
+    for workers in (1, 3):
+        out = tmp_path / f"w{workers}"
+        outs.append((out, run_pipeline(run, out, _config(workers=workers, mask_lag=2))))
+    (one, s1), (three, s3) = outs
+    assert s1.frames == s3.frames == 51
+    for name in ("tracks.csv", "poses.csv", "segments.csv"):
+        assert _read(one / name) == _read(three / name), name
+    if truth:
+        assert s1.metrics == s3.metrics
+    # the mask lag changes the registration: lag 1 gives other poses
+    lag1 = tmp_path / "lag1"
+    run_pipeline(run, lag1, _config(workers=1))
+    assert _read(lag1 / "poses.csv") != _read(one / "poses.csv")
+
+
+def test_three_processes_after_a_gap_and_with_on_frame(tmp_path):
+    """A gap resets every stage in every process; on_frame sees the frames in order."""
+    import dataclasses
+
+    frames = list(simulate("hall", seed=37, duration=3))
+    frames[12] = dataclasses.replace(frames[12], flags=frames[12].flags + ("gap",))
+
+    class Run:
+        path, info = "sim:gap", dataclasses.replace(simulate("hall", seed=37, duration=3).info,
+                                                    has_truth=False)
+
+        def __iter__(self):
+            return iter(frames)
+
+    seen = {1: [], 3: []}
+    for workers in (1, 3):
+        run_pipeline(Run(), tmp_path / f"w{workers}", _config(workers=workers, mask_lag=2),
+                     on_frame=lambda r, w=workers: seen[w].append((r.frame.index, r.pose)))
+    assert seen[1] == seen[3] and [i for i, _ in seen[3]] == list(range(31))
+    for name in ("tracks.csv", "poses.csv", "segments.csv"):
+        assert _read(tmp_path / "w1" / name) == _read(tmp_path / "w3" / name), name
+
+
+def test_track_cli_with_three_workers_sets_the_mask_lag(tmp_path):
+    from tracker.cli import main
+    from tracker.settings import load_config
+
+    out = tmp_path / "w3"
+    assert main(["track", "--out", str(out), "--max-frames", "12", "--workers", "3", "--quiet"]) == 0
+    c = load_config(out / "config.toml").pipeline
+    assert (c.workers, c.mask_lag, c.mask_radius) == (3, 2, 0.5)
+    assert len((out / "poses.csv").read_text().splitlines()) == 13

@@ -53,7 +53,10 @@ def test_the_pipeline_uses_its_tracker_defaults_unless_the_table_says_otherwise(
 
 
 @pytest.mark.parametrize("field, value, message", [
-    ("workers", 3, "workers must be 1 or 2"),
+    ("workers", 4, "workers must be 1, 2 or 3"),
+    ("workers", 3, "needs pipeline.mask_lag = 2"),
+    ("mask_lag", 3, "mask_lag must be 1 or 2"),
+    ("mask_radius", 0.0, "mask_radius must be a positive number"),
     ("aid_radius", -1.0, "aid_radius must be a number"),
     ("aid_min_pnew", 1.5, "aid_min_pnew must be a number"),
 ])
