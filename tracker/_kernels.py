@@ -6,17 +6,20 @@ marginals — the definition of :func:`tracker.association.jpda_exact`, without 
 overhead per event. :func:`pda_many` is :func:`tracker.motion._pda` (the numpy reference)
 in loops: the Kalman posterior of every measurement (Joseph form), their mixture with the
 prior reduced to its first two moments, the log-likelihoods. ``HAVE_NUMBA`` says whether numba imports; without it the caller uses
-its pure-Python dynamic programme (same numbers). Compiled on first use, cached on disk.
+its pure-Python dynamic programme (same numbers). :func:`option_marginals_kernel` is the
+leg-level JPDA's frontier dynamic programme (:mod:`tracker.leg_association`). Compiled on
+first use, cached on disk.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many"]
+__all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel"]
 
 try:
-    from numba import njit
+    from numba import njit, types
+    from numba.typed import Dict, List
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is a dependency, the fallback is for safety
     HAVE_NUMBA = False
@@ -135,9 +138,63 @@ def _pda_many(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
     return x_post, P_post, loglik
 
 
+def _option_marginals(start: np.ndarray, mask: np.ndarray, w: np.ndarray, miss: np.ndarray,
+                      ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`tracker.leg_association.option_marginals` (the frontier dynamic programme over
+    taken-leg masks) with flat arrays: the options of track t are ``start[t]:start[t+1]``
+    with leg bit masks ``mask`` and weights ``w``; ``ahead[t]`` the legs tracks ≥ t want.
+    The backward sums ``G_{t+1}`` are needed only at the states of the forward layer
+    ``t + 1``, so they are computed layer by layer on those keys."""
+    T = len(miss)
+    layers = List()
+    first = Dict.empty(key_type=types.int64, value_type=types.float64)
+    first[0] = 1.0
+    layers.append(first)
+    for t in range(T):
+        keep = ahead[t + 1]
+        nxt = Dict.empty(key_type=types.int64, value_type=types.float64)
+        for m, p in layers[t].items():
+            k = m & keep
+            nxt[k] = nxt.get(k, 0.0) + p * miss[t]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    k = (m | mask[o]) & keep
+                    nxt[k] = nxt.get(k, 0.0) + p * w[o]
+        layers.append(nxt)
+    back = List()
+    for t in range(T + 1):
+        back.append(Dict.empty(key_type=types.int64, value_type=types.float64))
+    for m in layers[T].keys():
+        back[T][m] = 1.0
+    for t in range(T - 1, -1, -1):
+        keep = ahead[t + 1]
+        g_next = back[t + 1]
+        g = back[t]
+        for m in layers[t].keys():
+            v = miss[t] * g_next[m & keep]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    v += w[o] * g_next[(m | mask[o]) & keep]
+            g[m] = v
+    total = back[0][0]
+    beta = np.zeros(len(w))
+    beta0 = np.zeros(T)
+    for t in range(T):
+        keep = ahead[t + 1]
+        g_next = back[t + 1]
+        for m, p in layers[t].items():
+            beta0[t] += p * miss[t] * g_next[m & keep]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    beta[o] += p * w[o] * g_next[(m | mask[o]) & keep]
+    return beta, beta0, total
+
+
 if HAVE_NUMBA:
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
+    option_marginals_kernel = njit(cache=True)(_option_marginals)
 else:  # pragma: no cover
     joint_event_marginals = _joint_event_marginals
     pda_many = None
+    option_marginals_kernel = None

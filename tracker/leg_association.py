@@ -35,6 +35,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from tracker._kernels import HAVE_NUMBA, option_marginals_kernel
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
@@ -337,11 +339,33 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
         beta[k] = ws[k] / total
         beta0[t] = w0s[t] / total
     for ts, ks, options, miss in shared:
-        b, b0, total = option_marginals(options, miss)
+        b, b0, total = _marginals(options, miss)
         for t, k, row, r0 in zip(ts, ks, b, b0):
             beta[k] = np.asarray(row) / total
             beta0[t] = r0 / total
     return beta, beta0, approx
+
+
+def _marginals(options: list[list[tuple[int, float]]], miss: list[float]
+               ) -> tuple[list, list, float]:
+    """:func:`option_marginals` by the numba kernel when numba is there (same numbers);
+    clusters of more than 63 legs (never in practice) stay in Python."""
+    top = max((bit for ops in options for bit, _ in ops), default=0)
+    if not HAVE_NUMBA or top.bit_length() > 62:
+        return option_marginals(options, miss)
+    counts = [len(ops) for ops in options]
+    start = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+    mask = np.array([bit for ops in options for bit, _ in ops], dtype=np.int64)
+    w = np.array([wt for ops in options for _, wt in ops], dtype=np.float64)
+    ahead = np.zeros(len(options) + 1, dtype=np.int64)
+    for t in range(len(options) - 1, -1, -1):
+        m = int(ahead[t + 1])
+        for bit, _ in options[t]:
+            m |= bit
+        ahead[t] = m
+    b, b0, total = option_marginals_kernel(start, mask, w, np.asarray(miss, dtype=np.float64),
+                                           ahead)
+    return [b[start[t]:start[t + 1]] for t in range(len(options))], list(b0), float(total)
 
 
 def option_map(options: list[list[tuple[int, float]]], miss: list[float]) -> list[int]:

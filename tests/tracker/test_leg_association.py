@@ -146,3 +146,29 @@ def test_leg_gnn_is_the_most_probable_joint_event():
             if len(legs) == len(set(legs)):
                 best = max(best, logp(event))
         assert logp(choice) == pytest.approx(best, abs=1e-9)
+
+
+def test_numba_kernel_equals_the_python_programme():
+    from tracker._kernels import HAVE_NUMBA
+    from tracker.leg_association import _marginals
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        T = int(rng.integers(2, 7))
+        n = int(rng.integers(2, 12))
+        options = []
+        for _t in range(T):
+            legs = rng.choice(n, size=int(rng.integers(0, min(n, 3) + 1)), replace=False)
+            ops = [(1 << int(i), float(rng.uniform(0.1, 5))) for i in legs]
+            ops += [((1 << int(i)) | (1 << int(j)), float(rng.uniform(0.1, 5)))
+                    for a, i in enumerate(legs) for j in legs[a + 1:]]
+            options.append(ops)
+        miss = [float(v) for v in rng.uniform(0.05, 1, T)]
+        b_ref, b0_ref, tot_ref = option_marginals(options, miss)
+        b, b0, tot = _marginals(options, miss)
+        assert tot == pytest.approx(tot_ref, rel=1e-12)
+        np.testing.assert_allclose(b0, b0_ref, rtol=1e-12)
+        for row, ref in zip(b, b_ref):
+            np.testing.assert_allclose(row, ref, rtol=1e-12, atol=1e-300)
