@@ -944,10 +944,18 @@ def feature_sums(xy: np.ndarray, ranges: np.ndarray, first: np.ndarray, last: np
 @_jit
 def _rebuild_recent_py(stamp, thr, recent):  # pragma: no cover - compiled
     """The bitmap ``recent`` of the cells whose stamp is above ``thr``."""
-    recent[:] = 0
-    for c in range(stamp.shape[0]):
-        if stamp[c] > thr:
-            recent[c >> 3] |= np.uint8(1 << (c & 7))
+    n = stamp.shape[0]
+    n8 = n // 8
+    for b in range(n8):  # a byte from 8 stamps, branch-free
+        byte = np.uint8(0)
+        for k in range(8):
+            byte |= np.uint8(stamp[b * 8 + k] > thr) << np.uint8(k)
+        recent[b] = byte
+    if n8 < recent.shape[0]:
+        byte = np.uint8(0)
+        for c in range(n8 * 8, n):
+            byte |= np.uint8(stamp[c] > thr) << np.uint8(c - n8 * 8)
+        recent[n8] = byte
 
 
 class ChangeLog:
@@ -964,7 +972,7 @@ class ChangeLog:
     from the ring: after :meth:`invalidate` (pushed grids) or when the log overflowed).
     """
 
-    def __init__(self, n_cells: int, span: int, capacity: int = 1 << 16) -> None:
+    def __init__(self, n_cells: int, span: int, capacity: int = 1 << 17) -> None:
         if capacity & (capacity - 1):
             raise ValueError("ChangeLog: capacity must be a power of two")
         self.span = int(span)

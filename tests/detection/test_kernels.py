@@ -217,14 +217,15 @@ def test_without_numba_auto_falls_back_to_numpy(monkeypatch):
         resolve_engine("numba")
 
 
-@pytest.mark.parametrize("capacity", [16, 256])
-def test_patterns_engines_identical_when_the_change_log_overflows(capacity):
+@pytest.mark.parametrize("capacity, grid_size", [(16, 3.0), (256, 3.0), (256, 2.05)])
+def test_patterns_engines_identical_when_the_change_log_overflows(capacity, grid_size):
     """The numba engine reads past grids through a log of the last updates' changes; a log
     too small for them (entries overwritten before they expire) must fall back to the stored
-    grids, never give stale values."""
+    grids, never give stale values (also with N² cells not a multiple of 8: the bitmap's
+    last byte)."""
     from detection._kernels import ChangeLog
     rng = np.random.default_rng(capacity)
-    cfg = DetectionConfig(grid_size=3.0, recenter_distance=0.6, lags=6)
+    cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.6, lags=6)
     a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
     b._log = ChangeLog(b.n_cells, cfg.lags + 1, capacity=capacity)
     pose = (0.0, 0.0, 0.0)
