@@ -20,7 +20,8 @@ Prints, per simulated scenario:
 * the CPU ms per frame of each stage (``PeopleDetector.stage_times``) of every detector, the
   sum of the stages the issue names (segmentation + features, grid update, P_new of the
   candidates; without merging the scans, truth classes and records) against KISS, and the
-  numba / numpy front end speed-up (issue 4: numba is acceptable at >= 3x).
+  numba / numpy front end speed-up, of the whole ``detect()`` and of those stages (issue 4:
+  numba is acceptable at >= 3x).
 """
 
 from __future__ import annotations
@@ -190,8 +191,10 @@ def main() -> None:
                   f" list, without merge / truth / records) {core:.3f} ms CPU = "
                   f"{core / cpu['kiss 1 thread']:.2f} x KISS (1 thread)")
         if "front end numba" in cpu:
-            print(f"  numba front end vs numpy front end (CPU): "
-                  f"{cpu['front end numpy'] / cpu['front end numba']:.2f}x faster "
+            core = {k: st["segments"] + st["grid"] + st["pnew"] for k, st in stages.items()}
+            print(f"  numba front end vs numpy front end (CPU): whole detect() "
+                  f"{cpu['front end numpy'] / cpu['front end numba']:.2f}x faster; issue 4's "
+                  f"stages {core['front end numpy'] / core['front end numba']:.2f}x faster "
                   f"(issue 4: numba acceptable at >= 3x)")
 
 
