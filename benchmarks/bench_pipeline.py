@@ -99,12 +99,17 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda"):
-    from tracker.settings import Config
+def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda",
+                mask_lag: int = 1, workers: int = 1):
+    """The config of a benchmark run; ``mask_lag = 2`` with the mask radius ``qftrack track
+    --workers 3`` uses (what ``workers = 3`` needs)."""
+    from tracker.settings import MASK_RADIUS_LAG_2, Config
 
     cfg = Config()
     cfg.pipeline = dataclasses.replace(cfg.pipeline, odometry=odometry, detector=detector,
-                                       association=association)
+                                       association=association, mask_lag=mask_lag, workers=workers)
+    if mask_lag == 2:
+        cfg.pipeline = dataclasses.replace(cfg.pipeline, mask_radius=MASK_RADIUS_LAG_2)
     return cfg
 
 
@@ -156,11 +161,12 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
     pipeline_once(bare[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
 
     rows = []
-    worker_cpu = math.nan
+    worker_cpu: dict[int, float] = {}
     for label, association, with_truth, workers in (("pipeline jpda, no truth", "jpda", False, 1),
                                                     ("pipeline gnn, no truth", "gnn", False, 1),
                                                     ("pipeline jpda + evaluator", "jpda", True, 1),
-                                                    ("jpda, workers 2 (main CPU)*", "jpda", False, 2)):
+                                                    ("jpda, workers 2 (main CPU)*", "jpda", False, 2),
+                                                    ("jpda, workers 3 (main CPU)*", "jpda", False, 3)):
         kiss = KissICP(kc)
         kw: list[float] = []
         kcpu: list[float] = []
@@ -172,15 +178,14 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
             kcpu.append(time.process_time() - c)
 
         run_info = info if with_truth else dataclasses.replace(info, has_truth=False)
-        cfg = make_config(association=association)
-        cfg.pipeline = dataclasses.replace(cfg.pipeline, workers=workers)
+        cfg = make_config(association=association, workers=workers, mask_lag=2 if workers == 3 else 1)
         children = resource.getrusage(resource.RUSAGE_CHILDREN)
         summary, run = pipeline_once(frames if with_truth else bare, run_info, path, cfg, work, "speed",
                                      before_frame=register)
-        if workers == 2:  # the tracking process, reaped at the end of the run
+        if workers > 1:  # the worker processes, reaped at the end of the run
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            worker_cpu = 1000 * ((after.ru_utime + after.ru_stime) -
-                                 (children.ru_utime + children.ru_stime)) / len(frames)
+            worker_cpu[workers] = 1000 * ((after.ru_utime + after.ru_stime) -
+                                          (children.ru_utime + children.ru_stime)) / len(frames)
         n = len(run.wall)
         assert n == len(kw) == len(frames), (n, len(kw))
         pw, pc = sum(run.wall), sum(run.cpu)
@@ -195,10 +200,11 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
               f"{r[7]:7.2f} |             {r[8]:6.3f} {r[9]:6.3f} {r[10]:6.3f}")
     print("  ratio = throughput(pipeline) / throughput(KISS-ICP alone) = time(KISS) / time(pipeline);"
           " target >= 0.5")
-    print(f"  * workers 2: the tracking process ran {worker_cpu:.2f} CPU ms per frame beside the main "
-          "process; its wall columns are not fair (tracking of frame k overlaps KISS-ICP's frame k + 1),"
-          " its cpu ratio is the ratio with a free second core as long as the tracking process needs "
-          "less CPU per frame than the main one")
+    print(f"  * workers 2: the tracking process ran {worker_cpu[2]:.2f} CPU ms per frame beside the main "
+          "process; workers 3 (mask_lag 2, mask radius 0.5 m): the odometry and tracking processes "
+          f"together {worker_cpu[3]:.2f} CPU ms per frame. Their wall columns are not fair (the other "
+          "processes run during KISS-ICP's next frame); the cpu ratio is the ratio with a free core "
+          "per process as long as no other process needs more CPU per frame than the main one")
     print("  (rows without truth: frames without their ground truth, as from a real bag; with truth the "
           "detector also labels each segment's true class and the evaluator scores the frame)")
     bench_two_processes(bare, info, path, clouds, kc, work)
@@ -220,20 +226,20 @@ def kiss_pass(frames: list, clouds: dict, kc: Any, threads: int) -> float:
 
 
 def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: Any, work: Path) -> None:
-    """End to end, not interleaved: ``pipeline.workers`` 1 and 2 (the tracking stage in a second
-    process runs while the next frame is detected, so interleaving KISS-ICP frame by frame
-    would hide tracking under KISS-ICP's time). KISS-ICP alone runs right before and right after
+    """End to end, not interleaved: ``pipeline.workers`` 1, 2 and 3 (the tracking stage in a
+    second process runs while the next frame is detected, with 3 the odometry in a third one
+    registers the next frame meanwhile, so interleaving KISS-ICP frame by frame would hide
+    their work under KISS-ICP's time). KISS-ICP alone runs right before and right after
     each pipeline run (mean of the two), with 1 thread (the project's KISSConfig) and with 2
     (the same two cores the 2-process pipeline may use)."""
     run_info = dataclasses.replace(info, has_truth=False)
     print(f"  end to end, not interleaved (jpda, no truth; KISS-ICP alone before and after each run):")
     print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}")
     n = len(frames)
-    for workers in (1, 2, 1, 2):
+    for workers in (1, 2, 3, 1, 2, 3):
         k1 = [kiss_pass(frames, clouds, kc, 1)]
         k2 = [kiss_pass(frames, clouds, kc, 2)]
-        cfg = make_config()
-        cfg.pipeline = dataclasses.replace(cfg.pipeline, workers=workers)
+        cfg = make_config(workers=workers, mask_lag=2 if workers == 3 else 1)
         summary, _ = pipeline_once(frames, run_info, path, cfg, work, "speed2")
         k1.append(kiss_pass(frames, clouds, kc, 1))
         k2.append(kiss_pass(frames, clouds, kc, 2))
@@ -347,7 +353,8 @@ QUALITY_KEYS = ("mota", "idf1", "state_accuracy", "motp_m", "id_switches", "prec
 # the oracle detector takes the true legs through the fixed first-frame alignment, so its
 # figures do not depend on the odometry: run it once, with truth odometry
 COMBOS = [(o, "qftr", a) for o in ("kiss", "truth") for a in ("jpda", "gnn")] + \
-    [("truth", "truth", a) for a in ("jpda", "gnn")]
+    [("truth", "truth", a) for a in ("jpda", "gnn")] + [("kiss", "qftr", "jpda", 2)]
+# the last: mask_lag 2, mask radius 0.5 m (what workers = 3 computes, here in one process)
 
 
 def bench_quality(seeds: list[int], duration: float, work: Path) -> None:
@@ -373,6 +380,9 @@ def bench_quality(seeds: list[int], duration: float, work: Path) -> None:
         ms = results[combo]
         mean = {k: float(np.mean([m[k] for m in ms])) for k in (*QUALITY_KEYS, "fps")}
         print(_quality_row("mean", combo, mean))
+    k2 = [m["mota"] for m in results[("kiss", "qftr", "jpda", 2)]]
+    print(f"  workers 3 configuration (mask_lag 2, mask radius 0.5 m): mean MOTA {np.mean(k2):.3f} -> "
+          f"{'met' if np.mean(k2) >= 0.7 else 'NOT met'}")
     kq = [m["mota"] for m in results[("kiss", "qftr", "jpda")]]
     print(f"  goal MOTA >= 0.7 with kiss odometry + default rules (JPDA): mean {np.mean(kq):.3f} -> "
           f"{'met' if np.mean(kq) >= 0.7 else 'NOT met'}")
@@ -385,7 +395,8 @@ def _quality_row(seed: str, combo: tuple[str, str, str], m: dict[str, Any]) -> s
         det = f"{'-':>6s} {'-':>6s} {'-':>6s}"
     else:
         det = f"{f(m['precision'])} {f(m['recall'])} {f(m['percent_correct'], 6, 1)}"
-    return (f"  {seed:>4s} {combo[0]:8s} {combo[1]:8s} {combo[2]:5s} | {f(m['mota'])} {f(m['idf1'])} "
+    assoc = combo[2] + ("/lag2" if len(combo) > 3 and combo[3] == 2 else "")
+    return (f"  {seed:>4s} {combo[0]:8s} {combo[1]:8s} {assoc:5s} | {f(m['mota'])} {f(m['idf1'])} "
             f"{f(m['state_accuracy'])} {f(m['motp_m'])} {f(m['id_switches'], 5, 0)} "
             f"{f(m['false_positives'], 6, 0)} {f(m['misses'], 6, 0)} | {det} | {f(m['fps'], 5, 1)}")
 
