@@ -20,6 +20,12 @@ and the people mask all read the same one.
 ``metrics.json`` at the end, also after Ctrl-C, over the frames done), so that an interrupted
 run keeps what it did. Memory stays bounded: nothing per frame is kept but the outputs' file
 handles, the grids' window and the tracker's state.
+
+``pipeline.workers`` spreads the stages over processes: 2 = the tracking stage and the CSV
+writing in a second process, fed plain tuples (legs, segment fields) one frame behind; 3 = the
+odometry in a third process as well, registering frame t while frame t − 1 is detected, which
+needs ``mask_lag = 2`` (frame t's mask from the legs of frame t − 2). Each is tested byte-equal
+to one process with the same settings.
 """
 
 from __future__ import annotations
