@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel"]
+__all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
+           "track_components"]
 
 try:
     from numba import njit, types
@@ -190,11 +191,52 @@ def _option_marginals(start: np.ndarray, mask: np.ndarray, w: np.ndarray, miss: 
     return beta, beta0, total
 
 
+def _track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int,
+                      n_legs: int) -> np.ndarray:
+    """Cluster label (the smallest track index) of every track, tracks joined when options
+    of theirs share a leg (union-find over tracks and legs; ``legs[:, 1] = -1``: one leg)."""
+    parent = np.arange(n_tracks + n_legs)
+    for k in range(len(track)):
+        for c in range(2):
+            leg = legs[k, c]
+            if leg < 0:
+                continue
+            a = track[k]
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            b = n_tracks + leg
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                if a < b:
+                    parent[b] = a
+                else:
+                    parent[a] = b
+    label = np.empty(n_tracks, dtype=np.int64)
+    for t in range(n_tracks):
+        a = t
+        while parent[a] != a:
+            a = parent[a]
+        label[t] = a
+    return label
+
+
 if HAVE_NUMBA:
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
+    _components = njit(cache=True)(_track_components)
 else:  # pragma: no cover
     joint_event_marginals = _joint_event_marginals
     pda_many = None
     option_marginals_kernel = None
+    _components = _track_components
+
+
+def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:
+    """:func:`_track_components` (compiled when numba is there)."""
+    return _components(np.ascontiguousarray(track, dtype=np.int64),
+                       np.ascontiguousarray(legs, dtype=np.int64).reshape(-1, 2),
+                       int(n_tracks), int(n_legs))

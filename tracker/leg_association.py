@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracker._kernels import HAVE_NUMBA, option_marginals_kernel
+from tracker._kernels import HAVE_NUMBA, option_marginals_kernel, track_components
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
@@ -76,7 +76,7 @@ def _mahalanobis(y: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
-                leg_spread: np.ndarray, pair_sigma: float, p_leg: float,
+                leg_spread: np.ndarray, pair_sigma: float, p_leg: float | np.ndarray,
                 clutter_density: float, threshold: float, max_separation: float,
                 prune: float = 0.0, log_prior: np.ndarray | None = None,
                 stride_scale: float = 4.0) -> LegOptions:
@@ -86,7 +86,8 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     ----------
     xy : (n, 2) legs; centres : (T, 2) predicted person positions; covariances : (T, 2, 2)
     their covariances; leg_spread : (T, 2, 2) ``Σ_leg`` per track; pair_sigma : hip noise
-    (m) of the midpoint; p_leg : detection probability of one leg; clutter_density : λ;
+    (m) of the midpoint; p_leg : detection probability of one leg (one for all tracks or
+    one per track, (T,), in (0, 1)); clutter_density : λ;
     threshold : χ²₂ gate of a leg (against ``P_t + Σ_leg + R_pair``); max_separation : two
     legs further apart are not one person; prune : options weighing less than this
     fraction of the miss weight are dropped (they change the marginals by less than that
@@ -94,7 +95,8 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     """
     n, T = len(xy), len(centres)
     Rp = np.eye(2) * pair_sigma ** 2
-    w0 = np.full(T, (1.0 - p_leg) ** 2)
+    p = np.broadcast_to(np.asarray(p_leg, dtype=np.float64), (T,))
+    w0 = (1.0 - p) ** 2
     empty = LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
                        np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
     if n == 0 or T == 0:
@@ -105,13 +107,13 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     inside = d2 <= threshold
     ll1 = -0.5 * d2 - 0.5 * logdet - _LOG2PI
     tt, ii = np.nonzero(inside)
-    log_single = math.log(2 * p_leg * (1 - p_leg)) if p_leg < 1 else -np.inf
+    log_single = np.log(2 * p * (1 - p))  # (T,)
     tracks = [tt]
     legs = [np.column_stack((ii, np.full(len(ii), -1)))]
     zs = [xy[ii]]
     Rs = [R1[tt]]
     lls = [ll1[tt, ii]]
-    logws = [log_single + ll1[tt, ii] - math.log(clutter_density)]
+    logws = [log_single[tt] + ll1[tt, ii] - math.log(clutter_density)]
     # pairs: both legs gated by the track, at most max_separation apart
     counts = inside.sum(axis=1)
     if (counts >= 2).any():
@@ -130,28 +132,18 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
             zs.append(mid)
             Rs.append(np.broadcast_to(Rp, (len(pt), 2, 2)))
             lls.append(llm)
-            logws.append(math.log(2 * p_leg ** 2) + llm + lls_ - 2 * math.log(clutter_density))
+            logws.append(np.log(2 * p[pt] ** 2) + llm + lls_ - 2 * math.log(clutter_density))
     track = np.concatenate(tracks)
     logw = np.concatenate(logws)
     if log_prior is not None:
         logw = logw + log_prior[track]
     keep = np.ones(len(track), bool)
     if prune > 0 and len(track):
-        keep = logw >= math.log(w0[0] * prune)
+        keep = logw >= np.log(w0[track] * prune)
     order = np.flatnonzero(keep)[np.argsort(track[keep], kind="stable")]
     return LegOptions(track[order], np.concatenate(legs)[order].astype(np.intp),
                       np.concatenate(zs)[order], np.concatenate(Rs)[order],
                       logw[order], np.concatenate(lls)[order], w0)
-
-
-def _masks(legs: np.ndarray, index: dict[int, int]) -> list[int]:
-    out = []
-    for a, b in legs:
-        m = 1 << index[int(a)]
-        if b >= 0:
-            m |= 1 << index[int(b)]
-        out.append(m)
-    return out
 
 
 def option_marginals(options: list[list[tuple[int, float]]], miss: list[float]
@@ -263,7 +255,8 @@ def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, n
 def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
     """The clusters of tracks sharing a gated leg, ready for the dynamic programmes:
     ``(tracks, option indices per track, (mask, scaled weight) lists, scaled miss weights)``
-    for clusters of two or more tracks, the tracks alone, the scaled weights, and how many
+    for clusters of two or more tracks, the mask (T,) of tracks alone with options, the
+    scaled option and miss weights, and how many
     clusters were bounded (see :func:`leg_jpda`)."""
     T = n_tracks
     top = np.full(T, -np.inf)
@@ -271,41 +264,43 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
     log_scale = np.maximum(np.log(opt.w0), top)  # per-track scaling keeps products in range
     ws = np.exp(opt.logw - log_scale[opt.track])
     w0s = np.exp(np.log(opt.w0) - log_scale)
-    parent = list(range(T + n_legs))  # union-find over tracks and legs
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for t, (a, b) in zip(opt.track, opt.legs):
-        for leg in (a, b):
-            if leg >= 0:
-                ra, rb = find(int(t)), find(T + int(leg))
-                if ra != rb:
-                    parent[ra] = rb
-    groups: dict[int, list[int]] = {}
-    for t in range(T):
-        groups.setdefault(find(t), []).append(t)
+    # tracks joined by a shared leg: connected components of the track–leg graph
+    label = track_components(opt.track, opt.legs, T, n_legs)
+    per_label = np.bincount(label, minlength=T)
     starts = np.searchsorted(opt.track, np.arange(T + 1))
-    shared, alone, approx = [], [], 0
-    for ts in groups.values():
-        ks = [list(range(starts[t], starts[t + 1])) for t in ts]
-        if not any(ks):
-            continue
-        if len(ts) == 1:
-            alone.append((ts[0], ks[0]))
-            continue
+    counts = np.diff(starts)
+    lone_tracks = (per_label[label] == 1) & (counts > 0)
+    shared, approx = [], 0
+    many = np.flatnonzero(per_label[label] > 1)
+    if len(many) == 0:
+        return shared, lone_tracks, ws, w0s, approx
+    # each track's mean option position orders the tracks of a cluster
+    n_opt = np.maximum(counts, 1)
+    cx = np.bincount(opt.track, opt.z[:, 0], minlength=T) / n_opt
+    cy = np.bincount(opt.track, opt.z[:, 1], minlength=T) / n_opt
+    by_label = many[np.argsort(label[many], kind="stable")]
+    cuts = np.flatnonzero(np.diff(label[by_label])) + 1
+    for ts_arr in np.split(by_label, cuts):
         # tracks in order along the cluster's main axis: few legs are "open" at a time
-        centre = np.array([opt.z[k].mean(axis=0) if k else np.zeros(2) for k in ks])
-        spread = centre - centre.mean(axis=0)
-        axis = np.linalg.eigh(spread.T @ spread)[1][:, -1]
-        order = np.argsort(spread @ axis, kind="stable")
-        ts, ks = [ts[i] for i in order], [ks[i] for i in order]
-        legs_here = sorted({int(x) for k in ks for q in k for x in opt.legs[q] if x >= 0})
-        index = {leg: i for i, leg in enumerate(legs_here)}
-        masks = [_masks(opt.legs[k], index) if k else [] for k in ks]
+        dx, dy = cx[ts_arr] - cx[ts_arr].mean(), cy[ts_arr] - cy[ts_arr].mean()
+        angle = 0.5 * math.atan2(2.0 * float(dx @ dy), float(dx @ dx - dy @ dy))
+        ts_arr = ts_arr[np.argsort(dx * math.cos(angle) + dy * math.sin(angle), kind="stable")]
+        ts = [int(t) for t in ts_arr]
+        ks = [list(range(starts[t], starts[t + 1])) for t in ts]
+        kidx = np.concatenate([np.arange(starts[t], starts[t + 1]) for t in ts])
+        lc = opt.legs[kidx]
+        uniq = np.unique(lc[:, 0].tolist() + lc[lc[:, 1] >= 0, 1].tolist())
+        pa = np.searchsorted(uniq, lc[:, 0])
+        pb = np.searchsorted(uniq, np.maximum(lc[:, 1], 0))
+        if len(uniq) <= 62:
+            flat = ((np.int64(1) << pa) | np.where(lc[:, 1] >= 0, np.int64(1) << pb, 0)).tolist()
+        else:  # Python integers have no width limit
+            flat = [(1 << int(x)) | ((1 << int(y)) if c >= 0 else 0)
+                    for x, y, c in zip(pa, pb, lc[:, 1])]
+        masks, pos = [], 0
+        for k in ks:
+            masks.append(flat[pos:pos + len(k)])
+            pos += len(k)
         if 2.0 ** frontier_width(masks) > max_events:  # bounded: most likely options only
             approx += 1
             keep = max(len(k) for k in ks)
@@ -320,7 +315,7 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
             masks = [[m[i] for i in q] for m, q in zip(masks, top_k)]
         options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]
         shared.append((ts, ks, options, [float(w0s[t]) for t in ts]))
-    return shared, alone, ws, w0s, approx
+    return shared, lone_tracks, ws, w0s, approx
 
 
 def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
@@ -334,10 +329,10 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
     if opt.size == 0:
         return beta, beta0, 0
     shared, alone, ws, w0s, approx = _clusters(opt, n_tracks, n_legs, max_events)
-    for t, k in alone:
-        total = w0s[t] + ws[k].sum()
-        beta[k] = ws[k] / total
-        beta0[t] = w0s[t] / total
+    total = w0s + np.bincount(opt.track, ws, minlength=n_tracks)  # a track alone: closed form
+    mine = alone[opt.track]
+    beta[mine] = ws[mine] / total[opt.track[mine]]
+    beta0[alone] = w0s[alone] / total[alone]
     for ts, ks, options, miss in shared:
         b, b0, total = _marginals(options, miss)
         for t, k, row, r0 in zip(ts, ks, b, b0):
@@ -412,10 +407,11 @@ def leg_gnn(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
     if opt.size == 0:
         return choice
     shared, alone, ws, w0s, _ = _clusters(opt, n_tracks, n_legs, max_events)
-    for t, k in alone:
-        best = int(np.argmax(ws[k]))
-        if ws[k][best] > w0s[t]:
-            choice[t] = k[best]
+    starts = np.searchsorted(opt.track, np.arange(n_tracks + 1))
+    for t in np.flatnonzero(alone):
+        k = starts[t] + int(np.argmax(ws[starts[t]:starts[t + 1]]))
+        if ws[k] > w0s[t]:
+            choice[t] = k
     for ts, ks, options, miss in shared:
         for t, k, c in zip(ts, ks, option_map(options, miss)):
             if c >= 0:
