@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
-           "track_components"]
+           "track_components", "cluster_marginals"]
 
 try:
     from numba import njit, types
@@ -223,16 +223,117 @@ def _track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int,
     return label
 
 
+def _cluster_marginals(track: np.ndarray, legs: np.ndarray, ws: np.ndarray, w0s: np.ndarray,
+                       label: np.ndarray, key: np.ndarray, n_legs: int, max_width: int,
+                       beta: np.ndarray, beta0: np.ndarray) -> np.ndarray:
+    """Exact leg-level JPDA marginals of every cluster of two or more tracks, in place.
+
+    Tracks of one cluster (same ``label``) in order of ``key``; options of track t are the
+    contiguous rows of ``track`` (sorted); each leg gets a bit in the cluster. A cluster
+    whose frontier is wider than ``max_width`` legs (or that has more than 62 legs) is left
+    to the caller: the returned array lists those labels."""
+    T = len(w0s)
+    K = len(track)
+    start = np.zeros(T + 1, dtype=np.int64)
+    for k in range(K):
+        start[track[k] + 1] += 1
+    for t in range(T):
+        start[t + 1] += start[t]
+    size = np.zeros(T, dtype=np.int64)
+    for t in range(T):
+        size[label[t]] += 1
+    bit = np.full(n_legs, -1, dtype=np.int64)
+    skipped = np.full(T, -1, dtype=np.int64)
+    n_skipped = 0
+    for root in range(T):
+        if size[root] < 2 or label[root] != root:
+            continue
+        members = np.empty(size[root], dtype=np.int64)
+        q = 0
+        for t in range(T):
+            if label[t] == root:
+                members[q] = t
+                q += 1
+        members = members[np.argsort(key[members], kind="mergesort")]
+        n_bits = 0
+        too_many = False
+        for t in members:
+            for k in range(start[t], start[t + 1]):
+                for c in range(2):
+                    leg = legs[k, c]
+                    if leg >= 0 and bit[leg] < 0:
+                        if n_bits >= 62:
+                            too_many = True
+                        else:
+                            bit[leg] = n_bits
+                            n_bits += 1
+        m_n = len(members)
+        cstart = np.zeros(m_n + 1, dtype=np.int64)
+        for i in range(m_n):
+            cstart[i + 1] = cstart[i] + start[members[i] + 1] - start[members[i]]
+        mask = np.zeros(cstart[m_n], dtype=np.int64)
+        w = np.empty(cstart[m_n])
+        miss = np.empty(m_n)
+        for i in range(m_n):
+            t = members[i]
+            miss[i] = w0s[t]
+            for j in range(start[t + 1] - start[t]):
+                k = start[t] + j
+                m = np.int64(0)
+                for c in range(2):
+                    leg = legs[k, c]
+                    if leg >= 0 and bit[leg] >= 0:
+                        m |= np.int64(1) << bit[leg]
+                mask[cstart[i] + j] = m
+                w[cstart[i] + j] = ws[k]
+        ahead = np.zeros(m_n + 1, dtype=np.int64)
+        for i in range(m_n - 1, -1, -1):
+            m = ahead[i + 1]
+            for j in range(cstart[i], cstart[i + 1]):
+                m |= mask[j]
+            ahead[i] = m
+        width = 0
+        before = np.int64(0)
+        for i in range(m_n):
+            x = before & ahead[i]
+            cnt = 0
+            while x:
+                x &= x - 1
+                cnt += 1
+            width = max(width, cnt)
+            for j in range(cstart[i], cstart[i + 1]):
+                before |= mask[j]
+        for t in members:  # the bits are this cluster's only
+            for k in range(start[t], start[t + 1]):
+                for c in range(2):
+                    if legs[k, c] >= 0:
+                        bit[legs[k, c]] = -1
+        if too_many or width > max_width:
+            skipped[n_skipped] = root
+            n_skipped += 1
+            continue
+        b, b0, total = _option_marginals(cstart, mask, w, miss, ahead)
+        for i in range(m_n):
+            t = members[i]
+            beta0[t] = b0[i] / total
+            for j in range(cstart[i + 1] - cstart[i]):
+                beta[start[t] + j] = b[cstart[i] + j] / total
+    return skipped[:n_skipped]
+
+
 if HAVE_NUMBA:
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
+    _option_marginals = option_marginals_kernel  # what the cluster kernel calls
     _components = njit(cache=True)(_track_components)
+    cluster_marginals = njit(cache=True)(_cluster_marginals)
 else:  # pragma: no cover
     joint_event_marginals = _joint_event_marginals
     pda_many = None
     option_marginals_kernel = None
     _components = _track_components
+    cluster_marginals = None
 
 
 def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:

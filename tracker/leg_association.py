@@ -36,7 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracker._kernels import HAVE_NUMBA, option_marginals_kernel, track_components
+from tracker._kernels import (HAVE_NUMBA, cluster_marginals, option_marginals_kernel,
+                              track_components)
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
@@ -252,12 +253,15 @@ def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, n
     return beta / total, beta0 / total
 
 
-def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
+def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
+              compiled: bool = False):
     """The clusters of tracks sharing a gated leg, ready for the dynamic programmes:
     ``(tracks, option indices per track, (mask, scaled weight) lists, scaled miss weights)``
     for clusters of two or more tracks, the mask (T,) of tracks alone with options, the
-    scaled option and miss weights, and how many
-    clusters were bounded (see :func:`leg_jpda`)."""
+    scaled option and miss weights, and how many clusters were bounded (see
+    :func:`leg_jpda`). With ``compiled`` the exact marginals of the shared clusters are
+    first written by :func:`tracker._kernels.cluster_marginals` (into the last two items
+    returned) and only the clusters it leaves (too wide) are prepared here."""
     T = n_tracks
     top = np.full(T, -np.inf)
     np.maximum.at(top, opt.track, opt.logw)
@@ -271,13 +275,24 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
     counts = np.diff(starts)
     lone_tracks = (per_label[label] == 1) & (counts > 0)
     shared, approx = [], 0
+    beta, beta0 = np.zeros(opt.size), np.ones(T)
     many = np.flatnonzero(per_label[label] > 1)
     if len(many) == 0:
-        return shared, lone_tracks, ws, w0s, approx
+        return shared, lone_tracks, ws, w0s, approx, beta, beta0
     # each track's mean option position orders the tracks of a cluster
     n_opt = np.maximum(counts, 1)
     cx = np.bincount(opt.track, opt.z[:, 0], minlength=T) / n_opt
     cy = np.bincount(opt.track, opt.z[:, 1], minlength=T) / n_opt
+    if compiled:
+        dx, dy = cx[many] - cx[many].mean(), cy[many] - cy[many].mean()
+        angle = 0.5 * math.atan2(2.0 * float(dx @ dy), float(dx @ dx - dy @ dy))
+        key = cx * math.cos(angle) + cy * math.sin(angle)  # one axis for all clusters
+        left = cluster_marginals(opt.track.astype(np.int64), opt.legs.astype(np.int64), ws,
+                                 w0s, label, key, n_legs, int(math.log2(max_events)),
+                                 beta, beta0)
+        many = many[np.isin(label[many], left)]
+        if len(many) == 0:
+            return shared, lone_tracks, ws, w0s, approx, beta, beta0
     by_label = many[np.argsort(label[many], kind="stable")]
     cuts = np.flatnonzero(np.diff(label[by_label])) + 1
     for ts_arr in np.split(by_label, cuts):
@@ -315,7 +330,7 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int):
             masks = [[m[i] for i in q] for m, q in zip(masks, top_k)]
         options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]
         shared.append((ts, ks, options, [float(w0s[t]) for t in ts]))
-    return shared, lone_tracks, ws, w0s, approx
+    return shared, lone_tracks, ws, w0s, approx, beta, beta0
 
 
 def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
@@ -324,11 +339,10 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
     approximated: when the dynamic programme of a cluster could have more than
     ``max_events`` states (2 to the :func:`frontier_width`), each track keeps its most
     likely options until the bound holds."""
-    beta = np.zeros(opt.size)
-    beta0 = np.ones(n_tracks)
     if opt.size == 0:
-        return beta, beta0, 0
-    shared, alone, ws, w0s, approx = _clusters(opt, n_tracks, n_legs, max_events)
+        return np.zeros(0), np.ones(n_tracks), 0
+    shared, alone, ws, w0s, approx, beta, beta0 = _clusters(opt, n_tracks, n_legs, max_events,
+                                                            compiled=HAVE_NUMBA)
     total = w0s + np.bincount(opt.track, ws, minlength=n_tracks)  # a track alone: closed form
     mine = alone[opt.track]
     beta[mine] = ws[mine] / total[opt.track[mine]]
@@ -406,7 +420,7 @@ def leg_gnn(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 20000
     choice = np.full(n_tracks, -1, dtype=np.intp)
     if opt.size == 0:
         return choice
-    shared, alone, ws, w0s, _ = _clusters(opt, n_tracks, n_legs, max_events)
+    shared, alone, ws, w0s = _clusters(opt, n_tracks, n_legs, max_events)[:4]
     starts = np.searchsorted(opt.track, np.arange(n_tracks + 1))
     for t in np.flatnonzero(alone):
         k = starts[t] + int(np.argmax(ws[starts[t]:starts[t + 1]]))

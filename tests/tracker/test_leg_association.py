@@ -172,3 +172,27 @@ def test_numba_kernel_equals_the_python_programme():
         np.testing.assert_allclose(b0, b0_ref, rtol=1e-12)
         for row, ref in zip(b, b_ref):
             np.testing.assert_allclose(row, ref, rtol=1e-12, atol=1e-300)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_clusters_equal_the_python_path(seed, monkeypatch):
+    """Crowded random cases: the marginals written by the cluster kernel equal those of the
+    per-cluster Python path, and a cluster too wide for the bound goes to the bounded path
+    in both."""
+    import tracker.leg_association as la
+
+    if not la.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(100 + seed)
+    T, n = 7, 12
+    xy, centres, P, spread = random_case(rng, T, n)
+    opt = leg_options(xy * 0.6, centres * 0.6, P, spread, 0.1, 0.8, 0.05,
+                      gate_threshold(0.999), 0.9)
+    for bound in (20000, 16):
+        b_fast, b0_fast, a_fast = leg_jpda(opt, T, n, bound)
+        monkeypatch.setattr(la, "HAVE_NUMBA", False)
+        b_ref, b0_ref, a_ref = leg_jpda(opt, T, n, bound)
+        monkeypatch.setattr(la, "HAVE_NUMBA", True)
+        assert a_fast == a_ref
+        np.testing.assert_allclose(b_fast, b_ref, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(b0_fast, b0_ref, rtol=1e-9, atol=1e-15)
