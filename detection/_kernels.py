@@ -7,21 +7,29 @@ libm differ in the last bit):
 
 * :func:`segment`, :func:`feature_sums` — segmentation at range jumps and the gap / centroid
   sums of :mod:`detection.features` (numpy's ``reduceat`` summation order) in one pass each;
+  :func:`scan_front` — both, the rest of the features (``math.hypot`` is libm's ``hypot``,
+  like ``np.hypot``) and the world beams of the grid update in one call (the detector's);
 * :func:`grid_update` — the inverse sensor model of :meth:`detection.grid.OccupancyGrids.update`
   fused with :func:`detection.grid.beam_cells`: the same traversals (direction bin, sample
   count, window exit), then, once per cell per scan, strong hits, weak hits and crossed cells
   in that order of precedence, clamped like the numpy update; crossed cells already at the
   lower clamp are skipped through a bitmap (they cannot change), and the chunks of cells that
   changed are recorded so that the next ring slot copies only those (:func:`copy_dirty`);
+  every change is stamped with the grid id and logged with its old value (:class:`ChangeLog`);
 * :func:`candidate_cells` — the coarse size prefilter and the distinct cells of the
   candidates' points;
-* :func:`patch_max_cached` — the nested maxima of paper Eq. 2 (the max-filter identity
-  ``min_{k,l} P(t)(1 − P(t')) = P(t)(1 − max_{k,l} P(t'))``) for every candidate cell and past
-  grid, kept across frames (a stored grid never changes while in the ring: a cell that stays
-  a candidate reads one new grid per frame instead of Λ); the sigmoid is applied in numpy;
-* :func:`fill_patterns` — the NaN-padded ``pnew[i, w, λ−1, h]`` of
-  :class:`detection.patterns.SegmentBatch` written in one pass;
+* :func:`candidate_patterns` / :func:`pnew_patterns` — the nested maxima of paper Eq. 2 (the
+  max-filter identity ``min_{k,l} P(t)(1 − P(t')) = P(t)(1 − max_{k,l} P(t'))``) for every
+  candidate cell and past grid, kept across frames as sigmoids (:class:`PatchCache`: a stored
+  grid never changes while in the ring, so a cell that stays a candidate needs only the newest
+  grid's maxima); a past grid's square is read as the newest grid plus the logged old values
+  of its cells that changed since (:class:`ChangeLog`), not from the past grid; numpy's
+  sigmoid is applied between the two compiled passes, the second of which writes the
+  NaN-padded ``pnew[i, w, λ−1, h]`` of :class:`detection.patterns.SegmentBatch` and Eq. 16–17;
 * :func:`pnew_summary` — Eq. 16–17 with numpy's pairwise summation order.
+
+Scalars are passed to the kernels as Python numbers: numba's dispatcher types a numpy scalar
+argument about as slowly as an array (≈ 1 µs), a Python float or int far faster.
 
 ``HAVE_NUMBA`` tells whether numba imports; the kernels compile on first use (cached on disk).
 """
@@ -33,8 +41,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["CHUNK_BITS", "ENGINES", "HAVE_NUMBA", "candidate_cells", "copy_dirty", "grid_update",
-           "ChangeLog", "PatchCache", "candidate_patterns", "feature_sums", "scan_front", "patch_max", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "CHUNK_BITS", "copy_dirty",
+           "ENGINES", "feature_sums", "grid_update", "HAVE_NUMBA", "patch_max", "PatchCache",
+           "pnew_patterns", "pnew_summary", "resolve_engine", "saturated", "scan_front",
            "segment"]
 
 CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid

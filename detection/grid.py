@@ -26,6 +26,9 @@ full copy of the newest grid) and the numba default (:mod:`detection._kernels`):
 beam over the same traversals, crossed cells already at ``logit(p_min)`` skipped through a
 bitmap (a crossing beam cannot change them), and a new ring slot copies only the chunks of
 64 cells changed since the grid it overwrites (per-chunk bit masks of the slots' updates).
+The numba engine also keeps, per cell, the id of the last grid in which it changed
+(:attr:`OccupancyGrids.stamps`) and a log of the last updates' changes with the old values
+(:attr:`OccupancyGrids.change_log`), from which P_new reads past grids without reading them.
 The ring is read-only for callers (:meth:`OccupancyGrids.logodds` views, :attr:`ring`).
 """
 
