@@ -80,14 +80,16 @@ def test_the_tracking_process_gives_the_same_outputs_as_one_process(tmp_path):
     assert s1.metrics["mota"] == s2.metrics["mota"]
 
 
-def test_an_interrupted_run_with_the_tracking_process_keeps_complete_outputs(tmp_path):
+@pytest.mark.parametrize("workers", [2, 3])
+def test_an_interrupted_run_with_the_tracking_process_keeps_complete_outputs(tmp_path, workers):
     def stop(result):
         if result.frame.index == 5:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         run_pipeline(simulate("office", seed=2, duration=2), tmp_path,
-                     _config(detector="truth", odometry="truth", workers=2), on_frame=stop)
+                     _config(detector="truth", odometry="truth", workers=workers,
+                             mask_lag=2 if workers == 3 else 1), on_frame=stop)
     # the worker writes every frame it was given: frame 5 and the one detected meanwhile
     poses = _read(tmp_path / "poses.csv")[1:]
     n = len(poses)
