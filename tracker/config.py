@@ -31,6 +31,19 @@ class TrackerConfig:
         ``leg_sigma_across`` across it, pairs at most ``max_leg_separation`` apart);
         ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
         measured by a pair of legs / by a lone leg.
+    Leg-level association (the default, :mod:`tracker.leg_association`)
+        ``leg_association``: every track takes 0, 1 or 2 legs in the joint events (no
+        pre-pairing; False: pre-paired person candidates, the pairing options above);
+        ``p_leg``: detection probability of one leg; ``leg_spread_along`` /
+        ``leg_spread_across`` (m): spread of a leg around its person's centre along /
+        across a walker's heading (the legs of the simulator: ±0.1 m across, half a step
+        ≈ ±0.33 m along); ``stride_scale``: covariance of the vector between the two legs
+        over the leg spread (4: legs at c ± s/2); ``leg_gate_probability``: χ² gate of a
+        leg; ``option_pruning``: options weighing less than this times the miss weight are
+        dropped; ``tentative_penalty``: log-weight taken off every option of a tentative
+        track. ``pair_sigma`` is the hip noise of a pair's midpoint,
+        ``max_leg_separation`` the farthest two legs of one person; ``max_cluster_events``
+        bounds the states of a cluster's dynamic programme (2 to the number of open legs).
     Motion
         ``motion_model``: ``'imm'`` (constant velocity + near-constant position) or
         ``'cv'``; ``accel_sigma``: white-noise acceleration (m/s²) of the CV model
@@ -40,7 +53,7 @@ class TrackerConfig:
     Association
         ``association``: ``'jpda'`` or ``'gnn'``; ``gate_probability``: P_G, the χ² gate
         is its quantile with 2 degrees of freedom; ``p_detect``: P_D;
-        ``clutter_density``: false candidates per m²; ``max_cluster_events``: joint events
+        ``clutter_density``: false candidates (legs) per m²; ``max_cluster_events``: joint events
         enumerated exactly inside a cluster, beyond which loopy belief propagation
         approximates the marginals.
     Management
@@ -78,7 +91,7 @@ class TrackerConfig:
     leg_sigma_along: float = 0.25
     leg_sigma_across: float = 0.25
     max_leg_separation: float = 0.9
-    leg_association: bool = False
+    leg_association: bool = True
     p_leg: float = 0.8
     option_pruning: float = 1.0
     leg_gate_probability: float = 0.999
@@ -135,14 +148,15 @@ class TrackerConfig:
                     "initial_speed_sigma", "clutter_density", "max_position_sigma",
                     "vote_memory", "duplicate_distance", "occluder_radius", "static_speed",
                     "leg_sigma_along", "leg_sigma_across", "max_leg_separation",
-                    "initiation_distance")
+                    "initiation_distance", "leg_spread_along", "leg_spread_across",
+                    "stride_scale")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
                                    f"got {getattr(self, name)!r}")
         for name in ("gate_probability", "p_detect", "hit_probability", "p_leg",
                      "leg_gate_probability"):
-            v = getattr(self, name)
+            v = getattr(self, name)  # p_leg = 1 would make a lone leg impossible: (0, 1) too
             if not 0 < v < 1 and not (name in ("p_detect", "hit_probability") and v == 1):
                 raise TrackerError(f"tracker config: field {name!r}: must be in (0, 1), got {v!r}")
         for name in ("confirm_hits", "confirm_window", "max_misses", "max_misses_occluded",
@@ -156,7 +170,7 @@ class TrackerConfig:
                                f"({self.confirm_hits}) than frames in the window "
                                f"({self.confirm_window})")
         for name in ("mode_switch_rate", "vote_weight", "vote_clip", "imm_weight",
-                     "initiation_threshold"):
+                     "initiation_threshold", "option_pruning", "tentative_penalty"):
             if getattr(self, name) < 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be >= 0")
 

@@ -196,3 +196,16 @@ def test_compiled_clusters_equal_the_python_path(seed, monkeypatch):
         assert a_fast == a_ref
         np.testing.assert_allclose(b_fast, b_ref, rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(b0_fast, b0_ref, rtol=1e-9, atol=1e-15)
+
+
+def test_bad_leg_association_config():
+    from tracker import TrackerConfig, TrackerError
+
+    with pytest.raises(TrackerError, match="'p_leg': must be in"):
+        TrackerConfig(p_leg=1.0)
+    with pytest.raises(TrackerError, match="'leg_spread_along': must be > 0"):
+        TrackerConfig(leg_spread_along=0.0)
+    with pytest.raises(TrackerError, match="'option_pruning': must be >= 0"):
+        TrackerConfig(option_pruning=-1.0)
+    with pytest.raises(TrackerError, match="'leg_association': .* is not a bool"):
+        TrackerConfig(leg_association=1)
