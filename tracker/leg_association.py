@@ -16,7 +16,8 @@ clutter of density λ (legs per m²), are
 
 * miss: ``w_t0 = (1 − p)²``,
 * one leg ``i``: ``w_ti = 2p(1 − p) · N(l_i; ĉ_t, P_t + Σ_leg + R_pair) / λ``,
-* two legs ``{i, j}``: ``w_tij = 2 p² · N(m_ij; ĉ_t, P_t + R_pair) · N(l_i − l_j; 0, Σ_s) / λ²``
+* two legs ``{i, j}``:
+  ``w_tij = 2 p² · N(m_ij; ĉ_t, P_t + R_pair) · N(l_i − l_j; 0, Σ_s) / λ²``
   (``m_ij`` the midpoint; the factor 2: either leg may be the left one),
 
 and ``P(θ) ∝ Π_t w_t,θ(t)`` over the joint events θ (Bar-Shalom, Daum & Huang 2009 Eq. 38

@@ -12,11 +12,15 @@ ASSOC = ["jpda", "gnn"]
 LEVELS = [False, True]  # candidates (pre-paired legs) or legs (tracker.leg_association)
 
 
+def tracker_for(association: str, leg: bool) -> MultiTargetTracker:
+    return MultiTargetTracker(TrackerConfig(association=association, leg_association=leg))
+
+
 @pytest.mark.parametrize("leg", LEVELS)
 @pytest.mark.parametrize("association", ASSOC)
 def test_two_people_crossing_keep_their_ids(association, leg):
     people = [Person(1, line(-4, 0.0, 1.0, 0.0)), Person(2, line(4, 0.5, -1.0, 0.0), phase=1.0)]
-    hist = run(people, 80, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
+    hist = run(people, 80, tracker_for(association, leg))
     ids = identities(hist)
     assert ids == {1: {1}, 2: {2}}
 
@@ -25,7 +29,7 @@ def test_two_people_crossing_keep_their_ids(association, leg):
 @pytest.mark.parametrize("association", ASSOC)
 def test_two_people_crossing_at_an_angle(association, leg):
     people = [Person(1, line(-3, -3, 0.8, 0.8)), Person(2, line(3, -3.4, -0.8, 0.8), phase=2.0)]
-    hist = run(people, 75, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
+    hist = run(people, 75, tracker_for(association, leg))
     assert identities(hist) == {1: {1}, 2: {2}}
 
 
@@ -33,7 +37,7 @@ def test_two_people_crossing_at_an_angle(association, leg):
 @pytest.mark.parametrize("association", ASSOC)
 def test_group_of_three_walking_together(association, leg):
     people = [Person(k + 1, line(-4, 0.65 * k, 1.1, 0.0), phase=0.7 * k) for k in range(3)]
-    hist = run(people, 70, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)))
+    hist = run(people, 70, tracker_for(association, leg))
     assert identities(hist) == {1: {1}, 2: {2}, 3: {3}}
 
 
@@ -68,7 +72,7 @@ def test_person_who_stops_and_walks_on(with_class, leg):
 @pytest.mark.parametrize("association", ASSOC)
 def test_static_person_beside_a_moving_one(association, leg):
     people = [Person(1, lambda t: (0.0, 0.8, False)), Person(2, line(-3, 0.0, 1.0, 0.0))]
-    hist = run(people, 60, MultiTargetTracker(TrackerConfig(association=association, leg_association=leg)),
+    hist = run(people, 60, tracker_for(association, leg),
                with_class=False)
     assert identities(hist) == {1: {1}, 2: {2}}
     late = [tracks for t, _, tracks in hist if t > 1.5]
@@ -99,7 +103,7 @@ def test_person_occluded_for_a_second_keeps_its_id(sensor, association, leg):
     through it with the same id; without it the track dies and a new id follows."""
     people = [Person(1, lambda t: (2.0, 0.0, False)),
               Person(2, line(4.0, -3.0, 0.0, 1.0), hidden=lambda t: 2.5 <= t < 3.5)]
-    tracker = MultiTargetTracker(TrackerConfig(association=association, leg_association=leg))
+    tracker = tracker_for(association, leg)
     hist = run(people, 60, tracker, sensor=sensor)
     ids = identities(hist)
     assert ids[1] == {1}
