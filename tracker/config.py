@@ -109,8 +109,8 @@ class TrackerConfig:
     p_detect: float = 0.9
     clutter_density: float = 0.01
     max_cluster_events: int = 20000
-    confirm_hits: int = 3
-    confirm_window: int = 5
+    confirm_hits: int = 2
+    confirm_window: int = 3
     max_misses: int = 5
     max_misses_occluded: int = 11
     tentative_max_misses: int = 2
