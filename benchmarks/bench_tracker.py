@@ -5,7 +5,8 @@ moving/static state accuracy of qftrack with JPDA and with GNN, and side by side
 same run a Stone Soup tracker (Kalman predictor/updater, PDAHypothesiser, JPDA data
 associator, MultiMeasurementInitiator, MultiTargetMixtureTracker) on the same person
 candidates (legs paired by ``tracker.legs.person_candidates``), with the frames per second
-of both and their ratio. Bars: MOTA >= 0.9 and state accuracy >= 0.9 with JPDA; qftrack's
+of both and their ratio (qftrack is also run there with the other association level, so that
+the comparison on the very candidates Stone Soup is given is printed too). Bars: MOTA >= 0.9 and state accuracy >= 0.9 with JPDA; qftrack's
 MOTA >= Stone Soup's; speed >= 10x.
 
 Tracking cost (issue 7, goal 2): CPU milliseconds per ``MultiTargetTracker.step`` (best of
@@ -17,7 +18,13 @@ folder and timed on the same inputs, with the same configuration, in a subproces
 same run: before / after / ratio.
 
 Truth persons evaluated per frame: those with a visible leg within the last second
-(``tracker.oracle.RecentTruth``); the figures with "visible now" truth are printed too.
+(``tracker.oracle.RecentTruth``); the figures with "visible now" truth are printed too, and
+beside every MOTA a second figure (not the bar): the persons with a visible leg in the frame
+as truth and every other person as *don't care* (MOTChallenge-style ignore: not a miss, and a
+track on one is neither a match nor a false positive; ``TrackingEvaluator.add_frame(...,
+dont_care=)``). Rows "legs" / "candidates": the tracker with leg-level association
+(``leg_association=True``: each track takes 0, 1 or 2 legs in the joint events) or with
+pre-paired person candidates, whichever is not the default.
 Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s.
 
     nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
@@ -154,15 +161,27 @@ def run_stonesoup(frames, candidates, config: TrackerConfig):
     return out, len(frames) / (time.perf_counter() - t0)
 
 
-def evaluate(tracks_per_frame, truths) -> dict[str, float]:
+def evaluate(tracks_per_frame, truths, frames=None) -> dict[str, float]:
+    """CLEAR MOT etc. against ``truths``; with ``frames`` also ``mota_dont_care``: the
+    persons with a visible leg in the frame as truth, every other person as don't care."""
     ev = TrackingEvaluator(match_radius=0.5)
     for truth, tracks in zip(truths, tracks_per_frame):
         ev.add_frame(truth, tracks)
-    return ev.summary().as_dict()
+    out = ev.summary().as_dict()
+    out["mota_dont_care"] = float("nan")
+    if frames is not None:
+        dc = TrackingEvaluator(match_radius=0.5)
+        for f, tracks in zip(frames, tracks_per_frame):
+            seen = truth_persons(f, visible_only=True)
+            ids = {p.id for p in seen}
+            dc.add_frame(seen, tracks, dont_care=[p for p in truth_persons(f) if p.id not in ids])
+        out["mota_dont_care"] = dc.summary().mota
+    return out
 
 
 def fmt(name: str, m: dict, fps: float) -> str:
-    return (f"  {name:<28} MOTA {m['mota']:6.3f}  MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
+    return (f"  {name:<30} MOTA {m['mota']:6.3f} (hidden don't care {m['mota_dont_care']:6.3f})  "
+            f"MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
             f"IDsw {m['id_switches']:4d}  FP {m['false_positives']:5d}  FN {m['misses']:5d}  "
             f"MT/ML {m['mostly_tracked']}/{m['mostly_lost']}  OSPA {m['ospa']:.3f}  "
             f"GOSPA {m['gospa']:.3f}  state {m['state_accuracy']:.3f}  {fps:8.1f} frames/s")
@@ -290,24 +309,35 @@ def main() -> int:
               f"{len({p.id for t in truth for p in t})} persons")
         rows = {}
         for assoc in ("jpda", "gnn"):
-            c = TrackerConfig(association=assoc)
-            out, fps = run_qftrack(frames, legs, c, sensors)
-            rows[f"qftrack {assoc}"] = (evaluate(out, truth), fps)
-            rows[f"qftrack {assoc} (visible now)"] = (evaluate(out, visible), fps)
+            for level, leg in (("", cfg.leg_association), (" legs", True), (" candidates", False)):
+                if level and leg == cfg.leg_association:
+                    continue  # the default already
+                c = TrackerConfig(association=assoc, leg_association=leg)
+                out, fps = run_qftrack(frames, legs, c, sensors)
+                rows[f"qftrack {assoc}{level}"] = (evaluate(out, truth, frames), fps)
+                if not level:
+                    rows[f"qftrack {assoc} (visible now)"] = (evaluate(out, visible), fps)
         if not args.no_stonesoup:
             n = min(args.stonesoup_frames, len(frames))
             cands = [person_candidates(m, cfg.pairing_distance, cfg.pair_sigma, cfg.lone_sigma)
                      for m in legs[:n]]
             out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, sensors[:n])
             out_s, fps_s = run_stonesoup(frames[:n], cands, cfg)
-            rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n]), fps_q)
-            rows["stonesoup jpda side by side"] = (evaluate(out_s, truth[:n]), fps_s)
+            rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n], frames[:n]), fps_q)
+            c_cand = TrackerConfig(leg_association=not cfg.leg_association)
+            out_c, fps_c = run_qftrack(frames[:n], legs[:n], c_cand, sensors[:n])
+            other = "candidates" if cfg.leg_association else "legs"
+            rows[f"qftrack jpda {other} side by side"] = (evaluate(out_c, truth[:n], frames[:n]),
+                                                          fps_c)
+            rows["stonesoup jpda side by side"] = (evaluate(out_s, truth[:n], frames[:n]), fps_s)
         for name, (m, fps) in rows.items():
             print(fmt(name, m, fps))
             totals.setdefault(name, []).append((m, fps))
         if not args.no_stonesoup:
             (mq, fq), (ms, fs) = rows["qftrack jpda side by side"], rows["stonesoup jpda side by side"]
-            print(f"  side by side on the first {n} frames: MOTA qftrack {mq['mota']:.3f} vs Stone Soup {ms['mota']:.3f}; "
+            mc = rows[f"qftrack jpda {other} side by side"][0]
+            print(f"  side by side on the first {n} frames: MOTA qftrack {mq['mota']:.3f} "
+                  f"({other}: {mc['mota']:.3f}) vs Stone Soup {ms['mota']:.3f}; "
                   f"speed ratio {fq / fs:.1f}x")
     print("mean over runs (counts summed):")
     for name, items in totals.items():
@@ -316,8 +346,12 @@ def main() -> int:
                     else int(np.sum([m[k] for m, _ in items]))) for k in keys}
         print(fmt(name, mean, float(np.mean([f for _, f in items]))))
     q = [m for m, _ in totals["qftrack jpda"]]
-    print(f"bars: MOTA (JPDA) {np.mean([m['mota'] for m in q]):.3f} (>= 0.9), state accuracy "
-          f"{np.mean([m['state_accuracy'] for m in q]):.3f} (>= 0.9)")
+    per_run = " / ".join(f"{m['mota']:.3f}" for m in q)
+    per_run_dc = " / ".join(f"{m['mota_dont_care']:.3f}" for m in q)
+    print(f"bars: MOTA (JPDA) {np.mean([m['mota'] for m in q]):.3f} (>= 0.9; per run "
+          f"{per_run}), state accuracy {np.mean([m['state_accuracy'] for m in q]):.3f} (>= 0.9)")
+    print(f"second figure (not the bar): MOTA (JPDA) with the persons hidden in the frame as "
+          f"don't care {np.mean([m['mota_dont_care'] for m in q]):.3f} (per run {per_run_dc})")
     for seed in args.office_seeds:
         frames, legs, sensors, truth = oracle_run("office", seed, args.duration)
         print(f"office seed {seed}: {len(frames)} frames, "
@@ -332,8 +366,10 @@ def main() -> int:
         ms = np.mean([m["mota"] for m, _ in totals["stonesoup jpda side by side"]])
         fq = np.mean([f for _, f in totals["qftrack jpda side by side"]])
         fs = np.mean([f for _, f in totals["stonesoup jpda side by side"]])
-        print(f"bars: side by side MOTA qftrack {mq:.3f} >= Stone Soup {ms:.3f}: {mq >= ms}; "
-              f"speed ratio {fq / fs:.1f}x (>= 10x)")
+        every = all(a["mota"] >= b["mota"] for (a, _), (b, _) in
+                    zip(totals["qftrack jpda side by side"], totals["stonesoup jpda side by side"]))
+        print(f"bars: side by side MOTA qftrack {mq:.3f} >= Stone Soup {ms:.3f}: {mq >= ms} "
+              f"(on every run: {every}); speed ratio {fq / fs:.1f}x (>= 10x)")
     return 0
 
 
