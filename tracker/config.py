@@ -31,7 +31,7 @@ class TrackerConfig:
         ``leg_sigma_across`` across it, pairs at most ``max_leg_separation`` apart);
         ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
         measured by a pair of legs / by a lone leg.
-    Leg-level association (the default, :mod:`tracker.leg_association`)
+    Leg-level association (:mod:`tracker.leg_association`; off by default)
         ``leg_association``: every track takes 0, 1 or 2 legs in the joint events (no
         pre-pairing; False: pre-paired person candidates, the pairing options above);
         ``p_leg``: detection probability of one leg; ``leg_spread_along`` /
@@ -91,7 +91,7 @@ class TrackerConfig:
     leg_sigma_along: float = 0.25
     leg_sigma_across: float = 0.25
     max_leg_separation: float = 0.9
-    leg_association: bool = True
+    leg_association: bool = False
     p_leg: float = 0.8
     option_pruning: float = 1.0
     leg_gate_probability: float = 0.999
@@ -109,8 +109,8 @@ class TrackerConfig:
     p_detect: float = 0.9
     clutter_density: float = 0.01
     max_cluster_events: int = 20000
-    confirm_hits: int = 2
-    confirm_window: int = 3
+    confirm_hits: int = 3
+    confirm_window: int = 5
     max_misses: int = 5
     max_misses_occluded: int = 11
     tentative_max_misses: int = 2

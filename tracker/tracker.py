@@ -1,10 +1,11 @@
 """The multi-target person tracker (DESIGN §7).
 
 :meth:`MultiTargetTracker.step` reads like Stone Soup's ``MultiTargetTracker.__next__``:
-predict → associate → update or coast → delete → initiate. By default the association is
-at the level of legs (:mod:`tracker.leg_association`: each track takes 0, 1 or 2 legs of
-the frame in a joint event); with ``leg_association=False`` the legs are first paired into
-person candidates (:mod:`tracker.legs`), which are then gated and associated.
+predict → associate → update or coast → delete → initiate. By default the legs are first
+paired into person candidates (:mod:`tracker.legs`), which are then gated and associated;
+with ``leg_association=True`` the association is at the level of legs
+(:mod:`tracker.leg_association`: each track takes 0, 1 or 2 legs of the frame in a joint
+event).
 """
 
 from __future__ import annotations
