@@ -1,0 +1,96 @@
+"""Diagnosis of the pipeline's memory on a long simulated hall run (issue 8; not a benchmark).
+
+    nice python benchmarks/diag_memory.py [--what pipeline|odometry|detector] [--frames 15000]
+        [--every 500] [--tracemalloc] [--seed 4] [--duration 3600]
+
+Prints every ``--every`` frames: RSS, glibc ``mallinfo2`` (heap bytes in use, heap bytes free but
+kept, mmapped bytes), the points in KISS-ICP's local map, and (``--tracemalloc``) the bytes
+tracemalloc traces (Python objects + numpy buffers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import time
+import tracemalloc
+
+import numpy as np
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                                 "usmblks", "fsmblks", "uordblks", "fordblks",
+                                                 "keepcost")]
+
+
+_libc = ctypes.CDLL("libc.so.6")
+_libc.mallinfo2.restype = _Mallinfo2
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--what", default="pipeline", choices=("pipeline", "odometry", "detector"))
+    ap.add_argument("--frames", type=int, default=15000)
+    ap.add_argument("--every", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=3600.0)
+    ap.add_argument("--tracemalloc", action="store_true")
+    ap.add_argument("--snapshots", default="", help="comma list of frames to snapshot (tracemalloc)")
+    ap.add_argument("--trim", action="store_true", help="malloc_trim(0) before each sample")
+    args = ap.parse_args()
+
+    from recordings.simulate import simulate
+    from tracker.pipeline import Pipeline
+    from tracker.settings import Config
+
+    run = simulate("hall", seed=args.seed, duration=args.duration)
+    pipe = Pipeline(Config())
+    odo, det = pipe.odometry, pipe.detector
+    snaps = {int(s) for s in args.snapshots.split(",") if s}
+    if args.tracemalloc or snaps:
+        tracemalloc.start(25 if snaps else 1)
+    saved = {}
+    print(f"{'frames':>7s} {'RSS':>7s} {'heap_use':>8s} {'heap_free':>9s} {'mmap':>7s} {'mmapN':>5s} "
+          f"{'kiss_pts':>8s} {'traced':>7s} {'s':>5s}", flush=True)
+    t0 = time.perf_counter()
+    for k, frame in enumerate(run):
+        if k >= args.frames:
+            break
+        if args.what == "pipeline":
+            pipe.step(frame)
+        elif args.what == "odometry":
+            odo.register(frame)
+        else:
+            det.detect(frame, tuple(float(v) for v in frame.truth.robot_pose))
+        n = k + 1
+        if n in snaps:
+            saved[n] = tracemalloc.take_snapshot()
+        if n % args.every == 0 or n == 1:
+            if args.trim:
+                _libc.malloc_trim(0)
+            m = _libc.mallinfo2()
+            pts = len(odo._kiss.local_map.point_cloud()) if odo._kiss is not None and args.what != "detector" else 0
+            tr = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else float("nan")
+            print(f"{n:7d} {rss_mb():7.1f} {m.uordblks / 1e6:8.1f} {m.fordblks / 1e6:9.1f} "
+                  f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {tr:7.1f} {time.perf_counter() - t0:5.0f}",
+                  flush=True)
+    keys = sorted(saved)
+    for a, b in zip(keys, keys[1:]):
+        print(f"== tracemalloc diff {a} -> {b} (top 15 by size growth)")
+        for st in saved[b].compare_to(saved[a], "traceback")[:15]:
+            print(f"  {st.size_diff / 1e6:+8.2f} MB {st.count_diff:+7d} blocks")
+            for line in st.traceback.format()[-8:]:
+                print("     " + line)
+
+
+if __name__ == "__main__":
+    main()
