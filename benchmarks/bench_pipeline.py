@@ -382,8 +382,8 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
     print(f"  {n} frames in {secs:.0f} s ({n / secs:.1f} frames/s); RSS before the run {rss0:.1f} MB; "
           f"outputs on disk: " + ", ".join(f"{k} {v:.1f} MB" for k, v in sorted(sizes.items())))
     print(f"  {'frames':>7s} {'RSS MB':>8s} {'peak MB':>8s} {'tracks':>6s}")
-    step = max(1, len(samples) // 12)
-    for s in samples[::step] + ([samples[-1]] if (len(samples) - 1) % step else []):
+    shown = [s for s in samples if s[0] == 1 or s[0] % 1000 == 0]  # every 1000 frames
+    for s in shown + ([samples[-1]] if samples[-1] is not shown[-1] else []):
         print(f"  {s[0]:7d} {s[1]:8.1f} {s[2]:8.1f} {s[3]:6d}")
     at10 = min(samples, key=lambda s: abs(s[0] - 0.1 * n))
     at100 = samples[-1]

@@ -72,6 +72,15 @@ class OdometryConfig:
         Smoothing factor (0, 1] of the running squared errors.
     normal_radius : float
         Neighbouring beams farther apart than this (m) do not define a normal.
+    map_prune_interval : int
+        Every this many map updates, the points of KISS-ICP's local map that the current scan
+        sees through (:func:`odometry.registration.seen_through`: people who walked away, whose
+        legs were not masked) are removed (0 = never). KISS-ICP itself only drops voxels
+        farther than ``max_range`` from the robot, so in a room smaller than that the map
+        would keep every voxel a walker's legs ever hit, growing with the run until the
+        whole floor is covered (issue 8).
+    map_prune_margin : float
+        Metres the current returns must lie beyond a map point for it to be pruned.
     anchor : str
         ``"auto"``: the world frame is the first frame's true robot pose when the run has
         truth (so all modes share the truth world frame), otherwise the first frame's robot
@@ -104,6 +113,8 @@ class OdometryConfig:
     velocity_min_dt: float = 0.05
     velocity_ema: float = 0.05
     normal_radius: float = 0.3
+    map_prune_interval: int = 100
+    map_prune_margin: float = 0.3
     anchor: str = "auto"
 
     def __post_init__(self) -> None:
@@ -114,7 +125,7 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th", "velocity_min_dt")
+                  "min_motion_th", "velocity_min_dt", "map_prune_margin")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -130,6 +141,10 @@ class OdometryConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
+        if not (isinstance(self.map_prune_interval, int) and not isinstance(self.map_prune_interval, bool)
+                and self.map_prune_interval >= 0):
+            raise OdometryError(f"odometry config: field 'map_prune_interval': "
+                                f"{self.map_prune_interval!r} must be an integer >= 0")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise OdometryError(f"odometry config: field 'threads': {self.threads!r} must be an integer >= 0")
         if not (isinstance(self.velocity_ema, (int, float)) and 0.0 < self.velocity_ema <= 1.0):

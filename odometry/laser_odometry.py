@@ -23,7 +23,7 @@ import numpy as np
 
 from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
-from odometry.registration import beam_times, correct_step, information_2d, scan_points
+from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
 from odometry.se2 import Pose2D
 from recordings.errors import where
 from recordings.model import Frame
@@ -114,6 +114,8 @@ class LaserOdometry:
         # running squared rotation errors (rad²) of the wheel and constant-velocity predictions
         self._var = (1e-6, 1e-4)
         self._pred: tuple[float, float] | None = None
+        self._map_updates = 0
+        self.pruned = 0  # map points removed by the pruning so far
         self._kiss = None
         if self.mode == "kiss":
             from kiss_icp.kiss_icp import KissICP
@@ -294,7 +296,10 @@ class LaserOdometry:
             flags.extend(check.flags)
         self.diagnostics.correction = correction
         self.diagnostics.lambda_min, self.diagnostics.lambda_max = info[0], info[1]
-        return self._accept(guess, guess @ correction, map_points)
+        pose = self._accept(guess, guess @ correction, map_points)
+        if cfg.map_prune_interval and self._map_updates % cfg.map_prune_interval == 0:
+            self._prune_map(merged)
+        return pose
 
     def _accept(self, guess: Pose2D, pose_local: Pose2D, map_points: np.ndarray | None) -> Pose2D:
         """4. update KISS-ICP's threshold, map and last pose; return the world pose."""
@@ -303,11 +308,32 @@ class LaserOdometry:
         if map_points is not None:
             kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
             kiss.local_map.update(map_points, T)
+            self._map_updates += 1
         kiss.last_delta = np.linalg.inv(kiss.last_pose) @ T
         kiss.last_pose = T
         if self._pending_ref is not None:
             self._ref = (self._pending_ref, pose_local)
         return self._anchor @ pose_local
+
+
+    def _prune_map(self, merged) -> None:
+        """Remove the map points the current scan sees through (``map_prune_interval``): the
+        map is rebuilt from the points kept, in the map's own order (KISS-ICP's voxel
+        insertion accepts the same points again, so the static voxels are unchanged)."""
+        kiss = self._kiss
+        pts = kiss.local_map.point_cloud()
+        if pts.shape[0] == 0:
+            return
+        T = kiss.last_pose  # robot pose in the map frame
+        R, t = T[:2, :2], T[:2, 3]
+        local = (pts[:, :2] - t) @ R  # map → robot frame: Rᵀ (p − t)
+        drop = seen_through(local, merged.bearing, merged.ranges, merged.valid,
+                            self.config.map_prune_margin, merged.wraps)
+        if not drop.any():
+            return
+        kiss.local_map.clear()
+        kiss.local_map.add_points(np.ascontiguousarray(pts[~drop]))
+        self.pruned += int(drop.sum())
 
 
 def _voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:

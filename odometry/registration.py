@@ -2,7 +2,8 @@
 
 ``scan_points`` selects the points to register, ``information_2d`` measures how well a scan
 constrains the translation (the corridor check), ``correct_step`` applies the checks and the
-fusion of a registration with the wheel-odometry prediction.
+fusion of a registration with the wheel-odometry prediction, ``seen_through`` finds the map
+points that the current scan sees through (people who walked away: pruned from the map).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from odometry._kernels import HAVE_NUMBA, information_sums
 from odometry.se2 import Pose2D, wrap_angle
 
 __all__ = ["scan_points", "beam_times", "information_2d", "information_sums_reference", "correct_step",
-           "StepCheck"]
+           "StepCheck", "seen_through"]
 
 
 def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: np.ndarray | None,
@@ -27,6 +28,61 @@ def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: 
     if exclude is not None:
         keep &= ~exclude
     return keep
+
+
+def seen_through(points: np.ndarray, bearing: np.ndarray, ranges: np.ndarray, valid: np.ndarray,
+                 margin: float, wraps: bool = True) -> np.ndarray:
+    """Mask of map points in free space now: the current scan's beams pass beyond them.
+
+    A point (robot frame) at range ``r`` and bearing ``b`` is seen through when the beam
+    nearest to ``b`` and both its neighbours are valid and return farther than ``r + margin``
+    (a static surface cannot lie in front of a return; the three beams keep grazing walls
+    between two beams). Points off the scan's bearings, or where a beam has no return, are
+    kept (not seen through).
+
+    Parameters
+    ----------
+    points : (m, 2) float
+        Map points in the robot frame.
+    bearing, ranges, valid : (n,) arrays
+        The merged scan (:class:`recordings.model.MergedScan`), ranges from the robot origin.
+    margin : float
+        Metres a return must lie beyond the point.
+    wraps : bool
+        The beams cover the whole circle (the first and last beam are neighbours).
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    n = int(bearing.shape[0])
+    if n < 3 or pts.shape[0] == 0:
+        return np.zeros(pts.shape[0], bool)
+    order = np.argsort(bearing, kind="stable")
+    b = bearing[order]
+    with np.errstate(invalid="ignore"):
+        rng = np.where(valid[order] & np.isfinite(ranges[order]), ranges[order], -np.inf)
+    pb = np.arctan2(pts[:, 1], pts[:, 0])
+    pr = np.hypot(pts[:, 0], pts[:, 1])
+    if wraps:  # bearings in [b0, b0 + 2π): searchsorted gives 1..n, n being beam 0 again
+        pb = b[0] + np.mod(pb - b[0], 2.0 * math.pi)
+    k = np.searchsorted(b, pb)
+    if wraps:
+        k1, k0 = k % n, (k - 1) % n
+    else:
+        k1, k0 = np.minimum(k, n - 1), np.maximum(k - 1, 0)
+
+    def gap(j: np.ndarray) -> np.ndarray:
+        d = b[j] - pb
+        return np.abs(wrap_angle(d)) if wraps else np.abs(d)
+
+    nearest = np.where(gap(k1) < gap(k0), k1, k0)
+    step = float(np.median(np.diff(b)))
+    inside = gap(nearest) <= 1.5 * step
+    lo, hi = nearest - 1, nearest + 1
+    if wraps:
+        lo, hi = lo % n, hi % n
+    else:
+        lo, hi = np.maximum(lo, 0), np.minimum(hi, n - 1)
+    near = np.minimum(np.minimum(rng[lo], rng[nearest]), rng[hi])
+    return inside & (near > pr + margin)
 
 
 def beam_times(source: np.ndarray, beam: np.ndarray, counts: np.ndarray) -> np.ndarray:

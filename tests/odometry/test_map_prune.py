@@ -1,0 +1,98 @@
+"""Pruning KISS-ICP's local map of the points the current scan sees through (issue 8)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from odometry import LaserOdometry, OdometryConfig
+from odometry.errors import OdometryError
+from odometry.registration import seen_through
+from recordings.simulate import simulate
+
+
+def _seen_through_reference(points, bearing, ranges, valid, margin, wraps):
+    """Straight from the definition, one point at a time."""
+    n = len(bearing)
+    out = np.zeros(len(points), bool)
+    steps = np.diff(np.sort(bearing))
+    step = float(np.median(steps))
+    for i, (x, y) in enumerate(points):
+        b, r = math.atan2(y, x), math.hypot(x, y)
+        if wraps:
+            gaps = [abs((bb - b + math.pi) % (2 * math.pi) - math.pi) for bb in bearing]
+        else:
+            gaps = [abs(bb - b) for bb in bearing]
+        order = np.argsort(bearing, kind="stable")
+        pos = {int(k): j for j, k in enumerate(order)}  # beam -> rank in bearing order
+        k = int(np.argmin(gaps))
+        if gaps[k] > 1.5 * step:
+            continue
+        j = pos[k]
+        ranks = [(j - 1) % n, j, (j + 1) % n] if wraps else [max(j - 1, 0), j, min(j + 1, n - 1)]
+        beams = [int(order[q]) for q in ranks]
+        if all(valid[q] and math.isfinite(ranges[q]) and ranges[q] > r + margin for q in beams):
+            out[i] = True
+    return out
+
+
+def _circle_scan(n: int, radius: float, start: float = -math.pi):
+    bearing = start + (2 * math.pi / n) * np.arange(n)
+    return bearing, np.full(n, radius), np.ones(n, bool)
+
+
+def test_points_in_front_of_a_wall_are_seen_through_and_the_wall_is_not():
+    bearing, ranges, valid = _circle_scan(720, 5.0)
+    valid[10:20] = False  # no return there: unknown, keep
+    ranges[10:20] = np.nan
+    pts = np.array([[3.0, 0.0], [0.0, 4.6], [5.0, 0.0], [0.0, -7.0], [-4.75, 0.0]])
+    b_bad = bearing[15]
+    pts = np.vstack([pts, [[2.0 * math.cos(b_bad), 2.0 * math.sin(b_bad)]]])
+    got = seen_through(pts, bearing, ranges, valid, margin=0.3)
+    # 3 m and 4.6 m are in front of the 5 m wall; on the wall, behind it, within the margin
+    # and where the beams have no return are kept
+    assert got.tolist() == [True, True, False, False, False, False]
+
+
+def test_seen_through_matches_the_reference_on_random_scans():
+    rng = np.random.default_rng(8)
+    for wraps, n in ((True, 360), (False, 181)):
+        span = 2 * math.pi if wraps else math.pi
+        bearing = -span / 2 + (span / n) * np.arange(n)
+        if wraps:
+            bearing[0] = math.pi  # the merged scan's first beam may sit at +π
+        ranges = rng.uniform(0.5, 10.0, n)
+        valid = rng.random(n) > 0.1
+        ranges[~valid] = np.nan
+        pts = rng.uniform(-11, 11, (400, 2))
+        got = seen_through(pts, bearing, ranges, valid, 0.3, wraps)
+        want = _seen_through_reference(pts, bearing, ranges, valid, 0.3, wraps)
+        assert got.tolist() == want.tolist()
+        assert 0 < got.sum() < len(pts)
+
+
+def test_pruning_bounds_the_map_and_keeps_the_trajectory():
+    run = simulate("hall", seed=11, duration=30.0)
+    frames = list(run)
+    truth = np.array([f.truth.robot_pose for f in frames])[:, :2]
+    out = {}
+    for interval in (0, 50):
+        odo = LaserOdometry("kiss", OdometryConfig(map_prune_interval=interval))
+        poses = np.array([odo.register(f).pose[:2] for f in frames])
+        out[interval] = (len(odo._kiss.local_map.point_cloud()), odo.pruned,
+                         float(np.hypot(*(poses - truth).T).mean()))
+    (n_all, pruned_off, err_off), (n_pruned, pruned_on, err_on) = out[0], out[50]
+    assert pruned_off == 0 and pruned_on > 0
+    assert n_pruned < 0.8 * n_all  # walkers' traces removed
+    assert err_on < err_off + 0.01  # the registration does not get worse by more than 1 cm
+
+
+def test_prune_config_is_checked():
+    with pytest.raises(OdometryError, match="map_prune_interval"):
+        OdometryConfig(map_prune_interval=-1)
+    with pytest.raises(OdometryError, match="map_prune_interval"):
+        OdometryConfig(map_prune_interval=True)
+    with pytest.raises(OdometryError, match="map_prune_margin"):
+        OdometryConfig(map_prune_margin=-0.1)
