@@ -185,6 +185,8 @@ class OccupancyGrids:
         self.l_min = logit(c.p_min)
         self.l_max = logit(c.p_max)
         self._ring = np.zeros((self.lags + 1, self.n_cells, self.n_cells), np.float32)
+        self._shift = np.zeros((self.n_cells, self.n_cells), np.float32)  # window shifts
+        self._shift.fill(0.0)  # resident from the start, like the ring
         # numba engine: per cell, the number of the last update that changed it
         self._mark = np.zeros(self.n_cells * self.n_cells if self.engine == "numba" else 0, np.uint8)
         self._token = 0
@@ -335,13 +337,17 @@ class OccupancyGrids:
         if abs(di) >= n or abs(dj) >= n:
             self._ring.fill(0.0)
         else:
-            old = self._ring.copy()
-            self._ring.fill(0.0)
             src_i = slice(max(di, 0), n + min(di, 0))
             dst_i = slice(max(-di, 0), n + min(-di, 0))
             src_j = slice(max(dj, 0), n + min(dj, 0))
             dst_j = slice(max(-dj, 0), n + min(-dj, 0))
-            self._ring[:, dst_i, dst_j] = old[:, src_i, src_j]
+            # one slot at a time through a preallocated slot: a temporary copy of the whole
+            # ring (Λ + 1 grids, 16 MB by default) raised glibc's mmap threshold on its first
+            # free, and every later shift left 16 MB of freed heap resident (issue 8)
+            for grid in self._ring:
+                self._shift[...] = grid
+                grid.fill(0.0)
+                grid[dst_i, dst_j] = self._shift[src_i, src_j]
         self.origin = (ci, cj)
 
     def update(self, pose: tuple[float, float, float], origins: np.ndarray,
