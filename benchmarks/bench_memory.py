@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+PRUNE_INTERVAL = 100  # the "on" setting when the default is off (odometry.OdometryConfig)
+
 
 def bench_odometry(seed: int, duration: float) -> None:
     from odometry import LaserOdometry, OdometryConfig
@@ -33,8 +35,9 @@ def bench_odometry(seed: int, duration: float) -> None:
 
     run = simulate("hall", seed=seed, duration=duration)
     default = OdometryConfig()
+    on = default.map_prune_interval or PRUNE_INTERVAL
     odos = {"off": LaserOdometry("kiss", dataclasses.replace(default, map_prune_interval=0)),
-            f"every {default.map_prune_interval}": LaserOdometry("kiss", default)}
+            f"every {on}": LaserOdometry("kiss", dataclasses.replace(default, map_prune_interval=on))}
     cpu = {k: 0.0 for k in odos}
     err: dict[str, list[float]] = {k: [] for k in odos}
     n = run.info.frames
@@ -74,7 +77,7 @@ def bench_quality(seeds: list[int], duration: float) -> None:
     print(f"== 2. pipeline quality (kiss + qftr + jpda, default rules), hall {duration:g} s, "
           f"map pruning off vs on")
     print(f"  {'seed':>4s} {'pruning':>9s} {'MOTA':>6s} {'IDF1':>6s} {'state':>6s} {'prec':>6s} {'rec':>6s}")
-    rows: dict[int, list[float]] = {0: [], OdometryConfig().map_prune_interval: []}
+    rows: dict[int, list[float]] = {0: [], OdometryConfig().map_prune_interval or PRUNE_INTERVAL: []}
     with tempfile.TemporaryDirectory(prefix="bench_memory_") as tmp:
         for seed in seeds:
             run = simulate("hall", seed=seed, duration=duration)

@@ -78,7 +78,9 @@ class OdometryConfig:
         legs were not masked) are removed (0 = never). KISS-ICP itself only drops voxels
         farther than ``max_range`` from the robot, so in a room smaller than that the map
         would keep every voxel a walker's legs ever hit, growing with the run until the
-        whole floor is covered (issue 8).
+        whole floor is covered (issue 8). Off by default: pruning every 100 updates halves
+        the map but roughly doubles the all-relations error on the real SLAM logs (mit-csail
+        0.108 -> 0.236 m) and the simulated trajectory error (hall 0.7 -> 1.4 cm).
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
     anchor : str
@@ -113,7 +115,7 @@ class OdometryConfig:
     velocity_min_dt: float = 0.05
     velocity_ema: float = 0.05
     normal_radius: float = 0.3
-    map_prune_interval: int = 100
+    map_prune_interval: int = 0
     map_prune_margin: float = 0.3
     anchor: str = "auto"
 
