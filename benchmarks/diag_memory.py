@@ -15,7 +15,7 @@ import ctypes
 import time
 import tracemalloc
 
-import numpy as np
+from bench_pipeline import rss_mb  # the script's folder is on sys.path
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -26,14 +26,6 @@ class _Mallinfo2(ctypes.Structure):
 
 _libc = ctypes.CDLL("libc.so.6")
 _libc.mallinfo2.restype = _Mallinfo2
-
-
-def rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def main() -> None:

@@ -201,12 +201,7 @@ class MultiTargetTracker:
             b = np.where(valid, beta[rows, idx], 0.0)
             ll = np.where(valid, g.loglik[rows, idx], 0.0)
             b0 = np.where(counts > 0, beta0, 1.0)
-            groups: dict[type, list[int]] = {}
-            for t, track in enumerate(self._tracks):
-                groups.setdefault(type(track.motion), []).append(t)
-            for members in groups.values():
-                update_pda_many([self._tracks[t].motion for t in members], zs[members],
-                                Rs[members], b0[members], b[members], ll[members])
+            self._update_pda(zs, Rs, b0, b, ll)
             vm_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_moving for cd in candidates])
                       if M_ else np.zeros(T))
             vs_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_static for cd in candidates])
@@ -223,6 +218,16 @@ class MultiTargetTracker:
             track.legs = tuple(legs[i] for j in used for i in candidates[j].legs)
             record_frame(track, hit, c)
             fuse_votes(track, dt, vm, vs, c)
+
+    def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
+                    ll: np.ndarray) -> None:
+        """PDA update of every track (row t of each array), batched per motion-model type."""
+        groups: dict[type, list[int]] = {}
+        for t, track in enumerate(self._tracks):
+            groups.setdefault(type(track.motion), []).append(t)
+        for members in groups.values():
+            update_pda_many([self._tracks[t].motion for t in members], zs[members],
+                            Rs[members], b0[members], b[members], ll[members])
 
     def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None,
                 occluders: np.ndarray | None = None) -> None:
@@ -309,12 +314,7 @@ class MultiTargetTracker:
             b[opt.track, col] = beta
             ll[opt.track, col] = opt.loglik
             b0 = np.where(counts > 0, beta0, 1.0)
-            groups: dict[type, list[int]] = {}
-            for t, track in enumerate(self._tracks):
-                groups.setdefault(type(track.motion), []).append(t)
-            for members in groups.values():
-                update_pda_many([self._tracks[t].motion for t in members], zs[members],
-                                Rs[members], b0[members], b[members], ll[members])
+            self._update_pda(zs, Rs, b0, b, ll)
             repair_motions([t.motion for t in self._tracks])
             mp = np.array([m_.score if m_.cls == "mp" else 0.0 for m_ in legs] + [0.0])
             sp = np.array([m_.score if m_.cls == "sp" else 0.0 for m_ in legs] + [0.0])
