@@ -15,7 +15,6 @@ import ctypes
 import time
 import tracemalloc
 
-from bench_pipeline import rss_mb  # the script's folder is on sys.path
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -29,6 +28,8 @@ _libc.mallinfo2.restype = _Mallinfo2
 
 
 def main() -> None:
+    from bench_pipeline import rss_mb  # the sibling script (its folder is on sys.path)
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--what", default="pipeline", choices=("pipeline", "odometry", "detector"))
     ap.add_argument("--frames", type=int, default=15000)
