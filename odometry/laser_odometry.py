@@ -26,7 +26,7 @@ from odometry.errors import OdometryError
 from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
 from odometry.se2 import Pose2D
 from recordings.errors import where
-from recordings.model import Frame
+from recordings.model import Frame, MergedScan
 
 __all__ = ["LaserOdometry", "OdometryResult", "StepDiagnostics", "poses_for_run", "kiss_config"]
 
@@ -315,8 +315,7 @@ class LaserOdometry:
             self._ref = (self._pending_ref, pose_local)
         return self._anchor @ pose_local
 
-
-    def _prune_map(self, merged) -> None:
+    def _prune_map(self, merged: MergedScan) -> None:
         """Remove the map points the current scan sees through (``map_prune_interval``): the
         map is rebuilt from the points kept, in the map's own order (KISS-ICP's voxel
         insertion accepts the same points again, so the static voxels are unchanged)."""

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from tracker._kernels import HAVE_NUMBA, joint_event_marginals
+from tracker.leg_association import option_marginals
 
 __all__ = ["JPDAResult", "association_weights", "clusters", "jpda_exact", "jpda_belief_propagation",
            "jpda", "gnn", "event_count"]
@@ -141,49 +142,17 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _marginals_dp(ws: np.ndarray, miss: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Unnormalised JPDA marginals by the dynamic programme over taken-candidate masks
-    (see :func:`jpda_exact`); the fallback of :func:`tracker._kernels.joint_event_marginals`."""
+    (see :func:`jpda_exact`); the fallback of :func:`tracker._kernels.joint_event_marginals`.
+    Each candidate is an option of one bit in :func:`tracker.leg_association.option_marginals`
+    (the same programme, for options that take up to two legs)."""
     t_n, m_n = ws.shape
-    options = [[(int(j), float(ws[t, j]), 1 << int(j)) for j in np.flatnonzero(ws[t] > 0)]
-               for t in range(t_n)]
-    miss_l = [float(v) for v in miss]
-    forward: list[dict[int, float]] = [{0: 1.0}]
-    for t in range(t_n):
-        nxt: dict[int, float] = {}
-        for mask, p in forward[t].items():
-            nxt[mask] = nxt.get(mask, 0.0) + p * miss_l[t]
-            for _, wt, bit in options[t]:
-                if not mask & bit:
-                    k = mask | bit
-                    nxt[k] = nxt.get(k, 0.0) + p * wt
-        forward.append(nxt)
-    backward: list[dict[int, float]] = [{} for _ in range(t_n + 1)]
-
-    def g(t: int, mask: int) -> float:
-        if t == t_n:
-            return 1.0
-        memo = backward[t]
-        v = memo.get(mask)
-        if v is None:
-            v = miss_l[t] * g(t + 1, mask)
-            for _, wt, bit in options[t]:
-                if not mask & bit:
-                    v += wt * g(t + 1, mask | bit)
-            memo[mask] = v
-        return v
-
-    total = g(0, 0)
+    gated = [np.flatnonzero(ws[t] > 0) for t in range(t_n)]
+    b, b0, total = option_marginals([[(1 << int(j), float(ws[t, j])) for j in gated[t]]
+                                     for t in range(t_n)], [float(v) for v in miss])
     beta = np.zeros((t_n, m_n))
-    beta0 = np.zeros(t_n)
     for t in range(t_n):
-        b0 = 0.0
-        row = beta[t]
-        for mask, p in forward[t].items():
-            b0 += p * miss_l[t] * g(t + 1, mask)
-            for j, wt, bit in options[t]:
-                if not mask & bit:
-                    row[j] += p * wt * g(t + 1, mask | bit)
-        beta0[t] = b0
-    return beta, beta0, total
+        beta[t, gated[t]] = b[t]
+    return beta, np.array(b0), total
 
 
 def jpda_belief_propagation(w: np.ndarray, w0: np.ndarray, iterations: int = 200,
