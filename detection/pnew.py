@@ -118,21 +118,12 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
     (n, W + 1, Λ, H) float64 with H = max(n_points), NaN-padded (``SegmentBatch.pnew``).
     """
     n_points = np.asarray(n_points, dtype=np.int64)
-    n, W, L = n_points.shape[0], int(windows), grids.lags
-    H = int(n_points.max()) if n else 0
-    out = np.full((n, W + 1, L, H), np.nan)
-    if n == 0:
-        return out
+    if n_points.shape[0] == 0:
+        return np.full((0, int(windows) + 1, grids.lags, 0), np.nan)
     flat = cells[:, 0] * grids.n_cells + cells[:, 1]
     uniq, inverse = np.unique(flat, return_inverse=True)
     ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
-    if grids.engine == "numba":
-        return patterns_of_cells(grids, ucells, inverse, n_points, W)
-    values = pnew_at_cells(grids, ucells, W)[inverse]  # (sum n_points, W+1, Λ)
-    owner = np.repeat(np.arange(n), n_points)
-    h = np.arange(flat.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
-    out[owner, :, :, h] = values
-    return out
+    return patterns_of_cells(grids, ucells, inverse, n_points, windows)
 
 
 def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.ndarray,
