@@ -265,13 +265,18 @@ class MultiTargetTracker:
         else:
             explained = beta.sum(axis=0) if beta.size else np.zeros(len(candidates))
         for j, cand in enumerate(candidates):
-            if explained[j] >= c.initiation_threshold:
-                continue
-            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance for t in self._tracks):
-                continue
-            track = initiate(cand, tuple(legs[i] for i in cand.legs), stamp, self._next_id, c)
-            self._next_id += 1
-            self._tracks.append(track)
+            if explained[j] < c.initiation_threshold:
+                self._start_track(cand, tuple(legs[i] for i in cand.legs), stamp)
+
+    def _start_track(self, cand: PersonCandidate, cand_legs: tuple[LegMeasurement, ...],
+                     stamp: float) -> None:
+        """A new (tentative) track from ``cand``, unless a track is within the initiation
+        distance of it."""
+        c = self.config
+        if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance for t in self._tracks):
+            return
+        self._tracks.append(initiate(cand, cand_legs, stamp, self._next_id, c))
+        self._next_id += 1
 
     # -- leg-level association ----------------------------------------------------------------
     def _step_legs(self, legs: list[LegMeasurement], dt: float, stamp: float,
@@ -339,13 +344,7 @@ class MultiTargetTracker:
                                        c.pair_sigma, c.lone_sigma)
         self._delete(candidates, sensor, occluders=xy)
         for cand in candidates:
-            if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance
-                   for t in self._tracks):
-                continue
-            track = initiate(cand, tuple(legs[free[i]] for i in cand.legs), stamp,
-                             self._next_id, c)
-            self._next_id += 1
-            self._tracks.append(track)
+            self._start_track(cand, tuple(legs[free[i]] for i in cand.legs), stamp)
 
     # -- state --------------------------------------------------------------------------------
     def tracks(self) -> list[Track]:
