@@ -113,6 +113,7 @@ class TrackerConfig:
     confirm_window: int = 5
     max_misses: int = 5
     max_misses_occluded: int = 11
+    max_misses_seen_empty: int = 5
     tentative_max_misses: int = 2
     max_position_sigma: float = 1.5
     hit_probability: float = 0.5
@@ -120,6 +121,14 @@ class TrackerConfig:
     duplicate_distance: float = 0.3
     initiation_distance: float = 0.45
     occluder_radius: float = 0.3
+    negative_information: bool = True
+    scan_p_detect: float = 0.9
+    scan_margin: float = 0.25
+    scan_half_width: float = 0.15
+    scan_hidden: float = 0.5
+    scan_samples: int = 64
+    p_leg_hidden: float = 0.8
+    scan_occluder_margin: float = 0.5
     static_speed: float = 0.25
     vote_weight: float = 1.0
     vote_memory: float = 0.5
@@ -131,7 +140,7 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("track_guided_pairing", "leg_association"):
+            if f.name in ("track_guided_pairing", "leg_association", "negative_information"):
                 if not isinstance(value, bool):
                     raise TrackerError(f"tracker config: field {f.name!r}: {value!r} is not a bool")
                 continue
@@ -149,18 +158,23 @@ class TrackerConfig:
                     "vote_memory", "duplicate_distance", "occluder_radius", "static_speed",
                     "leg_sigma_along", "leg_sigma_across", "max_leg_separation",
                     "initiation_distance", "leg_spread_along", "leg_spread_across",
-                    "stride_scale")
+                    "stride_scale", "scan_margin", "scan_half_width",
+                    "scan_occluder_margin")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
                                    f"got {getattr(self, name)!r}")
+        for name in ("scan_p_detect", "scan_hidden", "p_leg_hidden"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:
+                raise TrackerError(f"tracker config: field {name!r}: must be in [0, 1], got {v!r}")
         for name in ("gate_probability", "p_detect", "hit_probability", "p_leg",
                      "leg_gate_probability"):
             v = getattr(self, name)  # p_leg = 1 would make a lone leg impossible: (0, 1) too
             if not 0 < v < 1 and not (name in ("p_detect", "hit_probability") and v == 1):
                 raise TrackerError(f"tracker config: field {name!r}: must be in (0, 1), got {v!r}")
         for name in ("confirm_hits", "confirm_window", "max_misses", "max_misses_occluded",
-                     "tentative_max_misses", "max_cluster_events"):
+                     "max_misses_seen_empty", "tentative_max_misses", "max_cluster_events", "scan_samples"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise TrackerError(f"tracker config: field {name!r}: must be an integer >= 1, "

@@ -41,6 +41,8 @@ class TrackState:
     legs: tuple[LegMeasurement, ...] = ()
     flags: list[str] = field(default_factory=list)
     occluded: bool = False
+    hidden: float = -1.0  # scan: posterior fraction of rays blocked short of it (-1: unknown)
+    seen_empty: bool = False  # scan: most of it in plain view, nobody there
 
     def snapshot(self) -> Track:
         x, P = self.motion.x, self.motion.P
@@ -122,6 +124,8 @@ def deletion_reason(track: TrackState, config: TrackerConfig) -> str | None:
         if track.age >= config.confirm_window:
             return f"fewer than {config.confirm_hits} hits in {config.confirm_window} frames"
     limit = config.max_misses_occluded if track.occluded else config.max_misses
+    if track.seen_empty:
+        limit = min(limit, config.max_misses_seen_empty)
     if track.misses >= limit:
         return f"{track.misses} misses" + (" (occluded)" if track.occluded else "")
     a, b, d = float(P[0, 0]), 0.5 * float(P[0, 1] + P[1, 0]), float(P[1, 1])

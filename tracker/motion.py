@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -30,7 +30,7 @@ from tracker._kernels import HAVE_NUMBA, pda_many
 
 __all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
            "repair_covariances", "repair_motions", "predict_many", "update_pda_many", "CVMotion",
-           "IMMMotion", "make_motion"]
+           "IMMMotion", "make_motion", "miss_update_many"]
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 _LOG2PI = math.log(2 * math.pi)
@@ -529,6 +529,57 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
         mu /= mu.sum(axis=1, keepdims=True)
         for m, row in zip(imms, mu):
             m.imm.mu = row
+
+
+def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples: np.ndarray,
+                     p_detect: float, margin: float, half_width: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The negative-information update of missed tracks from the frame's scan
+    (:func:`tracker.visibility.negative_update` on every mode; an IMM's mode probabilities
+    are multiplied by each mode's likelihood of the miss, then its combined estimate and
+    mixing probabilities are recomputed as filterpy's ``IMMEstimator.update`` does).
+
+    Returns, per motion, the likelihood of the miss and the posterior fraction of rays
+    blocked short of the track (hidden), both mixed over the modes.
+    """
+    from tracker.visibility import negative_update
+
+    n = len(motions)
+    if n == 0:
+        return np.zeros(0), np.zeros(0)
+    modes: list[tuple[int, Any]] = []
+    for k, mo in enumerate(motions):
+        kfs = (mo.kf,) if isinstance(mo, CVMotion) else (mo.cv, mo.static)
+        modes.extend((k, f) for f in kfs)
+    X = np.array([f.x[:, 0] for _, f in modes])
+    P = np.array([f.P for _, f in modes])
+    Xn, Pn, like, hid = negative_update(X, P, view, samples, p_detect, margin, half_width)
+    for (_, f), x, Pk in zip(modes, Xn, Pn):
+        f.x = x.reshape(-1, 1)
+        f.P = Pk
+    out_like, out_hid = np.zeros(n), np.zeros(n)
+    i = 0
+    for k, mo in enumerate(motions):
+        if isinstance(mo, CVMotion):
+            out_like[k], out_hid[k] = like[i], hid[i]
+            i += 1
+            continue
+        mu = mo.imm.mu * like[i:i + 2]
+        total = mu.sum()
+        out_like[k] = total
+        mu = mu / total if total > 0 else mo.imm.mu
+        out_hid[k] = float(mu @ hid[i:i + 2])
+        i += 2
+        mo.imm.mu = mu
+        mo.imm._compute_mixing_probabilities()
+        xs = (mo.cv.x, mo.static.x)
+        x = mu[0] * xs[0] + mu[1] * xs[1]
+        mo.imm.x = x
+        mo.imm.P = sum(m_ * (np.outer(f.x - x, f.x - x) + f.P)
+                       for m_, f in zip(mu, (mo.cv, mo.static)))
+        mo.imm.x_post = mo.imm.x.copy()
+        mo.imm.P_post = mo.imm.P.copy()
+    return out_like, out_hid
 
 
 def make_motion(z: np.ndarray, R: np.ndarray, *, motion_model: str, accel_sigma: float,

@@ -21,10 +21,11 @@ from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.leg_association import leg_gnn, leg_jpda, leg_options
 from tracker.legs import leg_covariances, person_candidates
-from tracker.motion import predict_many, repair_motions, update_pda_many
+from tracker.motion import miss_update_many, predict_many, repair_motions, update_pda_many
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
+from tracker.visibility import ScanView, hidden_fraction, whitened_samples
 
 __all__ = ["MultiTargetTracker"]
 
@@ -52,18 +53,32 @@ class MultiTargetTracker:
         self._tracks: list[TrackState] = []
         self._next_id = 1
         self._stamp: float | None = None
+        self._scan: ScanView | None = None
+        self._samples: np.ndarray | None = None
         self.events: list[str] = []
 
     # -- the method ---------------------------------------------------------------------------
     def step(self, measurements: Sequence[LegMeasurement], stamp: float, *,
-             sensor: tuple[float, float] | None = None) -> list[Track]:
+             sensor: tuple[float, float] | None = None,
+             scan: ScanView | None = None) -> list[Track]:
         """Advance to ``stamp`` with this frame's legs; return every live track.
 
         ``sensor`` (optional) is the laser position in the world frame: with it a missed
         track shadowed by a closer person coasts longer (occlusion-aware coasting).
+        ``scan`` (optional, :class:`tracker.visibility.ScanView`: the frame's beams in the
+        world frame; its origin is the sensor when ``sensor`` is not given): a missed track
+        is then occluded when the beams through it return short of it, and its prediction
+        takes the negative information of the beams that pass beyond it
+        (:func:`tracker.motion.miss_update_many`).
         """
         self.events = []
         legs, dt = self._check(measurements, stamp)      # validate at the boundary
+        if scan is not None and not isinstance(scan, ScanView):
+            raise TrackerError(f"tracker: stamp {stamp}: field 'scan': "
+                               f"{type(scan).__name__} is not a ScanView")
+        if scan is not None and sensor is None:
+            sensor = (float(scan.origin[0]), float(scan.origin[1]))
+        self._scan = scan
         predict_many([t.motion for t in self._tracks], dt)  # predict to this stamp
         repair_motions([t.motion for t in self._tracks])  # one batched SPD test
         if self.config.leg_association:                  # tracks take 0, 1 or 2 legs
@@ -229,10 +244,40 @@ class MultiTargetTracker:
             update_pda_many([self._tracks[t].motion for t in members], zs[members],
                             Rs[members], b0[members], b[members], ll[members])
 
+    def _sample_set(self) -> np.ndarray:
+        if self._samples is None:
+            self._samples = whitened_samples(self.config.scan_samples)
+        return self._samples
+
+    def _scan_update(self) -> None:
+        """Negative information of the scan for the tracks missed in this frame: their
+        predictions move out of the beams that pass beyond them, and ``hidden`` is the
+        posterior fraction of the rays through them that return short of them."""
+        c = self.config
+        for t in self._tracks:
+            t.hidden = -1.0
+            t.seen_empty = False
+        if self._scan is None:
+            return
+        missed = [t for t in self._tracks if t.misses > 0 and t.confirmed]
+        if not missed:
+            return
+        like, hidden = miss_update_many([t.motion for t in missed], self._scan, self._sample_set(),
+                                     c.scan_p_detect if c.negative_information else 0.0,
+                                     c.scan_margin, c.scan_half_width)
+        repair_motions([t.motion for t in missed])
+        for t, h, li in zip(missed, hidden, like):
+            t.hidden = float(h)
+            t.seen_empty = li < 1.0 - 0.5 * c.scan_p_detect
+
     def _delete(self, candidates: list[PersonCandidate], sensor: tuple[float, float] | None,
                 occluders: np.ndarray | None = None) -> None:
         c = self.config
-        if sensor is not None and self._tracks:
+        self._scan_update()
+        if self._scan is not None and self._tracks:
+            for t in self._tracks:
+                t.occluded = t.hidden >= c.scan_hidden
+        elif sensor is not None and self._tracks:
             pos = np.array([t.motion.x[:2] for t in self._tracks])
             extra = ([occluders.reshape(-1, 2)] if occluders is not None else
                      [c_.z.reshape(1, 2) for c_ in candidates])
@@ -289,7 +334,12 @@ class MultiTargetTracker:
         X = np.array([t.motion.x for t in self._tracks]).reshape(T, 4)
         P = np.array([t.motion.P[:2, :2] for t in self._tracks]).reshape(T, 2, 2)
         spread = leg_covariances(X[:, 2:], c.leg_spread_along, c.leg_spread_across)
-        opt = leg_options(xy, X[:, :2], P, spread, c.pair_sigma, c.p_leg, c.clutter_density,
+        p_leg: float | np.ndarray = c.p_leg
+        if self._scan is not None and T and c.p_leg_hidden < c.p_leg:
+            h = hidden_fraction(self._scan, X[:, :2], P, self._sample_set(),
+                                c.scan_occluder_margin, c.scan_half_width)
+            p_leg = c.p_leg - (c.p_leg - c.p_leg_hidden) * h
+        opt = leg_options(xy, X[:, :2], P, spread, c.pair_sigma, p_leg, c.clutter_density,
                           self._leg_threshold, c.max_leg_separation, c.option_pruning,
                           log_prior=np.array([0.0 if t.confirmed else -c.tentative_penalty
                                               for t in self._tracks]),
