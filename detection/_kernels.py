@@ -13,9 +13,9 @@ libm differ in the last bit):
   fused with :func:`detection.grid.beam_cells`: the same traversals (direction bin, sample
   count, window exit), then, once per cell per scan, strong hits, weak hits and crossed cells
   in that order of precedence, clamped like the numpy update; crossed cells already at the
-  lower clamp are skipped through a bitmap (they cannot change), and the chunks of cells that
-  changed are recorded so that the next ring slot copies only those (:func:`copy_dirty`);
-  every change is stamped with the grid id and logged with its old value (:class:`ChangeLog`);
+  lower clamp are skipped through a bitmap (they cannot change); every change is stamped with
+  the grid id and logged with its old value (:class:`ChangeLog`), and a new ring slot copies
+  from the newest grid only the logged cells (:func:`copy_logged`);
 * :func:`candidate_cells` — the coarse size prefilter and the distinct cells of the
   candidates' points;
 * :func:`candidate_patterns` / :func:`pnew_patterns` — the nested maxima of paper Eq. 2 (the
@@ -41,12 +41,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "CHUNK_BITS", "copy_dirty",
+__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged",
            "ENGINES", "feature_sums", "grid_update", "HAVE_NUMBA", "patch_max", "PatchCache",
            "pnew_patterns", "pnew_summary", "resolve_engine", "saturated", "scan_front",
            "segment"]
-
-CHUNK_BITS = 6  # dirty chunks of 64 consecutive cells of a flat grid
 
 try:
     import numba
@@ -80,8 +78,8 @@ def _log_change(c, old, head, recent, log_i, log_old, log_state):  # pragma: no 
 
 @_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
-                    K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, dirty,
-                    slot, sat, stamp, grid_id, head, recent, log_i, log_old, log_state, exp_lo,
+                    K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, sat,
+                    stamp, grid_id, head, recent, log_i, log_old, log_state, exp_lo,
                     exp_hi, S):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
@@ -89,8 +87,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     changed at most once per scan. The traversals are those of the (n_ang, K) table of
     :func:`detection.grid.traversal_table` (recomputed per sample, not read); ``ca``, ``sa``
     its direction cosines/sines.
-    ``dirty`` (a uint64 bit mask per chunk of ``2**CHUNK_BITS`` consecutive flat cells) gets
-    bit ``slot`` where a value changed. ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
+    ``sat`` (a bit per cell, ``sat[c >> 3] >> (c & 7)``) is set
     where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
     (``max(l_min + l_free, l_min) = l_min``), so the walk skips it reading only the bitmap (N²/8
     bytes, cache-resident) instead of the grid; kept up to date here. ``stamp[c]`` (int32) gets
@@ -106,7 +103,6 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     l_occ_weak = np.float32(l_occ_weak64)
     l_min = np.float32(l_min64)
     l_max = np.float32(l_max64)
-    bit = np.uint64(1) << np.uint64(slot)
     nb = hits.shape[0]
     changed = 0
     C = log_old.shape[0]
@@ -134,7 +130,6 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                     flat[c] = v
                     stamp[c] = grid_id
                     _log_change(c, old, head, recent, log_i, log_old, log_state)
-                    dirty[c >> CHUNK_BITS] |= bit
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
                     changed += 1
     scale = n_ang / (2.0 * math.pi)
@@ -199,7 +194,6 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                         flat[c] = v
                         stamp[c] = grid_id
                         _log_change(c, old, head, recent, log_i, log_old, log_state)
-                        dirty[c >> CHUNK_BITS] |= bit
                         if v == l_min:
                             sat[c >> 3] |= np.uint8(1 << (c & 7))
                         changed += 1
@@ -218,26 +212,14 @@ def _saturated_py(flat, l_min64, sat):  # pragma: no cover - compiled
 
 
 @_jit
-def _copy_dirty_py(dst, src, dirty, slot):  # pragma: no cover - compiled
-    """Prepare ring slot ``slot`` (flat float32 ``dst``) as a copy of the newest grid ``src``:
-    copy the chunks of ``2**CHUNK_BITS`` cells whose ``dirty`` bit mask (bit r: the update
-    that wrote slot r changed the chunk) has a bit other than ``slot``'s; then clear
-    ``slot``'s bits (its coming update sets them anew). Returns the chunks copied."""
-    C = dirty.shape[0]
-    n = dst.shape[0]
-    size = 1 << CHUNK_BITS
-    keep = ~(np.uint64(1) << np.uint64(slot))
-    copied = 0
-    for k in range(C):
-        d = dirty[k]
-        if d & keep:
-            lo = k * size
-            hi = min(lo + size, n)
-            for c in range(lo, hi):
-                dst[c] = src[c]
-            copied += 1
-        dirty[k] = d & keep
-    return copied
+def _copy_logged_py(dst, src, log_i, lo, hi):  # pragma: no cover - compiled
+    """Bring ring slot ``dst`` (flat float32) up to the newest grid ``src``: copy the cells of
+    the change-log entries ``lo..hi − 1`` (global indices; ``log_i[g & (C − 1), 1]`` is the
+    cell), i.e. every cell that the updates since the slot's grid changed."""
+    mask = log_i.shape[0] - 1
+    for g in range(lo, hi):
+        c = log_i[g & mask, 1]
+        dst[c] = src[c]
 
 
 @_jit
@@ -489,39 +471,48 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         flat[pend_pos[k]] = sig[k]
     m_seg, _, L, H = out.shape
     nan = np.nan
-    of = out.reshape(-1)  # flat, written in memory order
+    of = out.reshape(-1)  # flat, written once, in memory order
     SW = S * Wp
-    rowbuf = np.empty(H)
+    rowbuf = np.zeros(H)
+    pu = np.empty(H)
+    eb = np.empty(H, np.int64)
+    gbo = np.empty(L, np.int64)
+    for a in range(A):
+        gbo[a] = ((cur_id - a - 1) % S) * Wp
     p = 0
     pos = 0
     for i in range(m_seg):
         m = n_points[i]
-        # the padding first (NaN: points h >= m, lags without a grid), then point by point
-        # from its cache entry (contiguous) into the segment's block (W + 1, Λ, H)
-        for k in range(pos, pos + Wp * L * H):
-            of[k] = nan
+        # per point h: P_occ(t) and the start of its cache entry (distinct cell inverse[p + h])
         for h in range(m):
             u = inverse[p + h]
-            pu = sig[u]
-            eb = ent[u] * SW
-            for a in range(A):
-                gb = eb + ((cur_id - a - 1) % S) * Wp
-                for w in range(Wp):
-                    of[pos + (w * L + a) * H + h] = pu * (1.0 - flat[gb + w])
-        wpos = pos + window * L * H
-        pos += Wp * L * H
-        # Eq. 16-17 (numpy's nansum order over the padded row; the first maximising lag)
+            pu[h] = sig[u]
+            eb[h] = ent[u] * SW
         best = -math.inf
         arg = -1
-        for h in range(m, H):
-            rowbuf[h] = 0.0
-        for a in range(A):
-            for h in range(m):
-                rowbuf[h] = of[wpos + a * H + h]
-            t = _pairwise_sum(rowbuf, 0, H)
-            if arg < 0 or t > best:
-                best = t
-                arg = a
+        for w in range(Wp):
+            for a in range(L):
+                if a < A:
+                    g = gbo[a] + w
+                    for h in range(m):
+                        of[pos + h] = pu[h] * (1.0 - flat[eb[h] + g])
+                    for h in range(m, H):
+                        of[pos + h] = nan
+                    if w == window:
+                        # Eq. 16-17 (numpy's nansum order over the padded row; the first
+                        # maximising lag)
+                        for h in range(m):
+                            rowbuf[h] = of[pos + h]
+                        t = _pairwise_sum(rowbuf, 0, H)
+                        if arg < 0 or t > best:
+                            best = t
+                            arg = a
+                        for h in range(m):
+                            rowbuf[h] = 0.0
+                else:
+                    for h in range(H):
+                        of[pos + h] = nan
+                pos += H
         if arg >= 0 and H > 0:
             avg[i] = best / m
             lag[i] = arg + 1
@@ -853,7 +844,7 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
                 hits: np.ndarray, weak: np.ndarray, cell_size: float, free_margin: float,
                 grid_origin: tuple[int, int], n_cells: int, K: int, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
-                l_max: float, dirty: np.ndarray, slot: int, sat: np.ndarray, stamp: np.ndarray,
+                l_max: float, sat: np.ndarray, stamp: np.ndarray,
                 grid_id: int, log: "ChangeLog") -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
 
@@ -867,7 +858,7 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
         flat, mark, int(token), origins, hits, weak.view(np.uint8), float(cell_size),
         float(free_margin), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(K),
         int(ca.shape[0]), ca, sa, float(l_free), float(l_occ), float(l_occ_weak), float(l_min),
-        float(l_max), dirty, int(slot), sat, stamp, int(grid_id), log.head, log.recent, log.log_i,
+        float(l_max), sat, stamp, int(grid_id), log.head, log.recent, log.log_i,
         log.log_old, log.state, int(log.exp_lo), int(log.exp_hi), int(log.span)))
 
 
@@ -876,10 +867,10 @@ def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
     _saturated_py(flat, float(l_min), sat)
 
 
-def copy_dirty(dst: np.ndarray, src: np.ndarray, dirty: np.ndarray, slot: int) -> int:
-    """Copy into ``dst`` (ring slot ``slot``) the chunks of ``src`` that the updates of the
-    other slots changed (``dirty`` uint64 bit masks, see ``_copy_dirty_py``)."""
-    return int(_copy_dirty_py(dst, src, dirty, int(slot)))
+def copy_logged(dst: np.ndarray, src: np.ndarray, log: "ChangeLog", lo: int, hi: int) -> None:
+    """Copy into ring slot ``dst`` the cells of ``src`` named by the change-log entries
+    ``lo..hi − 1`` (see ``_copy_logged_py``)."""
+    _copy_logged_py(dst, src, log.log_i, int(lo), int(hi))
 
 
 def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, width: np.ndarray,

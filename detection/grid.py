@@ -24,11 +24,12 @@ Two engines compute the same grids bit for bit (``tests/detection/test_kernels.p
 numpy reference (:func:`beam_cells` index arrays and fancy-indexed adds; a new ring slot is a
 full copy of the newest grid) and the numba default (:mod:`detection._kernels`): one walk per
 beam over the same traversals, crossed cells already at ``logit(p_min)`` skipped through a
-bitmap (a crossing beam cannot change them), and a new ring slot copies only the chunks of
-64 cells changed since the grid it overwrites (per-chunk bit masks of the slots' updates).
-The numba engine also keeps, per cell, the id of the last grid in which it changed
-(:attr:`OccupancyGrids.stamps`) and a log of the last updates' changes with the old values
-(:attr:`OccupancyGrids.change_log`), from which P_new reads past grids without reading them.
+bitmap (a crossing beam cannot change them). The numba engine also keeps, per cell, the id of
+the last grid in which it changed (:attr:`OccupancyGrids.stamps`) and a log of the last
+updates' changes with the old values (:attr:`OccupancyGrids.change_log`): a new ring slot
+copies from the newest grid only the cells logged since the grid it overwrites (a full copy
+when the log does not cover them: after a window shift, a pushed grid or an overflow), and
+P_new reads past grids' values from the newest grid and the log.
 The ring is read-only for callers (:meth:`OccupancyGrids.logodds` views, :attr:`ring`).
 """
 
@@ -193,12 +194,6 @@ class OccupancyGrids:
         # numba engine: per cell, the number of the last update that changed it
         self._mark = np.zeros(self.n_cells * self.n_cells if self.engine == "numba" else 0, np.uint8)
         self._token = 0
-        # numba engine: per chunk of cells, bit r set when the update that wrote ring slot r
-        # changed it; a new slot copies only the chunks changed since the grid it overwrites
-        # (all bits set: unknown, copy everything). More than 64 slots: plain full copies.
-        chunks = -(-self.n_cells * self.n_cells // (1 << _kernels.CHUNK_BITS))
-        self._track = self.engine == "numba" and self.lags + 1 <= 64
-        self._dirty = np.zeros(chunks if self.engine == "numba" else 0, np.uint64)
         # numba engine: a bit per cell, set when the newest grid's cell is at l_min
         self._sat = np.zeros(-(-self.n_cells ** 2 // 8) if self.engine == "numba" else 0, np.uint8)
         self._sat_stale = False
@@ -220,7 +215,6 @@ class OccupancyGrids:
         """Forget every grid (all cells unknown); the next update starts a new history."""
         self._ring.fill(0.0)
         self._epoch += 1
-        self._dirty.fill(0)  # every slot holds the same (empty) grid
         self._sat.fill(0)
         self._sat_stale = False
         self._stamp.fill(0)  # ids restart at 1; every stored grid is the same (empty) grid
@@ -228,6 +222,10 @@ class OccupancyGrids:
             self._log.reset()
         self._slot = 0
         self._count = 0  # grids stored since the last reset (current included)
+        # numba engine: grid id -> the change log's entry count before the update that wrote it;
+        # every update from grid id ``_log_from`` on is logged in the current window's cells
+        self._log_starts: dict[int, int] = {}
+        self._log_from = 1
         self._pose: tuple[float, float, float] | None = None
         self.origin = (0, 0)
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
@@ -365,7 +363,7 @@ class OccupancyGrids:
         if math.hypot(x - cx, y - cy) <= self.config.recenter_distance:
             return
         di, dj = ci - i0, cj - j0
-        self._dirty.fill(np.iinfo(np.uint64).max)  # the slots' differences moved with the window
+        self._log_from = self._count + 1  # the logged cells are those of the old window
         self._sat_stale = True
         self._epoch += 1
         # the stamps move with the cells (cells entering are unknown in every grid: equal)
@@ -439,13 +437,7 @@ class OccupancyGrids:
         self._recenter(x, y)
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         if self._count:
-            if self._track:
-                # slot ``new`` holds the grid Λ + 1 updates back: copy only what the other
-                # slots' updates changed since
-                _kernels.copy_dirty(self._ring[new].reshape(-1), self._ring[self._slot].reshape(-1),
-                                    self._dirty, new)
-            else:
-                self._ring[new] = self._ring[self._slot]
+            self._copy_newest(new)
         self._slot = new
         self._count += 1
         self._pose = (x, y, th)
@@ -462,11 +454,13 @@ class OccupancyGrids:
                 _kernels.saturated(flat, self.l_min, self._sat)
                 self._sat_stale = False
             self._log.begin(self._stamp, self._count)
+            self._log_starts[self._count] = int(self._log.state[0])
+            self._log_starts.pop(self._count - self.lags - 1, None)
             _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
                                  self.cell_size, self.config.free_margin, self.origin,
                                  self.n_cells, K, ca, sa, self.l_free, self.l_occ,
-                                 self.l_occ_weak, self.l_min, self.l_max, self._dirty,
-                                 new % 64, self._sat, self._stamp, self._count, self._log)
+                                 self.l_occ_weak, self.l_min, self.l_max, self._sat,
+                                 self._stamp, self._count, self._log)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
@@ -480,6 +474,22 @@ class OccupancyGrids:
         flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
         return jumped
 
+    def _copy_newest(self, new: int) -> None:
+        """Make ring slot ``new`` a copy of the newest grid (before the update that writes it).
+
+        The numba engine copies only the cells that the change log names since the slot's
+        grid (id ``_count − Λ``, or the empty grid of the last reset): the other cells are
+        equal. A full copy when the log does not hold all of those updates."""
+        src, dst = self._ring[self._slot], self._ring[new]
+        if self.engine == "numba":
+            first = max(self._count - self.lags + 1, 1)  # the first update since the slot's grid
+            lo = self._log_starts.get(first)
+            hi = int(self._log.state[0])
+            if first >= self._log_from and lo is not None and lo >= hi - self._log.capacity:
+                _kernels.copy_logged(dst.reshape(-1), src.reshape(-1), self._log, lo, hi)
+                return
+        dst[...] = src
+
     def push_logodds(self, logodds: np.ndarray) -> None:
         """Store a whole log-odds grid (N × N, current window) as the newest frame's grid.
 
@@ -492,9 +502,9 @@ class OccupancyGrids:
         new = (self._slot + 1) % (self.lags + 1) if self._count else 0
         self._ring[new] = np.clip(g, self.l_min, self.l_max)
         self._stamp.fill(self._count + 1)  # the pushed grid may differ anywhere
+        self._log_from = self._count + 2
         if self._log is not None:
             self._log.invalidate(self._count + 1)
-        self._dirty.fill(np.iinfo(np.uint64).max)
         self._sat_stale = True
         self._epoch += 1
         self._slot = new

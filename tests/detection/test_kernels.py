@@ -126,6 +126,8 @@ def test_patterns_engines_identical_across_frames_resets_and_window_shifts():
         else:
             a.update(pose, origins, hits)
             b.update(pose, origins, hits)
+        # every stored grid (slots written from the change log or by full copies)
+        assert np.array_equal(a.ring, b.ring), k
         fresh = rng.integers(10, a.n_cells - 10, size=(8, 2))
         cells = np.concatenate((keep, fresh, keep[:2]))
         n_points = np.array([4, 2, 8, 2])
@@ -236,6 +238,7 @@ def test_patterns_engines_identical_when_the_change_log_overflows(capacity, grid
         origins, hits = _scan(rng, pose, n, 1.4)
         a.update(pose, origins, hits)
         b.update(pose, origins, hits)
+        assert np.array_equal(a.ring, b.ring), k  # the log too small: full slot copies
         cells = rng.integers(5, a.n_cells - 5, size=(12, 2))
         cells[:4] = a.local_cells(hits[:4])  # cells the scans change
         cells = np.clip(cells, 5, a.n_cells - 6)
@@ -245,3 +248,29 @@ def test_patterns_engines_identical_when_the_change_log_overflows(capacity, grid
         assert np.array_equal(Pa, Pb, equal_nan=True), k
         fallbacks += int(b.patch_cache(2).counts[2])
     assert fallbacks > 0  # the overflow did send reads to the stored grids
+
+
+def test_new_ring_slots_copy_only_the_logged_cells(monkeypatch):
+    """A new ring slot copies from the newest grid only the cells the change log names since
+    the slot's grid (full copies after a window shift or a pushed grid); every slot stays
+    equal to the numpy engine's full copies."""
+    from detection import _kernels
+    calls = []
+    real = _kernels.copy_logged
+    monkeypatch.setattr(_kernels, "copy_logged", lambda *a: calls.append(a[4] - a[3]) or real(*a))
+    rng = np.random.default_rng(5)
+    cfg = DetectionConfig(grid_size=3.0, recenter_distance=0.5, lags=3)
+    a, b = OccupancyGrids(cfg, "numpy"), OccupancyGrids(cfg, "numba")
+    for k in range(24):
+        pose = (0.0 if k < 12 else 0.08 * (k - 11), 0.0, 0.0)  # stands, then drives (shifts)
+        if k == 6:
+            pushed = a.logodds(0) - 0.2
+            for g in (a, b):
+                g.push_logodds(pushed)
+            continue
+        origins, hits = _scan(rng, pose, 40, 1.4)
+        a.update(pose, origins, hits)
+        b.update(pose, origins, hits)
+        assert np.array_equal(a.ring, b.ring), k
+    assert 10 <= len(calls) <= 19  # partial copies, and full ones after the push and the shifts
+    assert all(n >= 0 for n in calls) and sum(calls) > 0
