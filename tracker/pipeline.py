@@ -47,6 +47,7 @@ from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, tran
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
+from tracker._pipeline_kernels import people_mask
 from tracker.settings import Config, dump_config
 
 __all__ = [
@@ -168,6 +169,25 @@ def _pack_legs(legs: list[Any]) -> list[tuple[float, float, int, float, int | No
     return out
 
 
+def _legs_of_values(values: list[tuple]) -> list[tuple[float, float, int, float, int | None]]:
+    """:func:`_pack_legs` of the legs :meth:`Pipeline.detect` makes of a frame's segments
+    (those the rules call ``mp`` / ``sp``; score = the DOF, 1 when not finite), from their
+    :func:`segment_values` (index 0, leg centre 3-4, class 11, DOF 12)."""
+    return [(float(v[3]), float(v[4]), _CLASS_OF[v[11]], float(v[12]) if math.isfinite(v[12]) else 1.0,
+             int(v[0])) for v in values if v[11] in ("mp", "sp")]
+
+
+def _pool_of_values(values: list[tuple], p: Any) -> list[tuple[float, float, int, float, int | None]]:
+    """:func:`_pack_legs` of the aid pool :meth:`Pipeline.detect` makes of a frame's segments
+    (candidates the rules do not call a leg, average P_new >= ``aid_min_pnew``; empty when
+    ``aid_radius`` is 0), from their :func:`segment_values` (candidate 10, P_new 8)."""
+    if not p.aid_radius > 0:
+        return []
+    score = float(p.aid_score)
+    return [(float(v[3]), float(v[4]), 0, score, int(v[0])) for v in values
+            if v[10] and v[11] not in ("mp", "sp") and v[8] >= p.aid_min_pnew]
+
+
 def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], first: int = 0) -> list[Any]:
     from tracker.types import LegMeasurement
 
@@ -178,7 +198,7 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
-    pool, reply))``, tracks the frame, writes its poses / segments / tracks rows (flushed) and,
+    pool, reply))`` (``pool`` None: made here of the segment values), tracks the frame, writes its poses / segments / tracks rows (flushed) and,
     when ``reply``, sends ``("ok", (tracks, slots))`` back (slots of the legs given to the
     tracker in ``legs + pool``). ``None`` = stop: every frame received before it is written
     (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
@@ -199,6 +219,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
             if failed:  # after an error: wait for the stop
                 continue
             index, stamp, sensor, gap, pose_line, segments, legs, pool, reply = msg[1]
+            if pool is None:  # packed by the pipeline: the aid pool from the segments
+                pool = _pool_of_values(segments, pipeline_config)
             measurements = _unpack_legs(legs)
             aid_pool = _unpack_legs(pool, len(legs))
             if gap:
@@ -244,10 +266,13 @@ class _TrackingWorker:
         fr = f.frame
         if not reply and self._conn.poll():  # an error before close(): stop now
             self._take(self._conn.recv())
+        if f.packed is not None:  # Pipeline.detect(pack=True): no objects made for the legs
+            legs, values, pool = f.packed, f.values, None
+        else:
+            legs, pool = _pack_legs(f.measurements), _pack_legs(f.aid_pool)
+            values = segment_values(f.detections) if f.detections is not None else []
         self._conn.send(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
-                                   _pose_line(fr, f.pose, f.pose_flags),
-                                   segment_values(f.detections) if f.detections is not None else [],
-                                   _pack_legs(f.measurements), _pack_legs(f.aid_pool), reply)))
+                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool, reply)))
 
     def _recv(self) -> tuple[str, Any]:
         try:
@@ -375,8 +400,12 @@ class _Front:
     pose: tuple[float, float, float]
     pose_flags: tuple[str, ...]
     detections: Any
-    measurements: list[Any]
-    aid_pool: list[Any]
+    measurements: list[Any] | None  # None when packed
+    aid_pool: list[Any] | None
+    # ``Pipeline.detect(pack=True)``: the segments as :func:`segment_values` and the legs as
+    # :func:`_pack_legs` (the tracking process makes the aid pool from the segments)
+    values: list[tuple] | None = None
+    packed: list[tuple[float, float, int, float, int | None]] | None = None
 
 
 class Pipeline:
@@ -434,9 +463,9 @@ class Pipeline:
         tracks, legs = self.tracking.step(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2])
         return FrameResult(f.frame, f.pose, f.pose_flags, f.detections, legs, tracks)
 
-    def front(self, frame: Frame) -> _Front:
+    def front(self, frame: Frame, pack: bool = False) -> _Front:
         """Stages 1 and 2 of :meth:`step`: odometry and detection (a ``gap`` frame resets
-        them; the caller resets the tracking stage)."""
+        them; the caller resets the tracking stage); ``pack`` as in :meth:`detect`."""
         if "gap" in frame.flags:  # the recording jumps here: nothing before carries over
             self._reset_front()
         # 1. odometry, people of ``mask_lag`` frames before masked out of the registration
@@ -444,7 +473,7 @@ class Pipeline:
         self._exclude_xy = legs[0] if len(legs) == legs.maxlen else np.zeros((0, 2))
         pose, flags = self.register(frame)
         # 2. detection
-        return self.detect(frame, pose, flags)
+        return self.detect(frame, pose, flags, pack)
 
     def register(self, frame: Frame) -> tuple[tuple[float, float, float], tuple[str, ...]]:
         """Stage 1: the robot pose of ``frame``, the legs ``_exclude_xy`` masked out."""
@@ -454,14 +483,25 @@ class Pipeline:
         self._last_pose, self._last_odom = pose, frame.odometry
         return pose, tuple(result.flags)
 
-    def detect(self, frame: Frame, pose: tuple[float, float, float], flags: tuple[str, ...]) -> _Front:
+    def detect(self, frame: Frame, pose: tuple[float, float, float], flags: tuple[str, ...],
+               pack: bool = False) -> _Front:
         """Stage 2: grids, segments, P_new, QFTR classes (or the oracle's legs), the legs for
-        the tracker and the pool of track-aided leg candidates."""
+        the tracker and the pool of track-aided leg candidates.
+
+        ``pack`` (the QFTR detector, for the tracking process when nothing comes back): the
+        segments only as :func:`segment_values` and the legs as plain tuples, no
+        ``LegMeasurement`` made and no aid pool (the tracking process makes it of the
+        segments); the same values."""
         from tracker.oracle import truth_legs
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
         detections = self.detector.detect(frame, pose)
+        if pack and p.detector == "qftr":
+            values = segment_values(detections)
+            packed = _legs_of_values(values)
+            self._legs.append(np.array([(m[0], m[1]) for m in packed], dtype=np.float64).reshape(-1, 2))
+            return _Front(frame, pose, flags, detections, None, None, values, packed)
         pool: list[Any] = []
         if p.detector == "truth":
             if frame.truth is None:
@@ -533,13 +573,8 @@ class Pipeline:
             return None
         # the few legs into the robot frame (not the hundreds of beams into the world)
         legs = transform_points(invert_pose(tuple(predicted)), self._exclude_xy)
-        x, y = np.ascontiguousarray(scan.xy[:, 0]), np.ascontiguousarray(scan.xy[:, 1])
-        r2 = self._mask_radius ** 2
-        mask = np.zeros(len(x), dtype=bool)
-        for lx, ly in legs:  # contiguous columns: 3x faster than a beams × legs array
-            mask |= (x - lx) ** 2 + (y - ly) ** 2 <= r2  # NaN (no return) is False
-        mask &= scan.valid
-        return mask if mask.any() else None
+        # one compiled pass over the beams (the numpy loop over the legs: the same booleans)
+        return people_mask(scan.xy[:, 0], scan.xy[:, 1], scan.valid, legs, self._mask_radius ** 2)
 
 
 @dataclass
@@ -706,7 +741,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
         pose, flags = odometry.result()
         if "gap" in frame.flags:
             pipeline._reset_front()
-        return pipeline.detect(frame, pose, flags)
+        return pipeline.detect(frame, pose, flags, pack=not reply)
 
     try:
         for k, frame in enumerate(run):
@@ -715,7 +750,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
             if worker is None:
                 finish(pipeline.step(frame))
             elif odometry is None:
-                track(pipeline.front(frame))
+                track(pipeline.front(frame, pack=not reply))
             else:  # frame k is registered while frame k - 1 is detected: mask the legs of k - 2
                 odometry.submit(frame, pipeline._legs[-1] if pipeline._legs else np.zeros((0, 2)))
                 registering.append(frame)
