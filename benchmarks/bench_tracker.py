@@ -51,24 +51,35 @@ from tracker import MultiTargetTracker, Track, TrackerConfig
 from tracker.legs import person_candidates
 from tracker.metrics import TrackingEvaluator
 from tracker.oracle import RecentTruth, truth_legs, truth_persons
+from tracker.visibility import ScanView
 
 
 def oracle_run(scenario: str, seed: int, duration: float):
     """A simulated run with its oracle legs, the robot positions (the sensor of the occlusion
-    test) and the true persons seen within the last second, per frame."""
+    test), the scans as :class:`tracker.visibility.ScanView` (world frame, from the robot's
+    true pose) and the true persons seen within the last second, per frame."""
     frames = list(simulate(scenario, seed=seed, duration=duration))
     recent = RecentTruth(1.0)
-    return (frames, [truth_legs(f) for f in frames], [f.truth.robot_pose[:2] for f in frames],
+    sensors = [f.truth.robot_pose[:2] for f in frames]
+    views = [ScanView.from_merged(f.merged(), f.truth.robot_pose) for f in frames]
+    return (frames, [truth_legs(f) for f in frames], (sensors, views),
             [recent.persons(f) for f in frames])
 
 
-def run_qftrack(frames, legs, config: TrackerConfig, sensors):
+def run_qftrack(frames, legs, config: TrackerConfig, sensors, use_scan: bool = True):
+    """qftrack on the frames; ``sensors`` = (positions, scan views) from :func:`oracle_run`;
+    with ``use_scan`` False the scans are not given (the occlusion test uses tracks only)."""
+    positions, views = sensors
     tracker = MultiTargetTracker(config)
     out = []
     t0 = time.perf_counter()
-    for f, m, s in zip(frames, legs, sensors):
-        out.append(tracker.step(m, f.stamp, sensor=s))
+    for f, m, s, v in zip(frames, legs, positions, views):
+        out.append(tracker.step(m, f.stamp, sensor=s, scan=v if use_scan else None))
     return out, len(frames) / (time.perf_counter() - t0)
+
+
+def _head(sensors, n: int):
+    return sensors[0][:n], sensors[1][:n]
 
 
 def build_stonesoup(config: TrackerConfig, candidates_iter):
@@ -198,7 +209,8 @@ def cost_inputs(seed: int) -> dict[str, dict]:
     """The inputs timed: oracle legs of hall ``seed`` and the pipeline's own tracker inputs."""
     frames = list(simulate("hall", seed=seed))
     out = {f"hall seed {seed}, oracle legs": dict(
-        steps=[(m, f.stamp, f.truth.robot_pose[:2]) for f, m in
+        steps=[(m, f.stamp, f.truth.robot_pose[:2],
+                ScanView.from_merged(f.merged(), f.truth.robot_pose)) for f, m in
                zip(frames, _strip([truth_legs(f) for f in frames]))],
         config=TrackerConfig().to_dict())}
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -210,7 +222,7 @@ def cost_inputs(seed: int) -> dict[str, dict]:
     step = pipe.tracker.step
 
     def recording(m, stamp, sensor=None):
-        rec.append((list(m), stamp, sensor))
+        rec.append((list(m), stamp, sensor, None))
         return step(m, stamp, sensor=sensor)
 
     pipe.tracker.step = recording
@@ -218,17 +230,20 @@ def cost_inputs(seed: int) -> dict[str, dict]:
         pipe.step(f)
     legs = _strip([r[0] for r in rec])
     out["pipeline inputs (hall seed 3, 30 s, QFTR)"] = dict(
-        steps=[(m, s_, sen) for m, (_, s_, sen) in zip(legs, rec)],
+        steps=[(m, s_, sen, None) for m, (_, s_, sen, _) in zip(legs, rec)],
         config=pipe.tracker.config.to_dict())
     return out
 
 
 def time_steps(inputs: dict[str, dict], repeats: int) -> dict[str, tuple[float, float]]:
-    """Best CPU ms per step over ``repeats`` passes, and live tracks per frame."""
+    """Best CPU ms per step over ``repeats`` passes, and live tracks per frame (an input with
+    scans is timed with and without them)."""
     from dataclasses import fields
 
     out = {}
-    for name, item in inputs.items():
+    for key, item in [(k, v) for k, v in inputs.items()] + \
+            [(k + ", no scan", v) for k, v in inputs.items() if v["steps"][0][3] is not None]:
+        name, use_scan = key, not key.endswith(", no scan")
         known = {f.name for f in fields(TrackerConfig)}
         cfg = TrackerConfig(**{k: v for k, v in item["config"].items() if k in known})
         best, n_tracks = float("inf"), 0
@@ -237,8 +252,11 @@ def time_steps(inputs: dict[str, dict], repeats: int) -> dict[str, tuple[float, 
             tracker = MultiTargetTracker(cfg)
             n_tracks = 0
             c = time.process_time()
-            for m, stamp, sensor in item["steps"]:
-                n_tracks += len(tracker.step(m, stamp, sensor=sensor))
+            for m, stamp, sensor, *scan in item["steps"]:
+                if scan and scan[0] is not None and use_scan:
+                    n_tracks += len(tracker.step(m, stamp, sensor=sensor, scan=scan[0]))
+                else:  # (also an older tracker without the scan keyword)
+                    n_tracks += len(tracker.step(m, stamp, sensor=sensor))
             best = min(best, (time.process_time() - c) / len(item["steps"]) * 1000)
         out[name] = (best, n_tracks / len(item["steps"]))
     return out
@@ -263,8 +281,10 @@ def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
     now = time_steps(inputs, repeats)
     before = {}
     if baseline:
+        old = {k: dict(v, steps=[(m, st, se, None) for m, st, se, _ in v["steps"]])
+               for k, v in inputs.items()}  # an older tracker has no tracker.visibility
         with tempfile.NamedTemporaryFile(suffix=".pkl", delete=False) as fh:
-            pickle.dump(inputs, fh)
+            pickle.dump(old, fh)
         try:
             before = baseline_times(baseline, Path(fh.name), repeats)
         finally:
@@ -272,8 +292,9 @@ def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
     print(f"tracking cost, CPU ms per MultiTargetTracker.step (best of {repeats}):")
     for name, (ms, tracks) in now.items():
         line = f"  {name:<44} now {ms:6.2f} ms  ({tracks:.1f} tracks/frame)"
-        if name in before:
-            line += f"  | {baseline}: {before[name][0]:6.2f} ms  -> {before[name][0] / ms:4.1f}x faster"
+        base = before.get(name.removesuffix(", no scan"))
+        if base is not None:
+            line += f"  | {baseline}: {base[0]:6.2f} ms  -> {base[0] / ms:4.1f}x faster"
         print(line)
 
 
@@ -317,15 +338,20 @@ def main() -> int:
                 rows[f"qftrack {assoc}{level}"] = (evaluate(out, truth, frames), fps)
                 if not level:
                     rows[f"qftrack {assoc} (visible now)"] = (evaluate(out, visible), fps)
+                    out, fps = run_qftrack(frames, legs, c, sensors, use_scan=False)
+                    rows[f"qftrack {assoc}, no scan"] = (evaluate(out, truth, frames), fps)
         if not args.no_stonesoup:
             n = min(args.stonesoup_frames, len(frames))
             cands = [person_candidates(m, cfg.pairing_distance, cfg.pair_sigma, cfg.lone_sigma)
                      for m in legs[:n]]
-            out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, sensors[:n])
+            out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, _head(sensors, n))
             out_s, fps_s = run_stonesoup(frames[:n], cands, cfg)
             rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n], frames[:n]), fps_q)
             c_cand = TrackerConfig(leg_association=not cfg.leg_association)
-            out_c, fps_c = run_qftrack(frames[:n], legs[:n], c_cand, sensors[:n])
+            out_c, fps_c = run_qftrack(frames[:n], legs[:n], c_cand, _head(sensors, n))
+            out_n, fps_n = run_qftrack(frames[:n], legs[:n], cfg, _head(sensors, n), use_scan=False)
+            rows["qftrack jpda, no scan, side by side"] = (evaluate(out_n, truth[:n], frames[:n]),
+                                                           fps_n)
             other = "candidates" if cfg.leg_association else "legs"
             rows[f"qftrack jpda {other} side by side"] = (evaluate(out_c, truth[:n], frames[:n]),
                                                           fps_c)
@@ -336,8 +362,10 @@ def main() -> int:
         if not args.no_stonesoup:
             (mq, fq), (ms, fs) = rows["qftrack jpda side by side"], rows["stonesoup jpda side by side"]
             mc = rows[f"qftrack jpda {other} side by side"][0]
+            mn = rows["qftrack jpda, no scan, side by side"][0]
             print(f"  side by side on the first {n} frames: MOTA qftrack {mq['mota']:.3f} "
-                  f"({other}: {mc['mota']:.3f}) vs Stone Soup {ms['mota']:.3f}; "
+                  f"({other}: {mc['mota']:.3f}; no scan: {mn['mota']:.3f}) vs Stone Soup "
+                  f"{ms['mota']:.3f}; "
                   f"speed ratio {fq / fs:.1f}x")
     print("mean over runs (counts summed):")
     for name, items in totals.items():

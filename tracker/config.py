@@ -91,7 +91,7 @@ class TrackerConfig:
     leg_sigma_along: float = 0.25
     leg_sigma_across: float = 0.25
     max_leg_separation: float = 0.9
-    leg_association: bool = False
+    leg_association: bool = True
     p_leg: float = 0.8
     option_pruning: float = 1.0
     leg_gate_probability: float = 0.999
@@ -127,7 +127,7 @@ class TrackerConfig:
     scan_half_width: float = 0.15
     scan_hidden: float = 0.5
     scan_samples: int = 64
-    p_leg_hidden: float = 0.8
+    p_leg_hidden: float = 0.1
     scan_occluder_margin: float = 0.5
     static_speed: float = 0.25
     vote_weight: float = 1.0
@@ -179,6 +179,9 @@ class TrackerConfig:
             if int(v) != v or v < 1:
                 raise TrackerError(f"tracker config: field {name!r}: must be an integer >= 1, "
                                    f"got {v!r}")
+        if self.scan_samples < 8:
+            raise TrackerError("tracker config: field 'scan_samples': must be >= 8 (whitened "
+                               f"4-d samples), got {self.scan_samples!r}")
         if self.confirm_hits > self.confirm_window:
             raise TrackerError("tracker config: field 'confirm_hits': more hits "
                                f"({self.confirm_hits}) than frames in the window "

@@ -532,7 +532,7 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
 
 
 def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples: np.ndarray,
-                     p_detect: float, margin: float, half_width: float
+                     p_detect: float | np.ndarray, margin: float, half_width: float
                      ) -> tuple[np.ndarray, np.ndarray]:
     """The negative-information update of missed tracks from the frame's scan
     (:func:`tracker.visibility.negative_update` on every mode; an IMM's mode probabilities
@@ -553,7 +553,9 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         modes.extend((k, f) for f in kfs)
     X = np.array([f.x[:, 0] for _, f in modes])
     P = np.array([f.P for _, f in modes])
-    Xn, Pn, like, hid = negative_update(X, P, view, samples, p_detect, margin, half_width)
+    pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (n,))
+    pd_modes = np.array([pd[k] for k, _ in modes])
+    Xn, Pn, like, hid = negative_update(X, P, view, samples, pd_modes, margin, half_width)
     for (_, f), x, Pk in zip(modes, Xn, Pn):
         f.x = x.reshape(-1, 1)
         f.P = Pk

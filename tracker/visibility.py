@@ -120,7 +120,7 @@ def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin:
     with np.errstate(invalid="ignore"):
         free = (rho > r[:, None] + margin).mean(axis=1)
         hidden = (rho < r[:, None] - margin).mean(axis=1)
-    return 1.0 - p_detect * free, hidden
+    return 1.0 - np.asarray(p_detect) * free, hidden
 
 
 def whitened_samples(n: int, dim: int = 4, seed: int = 0) -> np.ndarray:
@@ -156,7 +156,9 @@ def negative_update(means: np.ndarray, covs: np.ndarray, view: ScanView, samples
     w_, V = np.linalg.eigh(S)
     L = V * np.sqrt(np.clip(w_, 0.0, None))[:, None, :]  # L Lᵀ = P, also for PSD P
     pts = means[:, None, :] + np.einsum("kij,nj->kni", L, samples)  # (K, N, 4)
-    ell, hid = miss_likelihood(view, pts[..., :2].reshape(-1, 2), p_detect, margin, half_width)
+    pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (K,))
+    ell, hid = miss_likelihood(view, pts[..., :2].reshape(-1, 2),
+                               np.repeat(pd, samples.shape[0]), margin, half_width)
     ell = ell.reshape(K, -1)
     hid = hid.reshape(K, -1)
     total = ell.sum(axis=1)
