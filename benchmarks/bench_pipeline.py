@@ -35,6 +35,7 @@ import argparse
 import csv
 import dataclasses
 import math
+import os
 import resource
 import shutil
 import statistics
@@ -135,7 +136,7 @@ def pipeline_once(frames: list, info: Any, path: str, cfg: Any, work: Path, name
 
 # -- 1. speed --------------------------------------------------------------------------------
 
-def bench_speed(seed: int, duration: float, work: Path) -> None:
+def bench_speed(seed: int, duration: float, work: Path, repeats: int = 2) -> None:
     from kiss_icp.kiss_icp import KissICP
 
     from odometry import OdometryConfig
@@ -207,7 +208,7 @@ def bench_speed(seed: int, duration: float, work: Path) -> None:
           "per process as long as no other process needs more CPU per frame than the main one")
     print("  (rows without truth: frames without their ground truth, as from a real bag; with truth the "
           "detector also labels each segment's true class and the evaluator scores the frame)")
-    bench_two_processes(bare, info, path, clouds, kc, work)
+    bench_two_processes(bare, info, path, clouds, kc, work, repeats)
     bench_breakdown(bare, clouds, kc)
 
 
@@ -225,7 +226,8 @@ def kiss_pass(frames: list, clouds: dict, kc: Any, threads: int) -> float:
     return time.perf_counter() - t
 
 
-def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: Any, work: Path) -> None:
+def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: Any, work: Path,
+                        repeats: int = 2) -> None:
     """End to end, not interleaved: ``pipeline.workers`` 1, 2 and 3 (the tracking stage in a
     second process runs while the next frame is detected, with 3 the odometry in a third one
     registers the next frame meanwhile, so interleaving KISS-ICP frame by frame would hide
@@ -236,7 +238,8 @@ def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: An
     print(f"  end to end, not interleaved (jpda, no truth; KISS-ICP alone before and after each run):")
     print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}")
     n = len(frames)
-    for workers in (1, 2, 3, 1, 2, 3):
+    ratios: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    for workers in (1, 2, 3) * repeats:
         k1 = [kiss_pass(frames, clouds, kc, 1)]
         k2 = [kiss_pass(frames, clouds, kc, 2)]
         cfg = make_config(workers=workers, mask_lag=2 if workers == 3 else 1)
@@ -244,8 +247,13 @@ def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: An
         k1.append(kiss_pass(frames, clouds, kc, 1))
         k2.append(kiss_pass(frames, clouds, kc, 2))
         pw, w1, w2 = summary.seconds, statistics.mean(k1), statistics.mean(k2)
+        ratios[workers].append(w1 / pw)
         print(f"  {'pipeline, workers = ' + str(workers):28s} {n / pw:9.1f} | {n / w1:10.1f} {w1 / pw:6.3f} | "
-              f"{n / w2:10.1f} {w2 / pw:6.3f}", flush=True)
+              f"{n / w2:10.1f} {w2 / pw:6.3f}   (load {os.getloadavg()[0]:.1f})", flush=True)
+    for workers, rs in ratios.items():
+        print(f"  workers = {workers}: ratio vs KISS-ICP 1 thread over {len(rs)} runs: "
+              + ", ".join(f"{r:.3f}" for r in rs) + f"; median {statistics.median(rs):.3f} -> target 0.5 "
+              + ("met" if statistics.median(rs) >= 0.5 else "NOT met"))
 
 
 def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
@@ -303,11 +311,17 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
             outputs.close()
             for o in olds:
                 o.close()
-    # what the main process does with workers = 2: odometry, detection, people mask, legs
-    pipe = Pipeline(make_config())
+    # what the main process does with workers = 2: odometry, detection, people mask, legs and
+    # the message to the tracking process (pickled as the pipe does), interleaved: the legs
+    # as objects then packed (before) and packed straight from the segment values (now)
+    pipe, packed = Pipeline(make_config()), Pipeline(make_config())
+    front_obj = 0.0
     for f in frames:
         c = time.process_time()
-        pipe.front(f)
+        _main_message(pipe.front(f))
+        front_obj += time.process_time() - c
+        c = time.process_time()
+        _main_message(packed.front(f, pack=True))
         front += time.process_time() - c
     n = len(frames)
     print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
@@ -317,10 +331,30 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
     print(f"    {'rest (people mask, measurements)':38s} {1000 * rest / n:7.2f}")
     print(f"    {'Pipeline.step total':38s} {1000 * total / n:7.2f}  ({total / kiss_cpu:5.2f} x); "
           f"KISS-ICP alone {1000 * kiss_cpu / n:.2f} ms -> step-only ratio {kiss_cpu / total:.3f}")
-    print(f"    {'Pipeline.front (workers 2: main)':38s} {1000 * front / n:7.2f}  ({front / kiss_cpu:5.2f} x; "
-          f"a separate pass, not interleaved)")
+    print(f"    {'workers 2 main: front(pack) + message':38s} {1000 * front / n:7.2f}  ({front / kiss_cpu:5.2f} x; "
+          f"a separate pass, not interleaved with KISS-ICP)")
+    print(f"    {'  before: legs as objects, then packed':38s} {1000 * front_obj / n:7.2f}  "
+          f"({front_obj / kiss_cpu:5.2f} x; interleaved with the line above)")
     for k, v in writers.items():
         print(f"    {'outputs, ' + k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x)")
+
+
+def _main_message(f: Any) -> bytes:
+    """The message :meth:`tracker.pipeline._TrackingWorker.submit` sends for a frame, pickled
+    as ``multiprocessing``'s pipe does (the main process's share of the messaging)."""
+    import pickle
+
+    from detection.cli import segment_values
+    from tracker.pipeline import _pack_legs, _pose_line
+
+    fr = f.frame
+    if f.packed is not None:
+        legs, values, pool = f.packed, f.values, None
+    else:
+        legs, pool, values = _pack_legs(f.measurements), _pack_legs(f.aid_pool), segment_values(f.detections)
+    return pickle.dumps(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
+                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool, False)),
+                        protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _old_rows(r: Any) -> tuple[list, Iterator[list], Iterator[list]]:
@@ -480,6 +514,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per quality run")
     ap.add_argument("--speed-seed", type=int, default=3)
     ap.add_argument("--speed-duration", type=float, default=30.0)
+    ap.add_argument("--repeats", type=int, default=2, help="end-to-end runs of each workers setting")
     ap.add_argument("--long-seed", type=int, default=4)
     ap.add_argument("--long-duration", type=float, default=3600.0)
     ap.add_argument("--long-frames", type=int, default=6000, help="frames of the long run processed (0 = all)")
@@ -492,7 +527,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
         work = Path(tmp)
         if "speed" not in skip:
-            bench_speed(args.speed_seed, args.speed_duration, work)
+            bench_speed(args.speed_seed, args.speed_duration, work, args.repeats)
         if "quality" not in skip:
             bench_quality([int(s) for s in args.seeds.split(",")], args.duration, work)
         if "memory" not in skip:

@@ -521,57 +521,77 @@ def update_dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch,
 def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_s, q_tau,
                    f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
     """out[r, i] = DOF of rule r on segment i (Eq. 10–14, DESIGN §5 and the missing-lag
-    decision), cheap propositions first; compiled by numba."""
+    decision), cheap propositions first; compiled by numba.
+
+    One pass over the pairs, rule by rule (``out`` and the features read in order, no R × n
+    scratch matrix): μ_gap first, μ_nPoints and μ_width only when the gap is inside the
+    rule's [a, d] (μ_gap = 0 elsewhere, and for NaN), the temporal proposition only where
+    the cheap ones are non-zero. Shared by all rules: μ_Fτ(λ) per rule (one table) and, per
+    segment, window and lag, whether ``pnew[i, w, λ, :nPoints]`` is all finite with its least
+    and largest values (found when a rule first needs them). With the finiteness known, a
+    row's sum of μ_Fs stops as soon as FS is surely 1, and a row entirely outside F_s's
+    [a, d] sums to 0 without a loop. Each value comes from the same operations in the same
+    order as evaluating its pair on its own."""
     n = gap.shape[0]
     R = window.shape[0]
+    W1 = pnew.shape[1]
     L = pnew.shape[2]
-    # cheap propositions (5)-(7) of every pair first, branch-free over the segments: the
-    # same min(μ_gap, μ_nPoints, μ_width) as evaluating them one after the other
-    cheap = np.empty((R, n))
-    kf = npts.astype(np.float64)
+    mu_tau = np.empty((R, L))
     for r in range(R):
-        g0, g1, g2, g3 = t_gap[r, 0], t_gap[r, 1], t_gap[r, 2], t_gap[r, 3]
-        n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
-        w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
-        row = cheap[r]
-        for i in range(n):
-            row[i] = min(min(_mu_bf(gap[i], g0, g1, g2, g3), _mu_bf(kf[i], n0, n1, n2, n3)),
-                         _mu_bf(width[i], w0, w1, w2, w3))
+        for j in range(L):
+            mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+    # of the segment: per window and lag, -1 not looked at yet, 0 a value is NaN, 1 all finite
+    finite = np.empty((W1, L), np.int8)
+    lo = np.empty((W1, L))
+    hi = np.empty((W1, L))
     for i in range(n):
-        k = float(npts[i])
+        x = gap[i]
+        H = npts[i]
+        if H == 0:
+            continue
+        k = float(H)
+        xw = width[i]
+        finite[:, :] = -1
         for r in range(R):
-            c = cheap[r, i]
-            if c <= 0.0 or npts[i] == 0:
+            g0, g3 = t_gap[r, 0], t_gap[r, 3]
+            if not (g0 <= x <= g3):
+                continue
+            # cheap propositions (5)-(7): min(μ_gap, μ_nPoints, μ_width)
+            c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
+                        _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),
+                    _mu_bf(xw, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+            if c <= 0.0:
                 continue
             w = window[r]
             a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
-            if q_tau[r] <= 0.0:
+            q = q_s[r]
+            qt = q_tau[r]
+            if qt <= 0.0:
                 # Eq. 13 (∃): DOF = min(c, max_λ min(FS_λ, μ_Fτ(λ))), evaluated with exact
                 # shortcuts: a lag whose μ_Fτ cannot raise the maximum is skipped, the lags
                 # stop once the maximum reaches c, and a lag's sum of μ_Fs stops once FS is
-                # surely 1 (Σμ / k ≥ q_s with a margin; the rest of the row is still checked
-                # for missing values)
-                q = q_s[r]
+                # surely 1 (Σμ / k ≥ q_s with a margin)
                 thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
                 best = 0.0
                 seen = False
                 for j in range(L):
-                    m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                    m = mu_tau[r, j]
                     if m <= 0.0 or (seen and m <= best):
                         continue
+                    if finite[w, j] < 0:
+                        _row_range(pnew, i, w, j, H, finite, lo, hi)
+                    if finite[w, j] == 0:
+                        continue  # lag outside the support (no reference grid yet)
                     tot = 0.0
-                    ok = True
-                    full = False
-                    for h in range(npts[i]):
-                        v = pnew[i, w, j, h]
-                        if not math.isfinite(v):
-                            ok = False
-                            break
-                        if not full:
-                            tot += _mu_k(v, a, b, cc, d)
-                            full = tot >= thr
-                    if not ok:
-                        continue
+                    if hi[w, j] < a or lo[w, j] > d:  # every μ_Fs is 0
+                        full = tot >= thr  # (the test after the first term)
+                    else:
+                        full = False
+                        for h in range(H):
+                            tot += _mu_k(pnew[i, w, j, h], a, b, cc, d)
+                            if tot >= thr:
+                                full = True
+                                break
                     fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
                     seen = True
                     best = max(best, min(fs, m))
@@ -586,36 +606,48 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
             worst = 1.0
             seen = False
             for j in range(L):
-                m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                m = mu_tau[r, j]
                 if m <= 0.0:
                     continue
-                tot = 0.0
-                ok = True
-                for h in range(npts[i]):
-                    v = pnew[i, w, j, h]
-                    if not math.isfinite(v):
-                        ok = False
-                        break
-                    tot += _mu_k(v, a, b, cc, d)
-                if not ok:
+                if finite[w, j] < 0:
+                    _row_range(pnew, i, w, j, H, finite, lo, hi)
+                if finite[w, j] == 0:
                     continue  # lag outside the support (no reference grid yet)
-                fs = _q_k(tot / k, q_s[r], slope)  # Eq. 11
+                tot = 0.0
+                if not (hi[w, j] < a or lo[w, j] > d):  # else every μ_Fs is 0
+                    for h in range(H):
+                        tot += _mu_k(pnew[i, w, j, h], a, b, cc, d)
+                fs = _q_k(tot / k, q, slope)  # Eq. 11
                 seen = True
-                x = min(fs, m)
-                num += x
+                xm = min(fs, m)
+                num += xm
                 den += m
-                best = max(best, x)
+                best = max(best, xm)
                 worst = min(worst, max(fs, 1.0 - m))
             if not seen:
                 continue
-            qt = q_tau[r]
-            if qt <= 0.0:
-                dt = best  # Eq. 13
-            elif qt >= 1.0:
+            if qt >= 1.0:
                 dt = worst  # Eq. 14
             else:
                 dt = _q_k(num / den, qt, slope)  # Eq. 12
             out[r, i] = min(c, dt)
+
+
+def _row_range(pnew, i, w, j, H, finite, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``finite[w, j]`` = whether ``pnew[i, w, j, :H]`` is all finite; when it is, its
+    least and largest values in ``lo[w, j]``, ``hi[w, j]`` (compiled with the kernel)."""
+    finite[w, j] = 1
+    mn = math.inf
+    mx = -math.inf
+    for h in range(H):
+        v = pnew[i, w, j, h]
+        if not math.isfinite(v):
+            finite[w, j] = 0
+            return
+        mn = min(mn, v)
+        mx = max(mx, v)
+    lo[w, j] = mn
+    hi[w, j] = mx
 
 
 def _mu_k(x: float, a: float, b: float, c: float, d: float) -> float:  # pragma: no cover
@@ -657,13 +689,14 @@ def _numba_kernel() -> Any:
         except ImportError:
             _KERNEL.append(None)
         else:
-            global _mu_k, _mu_bf, _q_k
+            global _mu_k, _mu_bf, _q_k, _row_range
             # error_model="numpy": float division without zero checks (no division by zero
             # can happen here), which lets the compiler turn the membership branches into
             # selects; the same operations, the same results
             _mu_k = numba.njit(cache=True, inline="always", error_model="numpy")(_mu_k)
             _q_k = numba.njit(cache=True, inline="always", error_model="numpy")(_q_k)
             _mu_bf = numba.njit(cache=True, inline="always", error_model="numpy")(_mu_bf)
+            _row_range = numba.njit(cache=True, error_model="numpy")(_row_range)
             _KERNEL.append(numba.njit(cache=True, error_model="numpy")(_dof_kernel_py))
     return _KERNEL[0]
 

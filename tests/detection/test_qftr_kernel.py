@@ -1,0 +1,181 @@
+"""The compiled DOF kernel gives the same bits as the kernel before it (the speed work must
+not change a single DOF): random rule bases and patterns (missing lags, exact ties with the
+trapezoid vertices, rows outside F_s) and the default rule base on a simulated run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from detection import qftr
+from detection.qftr import SLOPE, dof_matrix
+
+from .test_qftr import random_batch, random_rules
+
+numba = pytest.importorskip("numba")
+
+_mu_k = _mu_bf = _q_k = None  # the compiled helpers of detection.qftr, set by _previous()
+
+
+def _previous_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_s, q_tau,
+                   f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The compiled DOF kernel as it was before 2026-12-13 (commit 40706f8), kept verbatim
+    as the oracle that the faster one gives the same bits."""
+    n = gap.shape[0]
+    R = window.shape[0]
+    L = pnew.shape[2]
+    # cheap propositions (5)-(7) of every pair first, branch-free over the segments: the
+    # same min(μ_gap, μ_nPoints, μ_width) as evaluating them one after the other
+    cheap = np.empty((R, n))
+    kf = npts.astype(np.float64)
+    for r in range(R):
+        g0, g1, g2, g3 = t_gap[r, 0], t_gap[r, 1], t_gap[r, 2], t_gap[r, 3]
+        n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
+        w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
+        row = cheap[r]
+        for i in range(n):
+            row[i] = min(min(_mu_bf(gap[i], g0, g1, g2, g3), _mu_bf(kf[i], n0, n1, n2, n3)),
+                         _mu_bf(width[i], w0, w1, w2, w3))
+    for i in range(n):
+        k = float(npts[i])
+        for r in range(R):
+            c = cheap[r, i]
+            if c <= 0.0 or npts[i] == 0:
+                continue
+            w = window[r]
+            a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+            if q_tau[r] <= 0.0:
+                # Eq. 13 (∃): DOF = min(c, max_λ min(FS_λ, μ_Fτ(λ))), evaluated with exact
+                # shortcuts: a lag whose μ_Fτ cannot raise the maximum is skipped, the lags
+                # stop once the maximum reaches c, and a lag's sum of μ_Fs stops once FS is
+                # surely 1 (Σμ / k ≥ q_s with a margin; the rest of the row is still checked
+                # for missing values)
+                q = q_s[r]
+                thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
+                best = 0.0
+                seen = False
+                for j in range(L):
+                    m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                    if m <= 0.0 or (seen and m <= best):
+                        continue
+                    tot = 0.0
+                    ok = True
+                    full = False
+                    for h in range(npts[i]):
+                        v = pnew[i, w, j, h]
+                        if not math.isfinite(v):
+                            ok = False
+                            break
+                        if not full:
+                            tot += _mu_k(v, a, b, cc, d)
+                            full = tot >= thr
+                    if not ok:
+                        continue
+                    fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
+                    seen = True
+                    best = max(best, min(fs, m))
+                    if best >= c:
+                        break
+                if seen:
+                    out[r, i] = min(c, best)
+                continue
+            num = 0.0
+            den = 0.0
+            best = 0.0
+            worst = 1.0
+            seen = False
+            for j in range(L):
+                m = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+                if m <= 0.0:
+                    continue
+                tot = 0.0
+                ok = True
+                for h in range(npts[i]):
+                    v = pnew[i, w, j, h]
+                    if not math.isfinite(v):
+                        ok = False
+                        break
+                    tot += _mu_k(v, a, b, cc, d)
+                if not ok:
+                    continue  # lag outside the support (no reference grid yet)
+                fs = _q_k(tot / k, q_s[r], slope)  # Eq. 11
+                seen = True
+                x = min(fs, m)
+                num += x
+                den += m
+                best = max(best, x)
+                worst = min(worst, max(fs, 1.0 - m))
+            if not seen:
+                continue
+            qt = q_tau[r]
+            if qt <= 0.0:
+                dt = best  # Eq. 13
+            elif qt >= 1.0:
+                dt = worst  # Eq. 14
+            else:
+                dt = _q_k(num / den, qt, slope)  # Eq. 12
+            out[r, i] = min(c, dt)
+
+
+_PREVIOUS: list = []
+
+
+def _previous():
+    global _mu_k, _mu_bf, _q_k
+    if not _PREVIOUS:
+        qftr._numba_kernel()  # compiles qftr's helpers
+        _mu_k, _mu_bf, _q_k = qftr._mu_k, qftr._mu_bf, qftr._q_k
+        _PREVIOUS.append(numba.njit(error_model="numpy")(_previous_kernel_py))
+    return _PREVIOUS[0]
+
+
+def _dof_previous(rules, b, slope=SLOPE):
+    out = np.zeros((len(rules), len(b)))
+    if len(rules) and len(b):
+        f64 = np.float64
+        _previous()(np.ascontiguousarray(b.gap, f64), np.ascontiguousarray(b.n_points, np.int64),
+                    np.ascontiguousarray(b.width, f64), np.ascontiguousarray(b.pnew, f64),
+                    rules.gap, rules.n_points, rules.width, rules.window.astype(np.int64),
+                    rules.f_s, rules.q_s, rules.q_tau, rules.f_tau, float(slope), out)
+    return out
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), quantized=st.booleans())
+def test_the_kernel_gives_the_previous_kernels_bits(seed, quantized):
+    rng = np.random.default_rng(seed)
+    windows, lags, H = int(rng.integers(1, 5)), int(rng.integers(1, 8)), int(rng.integers(1, 12))
+    q = 0.1 if quantized else None
+    rules = random_rules(rng, int(rng.integers(1, 40)), windows, lags, q)
+    if rng.random() < 0.7:  # wide cheap trapezoids: the temporal part is exercised
+        rules.gap[:] = (-1.0, -1.0, 2.0, 2.0)
+        rules.n_points[:] = (0.0, 1.0, 50.0, 60.0)
+        rules.width[:] = (-1.0, -1.0, 2.0, 2.0)
+    if rng.random() < 0.3:  # existential rules with a low threshold (FS = 1 early) or none
+        rules.q_tau[:] = 0.0
+        rules.q_s[::2] = 0.0
+    batch = random_batch(rng, int(rng.integers(1, 30)), windows, lags, H, q)
+    if rng.random() < 0.3:  # NaN gap / width (μ = 0)
+        batch.gap[0] = math.nan
+    got = dof_matrix(rules, batch, backend="numba")
+    assert np.array_equal(got, _dof_previous(rules, batch))
+
+
+def test_the_default_rule_base_gives_the_previous_kernels_bits_on_a_run():
+    from detection import DetectionConfig, PeopleDetector
+    from detection.cli import load_classifier
+    from recordings.simulate import simulate
+
+    clf, _ = load_classifier(None, DetectionConfig())
+    detector = PeopleDetector(DetectionConfig(), clf)
+    pairs = 0
+    for frame in simulate("hall", seed=37, duration=3):
+        b = detector.detect(frame, frame.truth.robot_pose).batch
+        got = clf.dof_matrix(b)
+        assert np.array_equal(got, _dof_previous(clf.rule_arrays, b))
+        pairs += int((got > 0).sum())
+    assert pairs > 100
