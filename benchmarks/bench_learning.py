@@ -2,12 +2,19 @@
 
     nice python benchmarks/bench_learning.py [--out DIR] [--workers 2] [--runs 10]
         [--folds 5] [--iterations 100] [--population 200] [--datasets office,hall,legs]
-        [--learn-min-psi] [--full-lags] [--paper-taw]
+        [--learn-min-psi] [--full-lags] [--paper-taw] [--w0 N] [--separability]
 
 ``--learn-min-psi`` learns the inference threshold on each training fold (DESIGN §6
 Decision); ``--full-lags`` builds the example sets from frames where every lag exists
 (DESIGN §6 Decision; the datasets get a ``_fl`` suffix); ``--paper-taw`` also runs TAW with
 the paper's inference (threshold 0) on the same folds and seeds, for a side-by-side figure.
+``--w0 N`` builds the examples' summary values (Eq. 16–18) and the seed rules' window at
+``w0 = N`` instead of DESIGN §6's 3 (suffix ``_w0N``; the patterns are the same, so the set
+is the default one with its summary values recomputed). ``--separability`` prints, for every
+dataset with static legs, how well each window of the pattern tells ``sp`` legs from the
+leg-sized ``so`` negatives on the training folds of fold 0 (ROC AUC of the largest P_new at
+the largest lag, and of average_pnew at that window) and a k-nearest-neighbour reference
+%correct (Eq. 27) on the same folds: what the rules can see, not a learned result.
 ``--no-negatives`` is a sensitivity check only (not the issue's protocol): the example sets
 keep their mp/sp examples and drop the static-object negatives (suffix ``_noneg``), the
 literal reading of the paper's §5 ("our training and test (example) sets will only contain
@@ -43,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from learning.config import METHODS, LearningConfig  # noqa: E402
-from learning.examples import build_examples, load_examples, save_examples  # noqa: E402
+from learning.examples import build_examples, load_examples, save_examples, summary_values  # noqa: E402
 from learning.experiment import ExperimentSpec, run_experiment, summarize, table_markdown  # noqa: E402
 from learning.ga import QFTRLearner  # noqa: E402
 
@@ -64,7 +71,17 @@ def dataset_sources(name: str) -> tuple[list[str], dict]:
 
 
 def get_dataset(name: str, out: Path, full_lags: bool = False,
-                no_negatives: bool = False) -> Path:
+                no_negatives: bool = False, w0: int = 3) -> Path:
+    if w0 != 3:  # the same patterns, summary values at another window
+        path = out / f"{name}{'_fl' if full_lags else ''}{'_noneg' if no_negatives else ''}_w0{w0}.npz"
+        if not path.exists():
+            ex = load_examples(get_dataset(name, out, full_lags, no_negatives))
+            ex.average_pnew, ex.t_pnew, ex.q_s = summary_values(ex.batch.pnew, ex.batch.n_points,
+                                                                ex.cls, w0)
+            ex.provenance["w0"] = w0
+            ex.provenance["command"] = f"benchmarks/bench_learning.py dataset {name} --w0 {w0}"
+            save_examples(path, ex)
+        return path
     if no_negatives:  # sensitivity: the same set without its negatives
         path = out / f"{name}{'_fl' if full_lags else ''}_noneg.npz"
         if not path.exists():
@@ -83,6 +100,67 @@ def get_dataset(name: str, out: Path, full_lags: bool = False,
         print(f"[{name}] built in {time.perf_counter() - t0:.1f} s from {sources[:2]}"
               f"{'...' if len(sources) > 2 else ''}")
     return path
+
+
+def _auc(x: np.ndarray, pos: np.ndarray, neg: np.ndarray) -> float:
+    """ROC AUC of score ``x``: P(a positive row scores above a negative one), ties half."""
+    from scipy.stats import rankdata
+
+    a, b = np.nan_to_num(x[pos]), np.nan_to_num(x[neg])
+    if not (a.size and b.size):
+        return float("nan")
+    r = rankdata(np.concatenate([a, b]))
+    return float((r[:a.size].sum() - a.size * (a.size + 1) / 2) / (a.size * b.size))
+
+
+def knn_correct(ex, folds: np.ndarray, k: int, w0: int = 3) -> list[float]:
+    """%correct (Eq. 27) per test fold of a k-nearest-neighbour vote (negatives included as
+    class so) on standardised gap, log nPoints, width and average_pnew at w = 0, 1, w0."""
+    from learning.evaluation import fitness_pop
+
+    b = ex.batch
+    cols = [b.gap, np.log(np.maximum(b.n_points, 1)), b.width]
+    for w in sorted({0, 1, w0}):
+        cols.append(summary_values(b.pnew, b.n_points, ex.cls, w)[0])
+    X = np.stack(cols, axis=1)
+    X = (X - X.mean(axis=0)) / np.where(X.std(axis=0) > 0, X.std(axis=0), 1.0)
+    out = []
+    for f in range(int(folds.max()) + 1):
+        tr, te = folds != f, folds == f
+        d = ((X[te][:, None, :] - X[tr][None, :, :]) ** 2).sum(axis=2)
+        lab = ex.cls[tr][np.argsort(d, axis=1)[:, :k]]
+        votes = np.stack([(lab == c).sum(axis=1) for c in range(3)], axis=1)
+        out.append(100.0 * fitness_pop(np.argmax(votes, axis=1), ex.cls[te])[0])
+    return out
+
+
+def separability(name: str, ex, k_folds: int) -> None:
+    """Print what each window of the pattern tells sp legs from leg-sized so negatives."""
+    b, c = ex.batch, ex.cls
+    folds = ex.folds(k_folds)
+    tr = folds != 0
+    sp, so = tr & (c == 2), tr & (c == 0) & (b.width <= 0.25) & (b.n_points <= 25)
+    if not sp.any():
+        print(f"[{name}] separability: no static legs")
+        return
+    print(f"[{name}] separability, training folds of fold 0: {int(sp.sum())} sp legs vs "
+          f"{int(so.sum())} leg-sized so negatives (width <= 0.25 m, nPoints <= 25)")
+    with np.errstate(all="ignore"):
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            for w in range(b.pnew.shape[1]):
+                top = np.nanmax(b.pnew[:, w, -1], axis=1)
+                avg = summary_values(b.pnew, b.n_points, c, w)[0]
+                print(f"[{name}]   w = {w}: AUC sp vs so of max_h P[w, Λ, h] {_auc(top, sp, so):.3f}, "
+                      f"of average_pnew {_auc(avg, sp, so):.3f}")
+    for nm, x in (("width", b.width), ("nPoints", b.n_points), ("gap", b.gap)):
+        print(f"[{name}]   {nm}: AUC sp vs so {_auc(np.asarray(x, float), sp, so):.3f}")
+    w0 = int(ex.provenance.get("w0", 3))
+    for k in (1, 5, 15):
+        v = knn_correct(ex, folds, k, w0)
+        print(f"[{name}] reference, not the protocol: {k}-nearest-neighbour %correct on the same "
+              f"{k_folds} folds {np.mean(v):.2f} (per fold {', '.join(f'{x:.1f}' for x in v)})")
 
 
 def findings(rows: list[dict]) -> list[str]:
@@ -124,7 +202,7 @@ def main() -> int:
     ap.add_argument("--out", default="/tmp/qftrack_bench_learning")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--folds", type=int, default=5)
-    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--runs", type=int, default=10, help="runs per fold (0: datasets only)")
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--population", type=int, default=200)
     ap.add_argument("--datasets", default="office,hall,legs")
@@ -136,24 +214,31 @@ def main() -> int:
                     help="example sets from frames where every lag exists")
     ap.add_argument("--paper-taw", action="store_true",
                     help="also TAW with the paper's inference (side by side)")
+    ap.add_argument("--w0", type=int, default=3,
+                    help="window of the summary values and the seed rules (DESIGN §6: 3)")
+    ap.add_argument("--separability", action="store_true",
+                    help="print what each pattern window tells sp from so (and a k-NN reference)")
     ap.add_argument("--no-negatives", action="store_true",
                     help="sensitivity only: drop the negatives from the example sets")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = LearningConfig(max_iterations=args.iterations, population=args.population,
-                         learn_min_psi=args.learn_min_psi)
+                         learn_min_psi=args.learn_min_psi, w0=args.w0)
     print(f"configuration: {cfg.to_dict()}; full_lags {args.full_lags}")
     names = [n for n in args.datasets.split(",") if n]
     if "legs" in names and not LEGS.is_dir():
         print(f"[legs] skipped: {LEGS} not found")
         names.remove("legs")
-    paths = {n: get_dataset(n, out, args.full_lags, args.no_negatives) for n in names}
+    paths = {n: get_dataset(n, out, args.full_lags, args.no_negatives, args.w0) for n in names}
     for n, p in paths.items():
         ex = load_examples(p)
         c = ex.class_counts()
         print(f"[{n}] {ex.n_ex} examples (mp {c['mp']}, sp {c['sp']}), {c['so']} negatives, "
-              f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H)")
+              f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H), summary window w0 "
+              f"{ex.provenance.get('w0', 3)}")
+        if args.separability:
+            separability(n, ex, args.folds)
 
     if "office" in paths and not args.skip_timing:
         ex = load_examples(paths["office"])
@@ -168,12 +253,15 @@ def main() -> int:
               f"{len(ln.rule_arrays_)} rules, training %correct {ln.score(train):.2f}")
 
     methods = METHODS if args.methods == "all" else tuple(args.methods.split(","))
+    if args.runs == 0:  # datasets (and --separability) only
+        return 0
     for n, p in paths.items():
         spec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=methods,
                               seed=0, config=cfg)
         t0 = time.perf_counter()
         neg = "_noneg" if args.no_negatives else ""
-        tag = ("_fl" if args.full_lags else "") + neg + ("_lt" if args.learn_min_psi else "")
+        wtag = f"_w0{args.w0}" if args.w0 != 3 else ""
+        tag = ("_fl" if args.full_lags else "") + neg + wtag + ("_lt" if args.learn_min_psi else "")
         recs = run_experiment(spec, out / f"exp_{n}{tag}", workers=args.workers, progress=True)
         wall = time.perf_counter() - t0
         first = {}
@@ -217,7 +305,7 @@ def main() -> int:
         if args.paper_taw and args.learn_min_psi:
             pspec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=("TAW",),
                                    seed=0, config=cfg.replace(learn_min_psi=False))
-            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}{neg}",
+            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}{neg}{wtag}",
                                   workers=args.workers, progress=True)
             prow = summarize(prec, ("TAW",))[0]
             print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
