@@ -335,9 +335,18 @@ class MultiTargetTracker:
         P = np.array([t.motion.P[:2, :2] for t in self._tracks]).reshape(T, 2, 2)
         spread = leg_covariances(X[:, 2:], c.leg_spread_along, c.leg_spread_across)
         p_leg: float | np.ndarray = c.p_leg
-        if self._scan is not None and T and c.p_leg_hidden < c.p_leg:
-            h = hidden_fraction(self._scan, X[:, :2], P, self._sample_set(),
-                                c.scan_occluder_margin, c.scan_half_width)
+        if self._scan is not None and T and n and c.p_leg_hidden < c.p_leg:
+            # only a track with a leg in its gate has options: a bound on the gate radius
+            # (χ² threshold × trace of the innovation covariance, with 1 m² for the leg noise)
+            # plus half the widest pair for the two-leg midpoints
+            radius = np.sqrt(self._leg_threshold * (np.trace(P, axis1=1, axis2=2)
+                                                    + np.trace(spread, axis1=1, axis2=2) + 1.0)) \
+                + 0.5 * c.max_leg_separation
+            d = np.hypot(X[:, None, 0] - xy[None, :, 0], X[:, None, 1] - xy[None, :, 1])
+            near = np.flatnonzero((d <= radius[:, None]).any(axis=1))
+            h = np.zeros(T)
+            h[near] = hidden_fraction(self._scan, X[near, :2], P[near], self._sample_set(),
+                                      c.scan_occluder_margin, c.scan_half_width)
             p_leg = c.p_leg - (c.p_leg - c.p_leg_hidden) * h
         opt = leg_options(xy, X[:, :2], P, spread, c.pair_sigma, p_leg, c.clutter_density,
                           self._leg_threshold, c.max_leg_separation, c.option_pruning,

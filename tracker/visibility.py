@@ -65,8 +65,7 @@ class ScanView:
         if not np.all(np.isfinite(b)):
             raise TrackerError("tracker: field 'scan.bearing': not finite")
         r = np.where(np.isfinite(r) & (r >= 0), r, np.nan)
-        b = np.angle(np.exp(1j * b))
-        b = np.where(b >= math.pi, b - 2 * math.pi, b)
+        b = _wrap(b)
         order = np.argsort(b, kind="stable")
         return cls(o, b[order], r[order], float(max_gap))
 
@@ -78,6 +77,11 @@ class ScanView:
         ranges = np.where(np.asarray(merged.valid), np.asarray(merged.ranges, dtype=np.float64),
                           np.nan)
         return cls.from_polar((x, y), np.asarray(merged.bearing, dtype=np.float64) + th, ranges)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles into [−π, π)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -94,11 +98,12 @@ def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tupl
     n = view.bearing.shape[0]
     if n == 0:
         return np.full(phi.shape, np.nan), r
-    phi = np.angle(np.exp(1j * phi))
-    hi = np.searchsorted(view.bearing, phi) % n
-    lo = (hi - 1) % n
-    gap_hi = np.abs(np.angle(np.exp(1j * (view.bearing[hi] - phi))))
-    gap_lo = np.abs(np.angle(np.exp(1j * (view.bearing[lo] - phi))))
+    phi = _wrap(phi)
+    hi = np.searchsorted(view.bearing, phi)
+    hi[hi == n] = 0
+    lo = hi - 1  # -1 → the last beam
+    gap_hi = np.abs(_wrap(view.bearing[hi] - phi))
+    gap_lo = np.abs(_wrap(view.bearing[lo] - phi))
     idx = np.where(gap_hi <= gap_lo, hi, lo)
     gap = np.minimum(gap_hi, gap_lo)
     rho = np.where(gap <= view.max_gap, view.ranges[idx], np.nan)
