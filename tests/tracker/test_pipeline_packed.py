@@ -8,7 +8,7 @@ import pytest
 
 from recordings.simulate import simulate
 from tracker._pipeline_kernels import people_mask, people_mask_numpy
-from tracker.pipeline import Pipeline, _legs_of_values, _pack_legs, _pool_of_values
+from tracker.pipeline import Pipeline, _legs_of_values, _pack_legs, _pool_of_values, run_pipeline
 
 from .test_pipeline import _config
 
@@ -55,3 +55,45 @@ def test_legs_and_aid_pool_from_segment_values_are_the_packed_objects():
         pipe.tracking.step(f.measurements, f.aid_pool, frame.stamp, f.pose[:2])
     assert legs > 20 and pool > 5
     assert _pool_of_values(g.values, _config(aid_radius=0.0).pipeline) == []
+
+
+class _Run:
+    """Frames of a simulated run seen without truth (nothing comes back from the tracking
+    process: the packed path); ``stop_at``: Ctrl-C when that frame is asked for."""
+
+    def __init__(self, frames, run, stop_at=None):
+        import dataclasses
+
+        self.frames, self.path, self.stop_at = frames, run.path, stop_at
+        self.info = dataclasses.replace(run.info, has_truth=False)
+
+    def __iter__(self):
+        for k, f in enumerate(self.frames):
+            if k == self.stop_at:
+                raise KeyboardInterrupt
+            yield f
+
+
+def test_ctrl_c_on_the_packed_path_keeps_the_one_process_bytes_so_far(tmp_path):
+    run = simulate("hall", seed=39, duration=2)
+    frames = list(run)
+    with pytest.raises(KeyboardInterrupt):
+        run_pipeline(_Run(frames, run, stop_at=9), tmp_path / "two", _config(workers=2))
+    run_pipeline(_Run(frames, run), tmp_path / "one", _config(workers=1), max_frames=9)
+    for name in ("poses.csv", "segments.csv", "tracks.csv"):
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
+    assert len((tmp_path / "two" / "poses.csv").read_text().splitlines()) == 10  # header + 9
+
+
+def test_a_tracking_error_on_the_packed_path_is_reported(tmp_path):
+    import dataclasses
+
+    from tracker.errors import TrackerError
+
+    run = simulate("hall", seed=38, duration=2)
+    frames = list(run)
+    frames[6] = dataclasses.replace(frames[6], stamp=frames[2].stamp)  # time runs backwards
+    with pytest.raises(TrackerError, match="does not come after the previous stamp"):
+        run_pipeline(_Run(frames, run), tmp_path, _config(workers=2))
+    rows = (tmp_path / "poses.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(6))  # the frames before it
