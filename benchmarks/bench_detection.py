@@ -15,8 +15,9 @@ Prints, per simulated scenario:
   records) with the numpy engine (the reference code) and the numba engine (the default,
   :mod:`detection._kernels`), of the whole detector with the shipped default rule base
   (``QFTRClassifier``), and of ``KissICP.register_frame`` on the same scans (720 beams),
-  measured interleaved frame by frame in one run (wall-clock medians and process CPU time
-  per frame, the latter insensitive to other processes on a shared machine); ratios to KISS;
+  measured interleaved frame by frame in one run, in an order that rotates every frame
+  (wall-clock medians and process CPU time per frame, the latter insensitive to other
+  processes on a shared machine); ratios to KISS;
 * the CPU ms per frame of each stage (``PeopleDetector.stage_times``) of every detector, the
   sum of the stages the issue names (segmentation + features, grid update, P_new of the
   candidates; without merging the scans, truth classes and records) against KISS, and the
@@ -141,11 +142,14 @@ def speed(frames, poses):
         wall[name].append(time.perf_counter() - t)
         cpu[name].append(time.process_time() - c)
 
-    for f, p, c in zip(frames, poses, clouds):
-        for k in engines:
-            timed(k, lambda: dets[k].detect(f, p))
-        for th, name in ((1, "kiss 1 thread"), (0, "kiss auto threads")):
-            timed(name, lambda: kiss[th].register_frame(c, np.zeros(len(c))))
+    steps = [(k, lambda f, p, c, k=k: dets[k].detect(f, p)) for k in engines]
+    steps += [(name, lambda f, p, c, th=th: kiss[th].register_frame(c, np.zeros(len(c))))
+              for th, name in ((1, "kiss 1 thread"), (0, "kiss auto threads"))]
+    for i, (f, p, c) in enumerate(zip(frames, poses, clouds)):
+        # the order rotates frame by frame: each step follows every other one equally often
+        # (a step right after another one finds the caches filled with that one's data)
+        for name, step in steps[i % len(steps):] + steps[:i % len(steps)]:
+            timed(name, lambda: step(f, p, c))
     stages = {k: {s: 1000 * v / len(frames) for s, v in d.stage_times.items()}
               for k, d in dets.items()}
     return ({k: 1000 * statistics.median(v) for k, v in wall.items()},

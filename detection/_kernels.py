@@ -25,7 +25,9 @@ libm differ in the last bit):
   grid's maxima); a past grid's square is read as the newest grid plus the logged old values
   of its cells that changed since (:class:`ChangeLog`), not from the past grid; numpy's
   sigmoid is applied between the two compiled passes, the second of which writes the
-  NaN-padded ``pnew[i, w, λ−1, h]`` of :class:`detection.patterns.SegmentBatch` and Eq. 16–17;
+  compact patterns ``values[p, w, λ−1]`` of the candidates' points and Eq. 16–17 (on the
+  patterns as padded, so the same sums); :func:`pad_patterns` — the NaN-padded
+  ``pnew[i, w, λ−1, h]`` of :class:`detection.patterns.SegmentBatch` from them;
 * :func:`pnew_summary` — Eq. 16–17 with numpy's pairwise summation order.
 
 Scalars are passed to the kernels as Python numbers: numba's dispatcher types a numpy scalar
@@ -41,8 +43,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged",
-           "ENGINES", "feature_sums", "grid_update", "HAVE_NUMBA", "patch_max", "PatchCache",
+__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged", "ENGINES",
+           "feature_sums", "grid_update", "HAVE_NUMBA", "pad_patterns", "patch_max", "PatchCache",
            "pnew_patterns", "pnew_summary", "resolve_engine", "saturated", "scan_front",
            "segment"]
 
@@ -418,11 +420,12 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
                    max_width, min_points, max_points, idmap, ring_flat, NN, slots, W, cur_id,
                    stamp, cmap, e_cell, e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e,
                    epoch, counts, head, recent, log_i, log_old, total,
-                   serial, floor):  # pragma: no cover - compiled
+                   serial, floor, pend_val, pend_pos):  # pragma: no cover - compiled
     """:func:`_candidate_cells_py` then :func:`_pnew_maxima_py` on the candidates' cells, in
     one call: (candidate mask, candidate indices, their n_points, gap and width, the row of
     every candidate point in the distinct cells, the distinct cells' count, their cache
-    entries, the pending log-odds and their positions)."""
+    entries and the number of pending log-odds written to the scratch ``pend_val``, their
+    positions to ``pend_pos``, each with room for ``len(beams) · (1 + (A + 1)(W + 1))``)."""
     cand, ucells, inverse = _candidate_cells_py(xy, beams, offsets, width, x, y, c, s,
                                                 cell_size, i0, j0, N, margin, max_width,
                                                 min_points, max_points, idmap)
@@ -444,78 +447,88 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
             width_c[q] = width[m]
             q += 1
     u = ucells.shape[0]
-    A = slots.shape[0] - 1
-    pend_val = np.empty(u * (1 + (A + 1) * (W + 1)))
-    pend_pos = np.empty(pend_val.shape[0], np.int64)
     ent = np.empty(u, np.int64)
     k = _pnew_maxima_py(ring_flat, NN, N, slots, ucells, W, cur_id, stamp, cmap, e_cell,
                         e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent,
                         pend_val, pend_pos, counts, head, recent, log_i, log_old, total,
                         serial, floor)
-    return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, pend_val[:k], pend_pos[:k]
+    return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k
 
 
 @_jit
-def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, out,
-                  avg, lag):  # pragma: no cover - compiled
+def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, H,
+                  vals, avg, lag):  # pragma: no cover - compiled
     """Second half of :func:`pnew_patterns`: store the pending sigmoids ``sig[n:]`` in the
-    cache, then write every element of the padded patterns ``out`` (m, W + 1, Λ, H): for point
-    h of segment i (distinct cell ``u = inverse[offset_i + h]``) and lag a < A,
+    cache, then write the compact patterns ``vals`` (P, W + 1, Λ) of the candidates' points in
+    order: for point p (distinct cell ``u = inverse[p]``) and lag a < A,
     ``P_new = P_occ(t)[u] · (1 − s)`` (Eq. 2; ``sig[u]`` = P_occ(t), ``s`` the sigmoid of the
-    square's max log-odds in the grid a + 1 frames back); NaN for lags a >= A and h >=
-    n_points[i]; and Eq. 16–17 at ``window`` as :func:`_summary_py` (``avg``, ``lag``)."""
+    square's max log-odds in the grid a + 1 frames back); NaN for lags a >= A; and Eq. 16–17
+    at ``window`` as :func:`_summary_py` on the patterns padded to ``H`` points (``avg``,
+    ``lag``): the same values as the padded layout of :class:`detection.patterns.SegmentBatch`."""
     Wp = e_vals.shape[2]
     S = e_vals.shape[1]
     flat = e_vals.reshape(-1)
     for k in range(n, sig.shape[0]):
         flat[pend_pos[k]] = sig[k]
-    m_seg, _, L, H = out.shape
+    P, _, L = vals.shape
     nan = np.nan
-    of = out.reshape(-1)  # flat, written once, in memory order
+    of = vals.reshape(-1)
     SW = S * Wp
-    rowbuf = np.zeros(H)
-    pu = np.empty(H)
-    eb = np.empty(H, np.int64)
-    gbo = np.empty(L, np.int64)
-    for a in range(A):
-        gbo[a] = ((cur_id - a - 1) % S) * Wp
+    for p in range(P):
+        u = inverse[p]
+        pu = sig[u]
+        eb = ent[u] * SW
+        base = p * Wp * L
+        for a in range(A):
+            gb = eb + ((cur_id - a - 1) % S) * Wp
+            for w in range(Wp):
+                of[base + w * L + a] = pu * (1.0 - flat[gb + w])
+        for w in range(Wp):
+            for a in range(A, L):
+                of[base + w * L + a] = nan
+    # Eq. 16-17 (numpy's nansum order over the row padded to H points; the first maximising
+    # lag)
+    rowbuf = np.zeros(max(H, 1))
     p = 0
-    pos = 0
-    for i in range(m_seg):
+    for i in range(n_points.shape[0]):
         m = n_points[i]
-        # per point h: P_occ(t) and the start of its cache entry (distinct cell inverse[p + h])
-        for h in range(m):
-            u = inverse[p + h]
-            pu[h] = sig[u]
-            eb[h] = ent[u] * SW
         best = -math.inf
         arg = -1
-        for w in range(Wp):
-            for a in range(L):
-                if a < A:
-                    g = gbo[a] + w
-                    for h in range(m):
-                        of[pos + h] = pu[h] * (1.0 - flat[eb[h] + g])
-                    for h in range(m, H):
-                        of[pos + h] = nan
-                    if w == window:
-                        # Eq. 16-17 (numpy's nansum order over the padded row; the first
-                        # maximising lag)
-                        for h in range(m):
-                            rowbuf[h] = of[pos + h]
-                        t = _pairwise_sum(rowbuf, 0, H)
-                        if arg < 0 or t > best:
-                            best = t
-                            arg = a
-                        for h in range(m):
-                            rowbuf[h] = 0.0
-                else:
-                    for h in range(H):
-                        of[pos + h] = nan
-                pos += H
+        for a in range(A):
+            for h in range(m):
+                rowbuf[h] = of[(p + h) * Wp * L + window * L + a]
+            t = _pairwise_sum(rowbuf, 0, H)
+            if arg < 0 or t > best:
+                best = t
+                arg = a
+        for h in range(m):
+            rowbuf[h] = 0.0
         if arg >= 0 and H > 0:
             avg[i] = best / m
             lag[i] = arg + 1
+        p += m
+
+
+@_jit
+def _pad_py(vals, n_points, out):  # pragma: no cover - compiled
+    """The padded patterns ``out`` (n, W + 1, Λ, H) of the compact ``vals`` (P, W + 1, Λ)
+    (segments' points concatenated in order), NaN past each segment's points, written once in
+    memory order."""
+    n, Wp, L, H = out.shape
+    of = out.reshape(-1)
+    vf = vals.reshape(-1)
+    nan = np.nan
+    p = 0
+    pos = 0
+    for i in range(n):
+        m = n_points[i]
+        for w in range(Wp):
+            for a in range(L):
+                for h in range(m):
+                    of[pos + h] = vf[((p + h) * Wp + w) * L + a]
+                for h in range(m, H):
+                    of[pos + h] = nan
+                pos += H
         p += m
 
 
@@ -1056,10 +1069,18 @@ class PatchCache:
         #: in the last call: cells not cached before, past grids' square maxima read, and
         #: those shared with the newest grid (no cell of the square changed since)
         self.counts = np.zeros(3, np.int64)
+        self._pend = (np.empty(0), np.empty(0, np.int64))
 
     @property
     def capacity(self) -> int:
         return int(self.e_cell.shape[0])
+
+    def scratch(self, size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers (float64, int64) of at least ``size`` elements for the pending log-odds of
+        a call and their positions, reused across calls (no fresh pages per frame)."""
+        if self._pend[0].shape[0] < size:
+            self._pend = (np.zeros(size), np.zeros(size, np.int64))
+        return self._pend
 
 
 def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, inverse: np.ndarray,
@@ -1080,7 +1101,6 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
     n_points = np.asarray(n_points, np.int64)
     m, W = n_points.shape[0], int(windows)
     H = int(n_points.max()) if m else 0
-    out = np.empty((m, W + 1, lags, H))
     avg = np.full(m, np.nan)
     lag = np.full(m, np.nan)
     u = cells.shape[0]
@@ -1097,9 +1117,10 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
                         pend_pos, cache.counts, log.head, log.recent, log.log_i, log.log_old,
                         int(log.state[0]), int(log.state[1]), log.floor(int(cur_id), A))
     sig = sigmoid(pend_val[:k])
+    vals = np.empty((inverse.shape[0], W + 1, lags))
     _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, int(cur_id), A, inverse, n_points,
-                  int(window), out, avg, lag)
-    return out, avg, lag
+                  int(window), H, vals, avg, lag)
+    return pad_patterns(vals, n_points), avg, lag
 
 
 def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray,
@@ -1110,7 +1131,8 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     between): the coarse size prefilter (:func:`candidate_cells`) and the patterns and
     summaries of the candidates (:func:`pnew_patterns`) on the grids
     (:class:`detection.grid.OccupancyGrids`, numba engine, at least one scan added).
-    Returns (candidate mask, candidate indices, n_points, gap, width, patterns, average_pnew,
+    Returns (candidate mask, candidate indices, n_points, gap, width, compact patterns
+    (sum n_points, W + 1, Λ): the points' P_new, segments concatenated in order, average_pnew,
     t_pnew) of the candidates."""
     from detection.grid import sigmoid
     x, y, th = pose
@@ -1126,19 +1148,33 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     A = slots.shape[0] - 1
     log.refresh(stamp, cur_id)
     i0, j0 = grids.origin
-    cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, pend_val, pend_pos = _pnew_front_py(
+    pend_val, pend_pos = cache.scratch(beams.shape[0] * (1 + (A + 1) * (W + 1)))
+    cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k = _pnew_front_py(
         xy, beams, offsets, width, gap, float(x), float(y), math.cos(th), math.sin(th),
         float(grids.cell_size), int(i0), int(j0), N, int(margin), float(max_width),
         int(min_points), int(max_points), idmap, ring.reshape(-1), N * N, slots, W, cur_id,
         stamp, cache.cmap, cache.e_cell, cache.e_epoch, cache.e_used, cache.calls, cache.e_lo,
         cache.e_hi, cache.e_vals, cache.next_e, grids.epoch, cache.counts, log.head, log.recent,
-        log.log_i, log.log_old, int(log.state[0]), int(log.state[1]), log.floor(cur_id, A))
+        log.log_i, log.log_old, int(log.state[0]), int(log.state[1]), log.floor(cur_id, A),
+        pend_val, pend_pos)
     m = cand_idx.shape[0]
     H = int(npts.max()) if m else 0
-    out = np.empty((m, W + 1, grids.lags, H))
+    vals = np.empty((inverse.shape[0], W + 1, grids.lags))
     avg = np.full(m, np.nan)
     lag = np.full(m, np.nan)
     if m:
-        _pnew_fill_py(sigmoid(pend_val), u, pend_pos, cache.e_vals, ent, cur_id, A, inverse,
-                      npts, int(window), out, avg, lag)
-    return cand, cand_idx, npts, gap_c, width_c, out, avg, lag
+        _pnew_fill_py(sigmoid(pend_val[:k]), u, pend_pos, cache.e_vals, ent, cur_id, A, inverse,
+                      npts, int(window), H, vals, avg, lag)
+    return cand, cand_idx, npts, gap_c, width_c, vals, avg, lag
+
+
+def pad_patterns(vals: np.ndarray, n_points: np.ndarray) -> np.ndarray:
+    """(n, W + 1, Λ, H) NaN-padded patterns (H = max n_points) of the compact ``vals``
+    (sum n_points, W + 1, Λ), as :func:`detection.patterns.pad_patterns`."""
+    n_points = np.asarray(n_points, np.int64)
+    n = n_points.shape[0]
+    H = int(n_points.max()) if n else 0
+    out = np.empty((n, vals.shape[1], vals.shape[2], H))
+    if n and H:
+        _pad_py(np.ascontiguousarray(vals, np.float64), n_points, out)
+    return out

@@ -8,8 +8,10 @@ when one is plugged in (``classifier.classify(batch) -> Classification(cls, dof,
 
 ``PeopleDetector(engine="auto")`` runs the compiled kernels of :mod:`detection._kernels`
 (segmentation, gap and centroid sums, grid update, candidate cells, P_new square maxima kept
-across frames, padded patterns, Eq. 16–17 summaries) when numba is installed, else the numpy
+across frames, compact patterns, Eq. 16–17 summaries) when numba is installed, else the numpy
 reference code; both give bit-identical detections (``tests/detection/test_kernels.py``).
+Both engines hand out the patterns compactly (:class:`CandidateBatch` ``values``, one row per
+candidate point); the padded ``pnew`` of :class:`SegmentBatch` is built when first read.
 Set ``detector.stage_times = {}`` to accumulate the CPU seconds of each stage.
 """
 
@@ -17,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -29,21 +31,69 @@ from detection.config import DetectionConfig
 from detection.errors import DetectionError
 from detection.features import SegmentFeatures, segment_features
 from detection.grid import OccupancyGrids
-from detection.patterns import SegmentBatch
+from detection.patterns import SegmentBatch, pad_patterns
 from detection import _kernels
-from detection.pnew import pnew_summary, segment_patterns
+from detection._kernels import HAVE_NUMBA
+from detection.pnew import segment_values, values_summary
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
 __all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment"]
 
 
-@dataclass(frozen=True, eq=False)
 class CandidateBatch(SegmentBatch):
     """A :class:`SegmentBatch` of one frame's candidates; row ``k`` is segment
-    ``candidate_index[k]`` of :attr:`Detections.segments`."""
+    ``candidate_index[k]`` of :attr:`Detections.segments`.
 
-    candidate_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    The patterns are held compactly, :attr:`values` (sum n_points, W + 1, Λ): the P_new of
+    every candidate point, candidates concatenated in order (rows ``offsets[k] ..
+    offsets[k + 1] − 1``); the padded :attr:`pnew` (n, W + 1, Λ, H) of :class:`SegmentBatch`
+    is built from them when first read (:func:`detection.patterns.pad_patterns`) and kept.
+    """
+
+    def __init__(self, gap: np.ndarray, n_points: np.ndarray, width: np.ndarray,
+                 values: np.ndarray, candidate_index: np.ndarray | None = None) -> None:
+        n = gap.shape[0]
+        n_points = np.asarray(n_points, dtype=np.int64)
+        if not (n_points.shape == (n,) and width.shape == (n,) and values.ndim == 3
+                and values.shape[0] == int(n_points.sum())):
+            raise ValueError(
+                f"CandidateBatch: inconsistent shapes gap {gap.shape}, n_points "
+                f"{n_points.shape}, width {width.shape}, values {values.shape}")
+        for name, v in (("gap", gap), ("n_points", n_points), ("width", width),
+                        ("values", values),
+                        ("candidate_index", np.zeros(0, np.int64) if candidate_index is None
+                         else candidate_index)):
+            object.__setattr__(self, name, v)
+
+    def __getattr__(self, name: str) -> Any:
+        # only called when the attribute is missing: the padded view, built once
+        if name == "pnew":
+            if HAVE_NUMBA:
+                pnew = _kernels.pad_patterns(self.values, self.n_points)
+            else:
+                pnew = pad_patterns(self.values, self.n_points)
+            object.__setattr__(self, "pnew", pnew)
+            return pnew
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __repr__(self) -> str:
+        return (f"CandidateBatch(n={len(self)}, points={self.values.shape[0]}, "
+                f"windows={self.windows}, lags={self.lags})")
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(n + 1,) int64: candidate k's points are rows ``offsets[k]:offsets[k + 1]`` of
+        :attr:`values`."""
+        return np.concatenate(([0], np.cumsum(self.n_points)))
+
+    @property
+    def windows(self) -> int:
+        return int(self.values.shape[1])
+
+    @property
+    def lags(self) -> int:
+        return int(self.values.shape[2])
 
 
 @dataclass
@@ -197,11 +247,11 @@ class PeopleDetector:
         if self.engine == "numba":
             if self._idmap is None:
                 self._idmap = np.full(self.grids.n_cells ** 2, -1, np.int32)
-            cand, cand_idx, n_cand, gap_c, width_c, pnew, avg, lag = _kernels.candidate_patterns(
+            cand, cand_idx, n_cand, gap_c, width_c, values, avg, lag = _kernels.candidate_patterns(
                 self.grids, scan.xy, segs.beams, segs.offsets, feats.width, feats.gap, pose,
                 c.windows, c.candidate_max_width, c.candidate_min_points,
                 c.candidate_max_points, self._idmap, c.windows, c.default_window)
-            batch = CandidateBatch(gap_c, n_cand, width_c, pnew, cand_idx)
+            batch = CandidateBatch(gap_c, n_cand, width_c, values, cand_idx)
         else:
             point_world = (transform_points(pose, scan.xy[segs.beams]) if len(segs)
                            else np.zeros((0, 2)))
@@ -214,11 +264,10 @@ class PeopleDetector:
                     & (feats.n_points <= c.candidate_max_points))
             cand_idx = np.flatnonzero(cand).astype(np.int64)
             owner_cand = np.repeat(cand, feats.n_points)
-            pnew = segment_patterns(self.grids, point_cells[owner_cand], feats.n_points[cand_idx],
-                                    c.windows)
-            avg, lag = pnew_summary(pnew, feats.n_points[cand_idx], c.default_window)
+            values = segment_values(self.grids, point_cells[owner_cand], c.windows)
+            avg, lag = values_summary(values, feats.n_points[cand_idx], c.default_window)
             batch = CandidateBatch(feats.gap[cand_idx], feats.n_points[cand_idx].astype(np.int64),
-                                   feats.width[cand_idx], pnew, cand_idx)
+                                   feats.width[cand_idx], values, cand_idx)
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)

@@ -8,6 +8,11 @@ longest segment of the batch with NaN. Axis conventions, shared by every module:
   (``j = 0..Λ-1``), point ``h = 0..n_points[i]-1``; ``NaN`` for ``h >= n_points[i]`` and
   for lags whose reference grid does not exist yet (the first frames of a run).
 * lags on the F_τ axis are the integers ``1..Λ`` (F_τ trapezoids live on that axis).
+
+The detector computes the patterns compactly, ``values[p, w, j]`` for the points ``p`` of
+all segments concatenated in order (80 % of the padded array is padding on a typical frame);
+:func:`pad_patterns` turns them into the padded ``pnew``, and
+:class:`detection.detector.CandidateBatch` does so only when ``pnew`` is first read.
 """
 
 from __future__ import annotations
@@ -16,7 +21,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SegmentBatch"]
+__all__ = ["SegmentBatch", "pad_patterns"]
+
+
+def pad_patterns(values: np.ndarray, n_points: np.ndarray) -> np.ndarray:
+    """The padded ``pnew`` (n, W+1, Λ, H), H = max ``n_points``, of the compact patterns
+    ``values`` (sum n_points, W+1, Λ): segment i's points are the rows ``offset_i ..
+    offset_i + n_points[i] − 1``; NaN for ``h >= n_points[i]``."""
+    n_points = np.asarray(n_points, dtype=np.int64)
+    n = n_points.shape[0]
+    H = int(n_points.max()) if n else 0
+    if values.ndim != 3 or values.shape[0] != int(n_points.sum()):
+        raise ValueError(f"pad_patterns: values of shape {values.shape} for "
+                         f"{int(n_points.sum())} points")
+    out = np.full((n, values.shape[1], values.shape[2], H), np.nan)
+    owner = np.repeat(np.arange(n), n_points)
+    h = np.arange(values.shape[0]) - np.repeat(np.cumsum(n_points) - n_points, n_points)
+    out[owner, :, :, h] = values
+    return out
 
 
 @dataclass(frozen=True, eq=False)

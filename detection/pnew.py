@@ -22,9 +22,10 @@ from scipy.ndimage import maximum_filter
 from detection import _kernels
 from detection.errors import DetectionError
 from detection.grid import OccupancyGrids, sigmoid
+from detection.patterns import pad_patterns
 
 __all__ = ["pnew_grid", "pnew_at_cells", "patterns_and_summary", "patterns_of_cells",
-           "segment_patterns", "pnew_summary"]
+           "segment_patterns", "segment_values", "pnew_summary", "values_summary"]
 
 
 def pnew_grid(p_now: np.ndarray, p_ref: np.ndarray, w: int) -> np.ndarray:
@@ -124,6 +125,25 @@ def segment_patterns(grids: OccupancyGrids, cells: np.ndarray, n_points: np.ndar
     uniq, inverse = np.unique(flat, return_inverse=True)
     ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
     return patterns_of_cells(grids, ucells, inverse, n_points, windows)
+
+
+def segment_values(grids: OccupancyGrids, cells: np.ndarray, windows: int) -> np.ndarray:
+    """The compact patterns (sum n_points, W + 1, Λ) of candidate segments' points (Eq. 3):
+    :func:`pnew_at_cells` at the point cells ``cells`` (each distinct cell once), one row per
+    point in order; :func:`detection.patterns.pad_patterns` gives :func:`segment_patterns`."""
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    flat = cells[:, 0] * grids.n_cells + cells[:, 1]
+    uniq, inverse = np.unique(flat, return_inverse=True)
+    ucells = np.column_stack((uniq // grids.n_cells, uniq % grids.n_cells))
+    return pnew_at_cells(grids, ucells, int(windows))[inverse]
+
+
+def values_summary(values: np.ndarray, n_points: np.ndarray,
+                   window: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pnew_summary` of the compact patterns ``values`` (sum n_points, W + 1, Λ): the
+    same values, from the padded patterns of window ``window`` alone."""
+    w = int(window)
+    return pnew_summary(pad_patterns(values[:, w:w + 1], n_points), n_points, 0)
 
 
 def patterns_of_cells(grids: OccupancyGrids, ucells: np.ndarray, inverse: np.ndarray,
