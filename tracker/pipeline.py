@@ -25,7 +25,10 @@ handles, the grids' window and the tracker's state.
 writing in a second process, fed plain tuples (legs, segment fields) one frame behind; 3 = the
 odometry in a third process as well, registering frame t while frame t − 1 is detected, which
 needs ``mask_lag = 2`` (frame t's mask from the legs of frame t − 2). Each is tested byte-equal
-to one process with the same settings.
+to one process with the same settings. When nothing has to come back from the tracking process
+(no evaluator, no ``on_frame``) the legs go to it as tuples made straight from the segment
+values and it makes the track-aided leg pool itself (``Pipeline.detect(pack=True)``), so the
+busier main process makes no leg objects.
 """
 
 from __future__ import annotations
@@ -198,8 +201,8 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
-    pool, reply))`` (``pool`` None: made here of the segment values), tracks the frame, writes its poses / segments / tracks rows (flushed) and,
-    when ``reply``, sends ``("ok", (tracks, slots))`` back (slots of the legs given to the
+    pool, reply))`` (``pool`` None: the aid pool is made here of the segment values), tracks
+    the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends ``("ok", (tracks, slots))`` back (slots of the legs given to the
     tracker in ``legs + pool``). ``None`` = stop: every frame received before it is written
     (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
     :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
