@@ -202,8 +202,9 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
     pool, reply))`` (``pool`` None: the aid pool is made here of the segment values), tracks
-    the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends ``("ok", (tracks, slots))`` back (slots of the legs given to the
-    tracker in ``legs + pool``). ``None`` = stop: every frame received before it is written
+    the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
+    ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
+    pool``). ``None`` = stop: every frame received before it is written
     (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
     :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
     stop."""
