@@ -68,14 +68,15 @@ def _log_change(c, old, head, recent, log_i, log_old, log_state):  # pragma: no 
     chained to the cell's previous change ``head[c]``; the cell joins the ``recent`` bitmap."""
     C = log_old.shape[0]
     t = log_state[0]
-    k = t & (C - 1)
+    k = np.uint64(t & (C - 1))
+    uc = np.uint64(c)  # c >= 0: unsigned indices, no wraparound checks
     log_i[k, 0] = log_state[1]
     log_i[k, 1] = c
-    log_i[k, 2] = head[c]
+    log_i[k, 2] = head[uc]
     log_old[k] = old
-    head[c] = t
+    head[uc] = t
     log_state[0] = t + 1
-    recent[c >> 3] |= np.uint8(1 << (c & 7))
+    recent[uc >> np.uint64(3)] |= np.uint8(1 << (c & 7))
 
 
 @_jit
@@ -106,6 +107,8 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     l_min = np.float32(l_min64)
     l_max = np.float32(l_max64)
     nb = hits.shape[0]
+    u3 = np.uint64(3)
+    u7 = np.uint64(7)
     changed = 0
     C = log_old.shape[0]
     for g in range(exp_lo, exp_hi):
@@ -185,19 +188,22 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                 kf = np.float64(k)
                 c = (np.int64(np.floor(0.5 + kf * cb)) * N + np.int64(np.floor(0.5 + kf * sb))
                      + base)
-                if (sat[c >> 3] >> (c & 7)) & 1:
+                # the sample lies inside the window: an unsigned index (numba then skips the
+                # negative-index wraparound of every array access: 40 % of the walk's time)
+                uc = np.uint64(c)
+                if (sat[uc >> u3] >> (uc & u7)) & 1:
                     continue
-                if mark[c] != token:
-                    mark[c] = token
-                    old = flat[c]
+                if mark[uc] != token:
+                    mark[uc] = token
+                    old = flat[uc]
                     v = old + l_free
                     v = v if v > l_min else l_min
                     if v != old:
-                        flat[c] = v
-                        stamp[c] = grid_id
+                        flat[uc] = v
+                        stamp[uc] = grid_id
                         _log_change(c, old, head, recent, log_i, log_old, log_state)
                         if v == l_min:
-                            sat[c >> 3] |= np.uint8(1 << (c & 7))
+                            sat[uc >> u3] |= np.uint8(1 << (c & 7))
                         changed += 1
     return changed
 
@@ -220,7 +226,7 @@ def _copy_logged_py(dst, src, log_i, lo, hi):  # pragma: no cover - compiled
     cell), i.e. every cell that the updates since the slot's grid changed."""
     mask = log_i.shape[0] - 1
     for g in range(lo, hi):
-        c = log_i[g & mask, 1]
+        c = np.uint64(log_i[np.uint64(g & mask), 1])  # unsigned: no wraparound checks
         dst[c] = src[c]
 
 
@@ -285,6 +291,8 @@ def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head
     mask = C - 1
     lim = total - C
     gmin = cur_id - need[nq - 1]
+    u3 = np.uint64(3)
+    u7 = np.uint64(7)
     ninf = -np.inf
     for d in range(W + 1):
         best0[d] = ninf
@@ -297,16 +305,17 @@ def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head
         for kk in range(2 * W + 1):
             d = max(dr, abs(kk - W))
             cc = rowc + kk
-            v = ring_flat[base0 + np.uint64(cc)]
-            if not ((recent[cc >> 3] >> (cc & 7)) & 1) or stamp[cc] <= gmin:
+            ucc = np.uint64(cc)  # unsigned indices: no wraparound checks
+            v = ring_flat[base0 + ucc]
+            if not ((recent[ucc >> u3] >> (ucc & u7)) & 1) or stamp[ucc] <= gmin:
                 best0[d] = max(best0[d], v)
                 continue
-            st = stamp[cc]
+            st = stamp[ucc]
             # one walk down the cell's changes (newest first) for every needed grid, the
             # newest needed first: a grid's value is the old value of the earliest change
             # after it
             vq = v
-            e = head[cc]
+            e = head[ucc]
             for k in range(nq):
                 q = need[k]
                 if q > 0 and st > cur_id - q:
@@ -316,7 +325,7 @@ def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head
                     else:
                         sg = serial - q
                         while e >= 0 and e >= lim:
-                            ke = e & mask
+                            ke = np.uint64(e & mask)
                             if log_i[ke, 0] <= sg:
                                 break
                             vq = log_old[ke]
@@ -478,14 +487,14 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         u = inverse[p]
         pu = sig[u]
         eb = ent[u] * SW
-        base = p * Wp * L
+        base = np.uint64(p * Wp * L)  # unsigned indices: no wraparound checks
         for a in range(A):
-            gb = eb + ((cur_id - a - 1) % S) * Wp
+            gb = np.uint64(eb + ((cur_id - a - 1) % S) * Wp)
             for w in range(Wp):
-                of[base + w * L + a] = pu * (1.0 - flat[gb + w])
+                of[base + np.uint64(w * L + a)] = pu * (1.0 - flat[gb + np.uint64(w)])
         for w in range(Wp):
             for a in range(A, L):
-                of[base + w * L + a] = nan
+                of[base + np.uint64(w * L + a)] = nan
     # Eq. 16-17 (numpy's nansum order over the row padded to H points; the first maximising
     # lag)
     rowbuf = np.zeros(max(H, 1))
