@@ -402,7 +402,12 @@ def _temporal(fs: np.ndarray, m: np.ndarray, q_tau: np.ndarray, slope: float) ->
 
 def _check(rules: RuleArrays, batch: SegmentBatch) -> None:
     npts = np.asarray(batch.n_points)
-    if len(batch) and (int(npts.min()) < 0 or int(npts.max()) > batch.pnew.shape[3]):
+    vals = _compact_values(batch)
+    if vals is not None:  # compact: the rows are the points, Σ nPoints of them
+        if len(batch) and (int(npts.min()) < 0 or int(npts.sum()) != vals.shape[0]):
+            raise ValueError(f"batch n_points must be >= 0 and add up to the {vals.shape[0]} "
+                             "rows of its compact patterns")
+    elif len(batch) and (int(npts.min()) < 0 or int(npts.max()) > batch.pnew.shape[3]):
         raise ValueError(f"batch n_points out of range 0..{batch.pnew.shape[3]} "
                          "(the pattern's point axis)")
     if len(rules) and (int(rules.window.min()) < 0 or int(rules.window.max()) >= batch.windows):
@@ -518,8 +523,8 @@ def update_dof_matrix(rules: RuleArrays, batch: SegmentBatch | PreparedBatch,
 # Compiled backend (numba, optional): the same pruned evaluation, one pass over the pairs
 # --------------------------------------------------------------------------------------------
 
-def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_s, q_tau,
-                   f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+def _dof_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_width, window,
+                   f_s, q_s, q_tau, f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
     """out[r, i] = DOF of rule r on segment i (Eq. 10–14, DESIGN §5 and the missing-lag
     decision), cheap propositions first; compiled by numba.
 
@@ -531,11 +536,15 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
     and largest values (found when a rule first needs them). With the finiteness known, a
     row's sum of μ_Fs stops as soon as FS is surely 1, and a row entirely outside F_s's
     [a, d] sums to 0 without a loop. Each value comes from the same operations in the same
-    order as evaluating its pair on its own."""
+    order as evaluating its pair on its own.
+
+    The patterns come padded, ``pnew[i, w, λ, h]`` (n, W + 1, Λ, H), or with ``compact``
+    as :class:`detection.detector.CandidateBatch` holds them, ``vals[first[i] + h, w, λ]``
+    (Σ nPoints, W + 1, Λ): the same values read in the same order."""
     n = gap.shape[0]
     R = window.shape[0]
-    W1 = pnew.shape[1]
-    L = pnew.shape[2]
+    W1 = vals.shape[1] if compact else pnew.shape[1]
+    L = vals.shape[2] if compact else pnew.shape[2]
     mu_tau = np.empty((R, L))
     for r in range(R):
         for j in range(L):
@@ -579,7 +588,7 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
                     if m <= 0.0 or (seen and m <= best):
                         continue
                     if finite[w, j] < 0:
-                        _row_range(pnew, i, w, j, H, finite, lo, hi)
+                        _row_range(pnew, vals, first, compact, i, w, j, H, finite, lo, hi)
                     if finite[w, j] == 0:
                         continue  # lag outside the support (no reference grid yet)
                     tot = 0.0
@@ -588,7 +597,8 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
                     else:
                         full = False
                         for h in range(H):
-                            tot += _mu_k(pnew[i, w, j, h], a, b, cc, d)
+                            v = vals[first[i] + h, w, j] if compact else pnew[i, w, j, h]
+                            tot += _mu_k(v, a, b, cc, d)
                             if tot >= thr:
                                 full = True
                                 break
@@ -610,13 +620,14 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
                 if m <= 0.0:
                     continue
                 if finite[w, j] < 0:
-                    _row_range(pnew, i, w, j, H, finite, lo, hi)
+                    _row_range(pnew, vals, first, compact, i, w, j, H, finite, lo, hi)
                 if finite[w, j] == 0:
                     continue  # lag outside the support (no reference grid yet)
                 tot = 0.0
                 if not (hi[w, j] < a or lo[w, j] > d):  # else every μ_Fs is 0
                     for h in range(H):
-                        tot += _mu_k(pnew[i, w, j, h], a, b, cc, d)
+                        v = vals[first[i] + h, w, j] if compact else pnew[i, w, j, h]
+                        tot += _mu_k(v, a, b, cc, d)
                 fs = _q_k(tot / k, q, slope)  # Eq. 11
                 seen = True
                 xm = min(fs, m)
@@ -633,14 +644,15 @@ def _dof_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_
             out[r, i] = min(c, dt)
 
 
-def _row_range(pnew, i, w, j, H, finite, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``finite[w, j]`` = whether ``pnew[i, w, j, :H]`` is all finite; when it is, its
-    least and largest values in ``lo[w, j]``, ``hi[w, j]`` (compiled with the kernel)."""
+def _row_range(pnew, vals, first, compact, i, w, j, H, finite, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``finite[w, j]`` = whether segment i's row (``pnew[i, w, j, :H]``, or compact
+    ``vals[first[i]:first[i] + H, w, j]``) is all finite; when it is, its least and largest
+    values in ``lo[w, j]``, ``hi[w, j]`` (compiled with the kernel)."""
     finite[w, j] = 1
     mn = math.inf
     mx = -math.inf
     for h in range(H):
-        v = pnew[i, w, j, h]
+        v = vals[first[i] + h, w, j] if compact else pnew[i, w, j, h]
         if not math.isfinite(v):
             finite[w, j] = 0
             return
@@ -701,6 +713,14 @@ def _numba_kernel() -> Any:
     return _KERNEL[0]
 
 
+def _compact_values(b: Any) -> np.ndarray | None:
+    """The compact patterns (Σ nPoints, W + 1, Λ) of a batch that holds them
+    (:class:`detection.detector.CandidateBatch`: ``values``, one row per candidate point,
+    candidates in order), or None (a padded :class:`SegmentBatch`)."""
+    vals = getattr(b, "values", None)
+    return vals if isinstance(vals, np.ndarray) and vals.ndim == 3 else None
+
+
 def _dof_matrix_numba(rules: RuleArrays, b: SegmentBatch, slope: float) -> np.ndarray:
     kernel = _numba_kernel()
     if kernel is None:
@@ -709,9 +729,19 @@ def _dof_matrix_numba(rules: RuleArrays, b: SegmentBatch, slope: float) -> np.nd
     if len(rules) == 0 or len(b) == 0:
         return out
     f64 = np.float64
-    kernel(np.ascontiguousarray(b.gap, f64), np.ascontiguousarray(b.n_points, np.int64),
-           np.ascontiguousarray(b.width, f64), np.ascontiguousarray(b.pnew, f64),
-           np.ascontiguousarray(rules.gap, f64), np.ascontiguousarray(rules.n_points, f64),
+    npts = np.ascontiguousarray(b.n_points, np.int64)
+    vals = _compact_values(b)
+    compact = vals is not None
+    if compact:  # the candidates' points as the detector holds them: no padded copy
+        first = np.zeros(len(npts), np.int64)
+        np.cumsum(npts[:-1], out=first[1:])
+        pnew = np.zeros((0, 1, 1, 1))
+        vals = np.ascontiguousarray(vals, f64)
+    else:
+        pnew = np.ascontiguousarray(b.pnew, f64)
+        vals, first = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
+    kernel(np.ascontiguousarray(b.gap, f64), npts, np.ascontiguousarray(b.width, f64), pnew,
+           vals, first, compact, np.ascontiguousarray(rules.gap, f64), np.ascontiguousarray(rules.n_points, f64),
            np.ascontiguousarray(rules.width, f64), np.ascontiguousarray(rules.window, np.int64),
            np.ascontiguousarray(rules.f_s, f64), np.ascontiguousarray(rules.q_s, f64),
            np.ascontiguousarray(rules.q_tau, f64), np.ascontiguousarray(rules.f_tau, f64),

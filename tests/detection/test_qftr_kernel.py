@@ -1,6 +1,7 @@
 """The compiled DOF kernel gives the same bits as the kernel before it (the speed work must
 not change a single DOF): random rule bases and patterns (missing lags, exact ties with the
-trapezoid vertices, rows outside F_s) and the default rule base on a simulated run."""
+trapezoid vertices, rows outside F_s), padded or held compactly as the detector's
+``CandidateBatch``, and the default rule base on a simulated run."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from detection import qftr
+from detection.detector import CandidateBatch
 from detection.qftr import SLOPE, dof_matrix
 
 from .test_qftr import random_batch, random_rules
@@ -162,7 +164,13 @@ def test_the_kernel_gives_the_previous_kernels_bits(seed, quantized):
     if rng.random() < 0.3:  # NaN gap / width (μ = 0)
         batch.gap[0] = math.nan
     got = dof_matrix(rules, batch, backend="numba")
-    assert np.array_equal(got, _dof_previous(rules, batch))
+    want = _dof_previous(rules, batch)
+    assert np.array_equal(got, want)
+    # the same candidates held compactly, as the detector holds them (no padded copy read)
+    compact = CandidateBatch(batch.gap, batch.n_points, batch.width, np.concatenate(
+        [batch.pnew[i, :, :, :batch.n_points[i]].transpose(2, 0, 1) for i in range(len(batch))]))
+    assert np.array_equal(dof_matrix(rules, compact, backend="numba"), want)
+    assert "pnew" not in vars(compact)
 
 
 def test_the_default_rule_base_gives_the_previous_kernels_bits_on_a_run():
@@ -175,7 +183,8 @@ def test_the_default_rule_base_gives_the_previous_kernels_bits_on_a_run():
     pairs = 0
     for frame in simulate("hall", seed=37, duration=3):
         b = detector.detect(frame, frame.truth.robot_pose).batch
-        got = clf.dof_matrix(b)
+        got = clf.dof_matrix(b)  # the compact patterns (the padded ones not built yet)
+        assert "pnew" not in vars(b)
         assert np.array_equal(got, _dof_previous(clf.rule_arrays, b))
         pairs += int((got > 0).sum())
     assert pairs > 100
