@@ -31,7 +31,7 @@ class TrackerConfig:
         ``leg_sigma_across`` across it, pairs at most ``max_leg_separation`` apart);
         ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
         measured by a pair of legs / by a lone leg.
-    Leg-level association (:mod:`tracker.leg_association`; off by default)
+    Leg-level association (:mod:`tracker.leg_association`; on by default)
         ``leg_association``: every track takes 0, 1 or 2 legs in the joint events (no
         pre-pairing; False: pre-paired person candidates, the pairing options above);
         ``p_leg``: detection probability of one leg; ``leg_spread_along`` /
@@ -72,7 +72,20 @@ class TrackerConfig:
         stride of its person); ``duplicate_distance``: a confirmed track this close to an
         older one moving with it dies;
         ``occluder_radius`` (m): half-width of the shadow a person or candidate casts
-        (occlusion-aware coasting).
+        (occlusion-aware coasting; used when no scan is given).
+    Scan-based occlusion reasoning (:mod:`tracker.visibility`; only when ``step`` gets
+    ``scan=``)
+        A missed track is *occluded* when at least ``scan_hidden`` of the rays through its
+        posterior return more than ``scan_margin`` (m) short of it, and it then coasts up to
+        ``max_misses_occluded`` frames; with ``negative_information`` its prediction takes
+        the miss likelihood ℓ = 1 − ``scan_p_detect`` × (fraction of the rays across ±
+        ``scan_half_width`` (m) that pass more than ``scan_margin`` beyond it), over
+        ``scan_samples`` fixed whitened samples per mode (it moves into the shadows that can
+        hide it); a missed track whose miss is unlikely (most of it seen empty) is deleted
+        after ``max_misses_seen_empty`` misses. With leg association a track's leg detection
+        probability falls from ``p_leg`` towards ``p_leg_hidden`` with the fraction of its
+        prediction hidden behind returns more than ``scan_occluder_margin`` (m) closer (a
+        margin wider than a stride, so that its own front leg does not hide it).
     Moving / static
         ``vote_weight``: log-odds per unit of leg class vote; ``vote_memory``: time
         constant (s) of the vote log-odds; ``vote_clip``: bound of the vote log-odds;

@@ -1,11 +1,13 @@
 """The multi-target person tracker (DESIGN §7).
 
 :meth:`MultiTargetTracker.step` reads like Stone Soup's ``MultiTargetTracker.__next__``:
-predict → associate → update or coast → delete → initiate. By default the legs are first
-paired into person candidates (:mod:`tracker.legs`), which are then gated and associated;
-with ``leg_association=True`` the association is at the level of legs
-(:mod:`tracker.leg_association`: each track takes 0, 1 or 2 legs of the frame in a joint
-event).
+predict → associate → update or coast → delete → initiate. By default the legs are
+associated at the level of legs (``leg_association=True``, :mod:`tracker.leg_association`:
+each track takes 0, 1 or 2 legs of the frame in a joint event); with
+``leg_association=False`` they are first paired into person candidates
+(:mod:`tracker.legs`), which are then gated and associated. Given the frame's scan
+(``step(..., scan=ScanView)``, :mod:`tracker.visibility`), missed tracks take the scan's
+negative information and its occlusions.
 """
 
 from __future__ import annotations
