@@ -14,16 +14,16 @@ libm differ in the last bit):
   count, window exit), then, once per cell per scan, strong hits, weak hits and crossed cells
   in that order of precedence, clamped like the numpy update; crossed cells already at the
   lower clamp are skipped through a bitmap (they cannot change); every change is stamped with
-  the grid id and logged with its old value (:class:`ChangeLog`), and a new ring slot copies
-  from the newest grid only the logged cells (:func:`copy_logged`);
+  the grid id and its cell logged (:class:`ChangeLog`), and a new ring slot copies from the
+  newest grid only the logged cells (:func:`copy_logged`);
 * :func:`candidate_cells` — the coarse size prefilter and the distinct cells of the
   candidates' points;
 * :func:`candidate_patterns` / :func:`pnew_patterns` — the nested maxima of paper Eq. 2 (the
   max-filter identity ``min_{k,l} P(t)(1 − P(t')) = P(t)(1 − max_{k,l} P(t'))``) for every
   candidate cell and past grid, kept across frames as sigmoids (:class:`PatchCache`: a stored
   grid never changes while in the ring, so a cell that stays a candidate needs only the newest
-  grid's maxima); a past grid's square is read as the newest grid plus the logged old values
-  of its cells that changed since (:class:`ChangeLog`), not from the past grid; numpy's
+  grid's maxima); a past grid's square is read from the newest grid except at its cells that
+  changed since (the ``recent`` bitmap of :class:`ChangeLog` and the stamps); numpy's
   sigmoid is applied between the two compiled passes, the second of which writes the
   compact patterns ``values[p, w, λ−1]`` of the candidates' points and Eq. 16–17 (on the
   patterns as padded, so the same sums); :func:`pad_patterns` — the NaN-padded
@@ -61,28 +61,21 @@ except ImportError:  # pragma: no cover - numba is a dependency; the numpy path 
 
 
 @_jit
-def _log_change(c, old, head, recent, log_i, log_old, log_state):  # pragma: no cover - compiled
-    """Log that cell ``c`` changed from ``old`` in the current update (serial
-    ``log_state[1]``): entry ``log_state[0]`` (a global index, stored at ``index & (C − 1)``
-    of the ring buffers ``log_i`` (serial, cell, previous entry of the cell) and ``log_old``),
-    chained to the cell's previous change ``head[c]``; the cell joins the ``recent`` bitmap."""
-    C = log_old.shape[0]
+def _log_change(c, recent, log_c, log_state):  # pragma: no cover - compiled
+    """Log that cell ``c`` changed in the current update: entry ``log_state[0]`` (a global
+    index, stored at ``index & (C − 1)`` of the ring buffer ``log_c``); the cell joins the
+    ``recent`` bitmap."""
     t = log_state[0]
-    k = np.uint64(t & (C - 1))
-    uc = np.uint64(c)  # c >= 0: unsigned indices, no wraparound checks
-    log_i[k, 0] = log_state[1]
-    log_i[k, 1] = c
-    log_i[k, 2] = head[uc]
-    log_old[k] = old
-    head[uc] = t
+    log_c[np.uint64(t & (log_c.shape[0] - 1))] = c
     log_state[0] = t + 1
+    uc = np.uint64(c)  # c >= 0: unsigned indices, no wraparound checks
     recent[uc >> np.uint64(3)] |= np.uint8(1 << (c & 7))
 
 
 @_jit
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
                     K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, sat,
-                    stamp, grid_id, head, recent, log_i, log_old, log_state, exp_lo,
+                    stamp, grid_id, recent, log_c, log_state, exp_lo,
                     exp_hi, S):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
@@ -94,10 +87,10 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     where the cell is at ``l_min`` (free and saturated): a crossing beam cannot change it
     (``max(l_min + l_free, l_min) = l_min``), so the walk skips it reading only the bitmap (N²/8
     bytes, cache-resident) instead of the grid; kept up to date here. ``stamp[c]`` (int32) gets
-    ``grid_id`` (the id of the grid being written) where a value changed, and every change is
-    logged (:func:`_log_change`: the change log of the last updates, from which the P_new
-    kernel reads past grids' values without reading the past grids). First, the cells named
-    by the log entries ``exp_lo..exp_hi − 1`` (those of the update ``S`` updates back) leave
+    ``grid_id`` (the id of the grid being written) where a value changed, and every changed
+    cell is logged (:func:`_log_change`: the change log of the last updates, which tells the
+    P_new kernel where past grids differ and the next ring slot what to copy). First, the
+    cells named by the log entries ``exp_lo..exp_hi − 1`` (those of the update ``S`` updates back) leave
     the ``recent`` bitmap when their stamp is that old. Returns the number of cells changed.
     """
     # scalars arrive as Python numbers (cheap to dispatch); the log-odds steps are float32
@@ -110,9 +103,9 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     u3 = np.uint64(3)
     u7 = np.uint64(7)
     changed = 0
-    C = log_old.shape[0]
+    C = log_c.shape[0]
     for g in range(exp_lo, exp_hi):
-        c = log_i[g & (C - 1), 1]
+        c = log_c[g & (C - 1)]
         if stamp[c] <= grid_id - S:
             recent[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
     # hits first: strong ones (round 0) win over weak ones (round 1)
@@ -134,7 +127,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                 if v != old:
                     flat[c] = v
                     stamp[c] = grid_id
-                    _log_change(c, old, head, recent, log_i, log_old, log_state)
+                    _log_change(c, recent, log_c, log_state)
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
                     changed += 1
     scale = n_ang / (2.0 * math.pi)
@@ -201,7 +194,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                     if v != old:
                         flat[uc] = v
                         stamp[uc] = grid_id
-                        _log_change(c, old, head, recent, log_i, log_old, log_state)
+                        _log_change(c, recent, log_c, log_state)
                         if v == l_min:
                             sat[uc >> u3] |= np.uint8(1 << (c & 7))
                         changed += 1
@@ -220,13 +213,13 @@ def _saturated_py(flat, l_min64, sat):  # pragma: no cover - compiled
 
 
 @_jit
-def _copy_logged_py(dst, src, log_i, lo, hi):  # pragma: no cover - compiled
+def _copy_logged_py(dst, src, log_c, lo, hi):  # pragma: no cover - compiled
     """Bring ring slot ``dst`` (flat float32) up to the newest grid ``src``: copy the cells of
-    the change-log entries ``lo..hi − 1`` (global indices; ``log_i[g & (C − 1), 1]`` is the
+    the change-log entries ``lo..hi − 1`` (global indices; ``log_c[g & (C − 1)]`` is the
     cell), i.e. every cell that the updates since the slot's grid changed."""
-    mask = log_i.shape[0] - 1
+    mask = log_c.shape[0] - 1
     for g in range(lo, hi):
-        c = np.uint64(log_i[np.uint64(g & mask), 1])  # unsigned: no wraparound checks
+        c = np.uint64(log_c[np.uint64(g & mask)])  # unsigned: no wraparound checks
         dst[c] = src[c]
 
 
@@ -277,19 +270,15 @@ def _patch_max_py(ring_flat, NN, N, slots, cells, W, out):  # pragma: no cover -
 
 
 @_jit
-def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head, recent,
-                 log_i, log_old, total, serial, floor, row, best0, bestq, res,
-                 counts):  # pragma: no cover - compiled
+def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, recent, row, best0,
+                 bestq, res, counts):  # pragma: no cover - compiled
     """``res[k, w]``: the max log-odds over the square of half-size w around local cell (i, j)
-    in the grid ``need[k]`` frames back (k < nq), reading only the newest grid and, for the
+    in the grid ``need[k]`` frames back (k < nq), reading the newest grid and, only for the
     cells of the square that changed within the stored grids (``recent`` bitmap and stamp),
-    their past values from the change log (:class:`ChangeLog`; from the ring for grids older
-    than ``floor``). Maxima of the cells that are the same in every needed grid (by Chebyshev
-    distance d from the centre, ``best0[d]``) and of the others per grid (``bestq[k, d]``),
-    then nested over d <= w: the same maxima as reading each grid's square (max is exact)."""
-    C = log_old.shape[0]
-    mask = C - 1
-    lim = total - C
+    the past grids (a grid with id g equals the newest one wherever a cell's stamp is <= g).
+    Maxima of the cells that are the same in every needed grid (by Chebyshev distance d from
+    the centre, ``best0[d]``) and of the others per grid (``bestq[k, d]``), then nested over
+    d <= w: the same maxima as reading each grid's square (max is exact)."""
     gmin = cur_id - need[nq - 1]
     u3 = np.uint64(3)
     u7 = np.uint64(7)
@@ -311,25 +300,12 @@ def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head
                 best0[d] = max(best0[d], v)
                 continue
             st = stamp[ucc]
-            # one walk down the cell's changes (newest first) for every needed grid, the
-            # newest needed first: a grid's value is the old value of the earliest change
-            # after it
-            vq = v
-            e = head[ucc]
             for k in range(nq):
                 q = need[k]
-                if q > 0 and st > cur_id - q:
-                    if cur_id - q < floor:
-                        vq = ring_flat[np.uint64(slots[q]) * np.uint64(NN) + np.uint64(cc)]
-                        counts[2] += 1
-                    else:
-                        sg = serial - q
-                        while e >= 0 and e >= lim:
-                            ke = np.uint64(e & mask)
-                            if log_i[ke, 0] <= sg:
-                                break
-                            vq = log_old[ke]
-                            e = log_i[ke, 2]
+                vq = v
+                if q > 0 and st > cur_id - q:  # changed since grid q: read that grid
+                    vq = ring_flat[np.uint64(slots[q]) * np.uint64(NN) + ucc]
+                    counts[2] += 1
                 bestq[k, d] = max(bestq[k, d], vq)
     for k in range(nq):
         m = ninf
@@ -341,8 +317,7 @@ def _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head
 @_jit
 def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_cell, e_epoch,
                     e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent, pend_val,
-                    pend_pos, counts, head, recent, log_i, log_old, total, serial,
-                    floor):  # pragma: no cover - compiled
+                    pend_pos, counts, recent):  # pragma: no cover - compiled
     """First half of :func:`pnew_patterns`: the log-odds whose sigmoid is still needed.
 
     ``slots[q]`` is the grid q frames back (q = 0..A, the newest first). For distinct cell c,
@@ -351,7 +326,8 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     squares of half-size w = 0..W (paper Eq. 2 by the max-filter identity), pending at
     ``pend_pos`` (flat index into ``e_vals`` (E, S, W + 1), where the caller stores their
     sigmoids). A stored grid never changes while in the ring, so cached maxima stay valid; a
-    past grid's maxima come from the newest grid and the change log (:func:`_past_maxima`).
+    past grid's maxima come from the newest grid except where cells changed since
+    (:func:`_past_maxima`).
     Cache entry ``e`` of cell ``f = i·N + j`` (``cmap[f] = e``, ``e_cell[e] = f``, valid in
     ``e_epoch[e] == epoch``) holds grid ids ``e_lo[e]..e_hi[e]`` at ``e_vals[e, id % S]``;
     entries are recycled round-robin, never one used in this call (``e_used[e] == call``).
@@ -406,9 +382,8 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
             for w in range(Wp):
                 res[0, w] = best0[w]
         elif nq:
-            _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, head,
-                         recent, log_i, log_old, total, serial, floor, row, best0, bestq, res,
-                         counts)
+            _past_maxima(ring_flat, NN, N, slots, i, j, W, cur_id, need, nq, stamp, recent, row,
+                         best0, bestq, res, counts)
         for kq in range(nq):
             q = need[kq]
             gid = cur_id - q
@@ -428,8 +403,7 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
 def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0, N, margin,
                    max_width, min_points, max_points, idmap, ring_flat, NN, slots, W, cur_id,
                    stamp, cmap, e_cell, e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e,
-                   epoch, counts, head, recent, log_i, log_old, total,
-                   serial, floor, pend_val, pend_pos):  # pragma: no cover - compiled
+                   epoch, counts, recent, pend_val, pend_pos):  # pragma: no cover - compiled
     """:func:`_candidate_cells_py` then :func:`_pnew_maxima_py` on the candidates' cells, in
     one call: (candidate mask, candidate indices, their n_points, gap and width, the row of
     every candidate point in the distinct cells, the distinct cells' count, their cache
@@ -459,8 +433,7 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
     ent = np.empty(u, np.int64)
     k = _pnew_maxima_py(ring_flat, NN, N, slots, ucells, W, cur_id, stamp, cmap, e_cell,
                         e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent,
-                        pend_val, pend_pos, counts, head, recent, log_i, log_old, total,
-                        serial, floor)
+                        pend_val, pend_pos, counts, recent)
     return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k
 
 
@@ -880,8 +853,8 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
         flat, mark, int(token), origins, hits, weak.view(np.uint8), float(cell_size),
         float(free_margin), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(K),
         int(ca.shape[0]), ca, sa, float(l_free), float(l_occ), float(l_occ_weak), float(l_min),
-        float(l_max), sat, stamp, int(grid_id), log.head, log.recent, log.log_i,
-        log.log_old, log.state, int(log.exp_lo), int(log.exp_hi), int(log.span)))
+        float(l_max), sat, stamp, int(grid_id), log.recent, log.log_c, log.state,
+        int(log.exp_lo), int(log.exp_hi), int(log.span)))
 
 
 def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
@@ -892,7 +865,7 @@ def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
 def copy_logged(dst: np.ndarray, src: np.ndarray, log: "ChangeLog", lo: int, hi: int) -> None:
     """Copy into ring slot ``dst`` the cells of ``src`` named by the change-log entries
     ``lo..hi − 1`` (see ``_copy_logged_py``)."""
-    _copy_logged_py(dst, src, log.log_i, int(lo), int(hi))
+    _copy_logged_py(dst, src, log.log_c, int(lo), int(hi))
 
 
 def candidate_cells(xy: np.ndarray, beams: np.ndarray, offsets: np.ndarray, width: np.ndarray,
@@ -981,46 +954,42 @@ def _rebuild_recent_py(stamp, thr, recent):  # pragma: no cover - compiled
 
 
 class ChangeLog:
-    """The changes of the numba engine's last grid updates, for reading past grids cheaply.
+    """The cells that the numba engine's last grid updates changed.
 
-    Every cell value an update changes is logged with its old value (a ring buffer of
-    ``capacity`` entries, each chained to the previous change of the same cell; ``head`` per
-    cell). A cell's value in a past grid with id g is then the newest grid's unless the cell's
-    stamp (:attr:`detection.grid.OccupancyGrids.stamps`) is above g, else the old value of its
-    earliest logged change after g — so the P_new kernel reads one grid (the newest, warm)
-    instead of up to Λ + 1. ``recent`` is a bitmap (cache-resident) of the cells that may have
-    changed within the last ``span`` updates: a cell outside it is the same in every stored
-    grid. :meth:`floor` tells from which grid id on the log is complete (older grids are read
-    from the ring: after :meth:`invalidate` (pushed grids) or when the log overflowed).
+    Every cell an update changes is logged (a ring buffer of ``capacity`` entries, ``log_c``;
+    ``state[0]`` counts the entries written, ``state[1]`` the updates). ``recent`` is a bitmap
+    (cache-resident) of the cells that may have changed within the last ``span`` updates: a
+    cell outside it is the same in every stored grid, so the P_new kernel reads it from the
+    newest grid only; an entry leaves ``recent`` ``span`` updates later unless its cell
+    changed since. A new ring slot copies from the newest grid only the logged cells
+    (:meth:`detection.grid.OccupancyGrids._copy_newest`).
+
+    (The log held the old values too, chained per cell, so that P_new could read past grids'
+    values from it; reading them from the stored grids proved as fast, so that was removed.)
     """
 
     def __init__(self, n_cells: int, span: int, capacity: int = 1 << 17) -> None:
         if capacity & (capacity - 1):
             raise ValueError("ChangeLog: capacity must be a power of two")
         self.span = int(span)
-        self.head = np.full(n_cells * n_cells, -1, np.int64)
         self.recent = np.zeros(-(-n_cells * n_cells // 8), np.uint8)
-        self.log_i = np.zeros((capacity, 3), np.int64)  # serial, cell, previous entry
-        self.log_old = np.zeros(capacity, np.float32)
+        self.log_c = np.zeros(capacity, np.int64)  # the changed cells
         self.state = np.zeros(2, np.int64)  # entries written, serial of the current update
         self.starts: dict[int, int] = {}  # update serial -> entries written before it
-        self.pushed = 0  # grids with a smaller id are not covered by the log
         self.exp_lo = self.exp_hi = 0
         self.stale = False  # ``recent`` must be rebuilt from the stamps
 
     @property
     def capacity(self) -> int:
-        return int(self.log_old.shape[0])
+        return int(self.log_c.shape[0])
 
     def reset(self) -> None:
         """The grids were reset (every stamp 0)."""
         self.recent.fill(0)
-        self.pushed = 0
         self.stale = False
 
     def invalidate(self, grid_id: int) -> None:
         """Grid ``grid_id`` was stored other than by an update (every stamp set to it)."""
-        self.pushed = int(grid_id)
         self.stale = True
 
     def begin(self, stamp: np.ndarray, grid_id: int) -> None:
@@ -1046,18 +1015,6 @@ class ChangeLog:
         if self.stale:
             _rebuild_recent_py(stamp, int(grid_id - self.span), self.recent)
             self.stale = False
-
-    def floor(self, cur_id: int, lags: int) -> int:
-        """The smallest grid id >= ``cur_id − lags`` from which on every change is logged."""
-        total = int(self.state[0])
-        serial = int(self.state[1])
-        f = cur_id - lags
-        for q in range(1, lags + 1):
-            st = self.starts.get(serial - q + 1)
-            if st is None or st < total - self.capacity:
-                f = cur_id - q + 1
-                break
-        return max(f, self.pushed)
 
 
 class PatchCache:
@@ -1102,7 +1059,7 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
     square maxima kept in ``cache`` across frames (see ``_pnew_maxima_py``). ``slots[q]`` is
     the ring slot of the grid q frames back (q = 0..A), ``cur_id`` the newest grid's id,
     ``stamp`` the per-cell id of the last update that changed the cell, ``log`` the change
-    log of the last updates (past grids' values). The sigmoids are
+    log of the last updates (its ``recent`` bitmap). The sigmoids are
     numpy's (``detection.grid.sigmoid``), so the values equal the numpy engine's bit for bit.
     """
     from detection.grid import sigmoid
@@ -1123,8 +1080,7 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
                         cache.cmap, cache.e_cell, cache.e_epoch, cache.e_used, cache.calls,
                         cache.e_lo, cache.e_hi, cache.e_vals, cache.next_e, int(epoch), ent,
                         pend_val,
-                        pend_pos, cache.counts, log.head, log.recent, log.log_i, log.log_old,
-                        int(log.state[0]), int(log.state[1]), log.floor(int(cur_id), A))
+                        pend_pos, cache.counts, log.recent)
     sig = sigmoid(pend_val[:k])
     vals = np.empty((inverse.shape[0], W + 1, lags))
     _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, int(cur_id), A, inverse, n_points,
@@ -1163,8 +1119,7 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
         float(grids.cell_size), int(i0), int(j0), N, int(margin), float(max_width),
         int(min_points), int(max_points), idmap, ring.reshape(-1), N * N, slots, W, cur_id,
         stamp, cache.cmap, cache.e_cell, cache.e_epoch, cache.e_used, cache.calls, cache.e_lo,
-        cache.e_hi, cache.e_vals, cache.next_e, grids.epoch, cache.counts, log.head, log.recent,
-        log.log_i, log.log_old, int(log.state[0]), int(log.state[1]), log.floor(cur_id, A),
+        cache.e_hi, cache.e_vals, cache.next_e, grids.epoch, cache.counts, log.recent,
         pend_val, pend_pos)
     m = cand_idx.shape[0]
     H = int(npts.max()) if m else 0

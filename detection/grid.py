@@ -26,10 +26,10 @@ full copy of the newest grid) and the numba default (:mod:`detection._kernels`):
 beam over the same traversals, crossed cells already at ``logit(p_min)`` skipped through a
 bitmap (a crossing beam cannot change them). The numba engine also keeps, per cell, the id of
 the last grid in which it changed (:attr:`OccupancyGrids.stamps`) and a log of the last
-updates' changes with the old values (:attr:`OccupancyGrids.change_log`): a new ring slot
-copies from the newest grid only the cells logged since the grid it overwrites (a full copy
-when the log does not cover them: after a window shift, a pushed grid or an overflow), and
-P_new reads past grids' values from the newest grid and the log.
+updates' changed cells (:attr:`OccupancyGrids.change_log`): a new ring slot copies from the
+newest grid only the cells logged since the grid it overwrites (a full copy when the log does
+not cover them: after a window shift, a pushed grid or an overflow), and P_new reads a past
+grid only at the cells of a square that changed since (the others from the newest grid).
 The ring is read-only for callers (:meth:`OccupancyGrids.logodds` views, :attr:`ring`).
 """
 
@@ -372,7 +372,6 @@ class OccupancyGrids:
             self._ring.fill(0.0)
             if stamp is not None:
                 stamp.fill(0)
-                self._log.head.fill(-1)
         else:
             src_i = slice(max(di, 0), n + min(di, 0))
             dst_i = slice(max(-di, 0), n + min(-di, 0))
@@ -389,10 +388,6 @@ class OccupancyGrids:
                 old_stamp = stamp.copy()
                 stamp.fill(0)
                 stamp[dst_i, dst_j] = old_stamp[src_i, src_j]
-                head = self._log.head.reshape(n, n)
-                old_head = head.copy()
-                head.fill(-1)
-                head[dst_i, dst_j] = old_head[src_i, src_j]
         if self._log is not None:
             self._log.stale = True  # the recent-change bitmap moves: rebuilt from the stamps
         self.origin = (ci, cj)

@@ -221,10 +221,10 @@ def test_without_numba_auto_falls_back_to_numpy(monkeypatch):
 
 @pytest.mark.parametrize("capacity, grid_size", [(16, 3.0), (256, 3.0), (256, 2.05)])
 def test_patterns_engines_identical_when_the_change_log_overflows(capacity, grid_size):
-    """The numba engine reads past grids through a log of the last updates' changes; a log
-    too small for them (entries overwritten before they expire) must fall back to the stored
-    grids, never give stale values (also with N² cells not a multiple of 8: the bitmap's
-    last byte)."""
+    """The numba engine reads past grids only where a log of the last updates' changed cells
+    says they differ from the newest; a log too small for them (entries overwritten before
+    they expire) must rebuild that bitmap and copy whole ring slots, never give stale values
+    (also with N² cells not a multiple of 8: the bitmap's last byte)."""
     from detection._kernels import ChangeLog
     rng = np.random.default_rng(capacity)
     cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.6, lags=6)
@@ -247,7 +247,7 @@ def test_patterns_engines_identical_when_the_change_log_overflows(capacity, grid
         Pb = segment_patterns(b, cells, n_points, 2)
         assert np.array_equal(Pa, Pb, equal_nan=True), k
         fallbacks += int(b.patch_cache(2).counts[2])
-    assert fallbacks > 0  # the overflow did send reads to the stored grids
+    assert fallbacks > 0  # past grids were read where their cells changed
 
 
 def test_new_ring_slots_copy_only_the_logged_cells(monkeypatch):
