@@ -1099,7 +1099,6 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     Returns (candidate mask, candidate indices, n_points, gap, width, compact patterns
     (sum n_points, W + 1, Λ): the points' P_new, segments concatenated in order, average_pnew,
     t_pnew) of the candidates."""
-    from detection.grid import sigmoid
     x, y, th = pose
     ring = grids.ring
     S, N, _ = ring.shape
@@ -1127,8 +1126,14 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     avg = np.full(m, np.nan)
     lag = np.full(m, np.nan)
     if m:
-        _pnew_fill_py(sigmoid(pend_val[:k]), u, pend_pos, cache.e_vals, ent, cur_id, A, inverse,
-                      npts, int(window), H, vals, avg, lag)
+        # detection.grid.sigmoid, 1 / (1 + exp(-l)), the same ufuncs in place (same values)
+        sig = pend_val[:k]
+        np.negative(sig, out=sig)
+        np.exp(sig, out=sig)
+        np.add(1.0, sig, out=sig)
+        np.divide(1.0, sig, out=sig)
+        _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, cur_id, A, inverse, npts,
+                      int(window), H, vals, avg, lag)
     return cand, cand_idx, npts, gap_c, width_c, vals, avg, lag
 
 
