@@ -121,10 +121,15 @@ class TrackingStage:
         self._stamp: float | None = None
 
     def step(self, measurements: list[Any], aid_pool: list[Any], stamp: float,
-             sensor: tuple[float, float]) -> tuple[list[Any], list[Any]]:
-        """Track one frame; return the tracks and every leg given to the tracker."""
+             sensor: tuple[float, float], scan: "_ScanArrays | None" = None) -> tuple[list[Any], list[Any]]:
+        """Track one frame; return the tracks and every leg given to the tracker. ``scan``
+        (:func:`_scan_arrays`, when ``pipeline.scan_occlusion``): the frame's beams, for the
+        tracker's occlusion reasoning (:class:`tracker.visibility.ScanView`)."""
+        from tracker.visibility import ScanView
+
         legs = measurements + self.aided_legs(aid_pool, stamp) if aid_pool else measurements
-        tracks = self.tracker.step(legs, stamp, sensor=sensor)
+        view = None if scan is None else ScanView.from_polar(*scan)
+        tracks = self.tracker.step(legs, stamp, sensor=sensor, scan=view)
         self._tracks, self._stamp = tracks, stamp
         return tracks, legs
 
@@ -155,6 +160,21 @@ class _SegmentRef:
 
     index: int | None
     slot: int
+
+
+#: a frame's beams for the tracker: sensor (x, y), world bearings, ranges (NaN = no return)
+_ScanArrays = tuple[tuple[float, float], np.ndarray, np.ndarray]
+
+
+def _scan_arrays(frame: Frame, pose: tuple[float, float, float]) -> _ScanArrays:
+    """The merged scan of ``frame`` seen from robot ``pose`` in the world frame (what
+    :meth:`tracker.visibility.ScanView.from_merged` takes), as plain arrays that the tracking
+    process receives (the same values either side)."""
+    m = frame.merged()
+    th = float(pose[2])
+    bearing = np.asarray(m.bearing, dtype=np.float64) + th
+    ranges = np.where(np.asarray(m.valid), np.asarray(m.ranges, dtype=np.float64), np.nan)
+    return (float(pose[0]), float(pose[1])), bearing, ranges
 
 
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}
@@ -201,7 +221,7 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
-    pool, reply))`` (``pool`` None: the aid pool is made here of the segment values), tracks
+    pool, scan, reply))`` (``scan``: :func:`_scan_arrays` or None) (``pool`` None: the aid pool is made here of the segment values), tracks
     the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
     ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
     pool``). ``None`` = stop: every frame received before it is written
@@ -222,7 +242,7 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                 break
             if failed:  # after an error: wait for the stop
                 continue
-            index, stamp, sensor, gap, pose_line, segments, legs, pool, reply = msg[1]
+            index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = msg[1]
             if pool is None:  # packed by the pipeline: the aid pool from the segments
                 pool = _pool_of_values(segments, pipeline_config)
             measurements = _unpack_legs(legs)
@@ -230,7 +250,7 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
             if gap:
                 stage.reset()
             try:
-                tracks, given = stage.step(measurements, aid_pool, stamp, sensor)
+                tracks, given = stage.step(measurements, aid_pool, stamp, sensor, scan)
             except QftrackError as exc:
                 conn.send(("error", exc))
                 failed = True
@@ -266,7 +286,7 @@ class _TrackingWorker:
         self.frames: int | None = None  # frames written, known after close()
         self.error: BaseException | None = None
 
-    def submit(self, f: "_Front", reply: bool) -> None:
+    def submit(self, f: "_Front", reply: bool, scan: bool = False) -> None:
         fr = f.frame
         if not reply and self._conn.poll():  # an error before close(): stop now
             self._take(self._conn.recv())
@@ -276,7 +296,8 @@ class _TrackingWorker:
             legs, pool = _pack_legs(f.measurements), _pack_legs(f.aid_pool)
             values = segment_values(f.detections) if f.detections is not None else []
         self._conn.send(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
-                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool, reply)))
+                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool,
+                                   _scan_arrays(fr, f.pose) if scan else None, reply)))
 
     def _recv(self) -> tuple[str, Any]:
         try:
@@ -464,7 +485,8 @@ class Pipeline:
         f = self.front(frame)
         if "gap" in f.frame.flags:
             self.tracking.reset()
-        tracks, legs = self.tracking.step(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2])
+        scan = _scan_arrays(f.frame, f.pose) if self.config.pipeline.scan_occlusion else None
+        tracks, legs = self.tracking.step(f.measurements, f.aid_pool, f.frame.stamp, f.pose[:2], scan)
         return FrameResult(f.frame, f.pose, f.pose_flags, f.detections, legs, tracks)
 
     def front(self, frame: Frame, pack: bool = False) -> _Front:
@@ -731,7 +753,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     registering: deque[Frame] = deque()  # sent to the odometry process, pose not taken yet
 
     def track(f: _Front) -> None:
-        worker.submit(f, reply)
+        worker.submit(f, reply, config.pipeline.scan_occlusion)
         if not reply:
             if bar is not None:
                 bar.update(1)

@@ -80,6 +80,10 @@ class PipelineConfig:
     # frame); 3 = also the odometry in a third process, registering frame t while frame t - 1 is
     # detected (needs mask_lag = 2; the same results as one process with mask_lag = 2)
     workers: int = 1
+    # pass each frame's scan to the tracker (:class:`tracker.visibility.ScanView`): a missed
+    # track the beams pass beyond is seen empty (negative information moves its prediction into
+    # the shadows that can hide it), one the beams stop short of is occluded and coasts longer
+    scan_occlusion: bool = True
 
     def __post_init__(self) -> None:
         if self.odometry not in ("kiss", "wheel", "truth"):

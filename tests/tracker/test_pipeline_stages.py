@@ -122,3 +122,28 @@ def test_track_cli_takes_workers_and_records_them(tmp_path):
     assert load_config(out / "config.toml").pipeline.workers == 2
     assert {int(r[0]) for r in _read(out / "tracks.csv")[1:]} <= set(range(15))
     assert len(_read(out / "poses.csv")) == 16
+
+
+def test_the_tracker_gets_the_frames_scan_as_its_scan_view():
+    from tracker.pipeline import _scan_arrays
+    from tracker.visibility import ScanView
+
+    frame = next(iter(simulate("hall", seed=33, duration=1)))
+    pose = (1.0, -2.0, 0.7)
+    a = ScanView.from_polar(*_scan_arrays(frame, pose))
+    b = ScanView.from_merged(frame.merged(), pose)
+    assert np.array_equal(a.origin, b.origin) and np.array_equal(a.bearing, b.bearing)
+    assert np.array_equal(a.ranges, b.ranges, equal_nan=True)
+    assert np.isnan(a.ranges).any() and np.isfinite(a.ranges).sum() > 100
+
+
+def test_scan_occlusion_changes_the_tracks_and_the_tracking_process_passes_it_too(tmp_path):
+    tracks = {}
+    for scan, workers in ((False, 1), (True, 1), (True, 2)):
+        out = tmp_path / f"s{scan}w{workers}"
+        run_pipeline(simulate("hall", seed=34, duration=6), out,
+                     _config(detector="truth", odometry="truth", scan_occlusion=scan, workers=workers))
+        tracks[scan, workers] = _read(out / "tracks.csv")
+    assert len(tracks[True, 1]) > 20
+    assert tracks[True, 1] == tracks[True, 2]      # the scan reaches the second process
+    assert tracks[True, 1] != tracks[False, 1]     # and the tracker uses it
