@@ -38,7 +38,16 @@ class LearningConfig:
     prec_width: float = 0.03  # m
     prec_pnew: float = 0.15  # F_s axis, [0, 1]
     prec_lag: float = 1.0  # F_τ axis, lags
-    w0: int = 3  # window of the summary values (DESIGN §6 Decision)
+    # window of the summary values and of the seed rules (DESIGN §6 Decision: 3). The paper
+    # gives each example its own size_w^l (Eq. 15) without saying how it is chosen. Measured
+    # (bench_learning.py --learn-min-psi --w0 N [--full-lags] --methods TAW, office, 5 × 10):
+    # test %correct w0 = 3: 79.70, w0 = 1 (the detector's default_window): 81.56, w0 = 0:
+    # 79.36; on the full-lag set (rows with every lag) w0 = 3: 80.28, w0 = 0: 83.60. A static
+    # leg's sway (1.5 cm) shows only at w = 0 and the largest lags: ROC AUC of sp legs vs
+    # leg-sized negatives of max_h P[w, Λ, h] is 0.73 at w = 0, 0.53 at w = 1, 0.52 at w = 3
+    # (bench_learning.py --separability). The default stays 3 until hall and legs are
+    # measured with another w0 too.
+    w0: int = 3
     # inference threshold (DESIGN §5 Decision, not the paper): a row is so unless its largest
     # ψ reaches min_psi; used by fitness_pop (best population, +S) and saved in the rule base.
     # 0 = the paper's inference (any ψ > 0 fires).
