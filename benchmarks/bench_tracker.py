@@ -26,6 +26,8 @@ dont_care=)``). Rows "legs" / "candidates": the tracker with leg-level associati
 (``leg_association=True``: each track takes 0, 1 or 2 legs in the joint events) or with
 pre-paired person candidates, whichever is not the default.
 Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s.
+Per run and summed, the default JPDA tracker's misses and false positives counted per cause
+(:func:`error_budget`).
 
     nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
         [--baseline 541b41a] [--no-cost]
@@ -190,6 +192,55 @@ def evaluate(tracks_per_frame, truths, frames=None) -> dict[str, float]:
     return out
 
 
+BUDGET_KEYS = ("FN seen, no track within 1 m", "FN seen, nearest track on a neighbour",
+               "FN seen, nearest track displaced", "FN hidden, a track within 1 m",
+               "FN hidden, no track within 1 m", "FP second track on a matched person",
+               "FP displaced (person unmatched)", "FP nobody within 1 m")
+
+
+def error_budget(tracks_per_frame, truths, frames) -> dict[str, int]:
+    """Misses and false positives counted per cause (confirmed tracks; each frame matched on
+    its own by the optimal assignment within 0.5 m, so the counts are close to, not equal to,
+    the CLEAR MOT ones, which keep the previous frame's matches). A truth person is *seen*
+    with a visible leg in the frame; a miss's *nearest track on a neighbour* is matched to
+    another person (two people, one track); a *second track* is unmatched while the person
+    nearest to it (within 1 m) is matched to another track."""
+    from scipy.optimize import linear_sum_assignment
+
+    out = dict.fromkeys(BUDGET_KEYS, 0)
+    for f, truth, tracks in zip(frames, truths, tracks_per_frame):
+        seen = {p.id for p in truth_persons(f, visible_only=True)}
+        hyps = [t for t in tracks if t.confirmed]
+        X = np.array([(p.x, p.y) for p in truth], dtype=np.float64).reshape(-1, 2)
+        Y = np.array([(t.x, t.y) for t in hyps], dtype=np.float64).reshape(-1, 2)
+        D = np.hypot(X[:, None, 0] - Y[None, :, 0], X[:, None, 1] - Y[None, :, 1])
+        rows, cols = linear_sum_assignment(np.where(D <= 0.5, D, 1e6)) if D.size else ((), ())
+        match = {int(i): int(j) for i, j in zip(rows, cols) if D[i, j] <= 0.5}
+        owner = {j: i for i, j in match.items()}
+        for i, p in enumerate(truth):
+            if i in match:
+                continue
+            near = len(hyps) > 0 and D[i].min() <= 1.0
+            if p.id not in seen:
+                out["FN hidden, a track within 1 m" if near else "FN hidden, no track within 1 m"] += 1
+            elif not near:
+                out["FN seen, no track within 1 m"] += 1
+            elif int(np.argmin(D[i])) in owner:
+                out["FN seen, nearest track on a neighbour"] += 1
+            else:
+                out["FN seen, nearest track displaced"] += 1
+        for j in range(len(hyps)):
+            if j in owner:
+                continue
+            if not len(truth) or D[:, j].min() > 1.0:
+                out["FP nobody within 1 m"] += 1
+            elif int(np.argmin(D[:, j])) in match:
+                out["FP second track on a matched person"] += 1
+            else:
+                out["FP displaced (person unmatched)"] += 1
+    return out
+
+
 def fmt(name: str, m: dict, fps: float) -> str:
     return (f"  {name:<30} MOTA {m['mota']:6.3f} (hidden don't care {m['mota_dont_care']:6.3f})  "
             f"MOTP {m['motp']:.3f} m  IDF1 {m['idf1']:.3f}  "
@@ -323,6 +374,7 @@ def main() -> int:
         bench_cost(args.cost_seed, args.cost_repeats, args.baseline)
     cfg = TrackerConfig()
     totals: dict[str, list] = {}
+    budgets: dict[str, int] = {}
     for seed in args.seeds:
         frames, legs, sensors, truth = oracle_run("hall", seed, args.duration)
         visible = [truth_persons(f, visible_only=True) for f in frames]
@@ -336,6 +388,12 @@ def main() -> int:
                 c = TrackerConfig(association=assoc, leg_association=leg)
                 out, fps = run_qftrack(frames, legs, c, sensors)
                 rows[f"qftrack {assoc}{level}"] = (evaluate(out, truth, frames), fps)
+                if assoc == "jpda" and not level:
+                    budget = error_budget(out, truth, frames)
+                    for k, v in budget.items():
+                        budgets[k] = budgets.get(k, 0) + v
+                    print("  error budget, qftrack jpda: "
+                          + "; ".join(f"{k} {v}" for k, v in budget.items()))
                 if not level:
                     rows[f"qftrack {assoc} (visible now)"] = (evaluate(out, visible), fps)
                     out, fps = run_qftrack(frames, legs, c, sensors, use_scan=False)
@@ -373,6 +431,7 @@ def main() -> int:
         mean = {k: (np.mean([m[k] for m, _ in items]) if not isinstance(items[0][0][k], int)
                     else int(np.sum([m[k] for m, _ in items]))) for k in keys}
         print(fmt(name, mean, float(np.mean([f for _, f in items]))))
+    print("error budget, qftrack jpda, summed: " + "; ".join(f"{k} {v}" for k, v in budgets.items()))
     q = [m for m, _ in totals["qftrack jpda"]]
     per_run = " / ".join(f"{m['mota']:.3f}" for m in q)
     per_run_dc = " / ".join(f"{m['mota_dont_care']:.3f}" for m in q)
