@@ -272,16 +272,16 @@ def cost_inputs(seed: int) -> dict[str, dict]:
     rec = []
     step = pipe.tracker.step
 
-    def recording(m, stamp, sensor=None):
-        rec.append((list(m), stamp, sensor, None))
-        return step(m, stamp, sensor=sensor)
+    def recording(m, stamp, sensor=None, scan=None):  # the pipeline may pass its scan
+        rec.append((list(m), stamp, sensor, scan))
+        return step(m, stamp, sensor=sensor, scan=scan)
 
     pipe.tracker.step = recording
     for f in simulate("hall", seed=3, duration=30.0):
         pipe.step(f)
     legs = _strip([r[0] for r in rec])
     out["pipeline inputs (hall seed 3, 30 s, QFTR)"] = dict(
-        steps=[(m, s_, sen, None) for m, (_, s_, sen, _) in zip(legs, rec)],
+        steps=[(m, s_, sen, v) for m, (_, s_, sen, v) in zip(legs, rec)],
         config=pipe.tracker.config.to_dict())
     return out
 
