@@ -45,8 +45,8 @@ class LearningConfig:
     # 79.36; on the full-lag set (rows with every lag) w0 = 3: 80.28, w0 = 0: 83.60. A static
     # leg's sway (1.5 cm) shows only at w = 0 and the largest lags: ROC AUC of sp legs vs
     # leg-sized negatives of max_h P[w, Λ, h] is 0.73 at w = 0, 0.53 at w = 1, 0.52 at w = 3
-    # (bench_learning.py --separability). The default stays 3 until hall and legs are
-    # measured with another w0 too.
+    # (bench_learning.py --separability). w0 = 1 on the other sets: hall 93.62 (w0 = 3:
+    # 94.55), legs 76.01 (76.07), so the default stays 3.
     w0: int = 3
     # inference threshold (DESIGN §5 Decision, not the paper): a row is so unless its largest
     # ψ reaches min_psi; used by fitness_pop (best population, +S) and saved in the rule base.
