@@ -50,6 +50,11 @@ class TrackerConfig:
         (``Q_discrete_white_noise``); ``static_sigma``: position random walk (m/√s) of
         the static model; ``mode_switch_rate``: IMM mode switches per second;
         ``initial_speed_sigma``: velocity standard deviation (m/s) of a new track.
+        ``group_radius`` (m) / ``group_velocity_blend``: with leg association, a missed
+        track's velocity moves ``group_velocity_blend`` of the way to the mean velocity of
+        the confirmed tracks detected within ``group_radius`` of it (a person hidden in a
+        group walks with it; covariances unchanged; radius 0: off; hall, oracle legs, seeds
+        1–5: MOTA 0.881 → 0.890).
     Association
         ``association``: ``'jpda'`` or ``'gnn'``; ``gate_probability``: P_G, the χ² gate
         is its quantile with 2 degrees of freedom; ``p_detect``: P_D;
@@ -117,6 +122,8 @@ class TrackerConfig:
     static_sigma: float = 0.05
     mode_switch_rate: float = 0.1
     initial_speed_sigma: float = 1.0
+    group_radius: float = 0.8
+    group_velocity_blend: float = 0.7
     association: str = "jpda"
     gate_probability: float = 0.999
     p_detect: float = 0.9
@@ -177,7 +184,7 @@ class TrackerConfig:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
                                    f"got {getattr(self, name)!r}")
-        for name in ("scan_p_detect", "scan_hidden", "p_leg_hidden"):
+        for name in ("scan_p_detect", "scan_hidden", "p_leg_hidden", "group_velocity_blend"):
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise TrackerError(f"tracker config: field {name!r}: must be in [0, 1], got {v!r}")
@@ -200,7 +207,8 @@ class TrackerConfig:
                                f"({self.confirm_hits}) than frames in the window "
                                f"({self.confirm_window})")
         for name in ("mode_switch_rate", "vote_weight", "vote_clip", "imm_weight",
-                     "initiation_threshold", "option_pruning", "tentative_penalty"):
+                     "initiation_threshold", "option_pruning", "tentative_penalty",
+                     "group_radius"):
             if getattr(self, name) < 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be >= 0")
 

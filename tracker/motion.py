@@ -30,7 +30,7 @@ from tracker._kernels import HAVE_NUMBA, pda_many
 
 __all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
            "repair_covariances", "repair_motions", "predict_many", "update_pda_many", "CVMotion",
-           "IMMMotion", "make_motion", "miss_update_many"]
+           "IMMMotion", "make_motion", "miss_update_many", "blend_velocity_many"]
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 _LOG2PI = math.log(2 * math.pi)
@@ -582,6 +582,25 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         mo.imm.x_post = mo.imm.x.copy()
         mo.imm.P_post = mo.imm.P.copy()
     return out_like, out_hid
+
+
+def blend_velocity_many(motions: Sequence[CVMotion | IMMMotion], v: np.ndarray,
+                        alpha: float) -> None:
+    """Pull the velocity of each motion towards ``v`` (K, 2): ``v ← (1 − α) v + α v_group``
+    (a missed person walks with the group around it), covariances unchanged: a Kalman
+    update with the group velocity as a measurement would also shrink the covariance of a
+    coasting track and shift its position through the position-velocity correlation, and
+    measured worse (bench_tracker, hall). An IMM moves its constant-velocity mode only and
+    recombines its estimate (``x = Σ μ_r x_r``)."""
+    for mo, vk in zip(motions, np.asarray(v, dtype=np.float64).reshape(-1, 2)):
+        f = mo.kf if isinstance(mo, CVMotion) else mo.cv
+        x = f.x.copy()
+        x[2:, 0] = (1.0 - alpha) * x[2:, 0] + alpha * vk
+        f.x = x
+        if isinstance(mo, IMMMotion):
+            mu = mo.imm.mu
+            mo.imm.x = mu[0] * mo.cv.x + mu[1] * mo.static.x
+            mo.imm.x_post = mo.imm.x.copy()
 
 
 def make_motion(z: np.ndarray, R: np.ndarray, *, motion_model: str, accel_sigma: float,

@@ -23,7 +23,8 @@ from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.leg_association import leg_gnn, leg_jpda, leg_options
 from tracker.legs import leg_covariances, person_candidates
-from tracker.motion import miss_update_many, predict_many, repair_motions, update_pda_many
+from tracker.motion import (miss_update_many, predict_many, repair_motions, update_pda_many,
+                            blend_velocity_many)
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track
@@ -236,6 +237,28 @@ class MultiTargetTracker:
             record_frame(track, hit, c)
             fuse_votes(track, dt, vm, vs, c)
 
+    def _group_velocity(self, hit: np.ndarray) -> None:
+        """A missed track walks with its group: its velocity moves ``group_velocity_blend``
+        of the way to the mean velocity of the confirmed tracks detected in this frame
+        within ``group_radius`` (m) of it (:func:`tracker.motion.blend_velocity_many`;
+        radius 0: off)."""
+        c = self.config
+        if c.group_radius <= 0 or hit.all():
+            return
+        X = np.array([t.motion.x for t in self._tracks])
+        ok = hit & np.array([t.confirmed for t in self._tracks])
+        if not ok.any():
+            return
+        miss = np.flatnonzero(~hit)
+        d = np.hypot(X[miss, None, 0] - X[None, :, 0], X[miss, None, 1] - X[None, :, 1])
+        near = (d <= c.group_radius) & ok[None, :]
+        rows = np.flatnonzero(near.any(axis=1))
+        if not len(rows):
+            return
+        v = (near[rows] @ X[:, 2:]) / near[rows].sum(axis=1, keepdims=True)
+        blend_velocity_many([self._tracks[miss[k]].motion for k in rows], v,
+                            c.group_velocity_blend)
+
     def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
                     ll: np.ndarray) -> None:
         """PDA update of every track (row t of each array), batched per motion-model type."""
@@ -390,6 +413,7 @@ class MultiTargetTracker:
             np.add.at(explained, a_, beta)
             np.add.at(explained, b_[b_ >= 0], beta[b_ >= 0])
             hit_all = 1.0 - b0 >= c.hit_probability
+            self._group_velocity(hit_all)
             best = np.full(T, -1)
             for t in np.flatnonzero(counts):
                 best[t] = starts[t] + int(np.argmax(beta[starts[t]:starts[t + 1]]))
