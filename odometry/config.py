@@ -83,6 +83,15 @@ class OdometryConfig:
         0.108 -> 0.236 m) and the simulated trajectory error (hall 0.7 -> 1.4 cm).
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
+    map_prune_hits : int
+        A map point is pruned once it has been seen through at this many consecutive prune
+        checks (1: at the first).
+    map_prune_range : float
+        Only map points within this distance of the robot are pruned (m; 0 = any distance).
+    heap_trim_interval : int
+        Every this many frames, give the C heap's free pages back to the OS
+        (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
+        that glibc keeps between live blocks otherwise makes the RSS creep up over a long run.
     anchor : str
         ``"auto"``: the world frame is the first frame's true robot pose when the run has
         truth (so all modes share the truth world frame), otherwise the first frame's robot
@@ -117,6 +126,9 @@ class OdometryConfig:
     normal_radius: float = 0.3
     map_prune_interval: int = 0
     map_prune_margin: float = 0.3
+    map_prune_hits: int = 1
+    map_prune_range: float = 0.0
+    heap_trim_interval: int = 0
     anchor: str = "auto"
 
     def __post_init__(self) -> None:
@@ -127,7 +139,7 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th", "velocity_min_dt", "map_prune_margin")
+                  "min_motion_th", "velocity_min_dt", "map_prune_margin", "map_prune_range")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -139,14 +151,14 @@ class OdometryConfig:
                 math.isfinite(self.fixed_threshold) and self.fixed_threshold > 0):
             raise OdometryError(f"odometry config: field 'fixed_threshold': "
                                 f"{self.fixed_threshold!r} must be positive or None")
-        for name in ("max_points_per_voxel", "max_iterations", "min_points"):
+        for name in ("max_points_per_voxel", "max_iterations", "min_points", "map_prune_hits"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
-        if not (isinstance(self.map_prune_interval, int) and not isinstance(self.map_prune_interval, bool)
-                and self.map_prune_interval >= 0):
-            raise OdometryError(f"odometry config: field 'map_prune_interval': "
-                                f"{self.map_prune_interval!r} must be an integer >= 0")
+        for name in ("map_prune_interval", "heap_trim_interval"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+                raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 0")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise OdometryError(f"odometry config: field 'threads': {self.threads!r} must be an integer >= 0")
         if not (isinstance(self.velocity_ema, (int, float)) and 0.0 < self.velocity_ema <= 1.0):

@@ -23,6 +23,7 @@ import numpy as np
 
 from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
+from odometry.heap import trim_heap
 from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
 from odometry.se2 import Pose2D
 from recordings.errors import where
@@ -116,6 +117,8 @@ class LaserOdometry:
         self._pred: tuple[float, float] | None = None
         self._map_updates = 0
         self.pruned = 0  # map points removed by the pruning so far
+        self._seen: dict[bytes, int] = {}  # map point -> consecutive prune checks it was seen through
+        self._frames = 0  # frames registered (for heap_trim_interval)
         self._kiss = None
         if self.mode == "kiss":
             from kiss_icp.kiss_icp import KissICP
@@ -160,6 +163,9 @@ class LaserOdometry:
                 self._update_rotation_model(stamp, flags)
         self._prev_stamp = stamp
         self._pose = pose
+        self._frames += 1
+        if self.config.heap_trim_interval and self._frames % self.config.heap_trim_interval == 0:
+            trim_heap()
         return OdometryResult(pose, tuple(flags))
 
     # -- stages ----------------------------------------------------------------------------
@@ -316,10 +322,14 @@ class LaserOdometry:
         return self._anchor @ pose_local
 
     def _prune_map(self, merged: MergedScan) -> None:
-        """Remove the map points the current scan sees through (``map_prune_interval``): the
-        map is rebuilt from the points kept, in the map's own order (KISS-ICP's voxel
+        """Remove the map points the current scan sees through (``map_prune_interval``).
+
+        A point goes once it has been seen through at ``map_prune_hits`` consecutive prune
+        checks (a point seen through once and not the next time is kept and its count starts
+        again), and only when it lies within ``map_prune_range`` of the robot (0: anywhere).
+        The map is rebuilt from the points kept, in the map's own order (KISS-ICP's voxel
         insertion accepts the same points again, so the static voxels are unchanged)."""
-        kiss = self._kiss
+        cfg, kiss = self.config, self._kiss
         pts = kiss.local_map.point_cloud()
         if pts.shape[0] == 0:
             return
@@ -327,7 +337,20 @@ class LaserOdometry:
         R, t = T[:2, :2], T[:2, 3]
         local = (pts[:, :2] - t) @ R  # map → robot frame: Rᵀ (p − t)
         drop = seen_through(local, merged.bearing, merged.ranges, merged.valid,
-                            self.config.map_prune_margin, merged.wraps)
+                            cfg.map_prune_margin, merged.wraps)
+        if cfg.map_prune_range > 0.0:
+            drop &= np.hypot(local[:, 0], local[:, 1]) <= cfg.map_prune_range
+        if cfg.map_prune_hits > 1:
+            idx = np.flatnonzero(drop)
+            rows = np.ascontiguousarray(pts[idx])
+            seen, old = {}, self._seen
+            for j, i in enumerate(idx):
+                key = rows[j].tobytes()
+                c = old.get(key, 0) + 1
+                if c < cfg.map_prune_hits:
+                    seen[key] = c
+                    drop[i] = False
+            self._seen = seen
         if not drop.any():
             return
         kiss.local_map.clear()

@@ -96,3 +96,73 @@ def test_prune_config_is_checked():
         OdometryConfig(map_prune_interval=True)
     with pytest.raises(OdometryError, match="map_prune_margin"):
         OdometryConfig(map_prune_margin=-0.1)
+
+
+def _ring_scan(radius: float, near: dict[int, float] | None = None):
+    """A 720-beam 360° scan of a round wall of ``radius`` m around the robot (beam i at
+    i · 0.5°), with some beams returning at ``near[i]`` m instead."""
+    from recordings.model import merge_scans, LaserScan
+
+    ranges = np.full(720, radius)
+    for i, r in (near or {}).items():
+        ranges[i] = r
+    scan = LaserScan(0.0, ranges, 0.0, math.radians(0.5), 0.05, 30.0)
+    return merge_scans((scan,))
+
+
+def _map_with(points: np.ndarray, config: OdometryConfig) -> LaserOdometry:
+    odo = LaserOdometry("kiss", config)
+    odo._kiss.local_map.add_points(np.column_stack((points, np.zeros(len(points)))))
+    return odo
+
+
+def _wall_and_leg():
+    bearings = np.radians(np.arange(0.0, 360.0, 5.0))
+    wall = 5.0 * np.column_stack((np.cos(bearings), np.sin(bearings)))
+    leg = np.array([[2.0, 0.0], [0.0, 1.0]])  # bearing 0 at 2 m, bearing 90° at 1 m
+    return wall, leg
+
+
+def _has(odo: LaserOdometry, p) -> bool:
+    pts = odo._kiss.local_map.point_cloud()[:, :2]
+    return bool((np.hypot(*(pts - np.asarray(p)).T) < 1e-9).any())
+
+
+def test_a_point_goes_after_the_given_consecutive_sightings_through_it():
+    wall, leg = _wall_and_leg()
+    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1, map_prune_hits=3))
+    free = _ring_scan(5.0)
+    odo._prune_map(free)
+    odo._prune_map(free)
+    assert _has(odo, leg[0]) and _has(odo, leg[1]) and odo.pruned == 0
+    # the leg at bearing 0 is back (its beam returns at 2 m): its count starts again
+    odo._prune_map(_ring_scan(5.0, {0: 2.0}))
+    assert _has(odo, leg[0]) and not _has(odo, leg[1]) and odo.pruned == 1
+    odo._prune_map(free)
+    odo._prune_map(free)
+    assert _has(odo, leg[0])
+    odo._prune_map(free)
+    assert not _has(odo, leg[0]) and odo.pruned == 2
+    assert all(_has(odo, p) for p in wall)  # the wall is never seen through
+    assert odo._seen == {}
+
+
+def test_one_sighting_prunes_at_once_and_the_range_limits_what_is_pruned():
+    wall, leg = _wall_and_leg()
+    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1))
+    odo._prune_map(_ring_scan(5.0))
+    assert not _has(odo, leg[0]) and not _has(odo, leg[1]) and odo.pruned == 2
+    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1, map_prune_range=1.5))
+    odo._prune_map(_ring_scan(5.0))
+    assert _has(odo, leg[0]) and not _has(odo, leg[1]) and odo.pruned == 1  # 2 m is beyond 1.5 m
+
+
+def test_the_new_map_fields_are_checked():
+    with pytest.raises(OdometryError, match="map_prune_hits"):
+        OdometryConfig(map_prune_hits=0)
+    with pytest.raises(OdometryError, match="map_prune_range"):
+        OdometryConfig(map_prune_range=-1.0)
+    with pytest.raises(OdometryError, match="heap_trim_interval"):
+        OdometryConfig(heap_trim_interval=-5)
+    with pytest.raises(OdometryError, match="heap_trim_interval"):
+        OdometryConfig(heap_trim_interval=1.5)
