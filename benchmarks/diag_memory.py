@@ -38,7 +38,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=3600.0)
     ap.add_argument("--tracemalloc", action="store_true")
     ap.add_argument("--snapshots", default="", help="comma list of frames to snapshot (tracemalloc)")
-    ap.add_argument("--trim", action="store_true", help="malloc_trim(0) before each sample")
+    ap.add_argument("--trim", action="store_true", help="malloc_trim(0) before each sample (its CPU ms shown)")
     args = ap.parse_args()
 
     from recordings.simulate import simulate
@@ -53,7 +53,7 @@ def main() -> None:
         tracemalloc.start(25 if snaps else 1)
     saved = {}
     print(f"{'frames':>7s} {'RSS':>7s} {'heap_use':>8s} {'heap_free':>9s} {'mmap':>7s} {'mmapN':>5s} "
-          f"{'kiss_pts':>8s} {'traced':>7s} {'s':>5s}", flush=True)
+          f"{'kiss_pts':>8s} {'traced':>7s} {'trim_ms':>7s} {'s':>5s}", flush=True)
     t0 = time.perf_counter()
     for k, frame in enumerate(run):
         if k >= args.frames:
@@ -68,13 +68,17 @@ def main() -> None:
         if n in snaps:
             saved[n] = tracemalloc.take_snapshot()
         if n % args.every == 0 or n == 1:
+            trim_ms = float("nan")
             if args.trim:
+                c = time.thread_time()
                 _libc.malloc_trim(0)
+                trim_ms = 1e3 * (time.thread_time() - c)
             m = _libc.mallinfo2()
             pts = len(odo._kiss.local_map.point_cloud()) if odo._kiss is not None and args.what != "detector" else 0
             tr = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else float("nan")
             print(f"{n:7d} {rss_mb():7.1f} {m.uordblks / 1e6:8.1f} {m.fordblks / 1e6:9.1f} "
-                  f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {tr:7.1f} {time.perf_counter() - t0:5.0f}",
+                  f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {tr:7.1f} {trim_ms:7.2f} "
+                  f"{time.perf_counter() - t0:5.0f}",
                   flush=True)
     keys = sorted(saved)
     for a, b in zip(keys, keys[1:]):
