@@ -78,14 +78,18 @@ class OdometryConfig:
         legs were not masked) are removed (0 = never). KISS-ICP itself only drops voxels
         farther than ``max_range`` from the robot, so in a room smaller than that the map
         would keep every voxel a walker's legs ever hit, growing with the run until the
-        whole floor is covered (issue 8). Off by default: pruning every 100 updates halves
-        the map but roughly doubles the all-relations error on the real SLAM logs (mit-csail
-        0.108 -> 0.236 m) and the simulated trajectory error (hall 0.7 -> 1.4 cm).
+        whole floor is covered (issue 8). Off by default. With ``map_prune_hits = 1``
+        (prune at the first sighting) every 100 updates roughly doubles the all-relations
+        error on the real SLAM logs (mit-csail 0.108 -> 0.236 m); with the default three
+        sightings in a row it is unchanged on mit-csail (0.108 m) and lower on fr079
+        (0.125 -> 0.087 m), but intel's local rotation error rises (0.913 -> 0.997°, above
+        the published plain KISS-ICP's 0.94°) and the simulated hall's trajectory error
+        rises (0.69 -> 1.05 cm mean over 300 s).
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
     map_prune_hits : int
         A map point is pruned once it has been seen through at this many consecutive prune
-        checks (1: at the first).
+        checks (1: at the first; a check where it is not seen through starts its count again).
     map_prune_range : float
         Only map points within this distance of the robot are pruned (m; 0 = any distance).
     heap_trim_interval : int
@@ -126,9 +130,9 @@ class OdometryConfig:
     normal_radius: float = 0.3
     map_prune_interval: int = 0
     map_prune_margin: float = 0.3
-    map_prune_hits: int = 1
+    map_prune_hits: int = 3
     map_prune_range: float = 0.0
-    heap_trim_interval: int = 0
+    heap_trim_interval: int = 500
     anchor: str = "auto"
 
     def __post_init__(self) -> None:

@@ -77,16 +77,24 @@ def test_pruning_bounds_the_map_and_keeps_the_trajectory():
     run = simulate("hall", seed=11, duration=30.0)
     frames = list(run)
     truth = np.array([f.truth.robot_pose for f in frames])[:, :2]
+    settings = {"off": OdometryConfig(map_prune_interval=0),
+                "at once": OdometryConfig(map_prune_interval=50, map_prune_hits=1),
+                "three in a row": OdometryConfig(map_prune_interval=50)}
+    assert settings["three in a row"].map_prune_hits == 3  # the default rule once pruning is on
     out = {}
-    for interval in (0, 50):
-        odo = LaserOdometry("kiss", OdometryConfig(map_prune_interval=interval))
+    for name, cfg in settings.items():
+        odo = LaserOdometry("kiss", cfg)
         poses = np.array([odo.register(f).pose[:2] for f in frames])
-        out[interval] = (len(odo._kiss.local_map.point_cloud()), odo.pruned,
-                         float(np.hypot(*(poses - truth).T).mean()))
-    (n_all, pruned_off, err_off), (n_pruned, pruned_on, err_on) = out[0], out[50]
-    assert pruned_off == 0 and pruned_on > 0
-    assert n_pruned < 0.8 * n_all  # walkers' traces removed
-    assert err_on < err_off + 0.01  # the registration does not get worse by more than 1 cm
+        out[name] = (len(odo._kiss.local_map.point_cloud()), odo.pruned,
+                     float(np.hypot(*(poses - truth).T).mean()))
+    n_all, pruned_off, err_off = out["off"]
+    assert pruned_off == 0
+    for name in ("at once", "three in a row"):
+        n_pruned, pruned_on, err_on = out[name]
+        assert pruned_on > 0 and n_pruned < n_all, name
+        assert err_on < err_off + 0.01, name  # the registration does not get worse by more than 1 cm
+    assert out["at once"][0] < 0.8 * n_all  # walkers' traces removed
+    assert out["three in a row"][1] < out["at once"][1]  # fewer points go
 
 
 def test_prune_config_is_checked():
@@ -149,10 +157,11 @@ def test_a_point_goes_after_the_given_consecutive_sightings_through_it():
 
 def test_one_sighting_prunes_at_once_and_the_range_limits_what_is_pruned():
     wall, leg = _wall_and_leg()
-    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1))
+    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1, map_prune_hits=1))
     odo._prune_map(_ring_scan(5.0))
     assert not _has(odo, leg[0]) and not _has(odo, leg[1]) and odo.pruned == 2
-    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1, map_prune_range=1.5))
+    odo = _map_with(np.vstack((wall, leg)), OdometryConfig(map_prune_interval=1, map_prune_hits=1,
+                                                         map_prune_range=1.5))
     odo._prune_map(_ring_scan(5.0))
     assert _has(odo, leg[0]) and not _has(odo, leg[1]) and odo.pruned == 1  # 2 m is beyond 1.5 m
 
