@@ -231,6 +231,40 @@ def frontier_width(masks: list[list[int]]) -> int:
     return width
 
 
+def _bounded_keep(masks: list[list[int]], order: list, max_events: int) -> int:
+    """The most options per track (each track's likeliest first, ``order``), fewer than the
+    most any track has, whose :func:`frontier_width` keeps the dynamic programme within
+    ``max_events`` states; 1 when none does. The width only grows as each track keeps more
+    options (the kept sets are nested), so a bisection finds the same number as trying
+    every count from the top down (what this did before: thousands of tries on a cluttered
+    real bag)."""
+    def fits(keep: int) -> bool:
+        return 2.0 ** frontier_width([[m[i] for i in q[:keep]] for m, q in zip(masks, order)]) \
+            <= max_events
+
+    lo, hi = 1, max(len(m) for m in masks) - 1  # the answer is in [lo, hi], or 1
+    if hi < 1 or not fits(lo):
+        return 1
+    while lo < hi:  # invariant: fits(lo)
+        mid = (lo + hi + 1) // 2
+        if fits(mid):
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def _bounded_keep_reference(masks: list[list[int]], order: list, max_events: int) -> int:
+    """:func:`_bounded_keep` by trying every count from the top down (tests)."""
+    keep = max(len(m) for m in masks)
+    while keep > 1:
+        keep -= 1
+        if 2.0 ** frontier_width([[m[i] for i in q[:keep]] for m, q in zip(masks, order)]) \
+                <= max_events:
+            return keep
+    return 1
+
+
 def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, np.ndarray]:
     """Reference: every joint event of all tracks at once (tests; exponential)."""
     import itertools
@@ -319,14 +353,9 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
             pos += len(k)
         if 2.0 ** frontier_width(masks) > max_events:  # bounded: most likely options only
             approx += 1
-            keep = max(len(k) for k in ks)
-            top_k: list = [list(range(len(k))) for k in ks]
-            while keep > 1:
-                keep -= 1
-                top_k = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
-                if 2.0 ** frontier_width([[m[i] for i in q] for m, q in zip(masks, top_k)]) \
-                        <= max_events:
-                    break
+            keep = _bounded_keep(masks, [np.argsort(-ws[k], kind="stable") if k else [] for k in ks],
+                                 max_events)
+            top_k = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
             ks = [[k[i] for i in q] for k, q in zip(ks, top_k)]
             masks = [[m[i] for i in q] for m, q in zip(masks, top_k)]
         options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]

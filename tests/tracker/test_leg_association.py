@@ -209,3 +209,22 @@ def test_bad_leg_association_config():
         TrackerConfig(option_pruning=-1.0)
     with pytest.raises(TrackerError, match="'leg_association': .* is not a bool"):
         TrackerConfig(leg_association=1)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_bounded_cluster_keeps_as_many_options_as_the_top_down_search(seed):
+    from tracker.leg_association import _bounded_keep, _bounded_keep_reference
+
+    rng = np.random.default_rng(seed)
+    n_tracks, n_legs = int(rng.integers(2, 8)), int(rng.integers(3, 30))
+    masks, order = [], []
+    for _ in range(n_tracks):
+        k = int(rng.integers(0, 40))
+        legs = rng.integers(0, n_legs, size=(k, 2))
+        masks.append([(1 << int(a)) | (1 << int(b)) if rng.random() < 0.7 else 1 << int(a)
+                      for a, b in legs])
+        order.append(rng.permutation(k))
+    if max(len(m) for m in masks) == 0:
+        masks[0], order[0] = [1], np.array([0])
+    max_events = int(2 ** rng.integers(1, 12))
+    assert _bounded_keep(masks, order, max_events) == _bounded_keep_reference(masks, order, max_events)
