@@ -37,7 +37,10 @@ __all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS
 #: track-aided legs a followed person is rarely missed 3 times, a lost track coasts less).
 #: Simulated ``hall``, 60 s, kiss odometry, default rules, JPDA, mean MOTA over seeds 1–6:
 #: tracker defaults 0.686 → these 0.704 → with the track-aided legs (``PipelineConfig.aid_*``)
-#: 0.723; truth odometry 0.673 → 0.707 (the pipeline benchmark measures seeds 1 and 2).
+#: 0.723; truth odometry 0.673 → 0.707. Re-checked with leg association and the scan (session 4,
+#: hall seeds 1–3, 60 s): each of clutter_density 0.0005 / 0.005, accel_sigma 1.5 / 2.5,
+#: max_misses 4 / 5, p_leg 0.7 / 0.9 moves the mean MOTA (0.756) by ≤ 0.005, so these stay.
+#: The session notes report the pipeline benchmark on seeds 7 and 8 (``--seeds 7,8``).
 PIPELINE_TRACKER_DEFAULTS: dict[str, Any] = {"clutter_density": 0.002, "accel_sigma": 2.0, "max_misses": 3}
 
 
