@@ -353,9 +353,9 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
             pos += len(k)
         if 2.0 ** frontier_width(masks) > max_events:  # bounded: most likely options only
             approx += 1
-            keep = _bounded_keep(masks, [np.argsort(-ws[k], kind="stable") if k else [] for k in ks],
-                                 max_events)
-            top_k = [np.argsort(-ws[k], kind="stable")[:keep] if k else [] for k in ks]
+            order = [np.argsort(-ws[k], kind="stable") if k else [] for k in ks]
+            keep = _bounded_keep(masks, order, max_events)
+            top_k = [q[:keep] for q in order]
             ks = [[k[i] for i in q] for k, q in zip(ks, top_k)]
             masks = [[m[i] for i in q] for m, q in zip(masks, top_k)]
         options = [list(zip(m, ws[k].tolist())) for m, k in zip(masks, ks)]

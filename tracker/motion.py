@@ -574,11 +574,7 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         i += 2
         mo.imm.mu = mu
         mo.imm._compute_mixing_probabilities()
-        xs = (mo.cv.x, mo.static.x)
-        x = mu[0] * xs[0] + mu[1] * xs[1]
-        mo.imm.x = x
-        mo.imm.P = sum(m_ * (np.outer(f.x - x, f.x - x) + f.P)
-                       for m_, f in zip(mu, (mo.cv, mo.static)))
+        mo.imm._compute_state_estimate()
         mo.imm.x_post = mo.imm.x.copy()
         mo.imm.P_post = mo.imm.P.copy()
     return out_like, out_hid
