@@ -167,14 +167,12 @@ _ScanArrays = tuple[tuple[float, float], np.ndarray, np.ndarray]
 
 
 def _scan_arrays(frame: Frame, pose: tuple[float, float, float]) -> _ScanArrays:
-    """The merged scan of ``frame`` seen from robot ``pose`` in the world frame (what
-    :meth:`tracker.visibility.ScanView.from_merged` takes), as plain arrays that the tracking
-    process receives (the same values either side)."""
-    m = frame.merged()
-    th = float(pose[2])
-    bearing = np.asarray(m.bearing, dtype=np.float64) + th
-    ranges = np.where(np.asarray(m.valid), np.asarray(m.ranges, dtype=np.float64), np.nan)
-    return (float(pose[0]), float(pose[1])), bearing, ranges
+    """The merged scan of ``frame`` seen from robot ``pose`` in the world frame
+    (:func:`tracker.visibility.polar_of_merged`), as plain arrays that the tracking process
+    receives (the same values either side)."""
+    from tracker.visibility import polar_of_merged
+
+    return polar_of_merged(frame.merged(), pose)
 
 
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}

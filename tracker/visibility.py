@@ -28,7 +28,7 @@ import numpy as np
 from tracker.errors import TrackerError
 
 __all__ = ["ScanView", "beam_ranges", "hidden_fraction", "miss_likelihood", "negative_update",
-           "whitened_samples"]
+           "polar_of_merged", "whitened_samples"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,10 +73,15 @@ class ScanView:
     def from_merged(cls, merged: Any, pose: Sequence[float]) -> "ScanView":
         """The view of a :class:`recordings.model.MergedScan` (robot frame, ranges from the
         robot origin) taken at robot ``pose`` (x, y, θ) in the world frame."""
-        x, y, th = (float(v) for v in pose)
-        ranges = np.where(np.asarray(merged.valid), np.asarray(merged.ranges, dtype=np.float64),
-                          np.nan)
-        return cls.from_polar((x, y), np.asarray(merged.bearing, dtype=np.float64) + th, ranges)
+        return cls.from_polar(*polar_of_merged(merged, pose))
+
+
+def polar_of_merged(merged: Any, pose: Sequence[float]) -> tuple[tuple[float, float], np.ndarray, np.ndarray]:
+    """What :meth:`ScanView.from_polar` takes for a merged scan seen from robot ``pose``:
+    the robot position, world-frame bearings and ranges (NaN where no beam returned)."""
+    x, y, th = (float(v) for v in pose)
+    ranges = np.where(np.asarray(merged.valid), np.asarray(merged.ranges, dtype=np.float64), np.nan)
+    return (x, y), np.asarray(merged.bearing, dtype=np.float64) + th, ranges
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
