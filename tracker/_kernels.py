@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
-           "track_components", "cluster_marginals"]
+           "track_components", "cluster_marginals", "ray_fractions", "spd_certain"]
 
 try:
     from numba import njit, types
@@ -321,7 +321,126 @@ def _cluster_marginals(track: np.ndarray, legs: np.ndarray, ws: np.ndarray, w0s:
     return skipped[:n_skipped]
 
 
+def _wrap_pi(a: float) -> float:
+    """``(a + π) % 2π − π`` (numpy's and Python's floor modulo) without the division where
+    ``a + π`` lies in [−2π, 4π): ``fmod`` is exact there, and the floor modulo is then the
+    value itself, the value − 2π (exact: Sterbenz) or the value + 2π (rounded, as the modulo
+    rounds it)."""
+    two_pi = 2.0 * np.pi
+    x = a + np.pi
+    if 0.0 <= x < two_pi:
+        m = x
+    elif two_pi <= x < 2.0 * two_pi:
+        m = x - two_pi
+    elif -two_pi < x < 0.0:
+        m = x + two_pi
+    else:
+        m = x % two_pi
+    return m - np.pi
+
+
+def _ray_fractions(bearing: np.ndarray, ranges: np.ndarray, max_gap: float, phi: np.ndarray,
+                   r: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The beam lookup of :func:`tracker.visibility.beam_ranges` and the two fractions of
+    :func:`tracker.visibility.miss_likelihood` in one loop: for each point k of range
+    ``r[k]`` and each ray bearing ``phi[k, j]`` (not wrapped yet; numpy computes them, its
+    ``arctan2`` is not libm's to the last bit), the nearest beam of ``bearing`` (n,) sorted
+    in [−π, π), ``ranges`` (n,) NaN = no return; the fraction of the rays whose beam returns
+    more than ``margin`` beyond the point (free) and more than ``margin`` short of it
+    (hidden). The same operations as the numpy code (``searchsorted`` left, ties to the beam
+    above, wrap ``(a + π) mod 2π − π``)."""
+    K, O, n = phi.shape[0], phi.shape[1], bearing.shape[0]
+    free = np.zeros(K)
+    hidden = np.zeros(K)
+    if n == 0:
+        return free, hidden  # every ray NaN: neither free nor hidden
+    for k in range(K):
+        rk = r[k]
+        nf = 0
+        nh = 0
+        for j in range(O):
+            ph = _wrap_pi(phi[k, j])
+            lo_i, hi_i = 0, n  # searchsorted(bearing, ph, side="left")
+            while lo_i < hi_i:
+                mid = (lo_i + hi_i) >> 1
+                if bearing[mid] < ph:
+                    lo_i = mid + 1
+                else:
+                    hi_i = mid
+            hi = lo_i if lo_i < n else 0
+            lo = hi - 1 if hi > 0 else n - 1
+            gap_hi = abs(_wrap_pi(bearing[hi] - ph))
+            gap_lo = abs(_wrap_pi(bearing[lo] - ph))
+            if gap_hi <= gap_lo:
+                idx, gap = hi, gap_hi
+            else:
+                idx, gap = lo, gap_lo
+            if gap <= max_gap:
+                rho = ranges[idx]
+                if rho > rk + margin:
+                    nf += 1
+                if rho < rk - margin:
+                    nh += 1
+        free[k] = nf / O
+        hidden[k] = nh / O
+    return free, hidden
+
+
+def _spd_certain(Ps: np.ndarray) -> np.ndarray:
+    """For stacked matrices (K, n, n), the test of :func:`tracker.motion._spd` where it is
+    certain: 0 = fails (not finite, or not symmetric to 1e-9 of the largest |entry| — the
+    same comparisons as numpy's), 1 = passes (symmetric and every pivot of an unpivoted
+    Cholesky of the lower triangle is above 1e-8 of the largest |entry|, a margin far above
+    rounding: LAPACK's factorisation cannot fail), 2 = not certain (a pivot near 0: ask
+    LAPACK)."""
+    K, n = Ps.shape[0], Ps.shape[1]
+    out = np.zeros(K, dtype=np.int8)
+    L = np.empty((n, n))
+    for k in range(K):
+        scale = 0.0
+        finite = True
+        for i in range(n):
+            for j in range(n):
+                v = Ps[k, i, j]
+                if not np.isfinite(v):
+                    finite = False
+                a = abs(v)
+                if a > scale:
+                    scale = a
+        if not finite:
+            continue
+        scale = max(scale, 1e-300)
+        asym = 0.0
+        for i in range(n):
+            for j in range(n):
+                a = abs(Ps[k, i, j] - Ps[k, j, i])
+                if a > asym:
+                    asym = a
+        if not asym <= 1e-9 * scale:
+            continue
+        floor = 1e-8 * scale
+        sure = True
+        for j in range(n):
+            d = Ps[k, j, j]
+            for m in range(j):
+                d -= L[j, m] * L[j, m]
+            if not d > floor:
+                sure = False
+                break
+            L[j, j] = np.sqrt(d)
+            for i in range(j + 1, n):
+                s = Ps[k, i, j]
+                for m in range(j):
+                    s -= L[i, m] * L[j, m]
+                L[i, j] = s / L[j, j]
+        out[k] = 1 if sure else 2
+    return out
+
+
 if HAVE_NUMBA:
+    _wrap_pi = njit(cache=True, inline="always")(_wrap_pi)
+    ray_fractions = njit(cache=True, nogil=True)(_ray_fractions)
+    spd_certain = njit(cache=True, nogil=True)(_spd_certain)
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
@@ -334,6 +453,8 @@ else:  # pragma: no cover
     option_marginals_kernel = None
     _components = _track_components
     cluster_marginals = None
+    ray_fractions = _ray_fractions
+    spd_certain = _spd_certain
 
 
 def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:

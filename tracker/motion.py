@@ -26,7 +26,7 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from tracker._kernels import HAVE_NUMBA, pda_many
+from tracker._kernels import HAVE_NUMBA, pda_many, spd_certain
 
 __all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
            "repair_covariances", "repair_motions", "predict_many", "update_pda_many", "CVMotion",
@@ -94,7 +94,25 @@ def repair_covariance(P: np.ndarray, min_eigenvalue: float = 1e-9) -> tuple[np.n
 
 def _spd(Ps: np.ndarray) -> np.ndarray:
     """Which of the stacked matrices ``Ps`` (K, n, n) pass the test of :func:`repair_covariance`
-    (finite, symmetric to 1e-9 relative, Cholesky succeeds); one LAPACK call when all pass."""
+    (finite, symmetric to 1e-9 relative, Cholesky succeeds). A compiled pass
+    (:func:`tracker._kernels.spd_certain`) decides every matrix whose answer is certain (not
+    finite or not symmetric: fails; every Cholesky pivot far above rounding: passes); LAPACK
+    decides the rest, as :func:`_spd_reference` does for all."""
+    if not HAVE_NUMBA:  # pragma: no cover
+        return _spd_reference(Ps)
+    sure = spd_certain(np.ascontiguousarray(Ps, dtype=np.float64))
+    ok = sure == 1
+    for k in np.flatnonzero(sure == 2):
+        try:
+            np.linalg.cholesky(Ps[k])
+            ok[k] = True
+        except np.linalg.LinAlgError:
+            pass
+    return ok
+
+
+def _spd_reference(Ps: np.ndarray) -> np.ndarray:
+    """:func:`_spd` in numpy: the symmetry test, then one LAPACK call when all pass."""
     scale = np.maximum(np.abs(Ps).max(axis=(1, 2)), 1e-300)
     ok = np.abs(Ps - Ps.transpose(0, 2, 1)).max(axis=(1, 2)) <= 1e-9 * scale
     ok &= np.isfinite(scale)
@@ -465,9 +483,11 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     :func:`repair_motions`).
 
     For IMM tracks the mixing of :meth:`filterpy.kalman.IMMEstimator.predict` (mixing
-    probabilities ``ω_ij = M_ij μ_i / c̄_j``, mixed means and covariances) and its combined
-    estimate are computed for all tracks at once; each mode is still propagated by its
-    filterpy :meth:`KalmanFilter.predict`. Same numbers as :meth:`IMMMotion.predict`.
+    probabilities ``ω_ij = M_ij μ_i / c̄_j``, mixed means and covariances), each mode's
+    :meth:`filterpy.kalman.KalmanFilter.predict` (``x = F x``, ``P = α² F P Fᵀ + Q``, the
+    priors saved) and the combined estimate are computed for all tracks at once (the same
+    products, stacked); the filterpy objects get the results. Same numbers as
+    :meth:`IMMMotion.predict` (:func:`_predict_many_reference`, to rounding).
     """
     imms = [m for m in motions if isinstance(m, IMMMotion)]
     for m in motions:
@@ -475,6 +495,49 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
             m.predict(dt, repair=False)
     if not imms:
         return
+    a0 = imms[0]
+    if any(m.accel_sigma != a0.accel_sigma or m.static_sigma != a0.static_sigma
+           or m.cv._alpha_sq != 1.0 or m.static._alpha_sq != 1.0 or m.cv.B is not None
+           or m.static.B is not None for m in imms):
+        _predict_many_reference(imms, dt)
+        return
+    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
+    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
+    cbar = np.einsum("ti,tij->tj", mu, M)
+    omega = M * mu[:, :, None] / cbar[:, None, :]
+    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
+    P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
+    Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
+    dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
+    Pm = np.einsum("tji,tjkl->tikl", omega, P) + np.einsum("tji,tijk,tijl->tikl", omega, dX, dX)
+    models = (cv_model(dt, a0.accel_sigma), static_model(dt, a0.static_sigma))
+    Xp = np.empty_like(Xm)
+    Pp = np.empty_like(Pm)
+    for i, (F, Q) in enumerate(models):  # KalmanFilter.predict of mode i of every track
+        Xp[:, i] = np.matmul(F, Xm[:, i, :, None])[..., 0]
+        Pp[:, i] = np.matmul(np.matmul(F, Pm[:, i]), F.T) + Q
+    x = np.einsum("ti,tik->tk", mu, Xp)
+    d = Xp - x[:, None]
+    Pc = np.einsum("ti,tikl->tkl", mu, Pp) + np.einsum("ti,tik,til->tkl", mu, d, d)
+    for k, m in enumerate(imms):
+        imm = m.imm
+        imm.M, imm.cbar, imm.omega = M[k], cbar[k], omega[k]
+        for i, (f, (F, Q)) in enumerate(zip((m.cv, m.static), models)):
+            f.F, f.Q = F, Q
+            f.x = Xp[k, i].reshape(4, 1)
+            f.P = Pp[k, i]
+            f.x_prior = f.x.copy()
+            f.P_prior = f.P.copy()
+        imm.x = x[k].reshape(-1, 1)
+        imm.P = Pc[k]
+        imm.x_prior = imm.x.copy()
+        imm.P_prior = imm.P.copy()
+
+
+def _predict_many_reference(imms: Sequence["IMMMotion"], dt: float) -> None:
+    """:func:`predict_many` of IMM tracks with each mode propagated by its filterpy
+    :meth:`KalmanFilter.predict` (the previous code; also the path for tracks of mixed
+    noise levels)."""
     M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
     mu = np.array([m.imm.mu for m in imms])  # (T, 2)
     cbar = np.einsum("ti,tij->tj", mu, M)

@@ -25,6 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from tracker._kernels import ray_fractions
 from tracker.errors import TrackerError
 
 __all__ = ["ScanView", "beam_ranges", "hidden_fraction", "miss_likelihood", "negative_update",
@@ -125,6 +126,21 @@ def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin:
     point that return more than ``margin`` beyond it. A ray returning near the point, or
     with no return, says nothing.
     """
+    offsets = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
+    # the bearings as beam_ranges computes them, then one compiled pass for the beam
+    # lookup and the two fractions of the reference below (the same operations)
+    d = points - view.origin
+    r = np.hypot(d[:, 0], d[:, 1])
+    phi = np.arctan2(d[:, 1], d[:, 0])[:, None] + np.arctan2(offsets[None, :],
+                                                            np.maximum(r, 1e-6)[:, None])
+    free, hidden = ray_fractions(view.bearing, view.ranges, float(view.max_gap), phi, r,
+                                 float(margin))
+    return 1.0 - np.asarray(p_detect) * free, hidden
+
+
+def _miss_likelihood_reference(view: ScanView, points: np.ndarray, p_detect: float, margin: float,
+                               half_width: float, n_rays: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`miss_likelihood` in numpy, from :func:`beam_ranges` (the oracle of the kernel)."""
     offsets = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
     rho, r = beam_ranges(view, points, offsets)
     with np.errstate(invalid="ignore"):
