@@ -519,19 +519,24 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     x = np.einsum("ti,tik->tk", mu, Xp)
     d = Xp - x[:, None]
     Pc = np.einsum("ti,tikl->tkl", mu, Pp) + np.einsum("ti,tik,til->tkl", mu, d, d)
+    # the filterpy objects get views of the stacks (their own rows; filterpy replaces x and
+    # P, it never writes into them, except IMMEstimator's combined x / P, which are rows of
+    # their own stack); the priors are rows of copies, as filterpy copies them
+    (Fc, Qc), (Fs, Qs) = models
+    Xc = Xp[..., None]  # (T, 2, 4, 1): column vectors, as filterpy keeps x
+    Xc_prior, Pp_prior = Xc.copy(), Pp.copy()
+    xc = x[..., None]
+    xc_prior, Pc_prior = xc.copy(), Pc.copy()
     for k, m in enumerate(imms):
-        imm = m.imm
+        imm, cv, st = m.imm, m.cv, m.static
         imm.M, imm.cbar, imm.omega = M[k], cbar[k], omega[k]
-        for i, (f, (F, Q)) in enumerate(zip((m.cv, m.static), models)):
-            f.F, f.Q = F, Q
-            f.x = Xp[k, i].reshape(4, 1)
-            f.P = Pp[k, i]
-            f.x_prior = f.x.copy()
-            f.P_prior = f.P.copy()
-        imm.x = x[k].reshape(-1, 1)
-        imm.P = Pc[k]
-        imm.x_prior = imm.x.copy()
-        imm.P_prior = imm.P.copy()
+        cv.F, cv.Q, st.F, st.Q = Fc, Qc, Fs, Qs
+        cv.x, st.x = Xc[k, 0], Xc[k, 1]
+        cv.P, st.P = Pp[k, 0], Pp[k, 1]
+        cv.x_prior, st.x_prior = Xc_prior[k, 0], Xc_prior[k, 1]
+        cv.P_prior, st.P_prior = Pp_prior[k, 0], Pp_prior[k, 1]
+        imm.x, imm.P = xc[k], Pc[k]
+        imm.x_prior, imm.P_prior = xc_prior[k], Pc_prior[k]
 
 
 def _predict_many_reference(imms: Sequence["IMMMotion"], dt: float) -> None:
@@ -577,7 +582,7 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
     if not motions:
         return
     mats = [m.covariances() for m in motions]
-    fixed, changed = repair_covariances(np.stack([P for ms in mats for P in ms]))
+    fixed, changed = repair_covariances(np.array([P for ms in mats for P in ms]))  # (np.stack: slower)
     if changed.any():
         k = 0
         for m, ms in zip(motions, mats):
@@ -588,7 +593,7 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
                 k += 1
     imms = [m for m in motions if isinstance(m, IMMMotion)]
     if imms:  # keep both IMM modes alive (IMMMotion.finish_repair, for all at once)
-        mu = np.clip(np.array([m.imm.mu for m in imms]), 1e-6, 1.0)
+        mu = np.minimum(np.maximum(np.array([m.imm.mu for m in imms]), 1e-6), 1.0)  # np.clip
         mu /= mu.sum(axis=1, keepdims=True)
         for m, row in zip(imms, mu):
             m.imm.mu = row
