@@ -285,18 +285,21 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
     x = np.einsum("ti,tik->tk", mu, X)
     dX = X - x[:, None]
     Pc = np.einsum("ti,tikl->tkl", mu, P) + np.einsum("ti,tik,til->tkl", mu, dX, dX)
-    for k in np.flatnonzero(has):
+    # rows of the stacks (filterpy replaces x and P; IMMEstimator writes into its combined
+    # x / P, rows of their own stack); the posteriors are rows of copies, as filterpy copies
+    Xc = X[..., None]
+    for k in np.flatnonzero(has).tolist():
         mo = motions[k]
-        mo.cv.x, mo.static.x = X[k, 0].reshape(-1, 1), X[k, 1].reshape(-1, 1)
+        mo.cv.x, mo.static.x = Xc[k, 0], Xc[k, 1]
         mo.cv.P, mo.static.P = P[k, 0], P[k, 1]
-    for k, mo in enumerate(motions):
+    xc = x[..., None]
+    xc_post, Pc_post = xc.copy(), Pc.copy()
+    for k, (mo, observed) in enumerate(zip(motions, (beta0 < 0.5).tolist())):
         imm = mo.imm
         imm.mu, imm.cbar, imm.omega = mu[k], cbar_new[k], omega[k]
-        imm.x = x[k].reshape(-1, 1)
-        imm.P = Pc[k]
-        imm.x_post = imm.x.copy()
-        imm.P_post = Pc[k].copy()
-        mo.observed = bool(beta0[k] < 0.5)
+        imm.x, imm.P = xc[k], Pc[k]
+        imm.x_post, imm.P_post = xc_post[k], Pc_post[k]
+        mo.observed = observed
 
 
 @lru_cache(maxsize=64)
