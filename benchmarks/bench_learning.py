@@ -94,7 +94,7 @@ def get_dataset(name: str, out: Path, full_lags: bool = False,
     if not path.exists():
         sources, kw = dataset_sources(name)
         t0 = time.perf_counter()
-        ex = build_examples(sources, full_lags=full_lags, **kw)
+        ex = build_examples(sources, full_lags=full_lags, w0=3, **kw)
         ex.provenance["command"] = f"benchmarks/bench_learning.py dataset {name}"
         save_examples(path, ex)
         print(f"[{name}] built in {time.perf_counter() - t0:.1f} s from {sources[:2]}"
@@ -197,6 +197,52 @@ def findings(rows: list[dict]) -> list[str]:
     return out
 
 
+_INNER: dict = {}
+
+
+def _inner_init(paths: dict[int, str], k: int) -> None:
+    for w, p in paths.items():
+        ex = load_examples(p)
+        _INNER[w] = (ex, ex.folds(k))
+
+
+def _inner_task(w: int, fold: int, inner: int, run: int, cfg: LearningConfig) -> tuple:
+    """TAW learned on the folds other than ``fold`` and ``inner``, scored on ``inner``."""
+    from learning.ga import evaluate_rules, learn_methods
+
+    ex, folds = _INNER[w]
+    train = ex.take(np.flatnonzero((folds != fold) & (folds != inner)))
+    val = ex.take(np.flatnonzero(folds == inner))
+    rng = np.random.default_rng([1, fold, inner, run, w])  # not the protocol's seeds
+    lr = learn_methods(train, ["TAW"], cfg.replace(w0=w), rng)[0]["TAW"]
+    return w, fold, inner, evaluate_rules(lr.rules, val, "W", "A", lr.min_psi)["correct"]
+
+
+def choose_w0(name: str, paths: dict[int, Path], k: int, cfg: LearningConfig, workers: int,
+              runs: int = 1) -> dict[int, int]:
+    """The summary window w0 for each test fold, chosen on that fold's training folds only.
+
+    For test fold f, every candidate w0 learns TAW on the training folds but one (g ≠ f)
+    and is scored on g (%correct, Eq. 27); the candidate with the best mean over the k − 1
+    inner folds wins (ties: the first candidate). The test fold is never seen.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(w, f, g, r) for w in paths for f in range(k) for g in range(k) if g != f
+            for r in range(runs)]
+    with ProcessPoolExecutor(max(workers, 1), initializer=_inner_init,
+                             initargs=({w: str(p) for w, p in paths.items()}, k)) as pool:
+        res = list(pool.map(_inner_task, *zip(*jobs), [cfg] * len(jobs)))
+    score = {(w, f): float(np.mean([c for w2, f2, _, c in res if (w2, f2) == (w, f)]))
+             for w in paths for f in range(k)}
+    choice = {}
+    for f in range(k):
+        choice[f] = max(paths, key=lambda w: (score[(w, f)], -list(paths).index(w)))
+        print(f"[{name}] choose w0, test fold {f}: inner validation TAW %correct "
+              + ", ".join(f"w0 {w} {score[(w, f)]:.2f}" for w in paths) + f" → w0 {choice[f]}")
+    return choice
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="/tmp/qftrack_bench_learning")
@@ -210,12 +256,21 @@ def main() -> int:
     ap.add_argument("--skip-timing", action="store_true", help="skip the single GA run timing")
     ap.add_argument("--learn-min-psi", action="store_true",
                     help="learn the inference threshold on each training fold")
-    ap.add_argument("--full-lags", action="store_true",
-                    help="example sets from frames where every lag exists")
+    ap.add_argument("--full-lags", action=argparse.BooleanOptionalAction, default=True,
+                    help="example sets from frames where every lag exists (default, DESIGN §6; "
+                         "--no-full-lags: the earlier sets with rows missing some lags)")
     ap.add_argument("--paper-taw", action="store_true",
                     help="also TAW with the paper's inference (side by side)")
-    ap.add_argument("--w0", type=int, default=3,
-                    help="window of the summary values and the seed rules (DESIGN §6: 3)")
+    ap.add_argument("--w0", default="auto",
+                    help="window of the summary values and the seed rules: N, or 'auto' "
+                         "(default): chosen per outer fold by an inner cross-validation on "
+                         "that fold's training folds only (see choose_w0)")
+    ap.add_argument("--w0-candidates", default="0,1,3",
+                    help="the windows 'auto' chooses from (default 0,1,3)")
+    ap.add_argument("--inner-runs", type=int, default=1,
+                    help="GA runs per inner fold when choosing w0 (default 1)")
+    ap.add_argument("--seed-fs", default=None, choices=("triangle", "eq18"),
+                    help="F_s seeding of the examples population (default: LearningConfig's)")
     ap.add_argument("--separability", action="store_true",
                     help="print what each pattern window tells sp from so (and a k-NN reference)")
     ap.add_argument("--no-negatives", action="store_true",
@@ -223,105 +278,132 @@ def main() -> int:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    auto = args.w0 == "auto"
+    cands = [int(x) for x in args.w0_candidates.split(",")] if auto else [int(args.w0)]
     cfg = LearningConfig(max_iterations=args.iterations, population=args.population,
-                         learn_min_psi=args.learn_min_psi, w0=args.w0)
-    print(f"configuration: {cfg.to_dict()}; full_lags {args.full_lags}")
+                         learn_min_psi=args.learn_min_psi, w0=cands[0])
+    if args.seed_fs:
+        cfg = cfg.replace(seed_fs=args.seed_fs)
+    print(f"configuration: {cfg.to_dict()}; full_lags {args.full_lags}; w0 "
+          f"{'auto from ' + str(cands) if auto else cands[0]}")
     names = [n for n in args.datasets.split(",") if n]
     if "legs" in names and not LEGS.is_dir():
         print(f"[legs] skipped: {LEGS} not found")
         names.remove("legs")
-    paths = {n: get_dataset(n, out, args.full_lags, args.no_negatives, args.w0) for n in names}
-    for n, p in paths.items():
-        ex = load_examples(p)
+    paths = {n: {w: get_dataset(n, out, args.full_lags, args.no_negatives, w) for w in cands}
+             for n in names}
+    for n, pw in paths.items():
+        ex = load_examples(pw[cands[0]])
         c = ex.class_counts()
         print(f"[{n}] {ex.n_ex} examples (mp {c['mp']}, sp {c['sp']}), {c['so']} negatives, "
-              f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H), summary window w0 "
-              f"{ex.provenance.get('w0', 3)}")
+              f"patterns {ex.batch.pnew.shape[1:]} (W+1, Λ, H), full lags "
+              f"{ex.provenance.get('full_lags', False)}, summary windows w0 {cands}")
         if args.separability:
             separability(n, ex, args.folds)
-
-    if "office" in paths and not args.skip_timing:
-        ex = load_examples(paths["office"])
-        folds = ex.folds(args.folds)
-        train = ex.take(np.flatnonzero(folds != 0))
-        t0, c0 = time.perf_counter(), time.process_time()
-        ln = QFTRLearner("TAW", config=cfg, random_state=0).fit(train)
-        t1, c1 = time.perf_counter() - t0, time.process_time() - c0
-        print(f"[office] one GA run (TAW, {cfg.max_iterations} iterations, population "
-              f"{cfg.population}, {train.n_ex} examples + {len(train) - train.n_ex} negatives):"
-              f" {t1:.1f} s wall, {c1:.1f} s CPU ({ln.ga_seconds_:.1f} s wall in the GA loop); "
-              f"{len(ln.rule_arrays_)} rules, training %correct {ln.score(train):.2f}")
 
     methods = METHODS if args.methods == "all" else tuple(args.methods.split(","))
     if args.runs == 0:  # datasets (and --separability) only
         return 0
-    for n, p in paths.items():
-        spec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=methods,
-                              seed=0, config=cfg)
+    neg = "_noneg" if args.no_negatives else ""
+    fl = "_fl" if args.full_lags else ""
+    for n, pw in paths.items():
         t0 = time.perf_counter()
-        neg = "_noneg" if args.no_negatives else ""
-        wtag = f"_w0{args.w0}" if args.w0 != 3 else ""
-        tag = ("_fl" if args.full_lags else "") + neg + wtag + ("_lt" if args.learn_min_psi else "")
-        recs = run_experiment(spec, out / f"exp_{n}{tag}", workers=args.workers, progress=True)
+        if auto:
+            choice = choose_w0(n, pw, args.folds, cfg, args.workers, args.inner_runs)
+        else:
+            choice = {f: cands[0] for f in range(args.folds)}
+        print(f"[{n}] w0 per test fold: {choice}"
+              + (f" (inner cross-validation: {time.perf_counter() - t0:.0f} s wall)" if auto else ""))
+        if n == "office" and not args.skip_timing:
+            w = max(set(choice.values()), key=list(choice.values()).count)
+            ex = load_examples(pw[w])
+            folds = ex.folds(args.folds)
+            train = ex.take(np.flatnonzero(folds != 0))
+            t1, c1 = time.perf_counter(), time.process_time()
+            ln = QFTRLearner("TAW", config=cfg.replace(w0=w), random_state=0).fit(train)
+            t1, c1 = time.perf_counter() - t1, time.process_time() - c1
+            print(f"[office] one GA run (TAW, w0 {w}, {cfg.max_iterations} iterations, population "
+                  f"{cfg.population}, {train.n_ex} examples + {len(train) - train.n_ex} negatives):"
+                  f" {t1:.1f} s wall, {c1:.1f} s CPU ({ln.ga_seconds_:.1f} s wall in the GA loop); "
+                  f"{len(ln.rule_arrays_)} rules, training %correct {ln.score(train):.2f}")
+        t0 = time.perf_counter()
+        recs, prec = [], []
+        for w in sorted(set(choice.values())):
+            wcfg = cfg.replace(w0=w)
+            spec = ExperimentSpec((str(pw[w]),), folds=args.folds, runs=args.runs,
+                                  methods=methods, seed=0, config=wcfg)
+            wtag = f"_w0{w}" if w != 3 else ""
+            stag = "_eq18" if wcfg.seed_fs == "eq18" else ""
+            tag = fl + neg + wtag + stag + ("_lt" if args.learn_min_psi else "")
+            recs += [r for r in run_experiment(spec, out / f"exp_{n}{tag}", workers=args.workers,
+                                               progress=True) if choice[r["fold"]] == w]
+            if args.paper_taw and args.learn_min_psi:
+                pspec = ExperimentSpec((str(pw[w]),), folds=args.folds, runs=args.runs,
+                                       methods=("TAW",), seed=0,
+                                       config=wcfg.replace(learn_min_psi=False))
+                prec += [r for r in run_experiment(pspec, out / f"exp_{n}{fl}{neg}{wtag}{stag}",
+                                                   workers=args.workers, progress=True)
+                         if choice[r["fold"]] == w]
         wall = time.perf_counter() - t0
-        first = {}
-        for r in recs:  # one record per GA run (task)
-            first.setdefault((r["fold"], r["run"], r["method"][0]), r)
-        ga = [r["ga_seconds"] for r in first.values()]
-        cpu = [r["cpu_seconds"] for r in first.values() if "cpu_seconds" in r]
-        print(f"\n[{n}] protocol {args.folds}-fold × {args.runs} runs × {len(methods)} methods: "
-              f"{wall:.0f} s wall this invocation on {args.workers} workers "
-              f"({len(ga)} GA runs shared by the methods, mean {np.mean(ga) if ga else 0:.1f} s "
-              f"per GA run wall; mean {np.mean(cpu) if cpu else float('nan'):.1f} s CPU per task over "
-              f"{len(cpu)} tasks timed; sum of task wall times {sum(r['seconds'] for r in first.values()):.0f} s; "
-              f"estimated protocol time on 2 idle cores {np.mean(cpu) * len(first) / 2 / 60 if cpu else float('nan'):.1f} min)")
-        rows = summarize(recs, methods)
-        print(table_markdown(rows, f"{n}: {args.folds}-fold × {args.runs} runs"))
-        for line in findings(rows):
-            print(f"[{n}] {line}")
-        taw = next((r for r in rows if r["method"] == "TAW"), None)
-        if taw is not None:
-            v = taw["test %correct"][0]
-            bar = PAPER.get(n)
-            verdict = "" if bar is None else (f" vs paper {bar:.2f}: {'PASS' if v >= bar else 'FAIL'}"
-                                              f"; goal 90: {'PASS' if v >= 90 else 'FAIL'}")
-            print(f"[{n}] TAW test %correct {v:.2f} (σcv {taw['test %correct'][1]:.2f}, "
-                  f"σrun {taw['test %correct'][2]:.2f}){verdict}")
-            for part in ("train", "test"):
-                es = [r[part]["errors"] for r in recs if r["method"] == "TAW" and "errors" in r[part]]
-                if es:
-                    mean = {k: np.mean([e[k] for e in es]) for k in es[0]}
-                    n_ex = np.mean([r[part]["n_ex"] for r in recs if r["method"] == "TAW"])
-                    print(f"[{n}] TAW {part} errors per fold (mean of {len(es)} tasks, n_ex "
-                          f"{n_ex:.1f}): " + ", ".join(f"{k} {v:.2f}" for k, v in mean.items()))
-            best = max(rows, key=lambda r: r["test %correct"][0])
-            print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
-        if args.learn_min_psi:
-            for m in ("TAW", "TAW+S"):
-                ts = [r["min_psi"] for r in recs if r["method"] == m and "min_psi" in r]
-                if ts:
-                    print(f"[{n}] {m} learned thresholds: median {np.median(ts):.3g}, "
-                          f"range {min(ts):.3g}..{max(ts):.3g}, zero in {ts.count(0.0)}/{len(ts)}")
-        if args.paper_taw and args.learn_min_psi:
-            pspec = ExperimentSpec((str(p),), folds=args.folds, runs=args.runs, methods=("TAW",),
-                                   seed=0, config=cfg.replace(learn_min_psi=False))
-            prec = run_experiment(pspec, out / f"exp_{n}{'_fl' if args.full_lags else ''}{neg}{wtag}",
-                                  workers=args.workers, progress=True)
-            prow = summarize(prec, ("TAW",))[0]
-            print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
-                  f"{prow['test %correct'][0]:.2f} vs learned threshold "
-                  f"{taw['test %correct'][0] if taw else float('nan'):.2f}")
-            es = [r["test"]["errors"] for r in prec if "errors" in r["test"]]
-            if es:
-                print(f"[{n}] TAW paper inference test errors per fold (mean of {len(es)} tasks): "
-                      + ", ".join(f"{k} {np.mean([e[k] for e in es]):.2f}" for k in es[0]))
-        # the proposed inference variant (ψ threshold), on the records that carry it
-        for m in methods:
-            v = [r["test_min_psi"]["correct"] for r in recs if r["method"] == m and "test_min_psi" in r]
-            if v:
-                print(f"[{n}] {m:6s} test %correct with the proposed ψ ≥ 1e-3 inference: "
-                      f"{np.mean(v):.2f} over {len(v)} tasks")
+        report(n, recs, prec, methods, args, wall)
     return 0
+
+
+def report(n: str, recs: list[dict], prec: list[dict], methods: tuple[str, ...],
+           args: argparse.Namespace, wall: float) -> None:
+    """Print the protocol's tables, findings, bars and error breakdowns of one dataset."""
+    first = {}
+    for r in recs:  # one record per GA run (task)
+        first.setdefault((r["fold"], r["run"], r["method"][0]), r)
+    ga = [r["ga_seconds"] for r in first.values()]
+    cpu = [r["cpu_seconds"] for r in first.values() if "cpu_seconds" in r]
+    print(f"\n[{n}] protocol {args.folds}-fold × {args.runs} runs × {len(methods)} methods: "
+          f"{wall:.0f} s wall this invocation on {args.workers} workers "
+          f"({len(ga)} GA runs shared by the methods, mean {np.mean(ga) if ga else 0:.1f} s "
+          f"per GA run wall; mean {np.mean(cpu) if cpu else float('nan'):.1f} s CPU per task over "
+          f"{len(cpu)} tasks timed; sum of task wall times {sum(r['seconds'] for r in first.values()):.0f} s; "
+          f"estimated protocol time on 2 idle cores {np.mean(cpu) * len(first) / 2 / 60 if cpu else float('nan'):.1f} min)")
+    rows = summarize(recs, methods)
+    print(table_markdown(rows, f"{n}: {args.folds}-fold × {args.runs} runs"))
+    for line in findings(rows):
+        print(f"[{n}] {line}")
+    taw = next((r for r in rows if r["method"] == "TAW"), None)
+    if taw is not None:
+        v = taw["test %correct"][0]
+        bar = PAPER.get(n)
+        verdict = "" if bar is None else (f" vs paper {bar:.2f}: {'PASS' if v >= bar else 'FAIL'}"
+                                          f"; goal 90: {'PASS' if v >= 90 else 'FAIL'}")
+        print(f"[{n}] TAW test %correct {v:.2f} (σcv {taw['test %correct'][1]:.2f}, "
+              f"σrun {taw['test %correct'][2]:.2f}){verdict}")
+        for part in ("train", "test"):
+            es = [r[part]["errors"] for r in recs if r["method"] == "TAW" and "errors" in r[part]]
+            if es:
+                mean = {k: np.mean([e[k] for e in es]) for k in es[0]}
+                n_ex = np.mean([r[part]["n_ex"] for r in recs if r["method"] == "TAW"])
+                print(f"[{n}] TAW {part} errors per fold (mean of {len(es)} tasks, n_ex "
+                      f"{n_ex:.1f}): " + ", ".join(f"{k} {v:.2f}" for k, v in mean.items()))
+        best = max(rows, key=lambda r: r["test %correct"][0])
+        print(f"[{n}] best method on test: {best['method']} {best['test %correct'][0]:.2f}")
+    if args.learn_min_psi:
+        for m in ("TAW", "TAW+S"):
+            ts = [r["min_psi"] for r in recs if r["method"] == m and "min_psi" in r]
+            if ts:
+                print(f"[{n}] {m} learned thresholds: median {np.median(ts):.3g}, "
+                      f"range {min(ts):.3g}..{max(ts):.3g}, zero in {ts.count(0.0)}/{len(ts)}")
+    if prec:
+        prow = summarize(prec, ("TAW",))[0]
+        print(f"[{n}] side by side, same folds and seeds: TAW test %correct paper inference "
+              f"{prow['test %correct'][0]:.2f} vs learned threshold "
+              f"{taw['test %correct'][0] if taw else float('nan'):.2f}")
+        es = [r["test"]["errors"] for r in prec if "errors" in r["test"]]
+        if es:
+            print(f"[{n}] TAW paper inference test errors per fold (mean of {len(es)} tasks): "
+                  + ", ".join(f"{k} {np.mean([e[k] for e in es]):.2f}" for k in es[0]))
+    for m in methods:  # the proposed inference variant (ψ threshold), on the records that carry it
+        v = [r["test_min_psi"]["correct"] for r in recs if r["method"] == m and "test_min_psi" in r]
+        if v:
+            print(f"[{n}] {m:6s} test %correct with the proposed ψ ≥ 1e-3 inference: "
+                  f"{np.mean(v):.2f} over {len(v)} tasks")
 
 
 if __name__ == "__main__":

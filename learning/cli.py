@@ -28,12 +28,15 @@ def register(sub: Any) -> None:
                    help="leave out segments with fewer points (default 3)")
     p.add_argument("--stride", type=int, default=1,
                    help="keep the examples of every N-th frame (default 1: all)")
-    p.add_argument("--w0", type=int, default=3,
-                   help="window half-size of the summary values (Eq. 16-18; default 3); "
+    p.add_argument("--w0", type=int, default=0,
+                   help="window half-size of the summary values and the seed rules' window "
+                        "(Eq. 15-18; default 0, where a static leg's sway shows); "
                         "learn from these examples with the same w0 in the [learning] table")
-    p.add_argument("--full-lags", action="store_true",
-                   help="keep only segments whose pattern has every lag (leaves out the "
-                        "first Λ frames of a run, where reference grids are missing)")
+    p.add_argument("--full-lags", action=argparse.BooleanOptionalAction, default=True,
+                   help="keep only segments whose pattern has every lag λ = 1..Λ (the "
+                        "paper's pattern, Eq. 16-18; leaves out the first Λ frames of a run, "
+                        "where reference grids are missing; default on, DESIGN §6). "
+                        "--no-full-lags also keeps segments with some lags missing")
     p.add_argument("--config", default=None, help="TOML file with a [detection] table")
     p.set_defaults(func=_examples)
 

@@ -38,16 +38,15 @@ class LearningConfig:
     prec_width: float = 0.03  # m
     prec_pnew: float = 0.15  # F_s axis, [0, 1]
     prec_lag: float = 1.0  # F_τ axis, lags
-    # window of the summary values and of the seed rules (DESIGN §6 Decision: 3). The paper
-    # gives each example its own size_w^l (Eq. 15) without saying how it is chosen. Measured
-    # (bench_learning.py --learn-min-psi --w0 N [--full-lags] --methods TAW, office, 5 × 10):
-    # test %correct w0 = 3: 79.70, w0 = 1 (the detector's default_window): 81.56, w0 = 0:
-    # 79.36; on the full-lag set (rows with every lag) w0 = 3: 80.28, w0 = 0: 83.60. A static
-    # leg's sway (1.5 cm) shows only at w = 0 and the largest lags: ROC AUC of sp legs vs
-    # leg-sized negatives of max_h P[w, Λ, h] is 0.73 at w = 0, 0.53 at w = 1, 0.52 at w = 3
-    # (bench_learning.py --separability). w0 = 1 on the other sets: hall 93.62 (w0 = 3:
-    # 94.55), legs 76.01 (76.07), so the default stays 3.
-    w0: int = 3
+    # window of the summary values and of the seed rules (DESIGN §6 said 3; docs/decisions.md
+    # §6). The paper gives each example its own size_w^l (Eq. 15) without saying how it is
+    # chosen. The learning commands take it from the example sets (``qftrack examples --w0``,
+    # default 0); bench_learning.py chooses it per test fold by an inner cross-validation on
+    # the training folds only (--w0 auto). Why 0: a static leg's sway (1.5 cm) shows only at
+    # w = 0 and the largest lags (ROC AUC of sp legs vs leg-sized negatives of
+    # max_h P[w, Λ, h]: 0.73 at w = 0, 0.53 at w = 1, 0.52 at w = 3). The GA still mutates
+    # each rule's window, and every rule carries its own window to the detector.
+    w0: int = 0
     # inference threshold (DESIGN §5 Decision, not the paper): a row is so unless its largest
     # ψ reaches min_psi; used by fitness_pop (best population, +S) and saved in the rule base.
     # 0 = the paper's inference (any ψ > 0 fires).
@@ -57,11 +56,14 @@ class LearningConfig:
     # the training rows; the best population keeps its threshold, +S rescales it, and the
     # rule base stores it (``min_psi`` is then only a floor). False = the fixed ``min_psi``.
     learn_min_psi: bool = False
-    # seeding of F_s (§5.1): "triangle" (the paper: a triangle centred on average_pnew) or
-    # "eq18" (DESIGN §6 Decision: the side of average_pnew that Eq. 18's Q_s counts is kept,
-    # F_s = (avg − prec, avg, 1, 1) for mp and (0, 0, avg, avg + prec) for sp, so that the
-    # seeded rule covers its own example; see chromosome.seed_rules).
-    seed_fs: str = "triangle"
+    # seeding of F_s (§5.1): "eq18" (default; DESIGN §6 Decision, docs/decisions.md §6): the
+    # side of average_pnew that Eq. 18's Q_s counts is kept, F_s = (avg − prec, avg, 1, 1)
+    # for mp and (0, 0, avg, avg + prec) for sp, so that the seeded rule covers its own
+    # example (Q_s^l is the share of points at or over / under the average, and the paper's
+    # triangle would give the points far over / under it no membership); see
+    # chromosome.seed_rules. "triangle": the paper's literal triangle centred on
+    # average_pnew. Office TAW test %correct (full-lag set, w0 = 0, 5 × 2): 86.31 vs 82.80.
+    seed_fs: str = "eq18"
 
     def __post_init__(self) -> None:
         checks = [

@@ -373,8 +373,8 @@ def _candidate_rows(det: Any) -> list[int]:
 
 
 def build_examples(sources: Iterable[Source | str], *, detection_config: Any = None,
-                   odometry: str = "auto", w0: int = 3, max_frames: int | None = None,
-                   stride: int = 1, min_points: int = 3, full_lags: bool = False,
+                   odometry: str = "auto", w0: int = 0, max_frames: int | None = None,
+                   stride: int = 1, min_points: int = 3, full_lags: bool = True,
                    engine: str = "auto", progress: Any = None) -> ExampleSet:
     """Run the detector over labelled runs and collect the example set (Eq. 15–18).
 
@@ -392,10 +392,13 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     third of the static-leg segments have one or two points). Learned rules then never cover
     them (the nPoints domain starts at ``min_points``) and the detector calls them ``so``.
 
-    **Decision** (``full_lags``, off by default): keep only rows whose pattern has every lag
-    λ = 1..Λ (a reference grid for each), i.e. leave out the first Λ frames of a run and of
-    every restart, where Eq. 16–17's maximum over t' runs over fewer lags than the rules were
-    learned for. ``engine`` is the detector's grid/P_new engine (``auto``, ``numba``,
+    **Decision** (``full_lags``, on by default; DESIGN §6, ``docs/decisions.md`` §6): keep
+    only rows whose pattern has every lag λ = 1..Λ (a reference grid for each), i.e. leave
+    out the first Λ frames of a run and of every restart. The paper's pattern (Eq. 8–12) and
+    summary values (Eq. 16–18) are defined over all λ = 1..Λ, so a segment seen before the
+    run has Λ frames of history has no complete example; there Eq. 16–17's maximum over t'
+    would run over fewer lags than the rules are learned for. ``full_lags=False`` keeps rows
+    with at least one lag (the sets of earlier sessions); the provenance records the choice. ``engine`` is the detector's grid/P_new engine (``auto``, ``numba``,
     ``numpy``; same results).
     """
     if stride < 1:

@@ -3,12 +3,16 @@
 # comparison with the hand-made rules on fresh seeds. Run from the project root with the dev
 # venv's qftrack on PATH; OUT defaults to /tmp/qftrack_default_rules. ~25 CPU-minutes.
 #   examples: made the way the pipeline (qftrack track) sees segments: KISS-ICP poses, every
-#             candidate segment (--min-points 1), summary window w0 = 1 (the detector's
-#             default window; seeds the GA's rules at window 1)
+#             candidate segment (--min-points 1), complete temporal patterns only (every
+#             lag λ = 1..Λ, the default of qftrack examples), summary window w0 = 0 (the
+#             default: a static leg's sway shows only at w = 0; the GA seeds its rules at
+#             window 0 and mutates the window, and each rule carries its own window to the
+#             detector, whose default_window is used only for the summary values it reports)
 #   training: simulated office seeds 11-15 (every 2nd frame), hall seeds 12-15 (every 6th)
-#   learning: TAW+S, GA seed 0, population 400, 100 iterations, inference threshold 1e-3 in
-#             the GA's fitness_pop and the +S subset selection; the shipped file then infers
-#             with min_psi 0 (the paper's inference: better %correct on every fresh kiss set)
+#   learning: TAW+S, GA seed 0, population 400, 100 iterations, Eq. 18-consistent F_s seeds
+#             (the default), inference threshold 1e-3 in the GA's fitness_pop and the +S
+#             subset selection; the shipped file then infers with min_psi 0 (the paper's
+#             inference)
 #   test:     fresh seeds office 21-23, hall 22-24 (every 4th frame), the sample run's scene
 #             (hall seed 2026, 20 s); and the learning engineer's sets (office 21/22 truth poses,
 #             hall 22/23 wheel odometry, >= 3 points)
@@ -16,10 +20,10 @@ set -e
 OUT=${1:-/tmp/qftrack_default_rules}
 mkdir -p "$OUT"
 K="--odometry kiss --min-points 1"
-for s in 11 12 13 14 15; do qftrack examples sim:office:$s --stride 2 $K --w0 1 --out "$OUT/k1_o$s.npz"; done
-for s in 12 13 14 15; do qftrack examples sim:hall:$s --stride 6 $K --w0 1 --out "$OUT/k1_h$s.npz"; done
-qftrack learn "$OUT"/k1_o11.npz "$OUT"/k1_o12.npz "$OUT"/k1_o13.npz "$OUT"/k1_o14.npz \
-    "$OUT"/k1_o15.npz "$OUT"/k1_h12.npz "$OUT"/k1_h13.npz "$OUT"/k1_h14.npz "$OUT"/k1_h15.npz \
+for s in 11 12 13 14 15; do qftrack examples sim:office:$s --stride 2 $K --w0 0 --out "$OUT/k0_o$s.npz"; done
+for s in 12 13 14 15; do qftrack examples sim:hall:$s --stride 6 $K --w0 0 --out "$OUT/k0_h$s.npz"; done
+qftrack learn "$OUT"/k0_o11.npz "$OUT"/k0_o12.npz "$OUT"/k0_o13.npz "$OUT"/k0_o14.npz \
+    "$OUT"/k0_o15.npz "$OUT"/k0_h12.npz "$OUT"/k0_h13.npz "$OUT"/k0_h14.npz "$OUT"/k0_h15.npz \
     --method TAW+S --seed 0 --min-psi 1e-3 --population 400 --out "$OUT/learned_1e-3.json"
 python -c "import sys; from detection.rules import load_rules, save_rules; b = load_rules(sys.argv[1]); b.min_psi = 0.0; save_rules(sys.argv[2], b)" "$OUT/learned_1e-3.json" "$OUT/default_rules.json"
 # fresh test sets (the summary window does not matter for testing)

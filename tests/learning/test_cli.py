@@ -84,17 +84,19 @@ def test_experiment_command(syn, tmp_path):
 
 def test_examples_from_a_short_simulated_run(tmp_path):
     out = tmp_path / "office.npz"
-    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--out", str(out)]) == 0
+    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--no-full-lags", "--out",
+                 str(out)]) == 0
     ex = load_examples(out)
+    assert ex.provenance["full_lags"] is False
     assert ex.provenance["w0"] == 1
     assert ex.n_ex > 0 and ex.class_counts()["so"] > 0
     assert ex.provenance["sources"][0]["kind"] == "sim"
     assert ex.batch.n_points.min() >= 3
     assert "qftrack examples" in ex.provenance["command"]
-    # --full-lags: only rows whose pattern has every lag (the first Λ frames are left out)
+    # the default (--full-lags): only rows whose pattern has every lag (the first Λ frames
+    # are left out)
     out2 = tmp_path / "office_full.npz"
-    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--full-lags", "--out",
-                 str(out2)]) == 0
+    assert main(["examples", "sim:office:2:1.5", "--w0", "1", "--out", str(out2)]) == 0
     full = load_examples(out2)
     assert full.provenance["full_lags"] is True and 0 < full.n_ex < ex.n_ex
     lag_ok = ~np.all(np.isnan(full.batch.pnew), axis=(1, 3))
