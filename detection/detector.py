@@ -116,18 +116,75 @@ class Segment:
     dof: float = math.nan  # the winning rule's degree of fulfilment
 
 
+class _Records:
+    """The arrays a frame's :class:`Segment` records are made of (:func:`_records`), kept
+    until :attr:`Detections.segments` is first read; :meth:`values` gives the records' fields
+    as tuples without making the records."""
+
+    __slots__ = ("args",)
+
+    def __init__(self, *args: Any) -> None:
+        self.args = args
+
+    def build(self) -> list[Segment]:
+        return _records(*self.args)
+
+    def values(self) -> list[tuple]:
+        segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
+        M = len(segs)
+        if M == 0:
+            return []
+        (index, first, last, n_points, width, gap, _, lw, avg_l, lag_l, is_cand, true_l, pred_all,
+         dof_l) = _record_fields(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
+        return list(zip(index, first, last, [p[0] for p in lw], [p[1] for p in lw], n_points, width,
+                        gap, avg_l, lag_l, is_cand, pred_all, dof_l, true_l))
+
+
+class _LazySegments:
+    """The descriptor of :attr:`Detections.segments`: given a list, that list; given
+    :class:`_Records`, the list they make, made when first read (a frame's ≈ 100 records cost
+    ≈ 0.15 ms, and the pipeline's tracking process needs only their values)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._slot = "_" + name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            raise AttributeError("no default")  # dataclasses: the field has no default
+        v = obj.__dict__[self._slot]
+        if isinstance(v, _Records):
+            v = obj.__dict__[self._slot] = v.build()
+        return v
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.__dict__[self._slot] = value
+
+
 @dataclass
 class Detections:
-    """The output of :meth:`PeopleDetector.detect` for one frame."""
+    """The output of :meth:`PeopleDetector.detect` for one frame. ``segments`` is made
+    when first read (:meth:`segment_values` gives their fields without making them)."""
 
     frame_index: int
     stamp: float
     pose: tuple[float, float, float]
-    segments: list[Segment]
+    segments: list[Segment] = _LazySegments()  # type: ignore[assignment]
     batch: CandidateBatch
     candidate_index: np.ndarray  # (n,) rows of batch -> segment indices
     segmentation: Segments
     flags: tuple[str, ...] = ()
+
+    def segment_values(self) -> list[tuple]:
+        """The fields of the segments as plain tuples (``index, first_beam, last_beam, x, y
+        (leg centre), n_points, width, gap, average_pnew, t_pnew, is_candidate, pred_class,
+        dof, true_class``; :func:`detection.cli.segment_values`), made from the arrays when the
+        records are not made yet."""
+        v = self.__dict__.get("_segments")
+        if isinstance(v, _Records):
+            return v.values()
+        return [(s.index, s.first_beam, s.last_beam, s.leg_centre_world[0], s.leg_centre_world[1],
+                 s.n_points, s.width, s.gap, s.average_pnew, s.t_pnew, s.is_candidate, s.pred_class,
+                 s.dof, s.true_class) for s in self.segments]
 
     def legs(self) -> list[Segment]:
         """The segments classified as legs (pred_class ``mp`` or ``sp``)."""
@@ -283,7 +340,7 @@ class PeopleDetector:
         lap("classify")
         # 7. the records
         true = segment_true_classes(frame, scan, segs, feats.leg_centre)
-        segments = _records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
+        segments = _Records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
         lap("records")
         return Detections(frame.index, frame.stamp, pose, segments, batch, cand_idx, segs, tuple(flags))
 
@@ -332,12 +389,11 @@ def _beams_world(frame: Frame, scan: MergedScan, pose: tuple[float, float, float
     return hits, origins
 
 
-def _records(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, float],
-             cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
-             pred: list[str | None], dof: np.ndarray, true: list[str | None]) -> list[Segment]:
+def _record_fields(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, float],
+                   cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
+                   pred: list[str | None], dof: np.ndarray, true: list[str | None]) -> tuple:
+    """The fields of the records of :func:`_records`, one list each (in :class:`Segment` order)."""
     M = len(segs)
-    if M == 0:
-        return []
     # centroids and leg centres in the world in one transform (row-wise: the same values)
     world = transform_points(pose, np.concatenate((feats.centroid, feats.leg_centre)))
     cw = list(zip(world[:M, 0].tolist(), world[:M, 1].tolist()))
@@ -348,7 +404,15 @@ def _records(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, f
     pred_all: list[str | None] = [None] * M
     for k, m in enumerate(cand_idx.tolist()):
         pred_all[m] = pred[k]
-    return [Segment(*row) for row in zip(
-        range(M), segs.first_beam.tolist(), segs.last_beam.tolist(), feats.n_points.tolist(),
-        feats.width.tolist(), feats.gap.tolist(), cw, lw, avg_l, lag_l, cand.tolist(), true,
-        pred_all, dof_l)]
+    return (range(M), segs.first_beam.tolist(), segs.last_beam.tolist(), feats.n_points.tolist(),
+            feats.width.tolist(), feats.gap.tolist(), cw, lw, avg_l, lag_l, cand.tolist(), true,
+            pred_all, dof_l)
+
+
+def _records(segs: Segments, feats: SegmentFeatures, pose: tuple[float, float, float],
+             cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
+             pred: list[str | None], dof: np.ndarray, true: list[str | None]) -> list[Segment]:
+    if len(segs) == 0:
+        return []
+    return [Segment(*row) for row in zip(*_record_fields(segs, feats, pose, cand, cand_idx, avg,
+                                                         lag, pred, dof, true))]

@@ -522,7 +522,7 @@ class Pipeline:
         p = self.config.pipeline
         detections = self.detector.detect(frame, pose)
         if pack and p.detector == "qftr":
-            values = segment_values(detections)
+            values = detections.segment_values()  # no Segment records made
             packed = _legs_of_values(values)
             self._legs.append(np.array([(m[0], m[1]) for m in packed], dtype=np.float64).reshape(-1, 2))
             return _Front(frame, pose, flags, detections, None, None, values, packed)

@@ -1,0 +1,82 @@
+"""Lazy segment records of :class:`detection.Detections` (issue 8, speed only): the records
+made when first read, and :meth:`Detections.segment_values` made from the arrays without
+them, are what the eager code made."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import pickle
+
+import pytest
+
+from detection import DetectionConfig, PeopleDetector
+from detection.cli import load_classifier, segment_values
+from detection.detector import _Records, _records
+from recordings.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def hall_detections():
+    cfg = DetectionConfig()
+    classifier, _ = load_classifier(None, cfg)
+    det = PeopleDetector(cfg, classifier)
+    out = []
+    for f in simulate("hall", seed=6, duration=4.0):
+        d = det.detect(f, f.truth.robot_pose)
+        assert isinstance(d.__dict__["_segments"], _Records)  # not made yet
+        out.append(d)
+    return out
+
+
+def _unmade(d):
+    """A copy of ``d`` whose records are not made yet."""
+    c = copy.copy(d)
+    raw = d.__dict__["_segments"]
+    c.__dict__ = dict(d.__dict__, _segments=raw if isinstance(raw, _Records) else d._raw)
+    return c
+
+
+def _same(a, b):
+    assert len(a) == len(b)
+    for u, v in zip(a, b):
+        assert len(u) == len(v)
+        for x, y in zip(u, v):
+            assert type(x) is type(y) and (x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)))
+
+
+def test_lazy_values_equal_the_records_values(hall_detections):
+    n_legs = 0
+    for d in hall_detections:
+        d._raw = d.__dict__["_segments"]  # (kept for the tests below)
+        fresh = _unmade(d)
+        assert isinstance(fresh.__dict__["_segments"], _Records)  # not made yet
+        lazy = fresh.segment_values()
+        assert isinstance(fresh.__dict__["_segments"], _Records)  # still not made
+        _same(lazy, segment_values(d))  # the records' fields, from the records
+        _same(lazy, d.segment_values())  # now made: from the records
+        n_legs += sum(v[11] in ("mp", "sp") for v in lazy)
+    assert n_legs > 0 and any(len(d.segments) for d in hall_detections)
+
+
+def test_records_made_when_read_equal_the_eager_ones(hall_detections):
+    d = _unmade(hall_detections[-1])
+    eager = _records(*d.__dict__["_segments"].args)
+    _same([dataclasses.astuple(x) for x in d.segments], [dataclasses.astuple(x) for x in eager])
+    assert all(type(x) is type(y) for x, y in zip(d.segments, eager))
+    assert isinstance(d.__dict__["_segments"], list)
+    assert d.segments is d.segments  # made once
+
+
+def test_detections_pickle_replace_and_compare(hall_detections):
+    d = hall_detections[-2]
+    back = pickle.loads(pickle.dumps(_unmade(d)))
+    assert isinstance(back.__dict__["_segments"], _Records)
+    _same(back.segment_values(), segment_values(d))
+    copy_ = pickle.loads(pickle.dumps(d))  # (NaN fields: compare the values, NaN = NaN)
+    _same(segment_values(copy_), segment_values(d))
+    r = dataclasses.replace(d, flags=("x",))
+    assert r.segments == d.segments and r.flags == ("x",)
+    assert "segments=" in repr(d)
+    assert dataclasses.fields(d)[3].name == "segments"
