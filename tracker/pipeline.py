@@ -447,6 +447,8 @@ class Pipeline:
     """
 
     def __init__(self, config: Config | None = None, *, detect: bool = True) -> None:
+        """``detect=False``: only the registration (:meth:`register`), as the odometry
+        process of ``workers = 3`` uses it."""
         from detection import DetectionConfig, PeopleDetector
         from odometry import LaserOdometry, OdometryConfig
         from tracker.config import TrackerConfig
@@ -467,9 +469,11 @@ class Pipeline:
             classifier, used = load_classifier(p.rules or None, det_cfg)
             self.rules_path = Path(used) if used else None
         self.odometry = LaserOdometry(mode=p.odometry, config=odo_cfg)
-        self.detector = PeopleDetector(det_cfg, classifier)
-        self.tracking = TrackingStage(trk_cfg, p)
-        self.tracker = self.tracking.tracker
+        # detect=False (the odometry process of workers = 3: register only): no grids (their
+        # allocation cost ≈ 0.1 s at the start of the run) and no tracker
+        self.detector = PeopleDetector(det_cfg, classifier) if detect else None
+        self.tracking = TrackingStage(trk_cfg, p) if detect else None
+        self.tracker = self.tracking.tracker if detect else None
         self._exclude_xy = np.zeros((0, 2))  # world leg positions masked in the frame registered next
         self._legs: deque[np.ndarray] = deque(maxlen=config.pipeline.mask_lag)  # of the last frames
         self._mask_radius = config.pipeline.mask_radius
@@ -553,11 +557,13 @@ class Pipeline:
         """Forget the map of the registration, the grids, the tracks (ids keep counting) and the
         previous frame: after a gap in the recording nothing before carries over."""
         self._reset_front()
-        self.tracking.reset()
+        if self.tracking is not None:
+            self.tracking.reset()
 
     def _reset_front(self) -> None:
         self.odometry.reset()
-        self.detector.reset()
+        if self.detector is not None:
+            self.detector.reset()
         self._exclude_xy = np.zeros((0, 2))
         self._legs.clear()
         self._last_pose = self._last_odom = None
@@ -728,6 +734,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
     worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline) \
         if config.pipeline.workers > 1 else None
+    odometry = _OdometryWorker(config) if config.pipeline.workers > 2 else None
     outputs = _Outputs(out_dir) if worker is None else None  # else the worker writes them
     reply = evaluator is not None or on_frame is not None  # tracks needed back in this process
     pending: deque[_Front] = deque()  # submitted with reply, result not taken yet
@@ -747,7 +754,6 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
         if on_frame is not None and call:
             on_frame(r)
 
-    odometry = _OdometryWorker(config) if config.pipeline.workers > 2 else None
     registering: deque[Frame] = deque()  # sent to the odometry process, pose not taken yet
 
     def track(f: _Front) -> None:
