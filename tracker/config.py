@@ -47,7 +47,8 @@ class TrackerConfig:
     Motion
         ``motion_model``: ``'imm'`` (constant velocity + near-constant position) or
         ``'cv'``; ``accel_sigma``: white-noise acceleration (m/s²) of the CV model
-        (``Q_discrete_white_noise``); ``static_sigma``: position random walk (m/√s) of
+        (``Q_discrete_white_noise``; 2.0 since the votes enter the IMM: 1.5 / 1.75 / 2.25 /
+        2.5 gave hall MOTA 0.898 / 0.895 / 0.899 / 0.894 against 0.903 with them); ``static_sigma``: position random walk (m/√s) of
         the static model; ``mode_switch_rate``: IMM mode switches per second;
         ``initial_speed_sigma``: velocity standard deviation (m/s) of a new track.
         ``group_radius`` (m) / ``group_velocity_blend``: with leg association, a missed
@@ -96,6 +97,13 @@ class TrackerConfig:
         constant (s) of the vote log-odds; ``vote_clip``: bound of the vote log-odds;
         ``imm_weight``: weight of the IMM mode log-odds; ``static_speed`` (m/s): with the
         CV-only model, the speed at which the motion evidence is even.
+        ``mode_vote_accuracy``: the votes also enter the IMM itself (the mode probability
+        "fused with the QFTR votes over time"): with accuracy a, P(mp | walking) = P(sp |
+        static) = a, each expected vote multiplies the predicted walking/static odds c̄ by
+        (a / (1 − a))^±1 before the update, so a walker voted ``mp`` keeps little static
+        weight and its prediction and gate are the constant-velocity ones (0.5: off; 0.9,
+        with ``accel_sigma`` 2.0: hall oracle seeds 1–3 MOTA 0.888 → 0.904, seeds 4–5
+        0.894 → 0.909; pipeline, QFTR votes ≈ 95 % right, seeds 7–8 0.766 → 0.789).
     Bad input
         ``on_time_reversal``: ``'refuse'`` (raise, tracks untouched) or ``'reset'``
         (drop all tracks, ids keep counting); ``on_invalid_measurement``: ``'drop'``
@@ -118,7 +126,7 @@ class TrackerConfig:
     leg_spread_across: float = 0.15
     stride_scale: float = 4.0
     motion_model: str = "imm"
-    accel_sigma: float = 1.5
+    accel_sigma: float = 2.0
     static_sigma: float = 0.05
     mode_switch_rate: float = 0.1
     initial_speed_sigma: float = 1.0
@@ -154,6 +162,7 @@ class TrackerConfig:
     vote_memory: float = 0.5
     vote_clip: float = 4.0
     imm_weight: float = 1.0
+    mode_vote_accuracy: float = 0.9
     on_time_reversal: str = "refuse"
     on_invalid_measurement: str = "drop"
 
@@ -184,6 +193,9 @@ class TrackerConfig:
             if getattr(self, name) <= 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be > 0, "
                                    f"got {getattr(self, name)!r}")
+        if not 0.5 <= self.mode_vote_accuracy < 1:
+            raise TrackerError("tracker config: field 'mode_vote_accuracy': must be in "
+                               f"[0.5, 1), got {self.mode_vote_accuracy!r}")
         for name in ("scan_p_detect", "scan_hidden", "p_leg_hidden", "group_velocity_blend"):
             v = getattr(self, name)
             if not 0 <= v <= 1:

@@ -23,7 +23,8 @@ from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.leg_association import leg_gnn, leg_jpda, leg_options
 from tracker.legs import leg_covariances, person_candidates
-from tracker.motion import (miss_update_many, predict_many, repair_motions, update_pda_many,
+from tracker.motion import (IMMMotion, miss_update_many, predict_many, repair_motions,
+                            update_pda_many,
                             blend_velocity_many)
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
@@ -192,6 +193,10 @@ class MultiTargetTracker:
         hits: list[bool] = []
         votes: list[tuple[float, float]] = []
         if c.association == "gnn":
+            self._vote_prior(np.array([candidates[j].votes_moving if j >= 0 else 0.0
+                                       for j in assigned]),
+                             np.array([candidates[j].votes_static if j >= 0 else 0.0
+                                       for j in assigned]))
             for t, track in enumerate(self._tracks):
                 j = int(assigned[t])
                 if j >= 0:
@@ -219,11 +224,12 @@ class MultiTargetTracker:
             b = np.where(valid, beta[rows, idx], 0.0)
             ll = np.where(valid, g.loglik[rows, idx], 0.0)
             b0 = np.where(counts > 0, beta0, 1.0)
-            self._update_pda(zs, Rs, b0, b, ll)
             vm_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_moving for cd in candidates])
                       if M_ else np.zeros(T))
             vs_all = (np.where(mask, beta, 0.0) @ np.array([cd.votes_static for cd in candidates])
                       if M_ else np.zeros(T))
+            self._vote_prior(vm_all, vs_all)
+            self._update_pda(zs, Rs, b0, b, ll)
             hit_all = 1.0 - beta0 >= c.hit_probability
             best = np.argmax(np.where(mask, beta, -1.0), axis=1) if M_ else np.zeros(T, np.intp)
             hits = [bool(h) for h in hit_all]
@@ -258,6 +264,24 @@ class MultiTargetTracker:
         v = (near[rows] @ X[:, 2:]) / near[rows].sum(axis=1, keepdims=True)
         blend_velocity_many([self._tracks[miss[k]].motion for k in rows], v,
                             c.group_velocity_blend)
+
+    def _vote_prior(self, votes_moving: np.ndarray, votes_static: np.ndarray) -> None:
+        """The legs' class votes as a likelihood of the IMM modes, multiplied into the
+        predicted mode probabilities c̄ before the update (which takes μ ∝ c̄·Λ): with
+        vote accuracy a = ``mode_vote_accuracy``, P(mp | walking) = P(sp | static) = a, so
+        each expected vote (summed score, weighted by the association probabilities)
+        multiplies the walking/static odds by (a / (1 − a))^±1. Off at a = 0.5; CV-only
+        tracks are left alone."""
+        a = self.config.mode_vote_accuracy
+        if a <= 0.5:
+            return
+        k = math.log(a / (1.0 - a))
+        lo = np.clip(k * (np.asarray(votes_moving) - np.asarray(votes_static)), -30.0, 30.0)
+        for t, d in zip(self._tracks, lo):
+            if d == 0.0 or not isinstance(t.motion, IMMMotion):
+                continue
+            cbar = t.motion.imm.cbar * np.array([math.exp(0.5 * d), math.exp(-0.5 * d)])
+            t.motion.imm.cbar = cbar / cbar.sum()
 
     def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
                     ll: np.ndarray) -> None:
@@ -403,13 +427,14 @@ class MultiTargetTracker:
             b[opt.track, col] = beta
             ll[opt.track, col] = opt.loglik
             b0 = np.where(counts > 0, beta0, 1.0)
-            self._update_pda(zs, Rs, b0, b, ll)
-            repair_motions([t.motion for t in self._tracks])
             mp = np.array([m_.score if m_.cls == "mp" else 0.0 for m_ in legs] + [0.0])
             sp = np.array([m_.score if m_.cls == "sp" else 0.0 for m_ in legs] + [0.0])
             a_, b_ = opt.legs[:, 0], opt.legs[:, 1]  # b_ = -1 → the padding 0 at the end
             vm = np.bincount(opt.track, beta * (mp[a_] + mp[b_]), minlength=T)
             vs = np.bincount(opt.track, beta * (sp[a_] + sp[b_]), minlength=T)
+            self._vote_prior(vm, vs)
+            self._update_pda(zs, Rs, b0, b, ll)
+            repair_motions([t.motion for t in self._tracks])
             np.add.at(explained, a_, beta)
             np.add.at(explained, b_[b_ >= 0], beta[b_ >= 0])
             hit_all = 1.0 - b0 >= c.hit_probability
