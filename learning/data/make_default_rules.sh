@@ -9,10 +9,10 @@
 #             window 0 and mutates the window, and each rule carries its own window to the
 #             detector, whose default_window is used only for the summary values it reports)
 #   training: simulated office seeds 11-15 (every 2nd frame), hall seeds 12-15 (every 6th)
-#   learning: TAW+S, GA seed 0, population 400, 100 iterations, Eq. 18-consistent F_s seeds
-#             (the default), inference threshold 1e-3 in the GA's fitness_pop and the +S
-#             subset selection; the shipped file then infers with min_psi 0 (the paper's
-#             inference)
+#   learning: TAW+S, GA seed 0, the paper's population 200 and 100 iterations, Eq. 18-
+#             consistent F_s seeds (the default), inference threshold 1e-3 in the GA's
+#             fitness_pop and the +S subset selection; the shipped file then infers with
+#             min_psi 0 (the paper's inference)
 #   test:     fresh seeds office 21-23, hall 22-24 (every 4th frame), the sample run's scene
 #             (hall seed 2026, 20 s); and the learning engineer's sets (office 21/22 truth poses,
 #             hall 22/23 wheel odometry, >= 3 points)
@@ -24,7 +24,7 @@ for s in 11 12 13 14 15; do qftrack examples sim:office:$s --stride 2 $K --w0 0 
 for s in 12 13 14 15; do qftrack examples sim:hall:$s --stride 6 $K --w0 0 --out "$OUT/k0_h$s.npz"; done
 qftrack learn "$OUT"/k0_o11.npz "$OUT"/k0_o12.npz "$OUT"/k0_o13.npz "$OUT"/k0_o14.npz \
     "$OUT"/k0_o15.npz "$OUT"/k0_h12.npz "$OUT"/k0_h13.npz "$OUT"/k0_h14.npz "$OUT"/k0_h15.npz \
-    --method TAW+S --seed 0 --min-psi 1e-3 --population 400 --out "$OUT/learned_1e-3.json"
+    --method TAW+S --seed 0 --min-psi 1e-3 --population 200 --out "$OUT/learned_1e-3.json"
 python -c "import sys; from detection.rules import load_rules, save_rules; b = load_rules(sys.argv[1]); b.min_psi = 0.0; save_rules(sys.argv[2], b)" "$OUT/learned_1e-3.json" "$OUT/default_rules.json"
 # fresh test sets (the summary window does not matter for testing)
 for s in 21 22 23; do qftrack examples sim:office:$s $K --out "$OUT/k_o$s.npz"; done
