@@ -236,24 +236,46 @@ def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: An
     (the same two cores the 2-process pipeline may use)."""
     run_info = dataclasses.replace(info, has_truth=False)
     print(f"  end to end, not interleaved (jpda, no truth; KISS-ICP alone before and after each run):")
-    print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}")
+    print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}"
+          f" | CPU ms/frame: {'main':>5s} {'all':>5s} {'KISS':>5s} -> CPU ratio on 2 free cores")
     n = len(frames)
     ratios: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    cpu_ratios: dict[int, list[float]] = {1: [], 2: [], 3: []}
+
+    def cpu_now() -> tuple[float, float]:
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return 0.0, kids.ru_utime + kids.ru_stime
+
     for workers in (1, 2, 3) * repeats:
+        c = time.process_time()
         k1 = [kiss_pass(frames, clouds, kc, 1)]
+        kcpu = time.process_time() - c
         k2 = [kiss_pass(frames, clouds, kc, 2)]
         cfg = make_config(workers=workers, mask_lag=2 if workers == 3 else 1)
-        summary, _ = pipeline_once(frames, run_info, path, cfg, work, "speed2")
+        kids0 = cpu_now()[1]
+        summary, run = pipeline_once(frames, run_info, path, cfg, work, "speed2")
+        kids1 = cpu_now()[1]
+        c = time.process_time()
         k1.append(kiss_pass(frames, clouds, kc, 1))
+        kcpu = 1000 * (kcpu + time.process_time() - c) / (2 * n)
         k2.append(kiss_pass(frames, clouds, kc, 2))
         pw, w1, w2 = summary.seconds, statistics.mean(k1), statistics.mean(k2)
         ratios[workers].append(w1 / pw)
+        # CPU of the run per frame: this process while it handles the frames (not the
+        # Pipeline's construction: the rule file), and the worker processes (reaped at the
+        # end); on 2 free cores the run needs at least max(main, all / 2) per frame
+        main_ms = 1000 * sum(run.cpu) / n
+        all_ms = main_ms + 1000 * (kids1 - kids0) / n
+        cr = kcpu / max(main_ms, all_ms / min(2, workers))
+        cpu_ratios[workers].append(cr)
         print(f"  {'pipeline, workers = ' + str(workers):28s} {n / pw:9.1f} | {n / w1:10.1f} {w1 / pw:6.3f} | "
-              f"{n / w2:10.1f} {w2 / pw:6.3f}   (load {os.getloadavg()[0]:.1f})", flush=True)
+              f"{n / w2:10.1f} {w2 / pw:6.3f} | {'':13s} {main_ms:5.2f} {all_ms:5.2f} {kcpu:5.2f} -> {cr:.3f}"
+              f"   (load {os.getloadavg()[0]:.1f})", flush=True)
     for workers, rs in ratios.items():
         print(f"  workers = {workers}: ratio vs KISS-ICP 1 thread over {len(rs)} runs: "
               + ", ".join(f"{r:.3f}" for r in rs) + f"; median {statistics.median(rs):.3f} -> target 0.5 "
-              + ("met" if statistics.median(rs) >= 0.5 else "NOT met"))
+              + ("met" if statistics.median(rs) >= 0.5 else "NOT met")
+              + f"; CPU ratio on 2 free cores: median {statistics.median(cpu_ratios[workers]):.3f}")
 
 
 def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
