@@ -346,9 +346,18 @@ class _TrackingWorker:
         return replies
 
 
+def _keep_merged(frame: Frame, merged: Any) -> None:
+    """Give an unpickled ``frame`` the merged scan the sender had made (a pickled Frame
+    drops its cache; merging again costs 0.07-0.15 ms), read-only as ``Frame.merged`` keeps it."""
+    for value in vars(merged).values():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    frame.__dict__["_merged"] = merged  # Frame.merged's own cache (frozen dataclass)
+
+
 def _odometry_main(conn: Any, config: Config) -> None:
-    """The loop of the odometry process (``pipeline.workers = 3``): ``(frame, legs)`` →
-    ``("ok", (pose, flags))``, where ``legs`` are the world leg positions detected two frames
+    """The loop of the odometry process (``pipeline.workers = 3``): ``(frame, merged scan,
+    legs)`` → ``("ok", (pose, flags))``, where ``legs`` are the world leg positions detected two frames
     before (``mask_lag = 2``; ignored for the first two frames after a reset, as in one
     process). ``None`` = stop. A :class:`QftrackError` goes back as ``("error", exc)``."""
     import signal
@@ -360,7 +369,8 @@ def _odometry_main(conn: Any, config: Config) -> None:
         msg = conn.recv()
         if msg is None:
             break
-        frame, legs = msg
+        frame, merged, legs = msg
+        _keep_merged(frame, merged)
         try:
             if "gap" in frame.flags:
                 pipeline._reset_front()
@@ -389,10 +399,11 @@ class _OdometryWorker:
         child.close()
 
     def submit(self, frame: Frame, legs: np.ndarray) -> None:
+        merged = frame.merged()  # sent along: the odometry process does not merge again
         t = frame.truth
         if t is not None:  # the odometry reads only the true robot pose (anchor, truth mode)
             frame = dataclasses.replace(frame, truth=FrameTruth(frame=t.frame, robot_pose=t.robot_pose))
-        self._conn.send((frame, legs))
+        self._conn.send((frame, merged, legs))
 
     def result(self) -> tuple[tuple[float, float, float], tuple[str, ...]]:
         try:

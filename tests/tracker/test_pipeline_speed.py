@@ -27,3 +27,22 @@ def test_a_registration_only_pipeline_registers_the_same_poses():
         poses += 1
     assert poses >= 15
     reg.reset()  # no tracker to reset
+
+
+def test_the_odometry_process_keeps_the_merged_scan_it_is_sent():
+    import pickle
+
+    import numpy as np
+
+    from tracker.pipeline import _keep_merged
+
+    f = next(iter(simulate("hall", seed=4, duration=0.3)))
+    m = f.merged()
+    back = pickle.loads(pickle.dumps(f))
+    assert "_merged" not in back.__dict__  # a pickled Frame drops its cache
+    sent = pickle.loads(pickle.dumps(m))
+    _keep_merged(back, sent)
+    assert back.merged() is sent
+    for name in ("bearing", "ranges", "xy", "valid"):
+        np.testing.assert_array_equal(getattr(back.merged(), name), getattr(m, name))
+    assert not back.merged().xy.flags.writeable
