@@ -85,6 +85,12 @@ class OdometryConfig:
         (0.125 -> 0.087 m), but intel's local rotation error rises (0.913 -> 0.997°, above
         the published plain KISS-ICP's 0.94°) and the simulated hall's trajectory error
         rises (0.69 -> 1.05 cm mean over 300 s).
+    map_remove_distance : float
+        KISS-ICP's map update drops the voxels farther than ``max_range`` from the robot by
+        walking the whole map, every frame (0.3 ms a frame on fr079's 66 000 map points, more
+        than adding the scan). Here the walk runs only once the robot has moved this far (m)
+        since the last one, so every map point farther than ``max_range + map_remove_distance``
+        is gone (0 = every frame, as KISS-ICP). The points added are the same.
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
     map_prune_hits : int
@@ -130,6 +136,7 @@ class OdometryConfig:
     velocity_min_dt: float = 0.05
     velocity_ema: float = 0.05
     normal_radius: float = 0.3
+    map_remove_distance: float = 0.0
     map_prune_interval: int = 0
     map_prune_margin: float = 0.3
     map_prune_hits: int = 3
@@ -145,7 +152,7 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th", "velocity_min_dt", "map_prune_margin", "map_prune_range")
+                  "min_motion_th", "velocity_min_dt", "map_remove_distance", "map_prune_margin", "map_prune_range")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

@@ -116,6 +116,7 @@ class LaserOdometry:
         self._var = (1e-6, 1e-4)
         self._pred: tuple[float, float] | None = None
         self._map_updates = 0
+        self._removed_at: tuple[float, float] | None = None  # robot xy at the last far-voxel removal
         self.pruned = 0  # map points removed by the pruning so far
         self._seen: dict[bytes, int] = {}  # map point -> consecutive prune checks it was seen through
         self._frames = 0  # frames registered (for heap_trim_interval)
@@ -313,13 +314,26 @@ class LaserOdometry:
         T = pose_local.to_se3()
         if map_points is not None:
             kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
-            kiss.local_map.update(map_points, T)
+            self._update_map(map_points, T)
             self._map_updates += 1
-        kiss.last_delta = np.linalg.inv(kiss.last_pose) @ T
+        kiss.last_delta = _se3_between(kiss.last_pose, T)
         kiss.last_pose = T
         if self._pending_ref is not None:
             self._ref = (self._pending_ref, pose_local)
         return self._anchor @ pose_local
+
+    def _update_map(self, points: np.ndarray, T: np.ndarray) -> None:
+        """KISS-ICP's ``VoxelHashMap.update`` (add the scan's points at pose ``T``, drop the
+        voxels farther than ``max_range``), the second half only once the robot has moved
+        ``map_remove_distance`` since it last ran."""
+        local_map, x, y = self._kiss.local_map, float(T[0, 3]), float(T[1, 3])
+        d = self.config.map_remove_distance
+        if d <= 0.0 or self._removed_at is None or \
+                math.hypot(x - self._removed_at[0], y - self._removed_at[1]) >= d:
+            local_map.update(points, T)
+            self._removed_at = (x, y)
+        else:
+            local_map.add_points(points @ T[:3, :3].T + T[:3, 3])
 
     def _prune_map(self, merged: MergedScan) -> None:
         """Remove the map points the current scan sees through (``map_prune_interval``).
@@ -356,6 +370,15 @@ class LaserOdometry:
         kiss.local_map.clear()
         kiss.local_map.add_points(np.ascontiguousarray(pts[~drop]))
         self.pruned += int(drop.sum())
+
+
+def _se3_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A⁻¹ B`` of two rigid 4×4 transforms (the inverse of a rotation is its transpose)."""
+    out = np.eye(4)
+    Rt = A[:3, :3].T
+    out[:3, :3] = Rt @ B[:3, :3]
+    out[:3, 3] = Rt @ (B[:3, 3] - A[:3, 3])
+    return out
 
 
 def _voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:

@@ -35,6 +35,10 @@ def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
     return (float(a) + math.pi) % (2 * math.pi) - math.pi
 
 
+_new = tuple.__new__
+_PI, _TAU = math.pi, 2 * math.pi
+
+
 class Pose2D(NamedTuple):
     """A rigid planar pose (metres, radians)."""
 
@@ -42,21 +46,26 @@ class Pose2D(NamedTuple):
     y: float = 0.0
     theta: float = 0.0
 
+    # The three below run a dozen times per registered frame: they build the tuple directly
+    # and wrap the angle inline (the arithmetic of ``wrap_angle``, so the same numbers).
+
     def __matmul__(self, other: "Pose2D | tuple[float, float, float]") -> "Pose2D":  # type: ignore[override]
         """Compose: the pose ``other`` (expressed in ``self``) in ``self``'s parent frame."""
         ox, oy, ot = other
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        return Pose2D(self.x + c * ox - s * oy, self.y + s * ox + c * oy,
-                      wrap_angle(self.theta + ot))
+        x, y, th = self
+        c, s = math.cos(th), math.sin(th)
+        return _new(Pose2D, (x + c * ox - s * oy, y + s * ox + c * oy,
+                             (float(th + ot) + _PI) % _TAU - _PI))
 
     def inverse(self) -> "Pose2D":
         """The pose of the parent frame in this frame (``p @ p.inverse() == identity``)."""
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        return Pose2D(-c * self.x - s * self.y, s * self.x - c * self.y, wrap_angle(-self.theta))
+        x, y, th = self
+        c, s = math.cos(th), math.sin(th)
+        return _new(Pose2D, (-c * x - s * y, s * x - c * y, (float(-th) + _PI) % _TAU - _PI))
 
     def between(self, other: "Pose2D | tuple[float, float, float]") -> "Pose2D":
         """The relative pose ``self⁻¹ @ other`` (``other`` seen from ``self``)."""
-        return self.inverse() @ Pose2D(*other)
+        return self.inverse() @ other
 
     def transform(self, xy: np.ndarray) -> np.ndarray:
         """Map points ``(n, 2)`` from this pose's frame into its parent frame."""
