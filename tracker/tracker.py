@@ -276,12 +276,14 @@ class MultiTargetTracker:
         if a <= 0.5:
             return
         k = math.log(a / (1.0 - a))
-        lo = np.clip(k * (np.asarray(votes_moving) - np.asarray(votes_static)), -30.0, 30.0)
-        for t, d in zip(self._tracks, lo):
-            if d == 0.0 or not isinstance(t.motion, IMMMotion):
-                continue
-            cbar = t.motion.imm.cbar * np.array([math.exp(0.5 * d), math.exp(-0.5 * d)])
-            t.motion.imm.cbar = cbar / cbar.sum()
+        odds = np.exp(np.clip(k * (np.asarray(votes_moving, dtype=np.float64)
+                                   - np.asarray(votes_static, dtype=np.float64)), -30.0, 30.0))
+        for t in np.flatnonzero(odds != 1.0):
+            motion = self._tracks[t].motion
+            if isinstance(motion, IMMMotion):
+                c0, c1 = motion.imm.cbar
+                walk = c0 * odds[t]
+                motion.imm.cbar = np.array((walk, c1)) / (walk + c1)
 
     def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
                     ll: np.ndarray) -> None:
