@@ -38,7 +38,7 @@ from detection.pnew import segment_values, values_summary
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
-__all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment"]
+__all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment", "SegmentColumns"]
 
 
 class CandidateBatch(SegmentBatch):
@@ -129,6 +129,20 @@ class _Records:
     def build(self) -> list[Segment]:
         return _records(*self.args)
 
+    def columns(self) -> SegmentColumns:
+        segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
+        M = len(segs)
+        # the leg centres alone: transform_points is row by row, the same values as _records'
+        leg = transform_points(pose, feats.leg_centre) if M else np.zeros((0, 2))
+        cand_vals = np.full((3, M), np.nan)
+        cand_vals[0, cand_idx], cand_vals[1, cand_idx], cand_vals[2, cand_idx] = avg, lag, dof
+        pred_all: list[str | None] = [None] * M
+        for k, m in enumerate(cand_idx.tolist()):
+            pred_all[m] = pred[k]
+        return SegmentColumns(segs.first_beam, segs.last_beam, feats.n_points, feats.width,
+                              feats.gap, leg, cand_vals[0], cand_vals[1], np.asarray(cand, bool),
+                              pred_all, cand_vals[2], list(true))
+
     def values(self) -> list[tuple]:
         segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
         M = len(segs)
@@ -138,6 +152,69 @@ class _Records:
          dof_l) = _record_fields(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
         return list(zip(index, first, last, [p[0] for p in lw], [p[1] for p in lw], n_points, width,
                         gap, avg_l, lag_l, is_cand, pred_all, dof_l, true_l))
+
+
+_CODE = {None: "-", "mp": "m", "sp": "s", "so": "o"}  # a class as one character (pickling)
+_NAME = {v: k for k, v in _CODE.items()}
+
+
+class SegmentColumns:
+    """A frame's segment fields as arrays (:meth:`Detections.segment_columns`): cheap to make
+    and to pickle; :meth:`values` makes :meth:`Detections.segment_values` of them (the same
+    tuples) and :meth:`legs` the legs the pipeline gives the tracker."""
+
+    __slots__ = ("first", "last", "n_points", "width", "gap", "leg_world", "avg", "lag", "cand",
+                 "pred", "dof", "true")
+
+    def __init__(self, first: np.ndarray, last: np.ndarray, n_points: np.ndarray, width: np.ndarray,
+                 gap: np.ndarray, leg_world: np.ndarray, avg: np.ndarray, lag: np.ndarray,
+                 cand: np.ndarray, pred: list[str | None], dof: np.ndarray,
+                 true: list[str | None]) -> None:
+        self.first, self.last, self.n_points, self.width, self.gap = first, last, n_points, width, gap
+        self.leg_world, self.avg, self.lag, self.cand = leg_world, avg, lag, cand
+        self.pred, self.dof, self.true = pred, dof, true
+
+    def __getstate__(self) -> tuple:
+        # three arrays and two code strings: a few pickle objects instead of twelve
+        floats = np.empty((len(self.pred), 7))
+        for j, a in enumerate((self.leg_world[:, 0], self.leg_world[:, 1], self.width, self.gap,
+                               self.avg, self.lag, self.dof)):
+            floats[:, j] = a
+        ints = np.empty((len(self.pred), 3), np.int64)
+        for j, a in enumerate((self.first, self.last, self.n_points)):
+            ints[:, j] = a
+        return (floats, ints, self.cand, "".join(_CODE[c] for c in self.pred),
+                "".join(_CODE[c] for c in self.true))
+
+    def __setstate__(self, state: tuple) -> None:
+        floats, ints, self.cand, pred, true = state
+        self.leg_world = floats[:, :2]
+        self.width, self.gap, self.avg, self.lag, self.dof = (floats[:, j] for j in range(2, 7))
+        self.first, self.last, self.n_points = (ints[:, j] for j in range(3))
+        self.pred = [_NAME[c] for c in pred]
+        self.true = [_NAME[c] for c in true]
+
+    def __len__(self) -> int:
+        return len(self.pred)
+
+    def values(self) -> list[tuple]:
+        """:meth:`Detections.segment_values`: the same tuples, field for field."""
+        return list(zip(range(len(self.pred)), self.first.tolist(), self.last.tolist(),
+                        self.leg_world[:, 0].tolist(), self.leg_world[:, 1].tolist(),
+                        self.n_points.tolist(), self.width.tolist(), self.gap.tolist(),
+                        self.avg.tolist(), self.lag.tolist(), self.cand.tolist(), self.pred,
+                        self.dof.tolist(), self.true))
+
+    def legs(self) -> list[tuple[float, float, int, float, int]]:
+        """The segments classified ``mp`` (code 1) / ``sp`` (2) as ``(x, y, code, score,
+        index)``, score = the DOF (1 when not finite): leg centres in the world."""
+        out = []
+        for i, c in enumerate(self.pred):
+            if c == "mp" or c == "sp":
+                d = float(self.dof[i])
+                out.append((float(self.leg_world[i, 0]), float(self.leg_world[i, 1]),
+                            1 if c == "mp" else 2, d if math.isfinite(d) else 1.0, i))
+        return out
 
 
 class _LazySegments:
@@ -185,6 +262,23 @@ class Detections:
         return [(s.index, s.first_beam, s.last_beam, s.leg_centre_world[0], s.leg_centre_world[1],
                  s.n_points, s.width, s.gap, s.average_pnew, s.t_pnew, s.is_candidate, s.pred_class,
                  s.dof, s.true_class) for s in self.segments]
+
+    def segment_columns(self) -> SegmentColumns:
+        """The fields of the segments as arrays (:class:`SegmentColumns`), made from the
+        detector's arrays when the records are not made yet."""
+        v = self.__dict__.get("_segments")
+        if isinstance(v, _Records):
+            return v.columns()
+        segs = self.segments
+        f64 = np.float64
+        return SegmentColumns(
+            np.array([s.first_beam for s in segs], np.int64), np.array([s.last_beam for s in segs], np.int64),
+            np.array([s.n_points for s in segs], np.int64), np.array([s.width for s in segs], f64),
+            np.array([s.gap for s in segs], f64),
+            np.array([s.leg_centre_world for s in segs], f64).reshape(-1, 2),
+            np.array([s.average_pnew for s in segs], f64), np.array([s.t_pnew for s in segs], f64),
+            np.array([s.is_candidate for s in segs], bool), [s.pred_class for s in segs],
+            np.array([s.dof for s in segs], f64), [s.true_class for s in segs])
 
     def legs(self) -> list[Segment]:
         """The segments classified as legs (pred_class ``mp`` or ``sp``)."""

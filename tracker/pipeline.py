@@ -219,7 +219,9 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
-    pool, scan, reply))`` (``scan``: :func:`_scan_arrays` or None) (``pool`` None: the aid pool is made here of the segment values), tracks
+    pool, scan, reply))`` (segment values: :func:`segment_values` tuples, or a
+    :class:`detection.SegmentColumns` made into them here; ``scan``: :func:`_scan_arrays` or
+    None; ``pool`` None: the aid pool is made here of the segment values), tracks
     the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
     ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
     pool``). ``None`` = stop: every frame received before it is written
@@ -241,6 +243,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
             if failed:  # after an error: wait for the stop
                 continue
             index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = msg[1]
+            if not isinstance(segments, list):  # SegmentColumns: the tuples made here
+                segments = segments.values()
             if pool is None:  # packed by the pipeline: the aid pool from the segments
                 pool = _pool_of_values(segments, pipeline_config)
             measurements = _unpack_legs(legs)
@@ -436,9 +440,10 @@ class _Front:
     detections: Any
     measurements: list[Any] | None  # None when packed
     aid_pool: list[Any] | None
-    # ``Pipeline.detect(pack=True)``: the segments as :func:`segment_values` and the legs as
-    # :func:`_pack_legs` (the tracking process makes the aid pool from the segments)
-    values: list[tuple] | None = None
+    # ``Pipeline.detect(pack=True)``: the segments as :class:`detection.SegmentColumns` (the
+    # tracking process makes their segment_values tuples and the aid pool) and the legs as
+    # :func:`_pack_legs`
+    values: Any = None
     packed: list[tuple[float, float, int, float, int | None]] | None = None
 
 
@@ -528,7 +533,7 @@ class Pipeline:
         the tracker and the pool of track-aided leg candidates.
 
         ``pack`` (the QFTR detector, for the tracking process when nothing comes back): the
-        segments only as :func:`segment_values` and the legs as plain tuples, no
+        segments only as :class:`detection.SegmentColumns` and the legs as plain tuples, no
         ``LegMeasurement`` made and no aid pool (the tracking process makes it of the
         segments); the same values."""
         from tracker.oracle import truth_legs
@@ -537,10 +542,12 @@ class Pipeline:
         p = self.config.pipeline
         detections = self.detector.detect(frame, pose)
         if pack and p.detector == "qftr":
-            values = detections.segment_values()  # no Segment records made
-            packed = _legs_of_values(values)
+            # the segments as arrays (no Segment records, no tuples: the tracking process
+            # makes the tuples of segment_values), the legs straight from them
+            columns = detections.segment_columns()
+            packed = columns.legs()
             self._legs.append(np.array([(m[0], m[1]) for m in packed], dtype=np.float64).reshape(-1, 2))
-            return _Front(frame, pose, flags, detections, None, None, values, packed)
+            return _Front(frame, pose, flags, detections, None, None, columns, packed)
         pool: list[Any] = []
         if p.detector == "truth":
             if frame.truth is None:

@@ -80,3 +80,18 @@ def test_detections_pickle_replace_and_compare(hall_detections):
     assert r.segments == d.segments and r.flags == ("x",)
     assert "segments=" in repr(d)
     assert dataclasses.fields(d)[3].name == "segments"
+
+
+def test_segment_columns_pickle_to_the_same_values(hall_detections):
+    from detection.detector import SegmentColumns
+
+    n = 0
+    for d in hall_detections[::4]:
+        cols = _unmade(d).segment_columns()
+        assert isinstance(cols, SegmentColumns) and len(cols) == len(d.segments)
+        back = pickle.loads(pickle.dumps(cols))
+        _same(back.values(), segment_values(d))
+        _same(cols.values(), d.segment_columns().values())  # from the arrays = from the records
+        assert back.legs() == cols.legs()
+        n += len(cols.legs())
+    assert n > 0

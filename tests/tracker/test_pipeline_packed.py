@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from detection.cli import segment_values
 from recordings.simulate import simulate
 from tracker._pipeline_kernels import people_mask, people_mask_numpy
 from tracker.pipeline import Pipeline, _legs_of_values, _pack_legs, _pool_of_values, run_pipeline
@@ -48,13 +49,17 @@ def test_legs_and_aid_pool_from_segment_values_are_the_packed_objects():
         f = pipe.front(frame)
         g = packed.front(frame, pack=True)
         assert g.measurements is None and g.aid_pool is None
-        assert _legs_of_values(g.values) == g.packed == _pack_legs(f.measurements)
-        assert _pool_of_values(g.values, pipe.config.pipeline) == _pack_legs(f.aid_pool)
+        values = g.values.values()  # SegmentColumns: the tuples as the tracking process makes them
+        assert repr(values) == repr(segment_values(f.detections))  # (repr: NaN = NaN)
+        assert [tuple(map(type, v)) for v in values] == [tuple(map(type, v)) for v in segment_values(f.detections)]
+        assert _legs_of_values(values) == g.packed == _pack_legs(f.measurements)
+        assert _pool_of_values(values, pipe.config.pipeline) == _pack_legs(f.aid_pool)
+        assert repr(f.detections.segment_columns().values()) == repr(values)  # from the records
         assert np.array_equal(pipe._legs[-1], packed._legs[-1])
         legs, pool = legs + len(f.measurements), pool + len(f.aid_pool)
         pipe.tracking.step(f.measurements, f.aid_pool, frame.stamp, f.pose[:2])
     assert legs > 20 and pool > 5
-    assert _pool_of_values(g.values, _config(aid_radius=0.0).pipeline) == []
+    assert _pool_of_values(g.values.values(), _config(aid_radius=0.0).pipeline) == []
 
 
 class _Run:
