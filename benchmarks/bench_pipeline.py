@@ -336,15 +336,30 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
     # what the main process does with workers = 2: odometry, detection, people mask, legs and
     # the message to the tracking process (pickled as the pipe does), interleaved: the legs
     # as objects then packed (before) and packed straight from the segment values (now)
+    import pickle
+
+    from detection.cli import segment_values
+    from detection.detector import _Records
+
     pipe, packed = Pipeline(make_config()), Pipeline(make_config())
     front_obj = 0.0
+    seg = {"records, tuples (before)": 0.0, "SegmentColumns (now)": 0.0}
     for f in frames:
         c = time.process_time()
         _main_message(pipe.front(f))
         front_obj += time.process_time() - c
         c = time.process_time()
-        _main_message(packed.front(f, pack=True))
+        g = packed.front(f, pack=True)
+        _main_message(g)
         front += time.process_time() - c
+        raw = g.detections.__dict__.get("_segments")
+        if isinstance(raw, _Records):  # a frame's segments for the tracking process, both ways
+            c = time.process_time()
+            pickle.dumps(segment_values(g.detections), protocol=pickle.HIGHEST_PROTOCOL)
+            seg["records, tuples (before)"] += time.process_time() - c
+            c = time.process_time()
+            pickle.dumps(raw.columns(), protocol=pickle.HIGHEST_PROTOCOL)
+            seg["SegmentColumns (now)"] += time.process_time() - c
     n = len(frames)
     print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
     for k, v in cpu.items():
@@ -357,6 +372,8 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
           f"a separate pass, not interleaved with KISS-ICP)")
     print(f"    {'  before: legs as objects, then packed':38s} {1000 * front_obj / n:7.2f}  "
           f"({front_obj / kiss_cpu:5.2f} x; interleaved with the line above)")
+    for k, v in seg.items():
+        print(f"    {'  segments, pickled: ' + k:38s} {1000 * v / n:7.3f}  (interleaved)")
     for k, v in writers.items():
         print(f"    {'outputs, ' + k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x)")
 
