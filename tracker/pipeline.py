@@ -26,9 +26,12 @@ writing in a second process, fed plain tuples (legs, segment fields) one frame b
 odometry in a third process as well, registering frame t while frame t − 1 is detected, which
 needs ``mask_lag = 2`` (frame t's mask from the legs of frame t − 2). Each is tested byte-equal
 to one process with the same settings. When nothing has to come back from the tracking process
-(no evaluator, no ``on_frame``) the legs go to it as tuples made straight from the segment
-values and it makes the track-aided leg pool itself (``Pipeline.detect(pack=True)``), so the
-busier main process makes no leg objects.
+(no evaluator, no ``on_frame``) the segments go to it as arrays
+(:class:`detection.detector.SegmentColumns`: no ``Segment`` records made, the tuples of the
+segment rows made there), the legs as tuples made straight from them, and it makes the
+track-aided leg pool itself (``Pipeline.detect(pack=True)``), so the busier main process makes
+no leg or segment objects. The odometry process of ``workers = 3`` gets the merged scan with
+the frame (it does not merge again) and builds only the registration.
 """
 
 from __future__ import annotations
@@ -220,8 +223,9 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
     pool, scan, reply))`` (segment values: :func:`segment_values` tuples, or a
-    :class:`detection.SegmentColumns` made into them here; ``scan``: :func:`_scan_arrays` or
-    None; ``pool`` None: the aid pool is made here of the segment values), tracks
+    :class:`detection.detector.SegmentColumns` made into them here; ``scan``:
+    :func:`_scan_arrays` or None; ``pool`` None: the aid pool is made here of the segment
+    values), tracks
     the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
     ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
     pool``). ``None`` = stop: every frame received before it is written
@@ -440,9 +444,9 @@ class _Front:
     detections: Any
     measurements: list[Any] | None  # None when packed
     aid_pool: list[Any] | None
-    # ``Pipeline.detect(pack=True)``: the segments as :class:`detection.SegmentColumns` (the
-    # tracking process makes their segment_values tuples and the aid pool) and the legs as
-    # :func:`_pack_legs`
+    # ``Pipeline.detect(pack=True)``: the segments as :class:`detection.detector.SegmentColumns`
+    # (the tracking process makes their segment_values tuples and the aid pool) and the legs
+    # as :func:`_pack_legs`
     values: Any = None
     packed: list[tuple[float, float, int, float, int | None]] | None = None
 
@@ -533,9 +537,9 @@ class Pipeline:
         the tracker and the pool of track-aided leg candidates.
 
         ``pack`` (the QFTR detector, for the tracking process when nothing comes back): the
-        segments only as :class:`detection.SegmentColumns` and the legs as plain tuples, no
-        ``LegMeasurement`` made and no aid pool (the tracking process makes it of the
-        segments); the same values."""
+        segments only as :class:`detection.detector.SegmentColumns` and the legs as plain
+        tuples, no ``LegMeasurement`` made and no aid pool (the tracking process makes it of
+        the segments); the same values."""
         from tracker.oracle import truth_legs
         from tracker.types import LegMeasurement
 
