@@ -632,6 +632,7 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         f.P = Pk
     out_like, out_hid = np.zeros(n), np.zeros(n)
     i = 0
+    imms: list[tuple[IMMMotion, int]] = []  # (motion, row of its CV mode in Xn / Pn)
     for k, mo in enumerate(motions):
         if isinstance(mo, CVMotion):
             out_like[k], out_hid[k] = like[i], hid[i]
@@ -642,13 +643,51 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         out_like[k] = total
         mu = mu / total if total > 0 else mo.imm.mu
         out_hid[k] = float(mu @ hid[i:i + 2])
-        i += 2
         mo.imm.mu = mu
-        mo.imm._compute_mixing_probabilities()
-        mo.imm._compute_state_estimate()
-        mo.imm.x_post = mo.imm.x.copy()
-        mo.imm.P_post = mo.imm.P.copy()
+        imms.append((mo, i))
+        i += 2
+    if imms:
+        _imm_estimates([m for m, _ in imms], Xn, Pn, np.array([r for _, r in imms]))
     return out_like, out_hid
+
+
+def _imm_estimates(imms: Sequence[IMMMotion], Xn: np.ndarray, Pn: np.ndarray,
+                   rows: np.ndarray) -> None:
+    """filterpy's ``IMMEstimator._compute_mixing_probabilities`` and
+    ``_compute_state_estimate`` (then ``x_post`` / ``P_post``) of many IMMs whose modes' x and
+    P are rows ``rows`` (CV) and ``rows + 1`` (static) of ``Xn`` (K, 4) / ``Pn`` (K, 4, 4):
+    the same operations element by element (``c̄ = μ·M`` by ``np.dot`` per track, ``ω_ij =
+    M_ij μ_i / c̄_j``, ``x = 0 + x_1 μ_1 + x_2 μ_2``, ``P = 0 + Σ μ_r (y_r y_rᵀ + P_r)``),
+    stacked. :func:`_imm_estimates_reference` calls filterpy's."""
+    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
+    M = np.array([m.imm.M for m in imms])
+    cbar = np.array([np.dot(m.imm.mu, m.imm.M) for m in imms])  # as filterpy (np.dot)
+    omega = (M * mu[:, :, None]) / cbar[:, None, :]
+    X = Xn[rows[:, None] + np.arange(2)]  # (T, 2, 4)
+    P = Pn[rows[:, None] + np.arange(2)]  # (T, 2, 4, 4)
+    x = np.zeros((len(imms), 4))
+    for r in range(2):
+        x += X[:, r] * mu[:, r, None]
+    Pc = np.zeros((len(imms), 4, 4))
+    for r in range(2):
+        y = X[:, r] - x
+        Pc += mu[:, r, None, None] * (y[:, :, None] * y[:, None, :] + P[:, r])
+    xc = x[..., None]
+    xc_post, Pc_post = xc.copy(), Pc.copy()
+    for k, m in enumerate(imms):
+        imm = m.imm
+        imm.cbar, imm.omega = cbar[k], omega[k]
+        imm.x, imm.P = xc[k], Pc[k]
+        imm.x_post, imm.P_post = xc_post[k], Pc_post[k]
+
+
+def _imm_estimates_reference(imms: Sequence[IMMMotion]) -> None:
+    """:func:`_imm_estimates` by filterpy's own methods, IMM by IMM."""
+    for m in imms:
+        m.imm._compute_mixing_probabilities()
+        m.imm._compute_state_estimate()
+        m.imm.x_post = m.imm.x.copy()
+        m.imm.P_post = m.imm.P.copy()
 
 
 def blend_velocity_many(motions: Sequence[CVMotion | IMMMotion], v: np.ndarray,

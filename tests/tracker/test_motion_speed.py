@@ -86,3 +86,22 @@ def test_repair_of_a_mixed_stack_changes_only_the_failures():
     np.testing.assert_array_equal(changed, ~ok & finite)
     np.testing.assert_array_equal(fixed[~changed], Ps[~changed])
     assert _spd_reference(fixed[changed]).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_stacked_imm_estimates_equal_filterpys(seed):
+    from tracker.motion import _imm_estimates, _imm_estimates_reference
+
+    rng = np.random.default_rng(seed)
+    batch = _motions(rng, int(rng.integers(1, 7)), "imm")
+    for m in batch:  # other mode probabilities, as after a miss
+        m.imm.mu = rng.dirichlet([1.0, 1.0])
+    ref = copy.deepcopy(batch)
+    Xn = np.array([f.x[:, 0] for m in batch for f in (m.cv, m.static)])
+    Pn = np.array([f.P for m in batch for f in (m.cv, m.static)])
+    _imm_estimates(batch, Xn, Pn, np.arange(0, 2 * len(batch), 2))
+    _imm_estimates_reference(ref)
+    for a, b in zip(batch, ref):
+        for u, v in zip((a.imm.x, a.imm.P, a.imm.x_post, a.imm.P_post, a.imm.cbar, a.imm.omega),
+                        (b.imm.x, b.imm.P, b.imm.x_post, b.imm.P_post, b.imm.cbar, b.imm.omega)):
+            assert u.shape == v.shape and u.tobytes() == v.tobytes()  # bit for bit
