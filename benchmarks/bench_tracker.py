@@ -25,12 +25,17 @@ track on one is neither a match nor a false positive; ``TrackingEvaluator.add_fr
 dont_care=)``). Rows "legs" / "candidates": the tracker with leg-level association
 (``leg_association=True``: each track takes 0, 1 or 2 legs in the joint events) or with
 pre-paired person candidates, whichever is not the default.
-Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s.
+Stone Soup has no moving/static state: its state accuracy uses speed > 0.25 m/s. Stone Soup
+shares qftrack's ``accel_sigma`` unless ``--stonesoup-accel`` says otherwise.
+Office rows: the moving/static state from the votes and the IMM (default), from the IMM
+alone (votes neither reported nor inside the filter), from the IMM with the votes inside it
+(``TrackerConfig.mode_vote_accuracy``) but not reported, without the votes inside the IMM,
+and from the votes alone.
 Per run and summed, the default JPDA tracker's misses and false positives counted per cause
 (:func:`error_budget`).
 
     nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
-        [--baseline 541b41a] [--no-cost]
+        [--stonesoup-accel 1.5] [--baseline 541b41a] [--no-cost]
 """
 
 from __future__ import annotations
@@ -332,8 +337,13 @@ def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
     now = time_steps(inputs, repeats)
     before = {}
     if baseline:
-        old = {k: dict(v, steps=[(m, st, se, None) for m, st, se, _ in v["steps"]])
-               for k, v in inputs.items()}  # an older tracker has no tracker.visibility
+        root = Path(__file__).resolve().parent.parent
+        has_scan = subprocess.run(["git", "-C", str(root), "cat-file", "-e",
+                                   f"{baseline}:tracker/visibility.py"],
+                                  capture_output=True).returncode == 0
+        old = inputs if has_scan else \
+            {k: dict(v, steps=[(m, st, se, None) for m, st, se, _ in v["steps"]])
+             for k, v in inputs.items()}  # an older tracker has no tracker.visibility
         with tempfile.NamedTemporaryFile(suffix=".pkl", delete=False) as fh:
             pickle.dump(old, fh)
         try:
@@ -343,7 +353,7 @@ def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
     print(f"tracking cost, CPU ms per MultiTargetTracker.step (best of {repeats}):")
     for name, (ms, tracks) in now.items():
         line = f"  {name:<44} now {ms:6.2f} ms  ({tracks:.1f} tracks/frame)"
-        base = before.get(name.removesuffix(", no scan"))
+        base = before.get(name) or before.get(name.removesuffix(", no scan"))
         if base is not None:
             line += f"  | {baseline}: {base[0]:6.2f} ms  -> {base[0] / ms:4.1f}x faster"
         print(line)
@@ -356,6 +366,10 @@ def main() -> int:
     ap.add_argument("--stonesoup-frames", type=int, default=100,
                     help="frames of each run given to Stone Soup and to qftrack side by side")
     ap.add_argument("--no-stonesoup", action="store_true")
+    ap.add_argument("--stonesoup-accel", type=float, default=None, metavar="SIGMA",
+                    help="Stone Soup's white-noise acceleration (m/s^2; default: qftrack's "
+                         "accel_sigma, e.g. 1.5 = qftrack's default before the votes entered "
+                         "the IMM)")
     ap.add_argument("--office-seeds", type=int, nargs="*", default=[1],
                     help="office runs (people standing still): moving/static state accuracy "
                          "with the QFTR votes fused and from the IMM alone")
@@ -403,7 +417,9 @@ def main() -> int:
             cands = [person_candidates(m, cfg.pairing_distance, cfg.pair_sigma, cfg.lone_sigma)
                      for m in legs[:n]]
             out_q, fps_q = run_qftrack(frames[:n], legs[:n], cfg, _head(sensors, n))
-            out_s, fps_s = run_stonesoup(frames[:n], cands, cfg)
+            cfg_s = cfg if args.stonesoup_accel is None else \
+                dataclasses.replace(cfg, accel_sigma=args.stonesoup_accel)
+            out_s, fps_s = run_stonesoup(frames[:n], cands, cfg_s)
             rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n], frames[:n]), fps_q)
             c_cand = TrackerConfig(leg_association=not cfg.leg_association)
             out_c, fps_c = run_qftrack(frames[:n], legs[:n], c_cand, _head(sensors, n))
@@ -444,7 +460,10 @@ def main() -> int:
         print(f"office seed {seed}: {len(frames)} frames, "
               f"{len({p.id for t in truth for p in t})} persons")
         for name, c in (("qftrack jpda, votes + IMM", cfg),
-                        ("qftrack jpda, IMM only", TrackerConfig(vote_weight=0.0)),
+                        ("qftrack jpda, IMM only", TrackerConfig(vote_weight=0.0,
+                                                                 mode_vote_accuracy=0.5)),
+                        ("qftrack jpda, votes in IMM only", TrackerConfig(vote_weight=0.0)),
+                        ("qftrack jpda, votes not in IMM", TrackerConfig(mode_vote_accuracy=0.5)),
                         ("qftrack jpda, votes only", TrackerConfig(imm_weight=0.0))):
             out, fps = run_qftrack(frames, legs, c, sensors)
             print(fmt(name, evaluate(out, truth), fps))

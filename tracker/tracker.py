@@ -442,8 +442,10 @@ class MultiTargetTracker:
             hit_all = 1.0 - b0 >= c.hit_probability
             self._group_velocity(hit_all)
             best = np.full(T, -1)
-            for t in np.flatnonzero(counts):
-                best[t] = starts[t] + int(np.argmax(beta[starts[t]:starts[t + 1]]))
+            if opt.size:  # each track's likeliest option (the first of equals, as argmax)
+                order = np.lexsort((-beta, opt.track))
+                has = counts > 0
+                best[has] = order[starts[:-1][has]]
             for t, track in enumerate(self._tracks):
                 track.stamp = stamp
                 track.flags = []
