@@ -2,6 +2,7 @@
 
     nice python benchmarks/sweep_odometry.py [--settings "sv03:source_voxel=0.03;sv10:source_voxel=0.1"]
         [--logs mit-csail,intel,fr079] [--sim-seeds 0,1] [--skip-sim] [--skip-real] [--repeat 1]
+        [--pipeline-seeds 7,8] [--pipeline-duration 60]
 
 Each setting is ``label:field=value,field=value`` (fields of :class:`odometry.OdometryConfig`;
 an empty list of fields is the default config), settings separated by ``;``. For every
@@ -15,6 +16,11 @@ setting, printed side by side:
 - the cost: process CPU ms per scan of the setting and of plain KISS-ICP on the same frames,
   interleaved setting by setting (each setting's pass is followed by a plain pass, the
   fastest of ``--repeat`` passes counts), and the ratio (target ≤ 1.3 on fr079).
+
+- with ``--pipeline-seeds``: the pipeline's MOTA (``kiss`` odometry, default rules, JPDA;
+  :func:`bench_pipeline.pipeline_once` on simulated ``hall`` runs, as ``bench_pipeline.py
+  --skip speed,memory`` does) for every setting in the same process, so that the settings
+  share the code of the other stages (which other engineers change at the same time).
 
 A final table lists setting → each figure, with the verdict of every issue-3 bar (intel's
 local rotation must also stay below the published plain KISS-ICP's 0.94°).
@@ -74,6 +80,8 @@ def main() -> int:
     ap.add_argument("--skip-sim", action="store_true")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--pipeline-seeds", default="", help="hall seeds of the pipeline MOTA runs (none: skipped)")
+    ap.add_argument("--pipeline-duration", type=float, default=60.0)
     a = ap.parse_args()
     settings = parse_settings(a.settings)
     repeat = max(1, a.repeat)
@@ -140,10 +148,28 @@ def main() -> int:
                       f"{every.trans_mean_m:.3f} m {every.rot_mean_deg:.2f}° | CPU ms/scan {ms:.3f} "
                       f"plain {pms:.3f} ratio {ms / pms:.2f} | beats wheel, plain, table "
                       f"{'YES' if beats else 'NO'} | {flags}", flush=True)
+    seeds = [int(x) for x in a.pipeline_seeds.split(",") if x]
+    if seeds:
+        import tempfile
+
+        from bench_pipeline import make_config, pipeline_once, simulated
+
+        print("== pipeline MOTA: hall, kiss / qftr / jpda ==", flush=True)
+        with tempfile.TemporaryDirectory(prefix="sweep_odometry_") as tmp:
+            for seed in seeds:
+                frames, info, path = simulated(seed, a.pipeline_duration)
+                for label, cfg in settings:
+                    pc = make_config("kiss", "qftr", "jpda")
+                    pc.sections["odometry"] = cfg
+                    summary, _ = pipeline_once(frames, info, path, pc, Path(tmp), "quality")
+                    m = summary.metrics
+                    table[label].setdefault("MOTA", []).append(float(m["mota"]))
+                    print(f"  seed {seed} {label:8s} MOTA {m['mota']:.3f} IDF1 {m['idf1']:.3f} leg precision "
+                          f"{m['precision']:.3f} recall {m['recall']:.3f}", flush=True)
     print("== summary ==")
     for label, _ in settings:
         row = table[label]
-        for k in ("hall ms", "hall plain ms"):
+        for k in ("hall ms", "hall plain ms", "MOTA"):
             if k in row:
                 row[k] = float(np.mean(row[k]))
         if "hall ms" in row:

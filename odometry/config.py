@@ -88,9 +88,15 @@ class OdometryConfig:
     map_remove_distance : float
         KISS-ICP's map update drops the voxels farther than ``max_range`` from the robot by
         walking the whole map, every frame (0.3 ms a frame on fr079's 66 000 map points, more
-        than adding the scan). Here the walk runs only once the robot has moved this far (m)
-        since the last one, so every map point farther than ``max_range + map_remove_distance``
-        is gone (0 = every frame, as KISS-ICP). The points added are the same.
+        than adding the scan; on intel 0.7 ms). Here the walk runs only once the robot has
+        moved this far (m) since the last one, so every map point farther than
+        ``max_range + map_remove_distance`` is gone (0 = every frame, as KISS-ICP). The
+        points added are the same; a map inside ``max_range`` (the simulated hall) gives the
+        same poses. On the real logs the far points kept a little longer change the
+        trajectories slightly (``benchmarks/sweep_odometry.py``, local relations, 1.0 against
+        0): mit-csail 0.0301 m / 0.473° (0.0308 / 0.471), intel 0.0289 / 0.890°
+        (0.0293 / 0.913), fr079 0.0371 / 0.690° (0.0369 / 0.644); all relations mit-csail
+        0.164 m (0.108), fr079 0.081 m (0.125). Every bar of issue 3 holds.
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
     map_prune_hits : int
@@ -136,7 +142,7 @@ class OdometryConfig:
     velocity_min_dt: float = 0.05
     velocity_ema: float = 0.05
     normal_radius: float = 0.3
-    map_remove_distance: float = 0.0
+    map_remove_distance: float = 1.0
     map_prune_interval: int = 0
     map_prune_margin: float = 0.3
     map_prune_hits: int = 3
