@@ -357,6 +357,29 @@ def bench_cost(seed: int, repeats: int, baseline: str | None) -> None:
         if base is not None:
             line += f"  | {baseline}: {base[0]:6.2f} ms  -> {base[0] / ms:4.1f}x faster"
         print(line)
+    votes_cost(inputs, repeats)
+
+
+def votes_cost(inputs: dict[str, dict], repeats: int) -> None:
+    """The cost of the votes inside the IMM, with the scans: the same code with
+    ``mode_vote_accuracy`` 0.5 (off) and as configured, alternated pass by pass in this process
+    (best CPU ms per step of each), so that the load and any concurrent edit of the shared
+    modules hit both alike."""
+    print(f"  the votes inside the IMM, alternated in one process (best of {repeats}):")
+    for name, item in inputs.items():
+        cfg = TrackerConfig(**{k: v for k, v in item["config"].items()
+                               if k in TrackerConfig.__dataclass_fields__})
+        variants = {"off": dataclasses.replace(cfg, mode_vote_accuracy=0.5), "on": cfg}
+        best = dict.fromkeys(variants, float("inf"))
+        for _ in range(repeats):
+            for key, c in variants.items():
+                tracker = MultiTargetTracker(c)
+                t0 = time.process_time()
+                for m, stamp, sensor, scan in item["steps"]:
+                    tracker.step(m, stamp, sensor=sensor, scan=scan)
+                best[key] = min(best[key], (time.process_time() - t0) / len(item["steps"]) * 1000)
+        print(f"    {name:<42} off {best['off']:6.2f} ms  on ({cfg.mode_vote_accuracy}) "
+              f"{best['on']:6.2f} ms  ratio {best['on'] / best['off']:.3f}")
 
 
 def main() -> int:
