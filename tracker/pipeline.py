@@ -148,6 +148,20 @@ class TrackingStage:
         dt = max(0.0, stamp - self._stamp)
         txy = np.array([(t.x + t.vx * dt, t.y + t.vy * dt) for t in confirmed])
         r2 = self.pipeline.aid_radius ** 2
+        # every pool leg against every track at once (the same differences, squares and sums
+        # as leg by leg: _aided_legs_reference)
+        pxy = np.array([(m.x, m.y) for m in pool], dtype=np.float64).reshape(-1, 2)
+        near = ((pxy[:, None, :] - txy[None, :, :]) ** 2).sum(axis=2).min(axis=1) <= r2
+        return [m for m, ok in zip(pool, near.tolist()) if ok]
+
+    def _aided_legs_reference(self, pool: list[Any], stamp: float) -> list[Any]:
+        """:meth:`aided_legs` leg by leg (the previous code; the tests' oracle)."""
+        confirmed = [t for t in self._tracks if t.confirmed and t.moving]
+        if not confirmed or self._stamp is None:
+            return []
+        dt = max(0.0, stamp - self._stamp)
+        txy = np.array([(t.x + t.vx * dt, t.y + t.vy * dt) for t in confirmed])
+        r2 = self.pipeline.aid_radius ** 2
         return [m for m in pool if float(((txy - (m.x, m.y)) ** 2).sum(axis=1).min()) <= r2]
 
     def reset(self) -> None:

@@ -46,3 +46,30 @@ def test_the_odometry_process_keeps_the_merged_scan_it_is_sent():
     for name in ("bearing", "ranges", "xy", "valid"):
         np.testing.assert_array_equal(getattr(back.merged(), name), getattr(m, name))
     assert not back.merged().xy.flags.writeable
+
+
+def test_aided_legs_at_once_equal_leg_by_leg():
+    import numpy as np
+
+    from tracker.config import TrackerConfig
+    from tracker.pipeline import TrackingStage
+    from tracker.types import LegMeasurement
+
+    from .test_pipeline_stages import _track
+
+    cfg = _config()
+    stage = TrackingStage(TrackerConfig(), cfg.pipeline)
+    rng = np.random.default_rng(5)
+    chosen = 0
+    for k in range(30):
+        stage._tracks = [_track(*rng.uniform(-3, 3, 2), *rng.uniform(-1, 1, 2),
+                                confirmed=bool(rng.random() < 0.8), moving=bool(rng.random() < 0.7))
+                         for _ in range(int(rng.integers(0, 5)))]
+        stage._stamp = 10.0
+        pool = [LegMeasurement(float(x), float(y), None, 0.5) for x, y in rng.uniform(-3.5, 3.5, (12, 2))]
+        a = stage.aided_legs(pool, 10.0 + 0.1 * (k % 3))
+        b = stage._aided_legs_reference(pool, 10.0 + 0.1 * (k % 3))
+        assert [id(m) for m in a] == [id(m) for m in b]
+        chosen += len(a)
+    assert chosen > 0
+    assert stage.aided_legs([], 10.1) == []
