@@ -47,8 +47,9 @@ class TrackerConfig:
     Motion
         ``motion_model``: ``'imm'`` (constant velocity + near-constant position) or
         ``'cv'``; ``accel_sigma``: white-noise acceleration (m/s²) of the CV model
-        (``Q_discrete_white_noise``; 2.0 since the votes enter the IMM: 1.5 / 1.75 / 2.25 /
-        2.5 gave hall MOTA 0.898 / 0.895 / 0.899 / 0.894 against 0.903 with them); ``static_sigma``: position random walk (m/√s) of
+        (``Q_discrete_white_noise``; 2.0 since the votes enter the IMM: with vote accuracy
+        0.75, 1.5 / 1.75 / 2.25 / 2.5 gave hall MOTA 0.898 / 0.895 / 0.899 / 0.894 against
+        0.903 at 2.0; without the votes 2.0 gives 0.889); ``static_sigma``: position random walk (m/√s) of
         the static model; ``mode_switch_rate``: IMM mode switches per second;
         ``initial_speed_sigma``: velocity standard deviation (m/s) of a new track.
         ``group_radius`` (m) / ``group_velocity_blend``: with leg association, a missed
