@@ -2,15 +2,21 @@
 
     nice python benchmarks/bench_learning.py [--out DIR] [--workers 2] [--runs 10]
         [--folds 5] [--iterations 100] [--population 200] [--datasets office,hall,legs]
-        [--learn-min-psi] [--full-lags] [--paper-taw] [--w0 N] [--separability]
+        [--learn-min-psi] [--no-full-lags] [--paper-taw] [--w0 auto|N]
+        [--w0-candidates 0,1,3] [--seed-fs eq18|triangle] [--separability]
 
 ``--learn-min-psi`` learns the inference threshold on each training fold (DESIGN §6
-Decision); ``--full-lags`` builds the example sets from frames where every lag exists
-(DESIGN §6 Decision; the datasets get a ``_fl`` suffix); ``--paper-taw`` also runs TAW with
-the paper's inference (threshold 0) on the same folds and seeds, for a side-by-side figure.
-``--w0 N`` builds the examples' summary values (Eq. 16–18) and the seed rules' window at
-``w0 = N`` instead of DESIGN §6's 3 (suffix ``_w0N``; the patterns are the same, so the set
-is the default one with its summary values recomputed). ``--separability`` prints, for every
+Decision); the example sets hold complete temporal patterns only (every lag λ = 1..Λ, the
+lead's decision and ``qftrack examples``' default; ``--no-full-lags`` builds the earlier sets
+instead, without the ``_fl`` suffix); ``--paper-taw`` also runs TAW with the paper's
+inference (threshold 0) on the same folds and seeds, for a side-by-side figure. ``--w0``
+is the window of the examples' summary values (Eq. 16–18) and the seed rules (the patterns
+are the same, so each set is the w0 = 3 one with its summary values recomputed; suffix
+``_w0N``). ``--w0 auto`` (the default) chooses it per test fold from ``--w0-candidates`` by
+an inner cross-validation on that fold's training folds only (:func:`choose_w0`); the
+protocol then runs at every chosen w0 and each test fold takes the records of its own
+choice (nested cross-validation: the test fold never chooses). ``--seed-fs`` overrides the
+F_s seeding (default ``LearningConfig``'s ``eq18``). ``--separability`` prints, for every
 dataset with static legs, how well each window of the pattern tells ``sp`` legs from the
 leg-sized ``so`` negatives on the training folds of fold 0 (ROC AUC of the largest P_new at
 the largest lag, and of average_pnew at that window) and a k-nearest-neighbour reference
@@ -219,20 +225,28 @@ def _inner_task(w: int, fold: int, inner: int, run: int, cfg: LearningConfig) ->
 
 
 def choose_w0(name: str, paths: dict[int, Path], k: int, cfg: LearningConfig, workers: int,
-              runs: int = 1) -> dict[int, int]:
+              runs: int = 1, cache: Path | None = None) -> dict[int, int]:
     """The summary window w0 for each test fold, chosen on that fold's training folds only.
 
     For test fold f, every candidate w0 learns TAW on the training folds but one (g ≠ f)
     and is scored on g (%correct, Eq. 27); the candidate with the best mean over the k − 1
     inner folds wins (ties: the first candidate). The test fold is never seen.
     """
+    import json
     from concurrent.futures import ProcessPoolExecutor
 
-    jobs = [(w, f, g, r) for w in paths for f in range(k) for g in range(k) if g != f
-            for r in range(runs)]
-    with ProcessPoolExecutor(max(workers, 1), initializer=_inner_init,
-                             initargs=({w: str(p) for w, p in paths.items()}, k)) as pool:
-        res = list(pool.map(_inner_task, *zip(*jobs), [cfg] * len(jobs)))
+    key = {"paths": {str(w): str(p) for w, p in paths.items()}, "k": k, "runs": runs,
+           "config": cfg.to_dict()}
+    if cache is not None and cache.exists() and json.loads(cache.read_text())["key"] == key:
+        res = [tuple(r) for r in json.loads(cache.read_text())["results"]]  # same inputs: reuse
+    else:
+        jobs = [(w, f, g, r) for w in paths for f in range(k) for g in range(k) if g != f
+                for r in range(runs)]
+        with ProcessPoolExecutor(max(workers, 1), initializer=_inner_init,
+                                 initargs=({w: str(p) for w, p in paths.items()}, k)) as pool:
+            res = list(pool.map(_inner_task, *zip(*jobs), [cfg] * len(jobs)))
+        if cache is not None:
+            cache.write_text(json.dumps({"key": key, "results": res}))
     score = {(w, f): float(np.mean([c for w2, f2, _, c in res if (w2, f2) == (w, f)]))
              for w in paths for f in range(k)}
     choice = {}
@@ -309,7 +323,9 @@ def main() -> int:
     for n, pw in paths.items():
         t0 = time.perf_counter()
         if auto:
-            choice = choose_w0(n, pw, args.folds, cfg, args.workers, args.inner_runs)
+            ctag = fl + neg + ("_lt" if args.learn_min_psi else "")
+            choice = choose_w0(n, pw, args.folds, cfg, args.workers, args.inner_runs,
+                               out / f"w0_choice_{n}{ctag}.json")
         else:
             choice = {f: cands[0] for f in range(args.folds)}
         print(f"[{n}] w0 per test fold: {choice}"
