@@ -45,8 +45,8 @@ import numpy as np
 
 __all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged", "ENGINES",
            "feature_sums", "grid_update", "HAVE_NUMBA", "pad_patterns", "patch_max", "PatchCache",
-           "pnew_patterns", "pnew_summary", "resolve_engine", "saturated", "scan_front",
-           "segment"]
+           "majority_classes", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+           "scan_front", "segment"]
 
 try:
     import numba
@@ -903,6 +903,53 @@ def patch_max(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, windows: i
     _patch_max_py(ring.reshape(-1), np.int64(N * N), np.int64(N), np.asarray(slots, np.int64),
                   np.asarray(cells, np.int64), np.int64(windows), out)
     return out
+
+
+@_jit
+def _majority_py(beam_class, beams, offsets, out):  # pragma: no cover - compiled
+    for m in range(offsets.shape[0] - 1):
+        n0 = n1 = n2 = 0
+        for k in range(offsets[m], offsets[m + 1]):
+            c = beam_class[beams[k]]
+            if c == -1:  # NO_RETURN
+                continue
+            if c == 0:
+                n0 += 1
+            elif c == 1:
+                n1 += 1
+            elif c == 2:
+                n2 += 1
+            else:
+                return 1
+        if n0 + n1 + n2 == 0:
+            out[m] = -1
+        else:  # ties: mp, then sp, then so (the first maximum in that order)
+            best, most = 1, n1
+            if n2 > most:
+                best, most = 2, n2
+            if n0 > most:
+                best = 0
+            out[m] = best
+    return 0
+
+
+_MAJORITY_NAMES = {-1: None, 0: "so", 1: "mp", 2: "sp"}  # CLASS_CODES, NO_RETURN -> None
+
+
+def majority_classes(beam_class: np.ndarray, beams: np.ndarray,
+                     offsets: np.ndarray) -> list[str | None] | None:
+    """The majority true class of every segment's beams (``detection.truth._majority``: the
+    same names; None where no beam is labelled), or None when a code is outside
+    ``CLASS_CODES`` / ``NO_RETURN`` or the codes are not integers (the caller then lets
+    ``_majority`` name the error)."""
+    bc = np.asarray(beam_class)
+    if bc.dtype.kind not in "iu":
+        return None
+    out = np.empty(max(offsets.shape[0] - 1, 0), np.int64)
+    if _majority_py(np.ascontiguousarray(bc), beams, offsets, out):
+        return None
+    names = _MAJORITY_NAMES
+    return [names[c] for c in out.tolist()]
 
 
 def segment(ranges: np.ndarray, valid: np.ndarray, wraps: bool, jump_threshold: float):

@@ -64,6 +64,31 @@ def pose_source(mode: str, source: str | None = None) -> Callable[[Any], tuple[f
     return registered
 
 
+_RULES_CACHE: dict[str, tuple[tuple[int, int, int], Any]] = {}  # path -> (stat key, RuleBase)
+
+
+def _cached_rules(path: Path, load: Callable[[Path], Any]) -> Any:
+    """``load(path)`` (the parsed rule base), parsed once per file version: cached by the
+    resolved path, its size, mtime and inode (a rewritten file is parsed again); each call
+    gets its own deep copy (≈ 5 ms a parse against ≈ 0.1 ms a copy; a Pipeline loads its
+    rule file every time it is made)."""
+    import copy
+
+    try:
+        st = path.stat()
+    except OSError:
+        return load(path)  # load_rules names the missing / unreadable file
+    key = (st.st_mtime_ns, st.st_size, st.st_ino)
+    name = str(path.resolve())
+    hit = _RULES_CACHE.get(name)
+    if hit is None or hit[0] != key:
+        base = load(path)
+        if len(_RULES_CACHE) >= 16:
+            _RULES_CACHE.clear()
+        _RULES_CACHE[name] = hit = (key, base)
+    return copy.deepcopy(hit[1])
+
+
 def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
     """(classifier or None, rule file used or None). ``rules`` None = the shipped default;
     ``"none"`` = no classifier. The rule base must be made for the config's lags and windows."""
@@ -74,7 +99,7 @@ def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
     if rules is not None and rules.lower() == "none":
         return None, None
     path = Path(rules) if rules is not None else default_rules_path()
-    base = load_rules(path)
+    base = _cached_rules(path, load_rules)
     for name in ("lags", "windows"):
         have, want = getattr(base, name, None), getattr(config, name)
         if have is not None and int(have) != int(want):

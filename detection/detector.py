@@ -433,7 +433,13 @@ class PeopleDetector:
             pred = [CLASS_NAMES.get(int(k)) for k in codes]
         lap("classify")
         # 7. the records
-        true = segment_true_classes(frame, scan, segs, feats.leg_centre)
+        true = None
+        if self.engine == "numba" and scan.beam_class is not None:
+            # the beam-truth majority in one compiled pass (the same names; bad codes: the
+            # numpy vote below names them)
+            true = _kernels.majority_classes(scan.beam_class, segs.beams, segs.offsets)
+        if true is None:
+            true = segment_true_classes(frame, scan, segs, feats.leg_centre)
         segments = _Records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
         lap("records")
         return Detections(frame.index, frame.stamp, pose, segments, batch, cand_idx, segs, tuple(flags))

@@ -84,3 +84,51 @@ def test_bad_input(office_run, tmp_path, capsys):
     assert main(["detect", str(office_run), "--out", str(tmp_path / "y"), "--config", str(cfg),
                  "--no-progress"]) == 2
     assert "field 'cell_size'" in capsys.readouterr().err
+
+
+def test_load_classifier_parses_a_rule_file_once_per_version(tmp_path, monkeypatch):
+    import os
+    import shutil
+    from pathlib import Path
+
+    import numpy as np
+
+    import detection.cli as dcli
+    from detection.errors import RuleFileError
+    from detection.config import DetectionConfig
+    from detection.rules import default_rules_path, load_rules
+
+    calls = []
+
+    def counting(path):
+        calls.append(path)
+        return load_rules(path)
+
+    monkeypatch.setattr("detection.rules.load_rules", counting)
+    dcli._RULES_CACHE.clear()
+    here = Path(__file__).resolve().parents[2] / "detection" / "data"
+    path = tmp_path / "rules.json"
+    shutil.copy(default_rules_path(), path)
+    cfg = DetectionConfig()
+    a, used = dcli.load_classifier(str(path), cfg)
+    b, _ = dcli.load_classifier(str(path), cfg)
+    assert used == str(path) and len(calls) == 1
+    # equal rules, but each call has its own copy
+    assert a.rule_arrays is not b.rule_arrays
+    np.testing.assert_array_equal(a.rule_arrays.gap, b.rule_arrays.gap)
+    b.rule_arrays.gap[...] = -1.0
+    c, _ = dcli.load_classifier(str(path), cfg)
+    np.testing.assert_array_equal(c.rule_arrays.gap, a.rule_arrays.gap)
+    assert len(calls) == 1
+    # a rewritten file (other rules, other mtime) is parsed again
+    shutil.copy(here / "handmade_rules.json", path)
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    d, _ = dcli.load_classifier(str(path), cfg)
+    assert len(calls) == 2
+    want = load_rules(here / "handmade_rules.json").rules
+    np.testing.assert_array_equal(d.rule_arrays.gap, want.gap)
+    assert d.rule_arrays.gap.shape != a.rule_arrays.gap.shape or not np.array_equal(d.rule_arrays.gap, a.rule_arrays.gap)
+    path.unlink()
+    with pytest.raises(RuleFileError, match="rules.json: no such rule file"):
+        dcli.load_classifier(str(path), cfg)

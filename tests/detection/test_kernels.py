@@ -274,3 +274,36 @@ def test_new_ring_slots_copy_only_the_logged_cells(monkeypatch):
         assert np.array_equal(a.ring, b.ring), k
     assert 10 <= len(calls) <= 19  # partial copies, and full ones after the push and the shifts
     assert all(n >= 0 for n in calls) and sum(calls) > 0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_majority_classes_equal_the_numpy_vote(seed):
+    from detection._kernels import majority_classes
+    from detection.segmentation import Segments
+    from detection.truth import _majority
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 300))
+    # few classes per segment: ties between mp, sp and so are frequent
+    beam_class = rng.choice(np.array([-1, 0, 1, 2], np.int8), n, p=[0.3, 0.3, 0.2, 0.2])
+    cuts = np.sort(rng.choice(np.arange(1, n), size=min(n - 1, int(rng.integers(0, 60))), replace=False))
+    offsets = np.concatenate(([0], cuts, [n])).astype(np.int64)
+    beams = rng.permutation(n).astype(np.int64)
+    n_points = np.diff(offsets)
+    segs = Segments(beams[offsets[:-1]], beams[offsets[1:] - 1], n_points, beams, offsets, n)
+    want = _majority(beam_class, segs)
+    assert majority_classes(beam_class, beams, offsets) == want
+    assert majority_classes(beam_class.astype(np.int64), beams, offsets) == want
+    assert set(want) <= {None, "so", "mp", "sp"}
+    bad = beam_class.copy()
+    bad[beams[0]] = 3
+    assert majority_classes(bad, beams, offsets) is None
+    with pytest.raises(DetectionError, match="beam_class"):
+        _majority(bad, segs)
+    assert majority_classes(beam_class.astype(np.float64), beams, offsets) is None
+
+
+def test_majority_classes_of_no_segment():
+    from detection._kernels import majority_classes
+
+    assert majority_classes(np.zeros(5, np.int8), np.zeros(0, np.int64), np.zeros(1, np.int64)) == []
