@@ -148,9 +148,12 @@ def segment_text(frame_index: int, stamp: float, values: list[tuple]) -> str:
     :func:`segment_rows`, with one format per row instead of a list of fields (the pipeline
     writes ≈ 100 rows a frame)."""
     head = f"{frame_index},{stamp:.6f},"
+    # _g inlined (a function call per field costs ≈ 10 % of the whole)
     return "".join(
-        f"{head}{i},{first},{last},{x:.4f},{y:.4f},{n},{width:.4f},{gap:.4f},{_g(avg)},"
-        f"{'' if t != t else int(t)},{'1' if cand else '0'},{pred or ''},{_g(dof)},{true or ''}\r\n"
+        f"{head}{i},{first},{last},{x:.4f},{y:.4f},{n},{width:.4f},{gap:.4f},"
+        f"{'' if avg is None or avg != avg else format(avg, '.6g')},"
+        f"{'' if t != t else int(t)},{'1' if cand else '0'},{pred or ''},"
+        f"{'' if dof is None or dof != dof else format(dof, '.6g')},{true or ''}\r\n"
         for i, first, last, x, y, n, width, gap, avg, t, cand, pred, dof, true in values)
 
 
