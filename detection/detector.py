@@ -430,7 +430,8 @@ class PeopleDetector:
             if codes.shape[0] != len(cand_idx) or dof.shape[0] != len(cand_idx):
                 raise DetectionError(f"classifier returned {codes.shape[0]} classes / "
                                      f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
-            pred = [CLASS_NAMES.get(int(k)) for k in codes]
+            pred = ([CLASS_NAMES.get(k) for k in codes.tolist()] if codes.dtype.kind in "iu"
+                    else [CLASS_NAMES.get(int(k)) for k in codes])  # ints: one tolist
         lap("classify")
         # 7. the records
         true = None
