@@ -6,7 +6,8 @@ interleaved frame by frame in one process (CPU time, ``time.process_time``).
 temporary module) run beside the current ones on the same frames (hall, ``--seed``,
 ``--duration`` s, 720 beams, KISS-ICP poses of one shared registration):
 
-1. ``PeopleDetector.detect`` per frame, old and new, and its stages (``stage_times``);
+1. ``PeopleDetector.detect`` per frame, old and new, and its stages (``stage_times``); the
+   segments of the message to the tracking process (``segment_columns()`` pickled);
 2. the tracking process's text: ``segment_text`` of a frame's segment values, old and new;
 3. ``load_classifier`` of the shipped rule file (a ``Pipeline`` is made with it), old and new.
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -50,6 +52,8 @@ def main() -> None:
     ap.add_argument("--old", default="HEAD~1")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--no-truth", action="store_true",
+                    help="frames without ground truth (as the end-to-end rows: no true classes)")
     ap.add_argument("--repeats", type=int, default=3, help="passes over the frames (text, rules)")
     args = ap.parse_args()
 
@@ -61,6 +65,9 @@ def main() -> None:
     old_det = old_module(args.old, "detection/detector.py", "_old_detector")
     old_cli = old_module(args.old, "detection/cli.py", "_old_detection_cli")
     frames, info, path = simulated(args.seed, args.duration)
+    if args.no_truth:
+        import dataclasses
+        frames = [dataclasses.replace(f, truth=None) for f in frames]
     pipe = Pipeline(make_config())
     cfg, clf = pipe.detector.config, pipe.detector.classifier
     warm = Pipeline(make_config())
@@ -71,6 +78,7 @@ def main() -> None:
     for d in dets.values():
         d.stage_times = {}
     cpu = {"old": 0.0, "new": 0.0}
+    msg = {"old": 0.0, "new": 0.0}
     values = []
     for k, f in enumerate(frames):
         pose, _ = pipe.register(f)
@@ -80,6 +88,9 @@ def main() -> None:
             c = time.process_time()
             det = dets[name].detect(f, pose)
             cpu[name] += time.process_time() - c
+            c = time.process_time()  # the message's segments: SegmentColumns, pickled
+            pickle.dumps(det.segment_columns(), protocol=pickle.HIGHEST_PROTOCOL)
+            msg[name] += time.process_time() - c
             got[name] = det.segment_values()
         if got["old"] != got["new"]:
             # NaN != NaN inside tuples compares by identity: compare the text
@@ -95,6 +106,8 @@ def main() -> None:
     for stage in dets["new"].stage_times:
         o, w = dets["old"].stage_times.get(stage, 0.0), dets["new"].stage_times[stage]
         print(f"    {stage:22s}   old {1000 * o / n:7.3f}   new {1000 * w / n:7.3f}")
+    print(f"  segment_columns + pickle   old {1000 * msg['old'] / n:7.3f}   new {1000 * msg['new'] / n:7.3f}"
+          f"   (the segments of the message to the tracking process)")
     text = {"old": 0.0, "new": 0.0}
     for rep in range(args.repeats):
         for j, (i, stamp, v) in enumerate(values):
