@@ -15,6 +15,8 @@ import ctypes
 import time
 import tracemalloc
 
+import numpy as np
+
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -25,6 +27,35 @@ class _Mallinfo2(ctypes.Structure):
 
 _libc = ctypes.CDLL("libc.so.6")
 _libc.mallinfo2.restype = _Mallinfo2
+
+
+def smaps_mb() -> dict[str, float]:
+    """This process's RSS split by mapping kind (MB), from /proc/self/smaps: ``heap`` (the main
+    arena's brk heap), ``anon`` (anonymous mappings: other glibc arenas, large mmapped blocks,
+    numpy's big buffers, LLVM's code), ``file`` (libraries and other files), ``stack``."""
+    out = {"heap": 0.0, "anon": 0.0, "file": 0.0, "stack": 0.0}
+    kind = "anon"
+    with open("/proc/self/smaps") as f:
+        for line in f:
+            head = line.split(None, 6)
+            if len(head) >= 5 and "-" in head[0] and ":" not in head[0]:
+                name = head[5].strip() if len(head) > 5 else ""
+                kind = ("heap" if name == "[heap]" else "stack" if name.startswith("[stack")
+                        else "file" if name.startswith("/") else "anon")
+            elif line.startswith("Rss:"):
+                out[kind] += int(line.split()[1]) / 1024.0
+    return out
+
+
+def kiss_voxels(odo) -> tuple[int, int]:
+    """(points, voxels) of KISS-ICP's local map (voxels: distinct cells of the map's points)."""
+    if odo._kiss is None:
+        return 0, 0
+    pts = odo._kiss.local_map.point_cloud()
+    if len(pts) == 0:
+        return 0, 0
+    cells = np.floor(pts / odo.config.voxel_size).astype(np.int64)
+    return len(pts), len(np.unique(cells, axis=0))
 
 
 def main() -> None:
@@ -53,7 +84,7 @@ def main() -> None:
         tracemalloc.start(25 if snaps else 1)
     saved = {}
     print(f"{'frames':>7s} {'RSS':>7s} {'heap_use':>8s} {'heap_free':>9s} {'mmap':>7s} {'mmapN':>5s} "
-          f"{'kiss_pts':>8s} {'traced':>7s} {'trim_ms':>7s} {'s':>5s}", flush=True)
+          f"{'kiss_pts':>8s} {'voxels':>7s} {'s_heap':>6s} {'s_anon':>6s} {'s_file':>6s} {'tracks':>6s} {'traced':>7s} {'trim_ms':>7s} {'s':>5s}", flush=True)
     t0 = time.perf_counter()
     for k, frame in enumerate(run):
         if k >= args.frames:
@@ -74,10 +105,13 @@ def main() -> None:
                 _libc.malloc_trim(0)
                 trim_ms = 1e3 * (time.thread_time() - c)
             m = _libc.mallinfo2()
-            pts = len(odo._kiss.local_map.point_cloud()) if odo._kiss is not None and args.what != "detector" else 0
+            pts, vox = kiss_voxels(odo) if args.what != "detector" else (0, 0)
+            sm = smaps_mb()
+            ntr = len(pipe.tracker._tracks)
             tr = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else float("nan")
             print(f"{n:7d} {rss_mb():7.1f} {m.uordblks / 1e6:8.1f} {m.fordblks / 1e6:9.1f} "
-                  f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {tr:7.1f} {trim_ms:7.2f} "
+                  f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {vox:7d} {sm['heap']:6.1f} {sm['anon']:6.1f} "
+                  f"{sm['file']:6.1f} {ntr:6d} {tr:7.1f} {trim_ms:7.2f} "
                   f"{time.perf_counter() - t0:5.0f}",
                   flush=True)
     keys = sorted(saved)
