@@ -92,6 +92,13 @@ class OdometryConfig:
         checks (1: at the first; a check where it is not seen through starts its count again).
     map_prune_range : float
         Only map points within this distance of the robot are pruned (m; 0 = any distance).
+    map_reserve_voxels : int
+        Size KISS-ICP's voxel hash table for this many voxels when the map is created
+        (:func:`odometry.heap.reserve_map`; 0 = grow as needed). The table doubles its bucket
+        array each time the map passes half its bucket count (+3.1 MB at 32 768 voxels,
+        +6.3 MB at 65 536) and never shrinks it, so on a long run the RSS steps up whenever
+        the map crosses one; the simulated hall's hour run ends near 40 000 voxels. Reserving
+        65 536 costs 6.3 MB from the start and ≈ 30 ms once; the poses do not change.
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
@@ -134,6 +141,7 @@ class OdometryConfig:
     map_prune_margin: float = 0.3
     map_prune_hits: int = 3
     map_prune_range: float = 0.0
+    map_reserve_voxels: int = 65536
     heap_trim_interval: int = 500
     anchor: str = "auto"
 
@@ -161,7 +169,7 @@ class OdometryConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 1")
-        for name in ("map_prune_interval", "heap_trim_interval"):
+        for name in ("map_prune_interval", "heap_trim_interval", "map_reserve_voxels"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be an integer >= 0")

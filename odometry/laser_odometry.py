@@ -23,7 +23,7 @@ import numpy as np
 
 from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
-from odometry.heap import trim_heap
+from odometry.heap import reserve_map, trim_heap
 from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
 from odometry.se2 import Pose2D
 from recordings.errors import where
@@ -124,6 +124,7 @@ class LaserOdometry:
             from kiss_icp.kiss_icp import KissICP
 
             self._kiss = KissICP(kiss_config(self.config))
+            reserve_map(self._kiss.local_map, self.config.map_reserve_voxels)
 
     @property
     def pose(self) -> Pose2D | None:
