@@ -100,6 +100,45 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def heap_mb() -> tuple[float, float, float]:
+    """glibc's ``mallinfo2`` (MB): bytes in use in the arenas, free but kept in them, and
+    mmapped blocks; NaNs on other C libraries."""
+    import ctypes
+
+    class Mallinfo2(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                                     "usmblks", "fsmblks", "uordblks", "fordblks",
+                                                     "keepcost")]
+    try:
+        fn = ctypes.CDLL("libc.so.6").mallinfo2
+    except (OSError, AttributeError):
+        return math.nan, math.nan, math.nan
+    fn.restype = Mallinfo2
+    m = fn()
+    return m.uordblks / 2**20, m.fordblks / 2**20, m.hblkhd / 2**20
+
+
+def rss_kinds_mb() -> tuple[float, float, float]:
+    """This process's RSS (MB) in the brk heap, in anonymous mappings (other arenas, mmapped
+    blocks, Python's arenas) and in file mappings (libraries), from /proc/self/smaps."""
+    out = {"heap": 0.0, "anon": 0.0, "file": 0.0}
+    kind = "anon"
+    try:
+        with open("/proc/self/smaps") as f:
+            for line in f:
+                if line.startswith("Rss:"):
+                    if kind in out:
+                        out[kind] += int(line.split()[1]) / 1024.0
+                elif not line[:1].isupper():  # a mapping's header line
+                    head = line.split(None, 5)
+                    name = head[5].strip() if len(head) > 5 else ""
+                    kind = ("heap" if name == "[heap]" else "stack" if name.startswith("[")
+                            and name != "[anon]" else "file" if name.startswith("/") else "anon")
+    except OSError:
+        return math.nan, math.nan, math.nan
+    return out["heap"], out["anon"], out["file"]
+
+
 def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda",
                 mask_lag: int = 1, workers: int = 1):
     """The config of a benchmark run; ``mask_lag = 2`` with the mask radius ``qftrack track
@@ -452,7 +491,8 @@ class _NoTruth:
         self.run.close()
 
 
-def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_truth: bool) -> None:
+def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_truth: bool,
+                 odometry_set: str = "") -> None:
     from recordings.simulate import simulate
     from tracker.pipeline import run_pipeline
 
@@ -468,6 +508,7 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
           f"{'with' if with_truth else 'WITHOUT'} the streaming evaluator), simulator frames "
           f"generated on the fly")
     samples: list[tuple[int, float, float, int]] = []  # frames done, RSS, peak, live tracks
+    detail: dict[int, tuple[float, ...]] = {}  # with each sample: mallinfo2 and the RSS by kind
     every = 100
     count = [0]
     rss0 = rss_mb()
@@ -476,20 +517,31 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
         count[0] += 1
         if count[0] % every == 0 or count[0] == 1:
             samples.append((count[0], rss_mb(), peak_rss_mb(), len(r.tracks)))
+            detail[count[0]] = heap_mb() + rss_kinds_mb()
 
     out = work / "memory"
+    cfg = make_config()
+    if odometry_set:  # e.g. "map_reserve_voxels=0,heap_trim_interval=0"
+        changes = {k: type(getattr(cfg.odometry, k))(v) for k, v in
+                   (item.split("=", 1) for item in odometry_set.split(","))}
+        cfg.sections["odometry"] = dataclasses.replace(cfg.odometry, **changes)
+        print(f"  odometry settings changed: {changes}")
     t = time.perf_counter()
-    summary = run_pipeline(run, out, make_config(), overwrite=True, on_frame=sample, max_frames=n_target)
+    summary = run_pipeline(run, out, cfg, overwrite=True, on_frame=sample, max_frames=n_target)
     secs = time.perf_counter() - t
     sizes = {p.name: p.stat().st_size / 1e6 for p in out.iterdir()}
     shutil.rmtree(out, ignore_errors=True)
     n = summary.frames
     print(f"  {n} frames in {secs:.0f} s ({n / secs:.1f} frames/s); RSS before the run {rss0:.1f} MB; "
           f"outputs on disk: " + ", ".join(f"{k} {v:.1f} MB" for k, v in sorted(sizes.items())))
-    print(f"  {'frames':>7s} {'RSS MB':>8s} {'peak MB':>8s} {'tracks':>6s}")
+    print(f"  {'frames':>7s} {'RSS MB':>8s} {'peak MB':>8s} {'tracks':>6s} | malloc: {'in use':>6s} "
+          f"{'free':>5s} {'mmap':>5s} | RSS: {'heap':>6s} {'anon':>6s} {'files':>6s}")
     shown = [s for s in samples if s[0] == 1 or s[0] % 1000 == 0]  # every 1000 frames
+    nan6 = (math.nan,) * 6
     for s in shown + ([samples[-1]] if samples[-1] is not shown[-1] else []):
-        print(f"  {s[0]:7d} {s[1]:8.1f} {s[2]:8.1f} {s[3]:6d}")
+        d = detail.get(s[0], nan6)
+        print(f"  {s[0]:7d} {s[1]:8.1f} {s[2]:8.1f} {s[3]:6d} |         {d[0]:6.1f} {d[1]:5.1f} "
+              f"{d[2]:5.1f} |      {d[3]:6.1f} {d[4]:6.1f} {d[5]:6.1f}")
     at10 = min(samples, key=lambda s: abs(s[0] - 0.1 * n))
     at100 = samples[-1]
     half = [s for s in samples if s[0] >= n / 2]
@@ -520,6 +572,8 @@ def main() -> None:
     ap.add_argument("--long-frames", type=int, default=6000, help="frames of the long run processed (0 = all)")
     ap.add_argument("--memory-truth", default="both", choices=("both", "yes", "no"),
                     help="memory run with the streaming evaluator (yes), without (no) or both")
+    ap.add_argument("--memory-odometry", default="", help="odometry settings of the memory run, "
+                    "e.g. map_reserve_voxels=0 (the defaults otherwise)")
     ap.add_argument("--skip", default="", help="comma list of speed, quality, memory")
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
@@ -533,14 +587,15 @@ def main() -> None:
         if "memory" not in skip:
             if skip >= {"speed", "quality"} and args.memory_truth != "both":
                 bench_memory(args.long_seed, args.long_duration, args.long_frames, work,
-                             args.memory_truth == "yes")
+                             args.memory_truth == "yes", args.memory_odometry)
             else:  # a fresh process each, so that the RSS is not that of the sections before
                 for truth in (("no", "yes") if args.memory_truth == "both" else (args.memory_truth,)):
                     sys.stdout.flush()
                     subprocess.run([sys.executable, __file__, "--skip", "speed,quality",
                                     "--memory-truth", truth, "--long-seed", str(args.long_seed),
                                     "--long-duration", str(args.long_duration),
-                                    "--long-frames", str(args.long_frames)], check=True)
+                                    "--long-frames", str(args.long_frames),
+                                    "--memory-odometry", args.memory_odometry], check=True)
     print(f"(benchmark total {time.perf_counter() - t0:.0f} s)")
 
 
