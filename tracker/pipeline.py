@@ -216,7 +216,8 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
             for k, (x, y, c, score, i) in enumerate(packed)]
 
 
-def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any) -> None:
+def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any,
+                 trim_interval: int = 0) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
     pool, scan, reply))`` (``scan``: :func:`_scan_arrays` or None) (``pool`` None: the aid pool is made here of the segment values), tracks
@@ -225,8 +226,11 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     pool``). ``None`` = stop: every frame received before it is written
     (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
     :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
-    stop."""
+    stop. Every ``trim_interval`` frames (0 = never) the process's free heap pages go back to
+    the OS (:func:`odometry.heap.trim_heap`, as the odometry does in the main process)."""
     import signal
+
+    from odometry.heap import trim_heap
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     stage = TrackingStage(tracker_config, pipeline_config)
@@ -255,6 +259,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                 continue
             outputs.write_frame(pose_line, segment_text(index, stamp, segments), index, stamp, tracks)
             n += 1
+            if trim_interval and n % trim_interval == 0:
+                trim_heap()
             if reply:
                 conn.send(("ok", (tracks, [m.segment.slot for m in given])))
         conn.send(("done", n))
@@ -270,14 +276,16 @@ class _TrackingWorker:
     (:meth:`result`, in order) for the evaluator and ``on_frame``; without, nothing comes
     back until :meth:`close`."""
 
-    def __init__(self, out_dir: Path, tracker_config: Any, pipeline_config: Any) -> None:
+    def __init__(self, out_dir: Path, tracker_config: Any, pipeline_config: Any,
+                 trim_interval: int = 0) -> None:
         import multiprocessing as mp
 
         methods = mp.get_all_start_methods()
         ctx = mp.get_context("fork" if "fork" in methods else "spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_worker_main,
-                                 args=(child, str(out_dir), tracker_config, pipeline_config),
+                                 args=(child, str(out_dir), tracker_config, pipeline_config,
+                                       trim_interval),
                                  daemon=True, name="qftrack-tracking")
         self._proc.start()
         child.close()
@@ -726,8 +734,8 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
-    worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline) \
-        if config.pipeline.workers > 1 else None
+    worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline,
+                             config.odometry.heap_trim_interval) if config.pipeline.workers > 1 else None
     outputs = _Outputs(out_dir) if worker is None else None  # else the worker writes them
     reply = evaluator is not None or on_frame is not None  # tracks needed back in this process
     pending: deque[_Front] = deque()  # submitted with reply, result not taken yet

@@ -97,3 +97,34 @@ def test_a_tracking_error_on_the_packed_path_is_reported(tmp_path):
         run_pipeline(_Run(frames, run), tmp_path, _config(workers=2))
     rows = (tmp_path / "poses.csv").read_text().splitlines()[1:]
     assert [int(r.split(",")[0]) for r in rows] == list(range(6))  # the frames before it
+
+
+def test_the_tracking_process_trims_its_heap_every_heap_trim_interval_frames(tmp_path, monkeypatch):
+    import dataclasses
+    import os
+
+    from odometry import heap
+
+    if "fork" not in __import__("multiprocessing").get_all_start_methods():
+        pytest.skip("the patched trim reaches the tracking process only through fork")
+    log = tmp_path / "trims.txt"
+    real = heap.trim_heap
+
+    def counted() -> bool:
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return real()
+
+    # the tracking process imports trim_heap from odometry.heap when it starts (the main
+    # process's odometry took its own reference at import; reserve_map's trim is counted there)
+    monkeypatch.setattr(heap, "trim_heap", counted)
+    run = simulate("hall", seed=40, duration=2)
+    frames = list(run)
+    cfg = _config(workers=2)
+    cfg.sections["odometry"] = dataclasses.replace(cfg.odometry, heap_trim_interval=4)
+    run_pipeline(_Run(frames, run), tmp_path / "two", cfg)
+    pids = [p for p in log.read_text().split() if int(p) != os.getpid()]
+    assert len(pids) == len(frames) // 4 and len(set(pids)) == 1
+    run_pipeline(_Run(frames, run), tmp_path / "one", _config(workers=1))
+    for name in ("poses.csv", "segments.csv", "tracks.csv"):
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
