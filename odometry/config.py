@@ -97,8 +97,11 @@ class OdometryConfig:
         (:func:`odometry.heap.reserve_map`; 0 = grow as needed). The table doubles its bucket
         array each time the map passes half its bucket count (+3.1 MB at 32 768 voxels,
         +6.3 MB at 65 536) and never shrinks it, so on a long run the RSS steps up whenever
-        the map crosses one; the simulated hall's hour run ends near 40 000 voxels. Reserving
-        65 536 costs 6.3 MB from the start and ≈ 30 ms once; the poses do not change.
+        the map crosses one (the pipeline's map on the simulated hall's hour run passes 32 768
+        voxels in the robot's first drive and holds ≈ 47 000 after 25 000 frames; KISS-ICP
+        alone, without the people mask, ≈ 76 000 at the end). Reserving 65 536 costs 6.3 MB
+        from the start and ≈ 30 ms once; the poses do not change (bit-identical on the hall
+        and on the three real SLAM logs).
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
