@@ -4,8 +4,11 @@
         [--every 500] [--tracemalloc] [--seed 4] [--duration 3600]
 
 Prints every ``--every`` frames: RSS, glibc ``mallinfo2`` (heap bytes in use, heap bytes free but
-kept, mmapped bytes), the points in KISS-ICP's local map, and (``--tracemalloc``) the bytes
-tracemalloc traces (Python objects + numpy buffers).
+kept, mmapped bytes), the points and voxels in KISS-ICP's local map, the RSS by mapping kind
+(brk heap, anonymous, files), the live tracks, and (``--tracemalloc``) the bytes tracemalloc
+traces (Python objects + numpy buffers). Counting the map's voxels copies the whole map (MBs of
+temporaries, freed again): the RSS is read before it, but later samples can still show the
+freed copies until the next heap trim, so take RSS trends from ``bench_pipeline.py``.
 """
 
 from __future__ import annotations
@@ -105,11 +108,12 @@ def main() -> None:
                 _libc.malloc_trim(0)
                 trim_ms = 1e3 * (time.thread_time() - c)
             m = _libc.mallinfo2()
+            sm = smaps_mb()  # before kiss_voxels: its copy of the map (MBs) would show in the RSS
+            rss = rss_mb()
             pts, vox = kiss_voxels(odo) if args.what != "detector" else (0, 0)
-            sm = smaps_mb()
             ntr = len(pipe.tracker._tracks)
             tr = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else float("nan")
-            print(f"{n:7d} {rss_mb():7.1f} {m.uordblks / 1e6:8.1f} {m.fordblks / 1e6:9.1f} "
+            print(f"{n:7d} {rss:7.1f} {m.uordblks / 1e6:8.1f} {m.fordblks / 1e6:9.1f} "
                   f"{m.hblkhd / 1e6:7.1f} {m.hblks:5d} {pts:8d} {vox:7d} {sm['heap']:6.1f} {sm['anon']:6.1f} "
                   f"{sm['file']:6.1f} {ntr:6d} {tr:7.1f} {trim_ms:7.2f} "
                   f"{time.perf_counter() - t0:5.0f}",
