@@ -94,14 +94,17 @@ class OdometryConfig:
         Only map points within this distance of the robot are pruned (m; 0 = any distance).
     map_reserve_voxels : int
         Size KISS-ICP's voxel hash table for this many voxels when the map is created
-        (:func:`odometry.heap.reserve_map`; 0 = grow as needed). The table doubles its bucket
-        array each time the map passes half its bucket count (+3.1 MB at 32 768 voxels,
-        +6.3 MB at 65 536) and never shrinks it, so on a long run the RSS steps up whenever
-        the map crosses one (the pipeline's map on the simulated hall's hour run passes 32 768
-        voxels in the robot's first drive and holds ≈ 47 000 after 25 000 frames; KISS-ICP
-        alone, without the people mask, ≈ 76 000 at the end). Reserving 65 536 costs 6.3 MB
-        from the start and ≈ 30 ms once; the poses do not change (bit-identical on the hall
-        and on the three real SLAM logs).
+        (:func:`odometry.heap.reserve_map`; 0 = grow as needed, the default). The table
+        doubles its bucket array each time the map passes half its bucket count (+3.1 MB at
+        32 768 voxels, +6.3 MB at 65 536) and never shrinks it, so on a long run the RSS steps
+        up when the map crosses one (the pipeline's map on the simulated hall's hour run passes
+        32 768 voxels in the robot's first drive and holds ≈ 47 000 after 25 000 frames;
+        KISS-ICP alone, without the people mask, ≈ 76 000 at the end). 65 536 removes that
+        step from the hour run (growth 10 % -> end +11.0 MB instead of +13.9, the same peak)
+        but not the growth of the map itself (≈ 256 bytes a new voxel), and it costs 6.3 MB
+        from the start and 8-11 % more odometry CPU on the real SLAM logs (KISS-ICP scans the
+        whole bucket array for far voxels every frame), so it is off. The poses do not change
+        (bit-identical on the hall and on the three real SLAM logs).
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
@@ -144,7 +147,7 @@ class OdometryConfig:
     map_prune_margin: float = 0.3
     map_prune_hits: int = 3
     map_prune_range: float = 0.0
-    map_reserve_voxels: int = 65536
+    map_reserve_voxels: int = 0
     heap_trim_interval: int = 500
     anchor: str = "auto"
 

@@ -110,7 +110,7 @@ def test_reserving_the_map_does_not_change_the_poses():
         odo = LaserOdometry("kiss", OdometryConfig(map_reserve_voxels=voxels))
         poses[voxels] = np.array([odo.register(f).pose for f in frames])
     np.testing.assert_array_equal(poses[0], poses[40_000])
-    assert OdometryConfig().map_reserve_voxels == 65536
+    assert OdometryConfig().map_reserve_voxels == 0  # off by default (see OdometryConfig)
 
 
 def test_map_reserve_voxels_is_checked():
