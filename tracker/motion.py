@@ -481,6 +481,23 @@ class IMMMotion:
             (self.cv, self.static)[k].P = P
 
 
+def _imm_mixing(imms: Sequence["IMMMotion"], dt: float) -> tuple[np.ndarray, ...]:
+    """The IMM mixing step of every track at once (filterpy's ``IMMEstimator.predict`` before
+    the modes' Kalman predicts): transition matrices M, mode probabilities μ, predicted
+    mode probabilities c̄, mixing probabilities ω and the mixed mean / covariance of each
+    mode's filter (an unobserved track keeps its modes: M = I)."""
+    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
+    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
+    cbar = np.einsum("ti,tij->tj", mu, M)
+    omega = M * mu[:, :, None] / cbar[:, None, :]
+    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
+    P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
+    Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
+    dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
+    Pm = np.einsum("tji,tjkl->tikl", omega, P) + np.einsum("tji,tijk,tijl->tikl", omega, dX, dX)
+    return M, mu, cbar, omega, Xm, Pm
+
+
 def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     """Predict many tracks to the same step ``dt``, without the covariance repair (call
     :func:`repair_motions`).
@@ -504,15 +521,7 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
            or m.static.B is not None for m in imms):
         _predict_many_reference(imms, dt)
         return
-    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
-    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
-    cbar = np.einsum("ti,tij->tj", mu, M)
-    omega = M * mu[:, :, None] / cbar[:, None, :]
-    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
-    P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
-    Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
-    dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
-    Pm = np.einsum("tji,tjkl->tikl", omega, P) + np.einsum("tji,tijk,tijl->tikl", omega, dX, dX)
+    M, mu, cbar, omega, Xm, Pm = _imm_mixing(imms, dt)
     models = (cv_model(dt, a0.accel_sigma), static_model(dt, a0.static_sigma))
     Xp = np.empty_like(Xm)
     Pp = np.empty_like(Pm)
@@ -546,15 +555,7 @@ def _predict_many_reference(imms: Sequence["IMMMotion"], dt: float) -> None:
     """:func:`predict_many` of IMM tracks with each mode propagated by its filterpy
     :meth:`KalmanFilter.predict` (the previous code; also the path for tracks of mixed
     noise levels)."""
-    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
-    mu = np.array([m.imm.mu for m in imms])  # (T, 2)
-    cbar = np.einsum("ti,tij->tj", mu, M)
-    omega = M * mu[:, :, None] / cbar[:, None, :]
-    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
-    P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
-    Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
-    dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
-    Pm = np.einsum("tji,tjkl->tikl", omega, P) + np.einsum("tji,tijk,tijl->tikl", omega, dX, dX)
+    M, mu, cbar, omega, Xm, Pm = _imm_mixing(imms, dt)
     models = (cv_model(dt, imms[0].accel_sigma), static_model(dt, imms[0].static_sigma))
     for k, m in enumerate(imms):
         m.imm.M, m.imm.cbar, m.imm.omega = M[k], cbar[k], omega[k]
