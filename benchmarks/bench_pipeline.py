@@ -1,6 +1,6 @@
 """The end-to-end pipeline: speed against KISS-ICP, tracking quality, memory on a long run (issue 8).
 
-    nice python benchmarks/bench_pipeline.py [--seeds 1,2] [--duration 60] [--speed-duration 30]
+    nice python benchmarks/bench_pipeline.py [--seeds 7,8] [--duration 60] [--speed-duration 30]
         [--long-duration 3600] [--long-frames 6000] [--skip speed,quality,memory]
 
 Prints, measured in one run:
@@ -601,7 +601,7 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="1,2", help="hall seeds of the quality runs (not 2026)")
+    ap.add_argument("--seeds", default="7,8", help="hall seeds of the quality runs (not 2026, and not 1-6, on which the pipeline's tracker defaults were tuned)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per quality run")
     ap.add_argument("--speed-seed", type=int, default=3)
     ap.add_argument("--speed-duration", type=float, default=30.0)
