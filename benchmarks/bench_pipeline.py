@@ -589,10 +589,13 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
     print(f"  RSS after 10 % ({at10[0]} frames): {at10[1]:.1f} MB; after 100 % ({at100[0]} frames): "
           f"{at100[1]:.1f} MB; growth {growth:+.1f} MB ({100 * growth / at10[1]:+.1f} %); peak "
           f"{peak_rss_mb():.1f} MB")
-    print(f"  slope over the second half: {slope:+.3f} MB / 1000 frames -> extrapolated growth over "
-          f"the rest of a one-hour run ({HOUR_FRAMES} frames): {slope * (HOUR_FRAMES - n) / 1000:+.1f} MB"
-          + ("  (measured over the whole hour)" if n >= HOUR_FRAMES else
-             f"  (extrapolated from {n} frames)"))
+    if n >= HOUR_FRAMES:  # the run covers the hour (or more): nothing left to extrapolate
+        print(f"  slope over the second half: {slope:+.3f} MB / 1000 frames (measured over {n} frames, "
+              f"{n / HOUR_FRAMES:.1f} h)")
+    else:
+        print(f"  slope over the second half: {slope:+.3f} MB / 1000 frames -> extrapolated growth over "
+              f"the rest of a one-hour run ({HOUR_FRAMES} frames): {slope * (HOUR_FRAMES - n) / 1000:+.1f} MB"
+              f"  (extrapolated from {n} frames)")
     hour = slope * HOUR_FRAMES / 1000
     flat = growth <= max(0.05 * at10[1], 10.0) and (not math.isfinite(hour) or hour <= 10.0)
     print(f"  flat (growth 10 %->100 % <= max(5 %, 10 MB) and slope x one hour <= 10 MB, i.e. "
