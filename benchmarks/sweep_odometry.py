@@ -39,7 +39,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_odometry import DATA, LOGS, TABLE, load_frames, rel_scores, trajectory  # noqa: E402
 from odometry import OdometryConfig, Pose2D  # noqa: E402
 from odometry.metrics import ate  # noqa: E402
 from odometry.relations import load_relations  # noqa: E402
@@ -72,7 +71,21 @@ def parse_settings(text: str) -> list[tuple[str, OdometryConfig]]:
     return out
 
 
+def timed(trajectory, frames: list, cfg: OdometryConfig, repeat: int) -> tuple:
+    """``repeat`` registrations of ``frames`` with ``cfg``, each followed by plain KISS-ICP:
+    (poses, flags, least CPU s per scan of ours, least CPU s per scan of plain KISS-ICP)."""
+    costs, plains = [], []
+    for _ in range(repeat):
+        P, c, flags = trajectory(frames, "kiss", cfg)
+        costs.append(c)
+        plains.append(trajectory(frames, "plain")[1])
+    return P, flags, min(costs), min(plains)
+
+
 def main() -> int:
+    # the issue-3 benchmark's loaders and scorers (a sibling script, on sys.path above)
+    from bench_odometry import DATA, LOGS, TABLE, load_frames, rel_scores, trajectory
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--settings", default=DEFAULT_SETTINGS)
     ap.add_argument("--logs", default="mit-csail,intel,fr079")
@@ -102,20 +115,16 @@ def main() -> int:
                 wheel = ate(trajectory(frames, "wheel")[0], T)
                 print(f"{scenario} seed {seed}: wheel ATE {wheel:.4f}", flush=True)
                 for label, cfg in settings:
-                    costs, plains = [], []
-                    for _ in range(repeat):
-                        P, c, _f = trajectory(frames, "kiss", cfg)
-                        costs.append(c)
-                        plains.append(trajectory(frames, "plain")[1])
+                    P, _f, cost, plain = timed(trajectory, frames, cfg, repeat)
                     e = ate(P, T)
                     key = f"{scenario}{seed}"
                     table[label][f"ATE {key}"] = e
                     ok[label] &= e < wheel
                     if scenario == "hall":
-                        table[label].setdefault("hall ms", []).append(1e3 * min(costs))
-                        table[label].setdefault("hall plain ms", []).append(1e3 * min(plains))
+                        table[label].setdefault("hall ms", []).append(1e3 * cost)
+                        table[label].setdefault("hall plain ms", []).append(1e3 * plain)
                     print(f"  {label:8s} ATE {e:.4f} (< wheel {'YES' if e < wheel else 'NO'}); CPU ms/scan "
-                          f"{1e3 * min(costs):.3f}, plain {1e3 * min(plains):.3f}", flush=True)
+                          f"{1e3 * cost:.3f}, plain {1e3 * plain:.3f}", flush=True)
 
     if not a.skip_real:
         print("== real logs: relations local (t2 - t1 < 10 s) | all ==", flush=True)
@@ -130,13 +139,9 @@ def main() -> int:
                   f"{pa.rot_mean_deg:.2f}°", flush=True)
             (tw, rw), (tp, rp) = TABLE[name]
             for label, cfg in settings:
-                costs, plains = [], []
-                for _ in range(repeat):
-                    P, c, flags = trajectory(frames, "kiss", cfg)
-                    costs.append(c)
-                    plains.append(trajectory(frames, "plain")[1])
+                P, flags, cost, plain = timed(trajectory, frames, cfg, repeat)
                 loc, every = rel_scores(frames, P, rel)
-                ms, pms = 1e3 * min(costs), 1e3 * min(plains)
+                ms, pms = 1e3 * cost, 1e3 * plain
                 beats = (loc.trans_mean_m < min(wl.trans_mean_m, pl.trans_mean_m, tw, tp)
                          and loc.rot_mean_deg < min(wl.rot_mean_deg, pl.rot_mean_deg, rw, rp))
                 ok[label] &= beats

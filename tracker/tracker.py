@@ -23,9 +23,8 @@ from tracker.errors import TrackerError
 from tracker.gating import Gate, gate, gate_threshold
 from tracker.leg_association import leg_gnn, leg_jpda, leg_options
 from tracker.legs import leg_covariances, person_candidates
-from tracker.motion import (IMMMotion, miss_update_many, predict_many, repair_motions,
-                            update_pda_many,
-                            blend_velocity_many)
+from tracker.motion import (IMMMotion, blend_velocity_many, miss_update_many, predict_many,
+                            repair_motions, update_pda_many)
 from tracker.management import (TrackState, deletion_reason, duplicates, fuse_votes, initiate,
                                 occluded, record_frame)
 from tracker.types import LEG_CLASSES, LegMeasurement, PersonCandidate, Track

@@ -90,6 +90,16 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def _ray_bearings(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World bearings (k, o) of the rays to ``points`` (k, 2) shifted sideways by ``offsets``
+    (o,) metres at the point's range (not wrapped), and the points' ranges (k,)."""
+    d = points - view.origin
+    r = np.hypot(d[:, 0], d[:, 1])
+    phi = np.arctan2(d[:, 1], d[:, 0])[:, None] + np.arctan2(offsets[None, :],
+                                                            np.maximum(r, 1e-6)[:, None])
+    return phi, r
+
+
 def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ranges of the beams nearest to the bearings of ``points`` (k, 2) shifted sideways by
     ``offsets`` (o,) metres at the point's range, and the points' own ranges.
@@ -97,10 +107,7 @@ def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tupl
     Returns ``(rho (k, o), r (k,))``; ``rho`` is NaN where the beam has no return or the
     nearest beam is more than ``view.max_gap`` away in bearing.
     """
-    d = points - view.origin
-    r = np.hypot(d[:, 0], d[:, 1])
-    phi = np.arctan2(d[:, 1], d[:, 0])[:, None] + np.arctan2(offsets[None, :],
-                                                            np.maximum(r, 1e-6)[:, None])
+    phi, r = _ray_bearings(view, points, offsets)
     n = view.bearing.shape[0]
     if n == 0:
         return np.full(phi.shape, np.nan), r
@@ -129,10 +136,7 @@ def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin:
     offsets = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
     # the bearings as beam_ranges computes them, then one compiled pass for the beam
     # lookup and the two fractions of the reference below (the same operations)
-    d = points - view.origin
-    r = np.hypot(d[:, 0], d[:, 1])
-    phi = np.arctan2(d[:, 1], d[:, 0])[:, None] + np.arctan2(offsets[None, :],
-                                                            np.maximum(r, 1e-6)[:, None])
+    phi, r = _ray_bearings(view, points, offsets)
     free, hidden = ray_fractions(view.bearing, view.ranges, float(view.max_gap), phi, r,
                                  float(margin))
     return 1.0 - np.asarray(p_detect) * free, hidden
