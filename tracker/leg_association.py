@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -77,6 +78,22 @@ def _mahalanobis(y: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det, np.log(det)
 
 
+@lru_cache(maxsize=16)
+def _pair_noise(pair_sigma: float) -> np.ndarray:
+    """``R_pair = σ² I`` (cached, read-only)."""
+    R = np.eye(2) * pair_sigma ** 2
+    R.flags.writeable = False
+    return R
+
+
+@lru_cache(maxsize=64)
+def _upper(n: int) -> np.ndarray:
+    """The strict upper triangle of an (n, n) boolean matrix (cached, read-only)."""
+    u = np.triu(np.ones((n, n), dtype=bool), 1)
+    u.flags.writeable = False
+    return u
+
+
 def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
                 leg_spread: np.ndarray, pair_sigma: float, p_leg: float | np.ndarray,
                 clutter_density: float, threshold: float, max_separation: float,
@@ -96,13 +113,13 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     fraction, and dropping them splits crowds into smaller clusters).
     """
     n, T = len(xy), len(centres)
-    Rp = np.eye(2) * pair_sigma ** 2
-    p = np.broadcast_to(np.asarray(p_leg, dtype=np.float64), (T,))
+    Rp = _pair_noise(float(pair_sigma))
+    p = np.asarray(p_leg, dtype=np.float64)
+    p = np.full(T, p) if p.ndim == 0 else np.broadcast_to(p, (T,))
     w0 = (1.0 - p) ** 2
-    empty = LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
-                       np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
     if n == 0 or T == 0:
-        return empty
+        return LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
+                          np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
     R1 = leg_spread + Rp  # (T, 2, 2): a lone leg measures the centre with this
     S1 = covariances + R1
     d2, logdet = _mahalanobis(xy[None, :, :] - centres[:, None, :], S1[:, None])  # (T, n)
@@ -111,7 +128,9 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     tt, ii = np.nonzero(inside)
     log_single = np.log(2 * p * (1 - p))  # (T,)
     tracks = [tt]
-    legs = [np.column_stack((ii, np.full(len(ii), -1)))]
+    lone = np.full((len(ii), 2), -1, dtype=ii.dtype)
+    lone[:, 0] = ii
+    legs = [lone]
     zs = [xy[ii]]
     Rs = [R1[tt]]
     lls = [ll1[tt, ii]]
@@ -120,7 +139,7 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     counts = inside.sum(axis=1)
     if (counts >= 2).any():
         dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        ok = np.triu(dl <= max_separation, 1)
+        ok = (dl <= max_separation) & _upper(n)  # np.triu(·, 1)
         pt, pi, pj = np.nonzero(inside[:, :, None] & inside[:, None, :] & ok[None])
         if len(pt):
             mid = 0.5 * (xy[pi] + xy[pj])
@@ -130,7 +149,9 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
             d2s, lds = _mahalanobis(xy[pi] - xy[pj], stride_scale * leg_spread[pt])
             lls_ = -0.5 * d2s - 0.5 * lds - _LOG2PI
             tracks.append(pt)
-            legs.append(np.column_stack((pi, pj)))
+            pair = np.empty((len(pt), 2), dtype=pi.dtype)
+            pair[:, 0], pair[:, 1] = pi, pj
+            legs.append(pair)
             zs.append(mid)
             Rs.append(np.broadcast_to(Rp, (len(pt), 2, 2)))
             lls.append(llm)

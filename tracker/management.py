@@ -116,7 +116,7 @@ def moving_probability(track: TrackState, config: TrackerConfig) -> float:
 def deletion_reason(track: TrackState, config: TrackerConfig) -> str | None:
     """Why the track must go now, or None."""
     x, P = track.motion.x, track.motion.P
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+    if not (np.isfinite(x).all() and np.isfinite(P).all()):
         return "state not finite"
     if not track.confirmed:
         if track.misses >= config.tentative_max_misses:

@@ -102,6 +102,8 @@ def _spd(Ps: np.ndarray) -> np.ndarray:
         return _spd_reference(Ps)
     sure = spd_certain(np.ascontiguousarray(Ps, dtype=np.float64))
     ok = sure == 1
+    if sure.min(initial=1) == 1:  # all certain to pass (the usual case): nothing to ask LAPACK
+        return ok
     for k in np.flatnonzero(sure == 2):
         try:
             np.linalg.cholesky(Ps[k])
@@ -586,8 +588,12 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
     if not motions:
         return
     mats = [m.covariances() for m in motions]
-    fixed, changed = repair_covariances(np.array([P for ms in mats for P in ms]))  # (np.stack: slower)
-    if changed.any():
+    stack = np.array([P for ms in mats for P in ms])  # (np.stack: slower)
+    if HAVE_NUMBA and stack.dtype == np.float64 and spd_certain(stack).min(initial=1) == 1:
+        changed = None  # every matrix certain to pass the test: none changes (the usual case)
+    else:
+        fixed, changed = repair_covariances(stack)
+    if changed is not None and changed.any():
         k = 0
         for m, ms in zip(motions, mats):
             for i in range(len(ms)):

@@ -106,7 +106,17 @@ class MultiTargetTracker:
         if not math.isfinite(stamp):
             raise TrackerError(f"tracker: field 'stamp': {stamp!r} is not finite")
         legs = []
+        isfinite = math.isfinite
         for i, m in enumerate(measurements):
+            # the common case in one test: a LegMeasurement of plain finite floats, a known
+            # class and a non-negative score (anything else takes the checks below)
+            if type(m) is LegMeasurement:
+                x, y, s = m.x, m.y, m.score
+                if (type(x) is float and type(y) is float and type(s) is float
+                        and isfinite(x) and isfinite(y) and isfinite(s) and s >= 0
+                        and (m.cls == "mp" or m.cls == "sp" or m.cls is None)):
+                    legs.append(m)
+                    continue
             if not isinstance(m, LegMeasurement):
                 raise TrackerError(f"tracker: stamp {stamp}: measurement {i}: "
                                    f"{type(m).__name__} is not a LegMeasurement")
@@ -277,12 +287,18 @@ class MultiTargetTracker:
         k = math.log(a / (1.0 - a))
         odds = np.exp(np.clip(k * (np.asarray(votes_moving, dtype=np.float64)
                                    - np.asarray(votes_static, dtype=np.float64)), -30.0, 30.0))
-        for t in np.flatnonzero(odds != 1.0):
-            motion = self._tracks[t].motion
-            if isinstance(motion, IMMMotion):
-                c0, c1 = motion.imm.cbar
-                walk = c0 * odds[t]
-                motion.imm.cbar = np.array((walk, c1)) / (walk + c1)
+        rows = [t for t in np.flatnonzero(odds != 1.0).tolist()
+                if isinstance(self._tracks[t].motion, IMMMotion)]
+        if not rows:
+            return
+        imms = [self._tracks[t].motion for t in rows]
+        cbar = np.array([mo.imm.cbar for mo in imms])  # (k, 2): c̄ ← (c̄₀·odds, c̄₁) / sum
+        walk = cbar[:, 0] * odds[rows]
+        new = np.empty_like(cbar)
+        new[:, 0], new[:, 1] = walk, cbar[:, 1]
+        new /= (walk + cbar[:, 1])[:, None]
+        for mo, row in zip(imms, new):
+            mo.imm.cbar = row
 
     def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
                     ll: np.ndarray) -> None:
@@ -420,7 +436,8 @@ class MultiTargetTracker:
             m = int(counts.max()) if opt.size else 0
             col = np.arange(opt.size) - starts[opt.track]
             zs = np.zeros((T, m, 2))
-            Rs = np.broadcast_to(np.eye(2), (T, m, 2, 2)).copy()
+            Rs = np.zeros((T, m, 2, 2))  # the identity on padding
+            Rs[..., 0, 0] = Rs[..., 1, 1] = 1.0
             b = np.zeros((T, m))
             ll = np.zeros((T, m))
             zs[opt.track, col] = opt.z

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Sequence
 
 import numpy as np
@@ -123,6 +124,14 @@ def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tupl
     return rho, r
 
 
+@lru_cache(maxsize=16)
+def _offsets(half_width: float, n_rays: int) -> np.ndarray:
+    """The sideways offsets (m) of the rays across a point (cached, read-only)."""
+    o = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
+    o.flags.writeable = False
+    return o
+
+
 def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin: float,
                     half_width: float, n_rays: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """ℓ(p) = 1 − P_D·f(p) of not detecting a person at each of ``points`` (k, 2), and the
@@ -133,7 +142,7 @@ def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin:
     point that return more than ``margin`` beyond it. A ray returning near the point, or
     with no return, says nothing.
     """
-    offsets = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
+    offsets = _offsets(float(half_width), int(n_rays))
     # the bearings as beam_ranges computes them, then one compiled pass for the beam
     # lookup and the two fractions of the reference below (the same operations)
     phi, r = _ray_bearings(view, points, offsets)
