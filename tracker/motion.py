@@ -102,7 +102,7 @@ def _spd(Ps: np.ndarray) -> np.ndarray:
         return _spd_reference(Ps)
     sure = spd_certain(np.ascontiguousarray(Ps, dtype=np.float64))
     ok = sure == 1
-    if sure.min(initial=1) == 1:  # all certain to pass (the usual case): nothing to ask LAPACK
+    if ok.all():  # all certain to pass (the usual case): nothing to ask LAPACK
         return ok
     for k in np.flatnonzero(sure == 2):
         try:
@@ -589,7 +589,7 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
         return
     mats = [m.covariances() for m in motions]
     stack = np.array([P for ms in mats for P in ms])  # (np.stack: slower)
-    if HAVE_NUMBA and stack.dtype == np.float64 and spd_certain(stack).min(initial=1) == 1:
+    if HAVE_NUMBA and stack.dtype == np.float64 and (spd_certain(stack) == 1).all():
         changed = None  # every matrix certain to pass the test: none changes (the usual case)
     else:
         fixed, changed = repair_covariances(stack)
