@@ -217,9 +217,66 @@ class MergedScan:
         return int(self.bearing.shape[0])
 
 
+#: per laser geometry (beams, angle_min, angle_increment, mount): the beam angles, their
+#: cosines and sines, the nominal bearings and the source / beam index columns of a
+#: one-laser merge (read-only; a few geometries per process)
+_GEOMETRY: dict[tuple, tuple[np.ndarray, ...]] = {}
+
+
+def _geometry(sc: LaserScan) -> tuple[np.ndarray, ...]:
+    key = (sc.beams, float(sc.angle_min), float(sc.angle_increment), tuple(float(v) for v in sc.mount))
+    g = _GEOMETRY.get(key)
+    if g is None:
+        if len(_GEOMETRY) >= 16:
+            _GEOMETRY.clear()
+        a = sc.angles()
+        g = (a, np.cos(a), np.sin(a), sc.mount[2] + a, np.full(sc.beams, 0, dtype=np.int32),
+             np.arange(sc.beams, dtype=np.int32))
+        for v in g:
+            v.setflags(write=False)
+        _GEOMETRY[key] = g
+    return g
+
+
+def _merge_one(sc: LaserScan, truth: FrameTruth | None) -> MergedScan:
+    """:func:`merge_scans` of one laser: the same operations on the same values as
+    :func:`_merge_scans_reference` (the angles, their cosines and sines and the nominal
+    bearings of the laser's geometry computed once, its validity once), the same bits."""
+    a, cos_a, sin_a, nominal, source, beam = _geometry(sc)
+    valid = sc.valid()
+    r = np.where(valid, sc.ranges, np.nan)
+    px, py = r * cos_a, r * sin_a  # LaserScan.points_laser
+    x, y, th = sc.mount  # transform_points(mount, .)
+    c, s = math.cos(th), math.sin(th)
+    xy = np.empty((sc.beams, 2))
+    xy[:, 0] = x + c * px - s * py
+    xy[:, 1] = y + s * px + c * py
+    bearing = np.where(valid, np.arctan2(xy[:, 1], xy[:, 0]), nominal)
+    beam_class = beam_object = None
+    if truth is not None and truth.beam_class is not None:
+        beam_class = np.concatenate([np.asarray(truth.beam_class[0])])
+    if truth is not None and truth.beam_object is not None:
+        beam_object = np.concatenate([np.asarray(truth.beam_object[0])])
+    ranges = np.hypot(xy[:, 0], xy[:, 1])
+    wraps = sc.fov >= 2 * math.pi - 1e-6 or abs(sc.angle_increment) * (sc.beams + 1) >= 2 * math.pi - 1e-6
+    return MergedScan(bearing, ranges, xy, valid, source, beam, bool(wraps), beam_class, beam_object)
+
+
 def merge_scans(scans: tuple[LaserScan, ...] | list[LaserScan],
                 truth: FrameTruth | None = None) -> MergedScan:
-    """Merge the scans of one frame into a :class:`MergedScan` (DESIGN §2)."""
+    """Merge the scans of one frame into a :class:`MergedScan` (DESIGN §2).
+
+    One laser (the usual case) takes :func:`_merge_one` (its geometry cached, the same
+    values); several lasers :func:`_merge_scans_reference`."""
+    if len(scans) == 1:
+        return _merge_one(scans[0], truth)
+    return _merge_scans_reference(scans, truth)
+
+
+def _merge_scans_reference(scans: tuple[LaserScan, ...] | list[LaserScan],
+                           truth: FrameTruth | None = None) -> MergedScan:
+    """:func:`merge_scans` laser by laser, every laser's arrays made anew (the code before
+    the one-laser path; the tests' oracle and the path of several lasers)."""
     xs, bs, vs, srcs, beams, bcls, bobj = [], [], [], [], [], [], []
     fov = 0.0
     for k, sc in enumerate(scans):

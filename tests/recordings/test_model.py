@@ -39,3 +39,39 @@ def test_pickle_leaves_the_cache_behind(frame):
     assert "_merged" not in vars(copy)
     np.testing.assert_array_equal(copy.merged().ranges, frame.merged().ranges)
     assert copy.stamp == frame.stamp and len(copy.scans) == len(frame.scans)
+
+
+def _same_bits(a, b, name):
+    assert a.dtype == b.dtype, name
+    assert a.shape == b.shape, name
+    assert a.tobytes() == b.tobytes(), name
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_one_laser_merge_gives_the_reference_bits(seed):
+    from recordings.model import FrameTruth, LaserScan, _merge_scans_reference
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 900))
+    dtype = np.float32 if seed % 3 == 2 else np.float64
+    ranges = rng.uniform(-1.0, 40.0, n).astype(dtype)
+    ranges[rng.random(n) < 0.1] = np.nan
+    ranges[rng.random(n) < 0.05] = np.inf
+    ranges[rng.random(n) < 0.05] = 0.0
+    inc = float(rng.choice([2 * np.pi / n, np.deg2rad(0.5), -np.deg2rad(0.25)]))
+    mount = (0.0, 0.0, 0.0) if seed % 2 else tuple(rng.uniform(-0.5, 0.5, 3))
+    sc = LaserScan(0.1 * seed, ranges, float(rng.uniform(-np.pi, 0.0)), inc, 0.05, 30.0, mount)
+    truth = None
+    if seed % 4 == 1:
+        truth = FrameTruth(frame="robot", beam_class=(rng.integers(-1, 3, n).astype(np.int8),),
+                           beam_object=(rng.integers(-1, 9, n),))
+    for _ in range(2):  # the geometry made, then read from the cache
+        got, want = merge_scans((sc,), truth), _merge_scans_reference((sc,), truth)
+        assert got.wraps == want.wraps
+        for name, value in vars(want).items():
+            if isinstance(value, np.ndarray):
+                _same_bits(getattr(got, name), value, name)
+            else:
+                assert getattr(got, name) == value, name
+    if truth is not None:  # the truth's own arrays are copied, not shared
+        assert got.beam_class is not truth.beam_class[0]
