@@ -170,10 +170,12 @@ def duplicates(tracks: list[TrackState], config: TrackerConfig) -> set[int]:
     if not close.any():
         return out
     order = sorted(range(n), key=lambda i: tracks[i].id)
+    rows = close.any(axis=1).tolist()
     for a_pos, i in enumerate(order):
-        if i in out or not close[i].any():
+        if not rows[i] or i in out:
             continue
+        row = close[i].tolist()
         for j in order[a_pos + 1:]:  # j younger than i
-            if j not in out and close[i, j]:
+            if row[j] and j not in out:
                 out.add(j)
     return out

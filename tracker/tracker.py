@@ -453,8 +453,9 @@ class MultiTargetTracker:
             self._vote_prior(vm, vs)
             self._update_pda(zs, Rs, b0, b, ll)
             repair_motions([t.motion for t in self._tracks])
-            np.add.at(explained, a_, beta)
-            np.add.at(explained, b_[b_ >= 0], beta[b_ >= 0])
+            two = b_ >= 0  # np.add.at of the first legs, then of the second ones, in one pass
+            explained = np.bincount(np.concatenate((a_, b_[two])),
+                                    np.concatenate((beta, beta[two])), minlength=n)
             hit_all = 1.0 - b0 >= c.hit_probability
             self._group_velocity(hit_all)
             best = np.full(T, -1)
