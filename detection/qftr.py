@@ -549,6 +549,37 @@ def _dof_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_
     for r in range(R):
         for j in range(L):
             mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+    # rules with a non-finite gap or width trapezoid value skip only on the gap (as before:
+    # with NaN in a trapezoid the cheap minimum may not be <= 0)
+    loose = np.empty(R, np.bool_)
+    for r in range(R):
+        fin = True
+        for q in range(4):
+            fin = fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_width[r, q])
+        loose[r] = not fin
+    # the pairs worth the cheap propositions, rule by rule over the segments (comparisons
+    # only, no division and no branch: the gap test alone passes ≈ 40 % of the pairs, a
+    # branch the CPU cannot predict): the gap inside [a, d] and, for a rule with finite gap
+    # and width trapezoids, nPoints and width where their μ can be non-zero (_mu_bf's three
+    # selects: b <= v <= c, a < v < b, c < v < d; elsewhere it is exactly 0, so the cheap
+    # minimum is <= 0 and the pair would be skipped anyway)
+    ok = np.empty((R, n), np.bool_)
+    kf = np.empty(n)
+    for i in range(n):
+        kf[i] = float(npts[i])
+    for r in range(R):
+        g0, g3 = t_gap[r, 0], t_gap[r, 3]
+        n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
+        w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
+        lr = loose[r]
+        for i in range(n):
+            x = gap[i]
+            k = kf[i]
+            xw = width[i]
+            inside = ((((n1 <= k) & (k <= n2)) | ((n0 < k) & (k < n1)) | ((n2 < k) & (k < n3)))
+                      & (((w1 <= xw) & (xw <= w2)) | ((w0 < xw) & (xw < w1))
+                         | ((w2 < xw) & (xw < w3)))) | lr
+            ok[r, i] = (g0 <= x) & (x <= g3) & inside
     # of the segment: per window and lag, -1 not looked at yet, 0 a value is NaN, 1 all finite
     finite = np.empty((W1, L), np.int8)
     lo = np.empty((W1, L))
@@ -562,9 +593,9 @@ def _dof_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_
         xw = width[i]
         finite[:, :] = -1
         for r in range(R):
-            g0, g3 = t_gap[r, 0], t_gap[r, 3]
-            if not (g0 <= x <= g3):
+            if not ok[r, i]:
                 continue
+            g0, g3 = t_gap[r, 0], t_gap[r, 3]
             # cheap propositions (5)-(7): min(μ_gap, μ_nPoints, μ_width)
             c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
                         _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),

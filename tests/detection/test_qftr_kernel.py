@@ -20,7 +20,7 @@ from .test_qftr import random_batch, random_rules
 
 numba = pytest.importorskip("numba")
 
-_mu_k = _mu_bf = _q_k = None  # the compiled helpers of detection.qftr, set by _previous()
+_mu_k = _mu_bf = _q_k = None  # the compiled helpers of detection.qftr, set by _previous() / _dof_gap_branch()
 
 
 def _previous_kernel_py(gap, npts, width, pnew, t_gap, t_np, t_width, window, f_s, q_s, q_tau,
@@ -188,3 +188,166 @@ def test_the_default_rule_base_gives_the_previous_kernels_bits_on_a_run():
         assert np.array_equal(got, _dof_previous(clf.rule_arrays, b))
         pairs += int((got > 0).sum())
     assert pairs > 100
+
+
+def _gap_branch_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_width, window,
+                   f_s, q_s, q_tau, f_tau, slope, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The compiled DOF kernel before 2026-12-14 (commit 69ad396: a gap test branch per
+    pair, then the cheap propositions), kept verbatim as the oracle of the pair prefilter
+    on odd trapezoids (where it and :func:`_previous_kernel_py` differ)."""
+    n = gap.shape[0]
+    R = window.shape[0]
+    W1 = vals.shape[1] if compact else pnew.shape[1]
+    L = vals.shape[2] if compact else pnew.shape[2]
+    mu_tau = np.empty((R, L))
+    for r in range(R):
+        for j in range(L):
+            mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2], f_tau[r, 3])
+    # of the segment: per window and lag, -1 not looked at yet, 0 a value is NaN, 1 all finite
+    finite = np.empty((W1, L), np.int8)
+    lo = np.empty((W1, L))
+    hi = np.empty((W1, L))
+    for i in range(n):
+        x = gap[i]
+        H = npts[i]
+        if H == 0:
+            continue
+        k = float(H)
+        xw = width[i]
+        finite[:, :] = -1
+        for r in range(R):
+            g0, g3 = t_gap[r, 0], t_gap[r, 3]
+            if not (g0 <= x <= g3):
+                continue
+            # cheap propositions (5)-(7): min(μ_gap, μ_nPoints, μ_width)
+            c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
+                        _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),
+                    _mu_bf(xw, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+            if c <= 0.0:
+                continue
+            w = window[r]
+            a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+            q = q_s[r]
+            qt = q_tau[r]
+            if qt <= 0.0:
+                # Eq. 13 (∃): DOF = min(c, max_λ min(FS_λ, μ_Fτ(λ))), evaluated with exact
+                # shortcuts: a lag whose μ_Fτ cannot raise the maximum is skipped, the lags
+                # stop once the maximum reaches c, and a lag's sum of μ_Fs stops once FS is
+                # surely 1 (Σμ / k ≥ q_s with a margin)
+                thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
+                best = 0.0
+                seen = False
+                for j in range(L):
+                    m = mu_tau[r, j]
+                    if m <= 0.0 or (seen and m <= best):
+                        continue
+                    if finite[w, j] < 0:
+                        _row_range(pnew, vals, first, compact, i, w, j, H, finite, lo, hi)
+                    if finite[w, j] == 0:
+                        continue  # lag outside the support (no reference grid yet)
+                    tot = 0.0
+                    if hi[w, j] < a or lo[w, j] > d:  # every μ_Fs is 0
+                        full = tot >= thr  # (the test after the first term)
+                    else:
+                        full = False
+                        for h in range(H):
+                            v = vals[first[i] + h, w, j] if compact else pnew[i, w, j, h]
+                            tot += _mu_k(v, a, b, cc, d)
+                            if tot >= thr:
+                                full = True
+                                break
+                    fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
+                    seen = True
+                    best = max(best, min(fs, m))
+                    if best >= c:
+                        break
+                if seen:
+                    out[r, i] = min(c, best)
+                continue
+            num = 0.0
+            den = 0.0
+            best = 0.0
+            worst = 1.0
+            seen = False
+            for j in range(L):
+                m = mu_tau[r, j]
+                if m <= 0.0:
+                    continue
+                if finite[w, j] < 0:
+                    _row_range(pnew, vals, first, compact, i, w, j, H, finite, lo, hi)
+                if finite[w, j] == 0:
+                    continue  # lag outside the support (no reference grid yet)
+                tot = 0.0
+                if not (hi[w, j] < a or lo[w, j] > d):  # else every μ_Fs is 0
+                    for h in range(H):
+                        v = vals[first[i] + h, w, j] if compact else pnew[i, w, j, h]
+                        tot += _mu_k(v, a, b, cc, d)
+                fs = _q_k(tot / k, q, slope)  # Eq. 11
+                seen = True
+                xm = min(fs, m)
+                num += xm
+                den += m
+                best = max(best, xm)
+                worst = min(worst, max(fs, 1.0 - m))
+            if not seen:
+                continue
+            if qt >= 1.0:
+                dt = worst  # Eq. 14
+            else:
+                dt = _q_k(num / den, qt, slope)  # Eq. 12
+            out[r, i] = min(c, dt)
+
+
+_GAP_BRANCH: list = []
+_row_range = None
+
+
+def _dof_gap_branch(rules, b, slope=SLOPE):
+    global _mu_k, _mu_bf, _q_k, _row_range
+    if not _GAP_BRANCH:
+        qftr._numba_kernel()  # compiles qftr's helpers
+        _mu_k, _mu_bf, _q_k, _row_range = qftr._mu_k, qftr._mu_bf, qftr._q_k, qftr._row_range
+        _GAP_BRANCH.append(numba.njit(error_model="numpy")(_gap_branch_kernel_py))
+    out = np.zeros((len(rules), len(b)))
+    if len(rules) and len(b):
+        f64 = np.float64
+        _GAP_BRANCH[0](np.ascontiguousarray(b.gap, f64), np.ascontiguousarray(b.n_points, np.int64),
+                       np.ascontiguousarray(b.width, f64), np.ascontiguousarray(b.pnew, f64),
+                       np.zeros((0, 1, 1)), np.zeros(0, np.int64), False, rules.gap,
+                       rules.n_points, rules.width, rules.window.astype(np.int64), rules.f_s,
+                       rules.q_s, rules.q_tau, rules.f_tau, float(slope), out)
+    return out
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_odd_cheap_trapezoids_give_the_previous_kernels_bits(seed):
+    """The comparisons-only prefilter of the pairs (gap, nPoints, width supports) against
+    trapezoids that are unordered, degenerate (a = b, c = d), infinite or NaN, and feature
+    values on their vertices."""
+    rng = np.random.default_rng(seed)
+    windows, lags, H = int(rng.integers(1, 4)), int(rng.integers(1, 6)), int(rng.integers(1, 9))
+    rules = random_rules(rng, int(rng.integers(1, 30)), windows, lags, 0.1)
+    batch = random_batch(rng, int(rng.integers(1, 25)), windows, lags, H, 0.1)
+    for t, values in ((rules.gap, batch.gap), (rules.n_points, batch.n_points.astype(float)),
+                      (rules.width, batch.width)):
+        for r in range(len(rules)):
+            u = rng.random()
+            if u < 0.15:  # unordered corners
+                t[r] = rng.permutation(t[r])
+            elif u < 0.3:  # degenerate slopes
+                t[r, 1], t[r, 2] = t[r, 0], t[r, 3]
+            elif u < 0.4:  # vertices on a feature value
+                t[r, int(rng.integers(0, 4))] = values[int(rng.integers(0, len(values)))]
+            elif u < 0.45:
+                t[r, int(rng.integers(0, 4))] = rng.choice([-np.inf, np.inf])
+            elif u < 0.5:
+                t[r, int(rng.integers(0, 4))] = np.nan
+        if rng.random() < 0.5:  # wide cheap trapezoids elsewhere: the temporal part runs
+            keep = rng.random(len(rules)) < 0.5
+            t[keep] = (-1.0, -1.0, 60.0, 60.0)
+    want = _dof_gap_branch(rules, batch)
+    assert np.array_equal(dof_matrix(rules, batch, backend="numba"), want, equal_nan=True)
+    # and on ordinary rules, the oracle of the other tests agrees with it
+    plain = random_rules(rng, 10, windows, lags, 0.1)
+    assert np.array_equal(_dof_gap_branch(plain, batch), _dof_previous(plain, batch))
