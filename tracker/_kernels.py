@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
-           "track_components", "cluster_marginals", "ray_fractions", "spd_certain"]
+           "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate"]
 
 try:
     from numba import njit, types
@@ -437,10 +437,106 @@ def _spd_certain(Ps: np.ndarray) -> np.ndarray:
     return out
 
 
+def _leg_gate(xy: np.ndarray, centres: np.ndarray, cov: np.ndarray, spread: np.ndarray,
+              rp: float, threshold: float, ok: np.ndarray, stride_scale: float):
+    """The gating and the arithmetic of :func:`tracker.leg_association.leg_options` but the
+    logarithms (numpy's ``log`` is not libm's to the last bit), the same operations in the
+    same order: ``R1 = Σ_leg + R_pair``, ``S1 = P + R1``; for each track t (in order) its lone
+    legs i with ``d2(l_i − ĉ_t; S1) ≤ threshold`` (in order), then its pairs i < j of gated
+    legs with ``ok[i, j]`` (the legs close enough; in order), the midpoint's ``d2`` against
+    ``P + R_pair`` and the stride's against ``stride_scale·Σ_leg``.
+
+    Returns per option ``track``, ``legs`` (K, 2) (second -1: lone), ``z`` (K, 2), ``R``
+    (K, 2, 2), ``d2`` (K,), ``d2s`` (K,) (the stride's; 0 for a lone leg), ``pair`` (K,)
+    bool, and per track the determinants of ``S1``, ``P + R_pair`` and
+    ``stride_scale·Σ_leg`` (3, T) and ``R1`` (T, 2, 2)."""
+    n, T = xy.shape[0], centres.shape[0]
+    R1 = np.empty((T, 2, 2))
+    dets = np.empty((3, T))
+    inside = np.zeros((T, n), dtype=np.bool_)
+    d2_all = np.empty((T, n))
+    K = 0
+    for t in range(T):
+        R1[t, 0, 0] = spread[t, 0, 0] + rp
+        R1[t, 0, 1] = spread[t, 0, 1] + 0.0
+        R1[t, 1, 0] = spread[t, 1, 0] + 0.0
+        R1[t, 1, 1] = spread[t, 1, 1] + rp
+        a = cov[t, 0, 0] + R1[t, 0, 0]
+        b = cov[t, 0, 1] + R1[t, 0, 1]
+        c = cov[t, 1, 0] + R1[t, 1, 0]
+        d = cov[t, 1, 1] + R1[t, 1, 1]
+        det = a * d - b * c
+        dets[0, t] = det
+        am, bm = cov[t, 0, 0] + rp, cov[t, 0, 1] + 0.0
+        cm, dm = cov[t, 1, 0] + 0.0, cov[t, 1, 1] + rp
+        dets[1, t] = am * dm - bm * cm
+        a_s, b_s = stride_scale * spread[t, 0, 0], stride_scale * spread[t, 0, 1]
+        c_s, d_s = stride_scale * spread[t, 1, 0], stride_scale * spread[t, 1, 1]
+        dets[2, t] = a_s * d_s - b_s * c_s
+        m = 0
+        for i in range(n):
+            y0 = xy[i, 0] - centres[t, 0]
+            y1 = xy[i, 1] - centres[t, 1]
+            v = (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det
+            d2_all[t, i] = v
+            if v <= threshold:
+                inside[t, i] = True
+                m += 1
+        K += m
+        for i in range(n):
+            if inside[t, i]:
+                for j in range(i + 1, n):
+                    if inside[t, j] and ok[i, j]:
+                        K += 1
+    track = np.empty(K, dtype=np.intp)
+    legs = np.empty((K, 2), dtype=np.intp)
+    z = np.empty((K, 2))
+    R = np.empty((K, 2, 2))
+    d2 = np.empty(K)
+    d2s = np.zeros(K)
+    pair = np.zeros(K, dtype=np.bool_)
+    k = 0
+    for t in range(T):
+        for i in range(n):
+            if inside[t, i]:
+                track[k] = t
+                legs[k, 0], legs[k, 1] = i, -1
+                z[k, 0], z[k, 1] = xy[i, 0], xy[i, 1]
+                R[k] = R1[t]
+                d2[k] = d2_all[t, i]
+                k += 1
+        am, bm = cov[t, 0, 0] + rp, cov[t, 0, 1] + 0.0
+        cm, dm = cov[t, 1, 0] + 0.0, cov[t, 1, 1] + rp
+        a_s, b_s = stride_scale * spread[t, 0, 0], stride_scale * spread[t, 0, 1]
+        c_s, d_s = stride_scale * spread[t, 1, 0], stride_scale * spread[t, 1, 1]
+        for i in range(n):
+            if not inside[t, i]:
+                continue
+            for j in range(i + 1, n):
+                if not (inside[t, j] and ok[i, j]):
+                    continue
+                track[k] = t
+                legs[k, 0], legs[k, 1] = i, j
+                mx = 0.5 * (xy[i, 0] + xy[j, 0])
+                my = 0.5 * (xy[i, 1] + xy[j, 1])
+                z[k, 0], z[k, 1] = mx, my
+                R[k, 0, 0], R[k, 0, 1], R[k, 1, 0], R[k, 1, 1] = rp, 0.0, 0.0, rp
+                y0 = mx - centres[t, 0]
+                y1 = my - centres[t, 1]
+                d2[k] = (dm * y0 * y0 - (bm + cm) * y0 * y1 + am * y1 * y1) / dets[1, t]
+                y0 = xy[i, 0] - xy[j, 0]
+                y1 = xy[i, 1] - xy[j, 1]
+                d2s[k] = (d_s * y0 * y0 - (b_s + c_s) * y0 * y1 + a_s * y1 * y1) / dets[2, t]
+                pair[k] = True
+                k += 1
+    return track, legs, z, R, d2, d2s, pair, dets, R1
+
+
 if HAVE_NUMBA:
     _wrap_pi = njit(cache=True, inline="always")(_wrap_pi)
     ray_fractions = njit(cache=True, nogil=True)(_ray_fractions)
     spd_certain = njit(cache=True, nogil=True)(_spd_certain)
+    leg_gate = njit(cache=True, nogil=True, error_model="numpy")(_leg_gate)  # x / 0 as numpy
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
@@ -455,6 +551,7 @@ else:  # pragma: no cover
     cluster_marginals = None
     ray_fractions = _ray_fractions
     spd_certain = _spd_certain
+    leg_gate = _leg_gate
 
 
 def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:

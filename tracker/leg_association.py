@@ -38,7 +38,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from tracker._kernels import (HAVE_NUMBA, cluster_marginals, option_marginals_kernel,
+from tracker._kernels import (HAVE_NUMBA, cluster_marginals, leg_gate, option_marginals_kernel,
                               track_components)
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
@@ -112,6 +112,53 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     fraction of the miss weight are dropped (they change the marginals by less than that
     fraction, and dropping them splits crowds into smaller clusters).
     """
+    if not HAVE_NUMBA:  # pragma: no cover
+        return _leg_options_reference(xy, centres, covariances, leg_spread, pair_sigma, p_leg,
+                                      clutter_density, threshold, max_separation, prune,
+                                      log_prior, stride_scale)
+    n, T = len(xy), len(centres)
+    p = np.asarray(p_leg, dtype=np.float64)
+    p = np.full(T, p) if p.ndim == 0 else np.broadcast_to(p, (T,))
+    w0 = (1.0 - p) ** 2
+    if n == 0 or T == 0:
+        return LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
+                          np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    # the same gating and arithmetic as the reference (see there), compiled; the options
+    # come out in its final order (by track: lone legs, then pairs); the logarithms here
+    track, legs, z, R, d2, d2s, pair, dets, _ = leg_gate(
+        xy, np.ascontiguousarray(centres, dtype=np.float64),
+        np.ascontiguousarray(covariances, dtype=np.float64),
+        np.ascontiguousarray(leg_spread, dtype=np.float64), float(pair_sigma) ** 2,
+        float(threshold), dl <= max_separation, float(stride_scale))
+    if (dets > 0).all():
+        logdet = np.log(dets)  # (3, T): S1, P + R_pair, stride_scale·Σ_leg
+    else:  # degenerate: warn only where the reference takes the logarithm
+        logdet = np.log(dets[0])[None].repeat(3, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logdet[1:] = np.log(dets[1:])
+    ll = -0.5 * d2 - 0.5 * np.where(pair, logdet[1][track], logdet[0][track]) - _LOG2PI
+    log_single = np.log(2 * p * (1 - p))  # (T,)
+    log_pair = np.log(2 * p ** 2)
+    lls_ = -0.5 * d2s - 0.5 * logdet[2][track] - _LOG2PI
+    logw = np.where(pair, log_pair[track] + ll + lls_ - 2 * math.log(clutter_density),
+                    log_single[track] + ll - math.log(clutter_density))
+    if log_prior is not None:
+        logw = logw + log_prior[track]
+    if prune > 0 and len(track):
+        keep = np.flatnonzero(logw >= np.log(w0[track] * prune))
+        if len(keep) < len(track):
+            return LegOptions(track[keep], legs[keep], z[keep], R[keep], logw[keep], ll[keep], w0)
+    return LegOptions(track, legs, z, R, logw, ll, w0)
+
+
+def _leg_options_reference(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
+                leg_spread: np.ndarray, pair_sigma: float, p_leg: float | np.ndarray,
+                clutter_density: float, threshold: float, max_separation: float,
+                prune: float = 0.0, log_prior: np.ndarray | None = None,
+                stride_scale: float = 4.0) -> LegOptions:
+    """:func:`leg_options` in numpy (the oracle of its compiled gating, :func:`tracker._kernels.leg_gate`)."""
     n, T = len(xy), len(centres)
     Rp = _pair_noise(float(pair_sigma))
     p = np.asarray(p_leg, dtype=np.float64)

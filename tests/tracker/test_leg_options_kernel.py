@@ -1,0 +1,71 @@
+"""The compiled gating of :func:`tracker.leg_association.leg_options` against the numpy code
+it replaced (``_leg_options_reference``): the same options in the same order, every array
+bit for bit (issue 8, speed only)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tracker.gating import gate_threshold
+from tracker.leg_association import LegOptions, _leg_options_reference, leg_options
+from tracker.legs import leg_covariances
+
+
+def _same(a: LegOptions, b: LegOptions) -> None:
+    for name in ("track", "legs", "z", "R", "logw", "loglik", "w0"):
+        u, v = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        assert u.shape == v.shape, name
+        assert u.dtype == v.dtype, name
+        assert u.tobytes() == v.tobytes(), name  # bit for bit (the signs of zeros too)
+
+
+def _case(rng: np.random.Generator, T: int, n: int, spread_out: float):
+    centres = rng.uniform(0, spread_out, (T, 2))
+    A = rng.normal(0, 0.15, (T, 2, 2))
+    P = A @ A.transpose(0, 2, 1) + np.eye(2) * rng.uniform(1e-4, 0.02, (T, 1, 1))
+    spread = leg_covariances(rng.normal(0, 1, (T, 2)), 0.3, 0.15)
+    xy = np.concatenate([centres[rng.integers(0, T, n)] + rng.normal(0, 0.25, (n, 2))]) \
+        if T else rng.uniform(0, spread_out, (n, 2))
+    return xy, centres, P, spread
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_kernel_equals_numpy_options(seed):
+    rng = np.random.default_rng(seed)
+    T, n = int(rng.integers(0, 9)), int(rng.integers(0, 16))
+    xy, centres, P, spread = _case(rng, T, n, float(rng.uniform(0.5, 6.0)))
+    p_leg = float(rng.uniform(0.5, 0.95)) if seed % 2 else rng.uniform(0.5, 0.95, T)
+    kw = dict(pair_sigma=float(rng.uniform(0.05, 0.2)), p_leg=p_leg,
+              clutter_density=float(rng.uniform(0.01, 1.0)),
+              threshold=gate_threshold(float(rng.choice([0.99, 0.999]))),
+              max_separation=float(rng.uniform(0.3, 1.2)),
+              prune=float(rng.choice([0.0, 0.01, 1.0, 30.0])),
+              log_prior=rng.choice([0.0, -2.0], T) if seed % 3 else None,
+              stride_scale=float(rng.choice([1.0, 4.0])))
+    a = leg_options(xy, centres, P, spread, **kw)
+    b = _leg_options_reference(xy, centres, P, spread, **kw)
+    _same(a, b)
+    if seed == 1:
+        assert a.size > 0  # the cases do gate legs
+
+
+def test_kernel_equals_numpy_with_non_contiguous_inputs_and_a_crowd():
+    rng = np.random.default_rng(99)
+    T, n = 12, 30
+    xy, centres, P, spread = _case(rng, T, n, 3.0)
+    X = np.concatenate([centres, rng.normal(0, 1, (T, 2))], axis=1)  # (T, 4): views of it
+    args = (xy, X[:, :2], P, spread, 0.1, 0.8, 0.05, gate_threshold(0.999), 0.9)
+    a = leg_options(*args, prune=1.0, log_prior=np.zeros(T))
+    _same(a, _leg_options_reference(*args, prune=1.0, log_prior=np.zeros(T)))
+    assert (a.legs[:, 1] >= 0).any() and (a.legs[:, 1] < 0).any()  # pairs and lone legs
+    assert np.all(np.diff(a.track) >= 0)  # grouped by track
+
+
+def test_degenerate_spread_gives_the_reference_numbers():
+    rng = np.random.default_rng(3)
+    xy, centres, P, spread = _case(rng, 3, 6, 1.0)
+    spread[1] = 0.0  # a track whose stride covariance is singular
+    args = (xy, centres, P, spread, 0.1, 0.8, 0.05, gate_threshold(0.999), 0.9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        _same(leg_options(*args), _leg_options_reference(*args))
