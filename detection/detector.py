@@ -137,8 +137,8 @@ class _Records:
         cand_vals = np.full((3, M), np.nan)
         cand_vals[0, cand_idx], cand_vals[1, cand_idx], cand_vals[2, cand_idx] = avg, lag, dof
         pred_all: list[str | None] = [None] * M
-        for k, m in enumerate(cand_idx.tolist()):
-            pred_all[m] = pred[k]
+        for m, c in zip(cand_idx.tolist(), pred):
+            pred_all[m] = c
         return SegmentColumns(segs.first_beam, segs.last_beam, feats.n_points, feats.width,
                               feats.gap, leg, cand_vals[0], cand_vals[1], np.asarray(cand, bool),
                               pred_all, cand_vals[2], list(true))
@@ -183,16 +183,17 @@ class SegmentColumns:
         ints = np.empty((len(self.pred), 3), np.int64)
         for j, a in enumerate((self.first, self.last, self.n_points)):
             ints[:, j] = a
-        return (floats, ints, self.cand, "".join(_CODE[c] for c in self.pred),
-                "".join(_CODE[c] for c in self.true))
+        code = _CODE.__getitem__  # (map: no Python frame per class)
+        return (floats, ints, self.cand, "".join(map(code, self.pred)),
+                "".join(map(code, self.true)))
 
     def __setstate__(self, state: tuple) -> None:
         floats, ints, self.cand, pred, true = state
         self.leg_world = floats[:, :2]
         self.width, self.gap, self.avg, self.lag, self.dof = (floats[:, j] for j in range(2, 7))
         self.first, self.last, self.n_points = (ints[:, j] for j in range(3))
-        self.pred = [_NAME[c] for c in pred]
-        self.true = [_NAME[c] for c in true]
+        self.pred = list(map(_NAME.__getitem__, pred))
+        self.true = list(map(_NAME.__getitem__, true))
 
     def __len__(self) -> int:
         return len(self.pred)
@@ -430,7 +431,7 @@ class PeopleDetector:
             if codes.shape[0] != len(cand_idx) or dof.shape[0] != len(cand_idx):
                 raise DetectionError(f"classifier returned {codes.shape[0]} classes / "
                                      f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
-            pred = ([CLASS_NAMES.get(k) for k in codes.tolist()] if codes.dtype.kind in "iu"
+            pred = (list(map(CLASS_NAMES.get, codes.tolist())) if codes.dtype.kind in "iu"
                     else [CLASS_NAMES.get(int(k)) for k in codes])  # ints: one tolist
         lap("classify")
         # 7. the records
