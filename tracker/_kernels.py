@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
-           "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate"]
+           "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate",
+           "option_rows"]
 
 try:
     from numba import njit, types
@@ -532,11 +533,103 @@ def _leg_gate(xy: np.ndarray, centres: np.ndarray, cov: np.ndarray, spread: np.n
     return track, legs, z, R, d2, d2s, pair, dets, R1
 
 
+def _option_rows(track: np.ndarray, legs: np.ndarray, z: np.ndarray, R: np.ndarray,
+                 beta: np.ndarray, beta0: np.ndarray, loglik: np.ndarray, mp: np.ndarray,
+                 sp: np.ndarray, n_tracks: int, n_legs: int):
+    """The leg options of T tracks (``track`` sorted) laid out per track for the PDA update
+    (:meth:`tracker.MultiTargetTracker._step_legs`): ``zs`` (T, m, 2), ``Rs`` (T, m, 2, 2)
+    (identity on padding), ``b``, ``ll`` (T, m) (0 on padding), ``b0`` (T,) (1 for a track
+    without options), the expected votes ``vm``, ``vs`` (T,) (``Σ β·(score_a + score_b)``,
+    ``mp`` / ``sp`` with a 0 at the end for the missing second leg, summed in option order as
+    ``np.bincount``), the legs' explained mass (n,) (the first legs in option order, then
+    the second ones, as ``np.add.at`` twice), each track's likeliest option (the first of
+    equals, NaN last, as ``np.lexsort``; -1 without options) and the option counts. The
+    same operations as :func:`_option_rows_reference`."""
+    K, T = track.shape[0], n_tracks
+    counts = np.zeros(T, dtype=np.int64)
+    for k in range(K):
+        counts[track[k]] += 1
+    m = 0
+    for t in range(T):
+        m = max(m, counts[t])
+    zs = np.zeros((T, m, 2))
+    Rs = np.zeros((T, m, 2, 2))
+    b = np.zeros((T, m))
+    ll = np.zeros((T, m))
+    b0 = np.empty(T)
+    vm = np.zeros(T)
+    vs = np.zeros(T)
+    best = np.full(T, -1, dtype=np.int64)
+    explained = np.zeros(n_legs)
+    k = 0
+    for t in range(T):
+        b0[t] = beta0[t] if counts[t] > 0 else 1.0
+        bk = -1
+        for j in range(m):
+            if j >= counts[t]:
+                Rs[t, j, 0, 0] = 1.0
+                Rs[t, j, 1, 1] = 1.0
+                continue
+            zs[t, j, 0], zs[t, j, 1] = z[k, 0], z[k, 1]
+            Rs[t, j, 0, 0], Rs[t, j, 0, 1] = R[k, 0, 0], R[k, 0, 1]
+            Rs[t, j, 1, 0], Rs[t, j, 1, 1] = R[k, 1, 0], R[k, 1, 1]
+            v = beta[k]
+            b[t, j] = v
+            ll[t, j] = loglik[k]
+            la, lb = legs[k, 0], legs[k, 1]
+            vm[t] += v * (mp[la] + mp[lb if lb >= 0 else mp.shape[0] - 1])
+            vs[t] += v * (sp[la] + sp[lb if lb >= 0 else sp.shape[0] - 1])
+            if v == v and (bk < 0 or v > beta[bk]):
+                bk = k
+            k += 1
+        if counts[t] > 0:
+            best[t] = bk if bk >= 0 else k - counts[t]
+    for k in range(K):
+        explained[legs[k, 0]] += beta[k]
+    for k in range(K):
+        if legs[k, 1] >= 0:
+            explained[legs[k, 1]] += beta[k]
+    return zs, Rs, b, ll, b0, vm, vs, explained, best, counts
+
+
+def _option_rows_reference(track: np.ndarray, legs: np.ndarray, z: np.ndarray, R: np.ndarray,
+                           beta: np.ndarray, beta0: np.ndarray, loglik: np.ndarray,
+                           mp: np.ndarray, sp: np.ndarray, n_tracks: int, n_legs: int):
+    """:func:`_option_rows` in numpy (the code it replaced; its oracle)."""
+    T, K = n_tracks, track.shape[0]
+    starts = np.searchsorted(track, np.arange(T + 1))
+    counts = np.diff(starts)
+    m = int(counts.max()) if K else 0
+    col = np.arange(K) - starts[track]
+    zs = np.zeros((T, m, 2))
+    Rs = np.broadcast_to(np.eye(2), (T, m, 2, 2)).copy()
+    b = np.zeros((T, m))
+    ll = np.zeros((T, m))
+    zs[track, col] = z
+    Rs[track, col] = R
+    b[track, col] = beta
+    ll[track, col] = loglik
+    b0 = np.where(counts > 0, beta0, 1.0)
+    a_, b_ = legs[:, 0], legs[:, 1]  # b_ = -1 → the padding 0 at the end
+    vm = np.bincount(track, beta * (mp[a_] + mp[b_]), minlength=T)
+    vs = np.bincount(track, beta * (sp[a_] + sp[b_]), minlength=T)
+    explained = np.zeros(n_legs)
+    np.add.at(explained, a_, beta)
+    np.add.at(explained, b_[b_ >= 0], beta[b_ >= 0])
+    best = np.full(T, -1)
+    if K:
+        order = np.lexsort((-beta, track))
+        has = counts > 0
+        best[has] = order[starts[:-1][has]]
+    return zs, Rs, b, ll, b0, vm, vs, explained, best, counts
+
+
 if HAVE_NUMBA:
     _wrap_pi = njit(cache=True, inline="always")(_wrap_pi)
     ray_fractions = njit(cache=True, nogil=True)(_ray_fractions)
     spd_certain = njit(cache=True, nogil=True)(_spd_certain)
     leg_gate = njit(cache=True, nogil=True, error_model="numpy")(_leg_gate)  # x / 0 as numpy
+    option_rows = njit(cache=True, nogil=True)(_option_rows)
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
@@ -552,6 +645,7 @@ else:  # pragma: no cover
     ray_fractions = _ray_fractions
     spd_certain = _spd_certain
     leg_gate = _leg_gate
+    option_rows = _option_rows_reference
 
 
 def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:

@@ -17,6 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
+from tracker._kernels import option_rows
 from tracker.association import association_weights, gnn, jpda
 from tracker.config import TrackerConfig
 from tracker.errors import TrackerError
@@ -431,45 +432,28 @@ class MultiTargetTracker:
                                    "likely options")
         explained = np.zeros(n)
         if T:
-            starts = np.searchsorted(opt.track, np.arange(T + 1))
-            counts = np.diff(starts)
-            m = int(counts.max()) if opt.size else 0
-            col = np.arange(opt.size) - starts[opt.track]
-            zs = np.zeros((T, m, 2))
-            Rs = np.zeros((T, m, 2, 2))  # the identity on padding
-            Rs[..., 0, 0] = Rs[..., 1, 1] = 1.0
-            b = np.zeros((T, m))
-            ll = np.zeros((T, m))
-            zs[opt.track, col] = opt.z
-            Rs[opt.track, col] = opt.R
-            b[opt.track, col] = beta
-            ll[opt.track, col] = opt.loglik
-            b0 = np.where(counts > 0, beta0, 1.0)
             mp = np.array([m_.score if m_.cls == "mp" else 0.0 for m_ in legs] + [0.0])
             sp = np.array([m_.score if m_.cls == "sp" else 0.0 for m_ in legs] + [0.0])
-            a_, b_ = opt.legs[:, 0], opt.legs[:, 1]  # b_ = -1 → the padding 0 at the end
-            vm = np.bincount(opt.track, beta * (mp[a_] + mp[b_]), minlength=T)
-            vs = np.bincount(opt.track, beta * (sp[a_] + sp[b_]), minlength=T)
+            # the options per track (padded), the expected votes, the legs' explained mass
+            # and each track's likeliest option, in one compiled pass
+            zs, Rs, b, ll, b0, vm, vs, explained, best, _ = option_rows(
+                opt.track.astype(np.int64), opt.legs.astype(np.int64), opt.z, opt.R,
+                np.ascontiguousarray(beta, dtype=np.float64), np.asarray(beta0, dtype=np.float64),
+                opt.loglik, mp, sp, T, n)
             self._vote_prior(vm, vs)
             self._update_pda(zs, Rs, b0, b, ll)
             repair_motions([t.motion for t in self._tracks])
-            two = b_ >= 0  # np.add.at of the first legs, then of the second ones, in one pass
-            explained = np.bincount(np.concatenate((a_, b_[two])),
-                                    np.concatenate((beta, beta[two])), minlength=n)
             hit_all = 1.0 - b0 >= c.hit_probability
             self._group_velocity(hit_all)
-            best = np.full(T, -1)
-            if opt.size:  # each track's likeliest option (the first of equals, as argmax)
-                order = np.lexsort((-beta, opt.track))
-                has = counts > 0
-                best[has] = order[starts[:-1][has]]
-            for t, track in enumerate(self._tracks):
+            option_legs = opt.legs.tolist()
+            for track, hit, k, vm_t, vs_t in zip(self._tracks, hit_all.tolist(), best.tolist(),
+                                                 vm.tolist(), vs.tolist()):
                 track.stamp = stamp
                 track.flags = []
-                used = opt.legs[best[t]] if hit_all[t] and best[t] >= 0 else ()
+                used = option_legs[k] if hit and k >= 0 else ()
                 track.legs = tuple(legs[i] for i in used if i >= 0)
-                record_frame(track, bool(hit_all[t]), c)
-                fuse_votes(track, dt, float(vm[t]), float(vs[t]), c)
+                record_frame(track, hit, c)
+                fuse_votes(track, dt, vm_t, vs_t, c)
         free = [i for i in range(n) if explained[i] < c.initiation_threshold]
         candidates = person_candidates([legs[i] for i in free], c.pairing_distance,
                                        c.pair_sigma, c.lone_sigma)

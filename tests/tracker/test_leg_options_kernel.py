@@ -69,3 +69,29 @@ def test_degenerate_spread_gives_the_reference_numbers():
     args = (xy, centres, P, spread, 0.1, 0.8, 0.05, gate_threshold(0.999), 0.9)
     with np.errstate(divide="ignore", invalid="ignore"):
         _same(leg_options(*args), _leg_options_reference(*args))
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_option_rows_kernel_equals_numpy(seed):
+    """The per-track layout of the options for the PDA update, the expected votes, the
+    legs' explained mass and each track's likeliest option (ties, NaN) bit for bit."""
+    from tracker._kernels import _option_rows_reference, option_rows
+
+    rng = np.random.default_rng(seed)
+    T, n = int(rng.integers(1, 9)), int(rng.integers(0, 16))
+    xy, centres, P, spread = _case(rng, T, n, float(rng.uniform(0.5, 4.0)))
+    opt = leg_options(xy, centres, P, spread, 0.1, 0.8, 0.05, gate_threshold(0.999), 0.9)
+    K = opt.size
+    beta = rng.choice([0.0, 0.25, 0.5, 1e-12], K) if seed % 4 == 0 else rng.uniform(0, 1, K)
+    if seed % 5 == 1 and K:
+        beta[rng.integers(0, K, 2)] = np.nan
+    beta0 = rng.uniform(0, 1, T)
+    mp = np.append(rng.choice([0.0, 0.7, 1.0], n), 0.0)
+    sp = np.append(rng.choice([0.0, 0.3, 1.0], n), 0.0)
+    args = (opt.track.astype(np.int64), opt.legs.astype(np.int64), opt.z, opt.R, beta, beta0,
+            opt.loglik, mp, sp, T, n)
+    got, ref = option_rows(*args), _option_rows_reference(*args)
+    for u, v in zip(got, ref):
+        assert np.shape(u) == np.shape(v)
+        np.testing.assert_array_equal(u, v)
+        assert np.asarray(u, dtype=np.float64).tobytes() == np.asarray(v, dtype=np.float64).tobytes()
