@@ -1,0 +1,197 @@
+"""The compiled occupancy-grid update gives the same bits as the kernel before it: every array
+it changes (the grid, the marks, the saturation and recent-change bitmaps, the stamps, the change
+log entry for entry and its counters) and the count it returns, on the live states of a
+simulated hall run (moving robot: recentring, saturation, the log's expiry) and of scans with
+random beams."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from detection import _kernels
+
+numba = pytest.importorskip("numba")
+
+_log_change = _kernels._log_change  # the compiled helper the previous kernel calls
+
+
+def _previous_grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
+                    K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, sat,
+                    stamp, grid_id, recent, log_c, log_state, exp_lo,
+                    exp_hi, S):  # pragma: no cover - compiled
+    """The compiled grid update before 2026-12-14 (commit 34c18c9: each sample's cell computed
+    inside the walk), kept verbatim as the oracle: the same cells, values, stamps, bitmaps
+    and change log, entry for entry."""
+    # scalars arrive as Python numbers (cheap to dispatch); the log-odds steps are float32
+    l_free = np.float32(l_free64)
+    l_occ = np.float32(l_occ64)
+    l_occ_weak = np.float32(l_occ_weak64)
+    l_min = np.float32(l_min64)
+    l_max = np.float32(l_max64)
+    nb = hits.shape[0]
+    u3 = np.uint64(3)
+    u7 = np.uint64(7)
+    changed = 0
+    C = log_c.shape[0]
+    for g in range(exp_lo, exp_hi):
+        c = log_c[g & (C - 1)]
+        if stamp[c] <= grid_id - S:
+            recent[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
+    # hits first: strong ones (round 0) win over weak ones (round 1)
+    for rnd in range(2):
+        lo = l_occ if rnd == 0 else l_occ_weak
+        for b in range(nb):
+            if (weak[b] != 0) != (rnd == 1):
+                continue
+            hi = np.int64(np.floor(hits[b, 0] / cell_size)) - i0
+            hj = np.int64(np.floor(hits[b, 1] / cell_size)) - j0
+            if hi < 0 or hi >= N or hj < 0 or hj >= N:
+                continue
+            c = hi * N + hj
+            if mark[c] != token:
+                mark[c] = token
+                old = flat[c]
+                v = old + lo
+                v = v if v < l_max else l_max
+                if v != old:
+                    flat[c] = v
+                    stamp[c] = grid_id
+                    _log_change(c, recent, log_c, log_state)
+                    sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
+                    changed += 1
+    scale = n_ang / (2.0 * math.pi)
+    cbs = np.empty(nb)
+    sbs = np.empty(nb)
+    counts = np.zeros(nb, np.int64)
+    bases = np.zeros(nb, np.int64)
+    kmax = 0
+    for b in range(nb):
+        oci = np.floor(origins[b, 0] / cell_size)
+        ocj = np.floor(origins[b, 1] / cell_size)
+        oi = np.int64(oci) - i0
+        oj = np.int64(ocj) - j0
+        if oi < 0 or oi >= N or oj < 0 or oj >= N:
+            continue
+        dx = hits[b, 0] - (oci + 0.5) * cell_size
+        dy = hits[b, 1] - (ocj + 0.5) * cell_size
+        r = math.hypot(dx, dy)
+        a = np.int64(np.rint(math.atan2(dy, dx) * scale)) % n_ang
+        want = np.ceil(max(r - free_margin, 0.0) / cell_size)
+        # beam_exit: samples that stay inside the window (conservatively one early)
+        cb, sb = ca[a], sa[a]
+        if cb > 0:
+            ki = (N - oi - 0.5) / cb
+        elif cb < 0:
+            ki = (oi + 0.5) / -cb
+        else:
+            ki = math.inf
+        if sb > 0:
+            kj = (N - oj - 0.5) / sb
+        elif sb < 0:
+            kj = (oj + 0.5) / -sb
+        else:
+            kj = math.inf
+        ex = max(np.ceil(min(ki, kj)) - 1.0, 0.0)
+        cnt = min(min(want, ex), float(K))
+        cbs[b] = cb
+        sbs[b] = sb
+        counts[b] = np.int64(cnt)
+        bases[b] = oi * N + oj
+        kmax = max(kmax, counts[b])
+    # the crossed cells, in bands of 16 samples across all beams (neighbouring beams share
+    # cache lines); table[a, k] (detection.grid.traversal_table) recomputed with the same
+    # float64 operations
+    for k0 in range(0, kmax, 16):
+        for b in range(nb):
+            cb = cbs[b]
+            sb = sbs[b]
+            base = bases[b]
+            for k in range(k0, min(k0 + 16, counts[b])):
+                kf = np.float64(k)
+                c = (np.int64(np.floor(0.5 + kf * cb)) * N + np.int64(np.floor(0.5 + kf * sb))
+                     + base)
+                # the sample lies inside the window: an unsigned index (numba then skips the
+                # negative-index wraparound of every array access: 40 % of the walk's time)
+                uc = np.uint64(c)
+                if (sat[uc >> u3] >> (uc & u7)) & 1:
+                    continue
+                if mark[uc] != token:
+                    mark[uc] = token
+                    old = flat[uc]
+                    v = old + l_free
+                    v = v if v > l_min else l_min
+                    if v != old:
+                        flat[uc] = v
+                        stamp[uc] = grid_id
+                        _log_change(c, recent, log_c, log_state)
+                        if v == l_min:
+                            sat[uc >> u3] |= np.uint8(1 << (c & 7))
+                        changed += 1
+    return changed
+
+
+_PREVIOUS: list = []
+
+
+def _previous():
+    if not _PREVIOUS:
+        _PREVIOUS.append(numba.njit(nogil=True)(_previous_grid_update_py))
+    return _PREVIOUS[0]
+
+
+class _Compare:
+    """Wraps the current kernel: each call also runs the previous one on copies of every
+    argument, and the results and arrays must be equal."""
+
+    def __init__(self, current):
+        self.current, self.calls, self.changed = current, 0, 0
+
+    def __call__(self, *args):
+        copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        want = _previous()(*copies)
+        got = self.current(*args)
+        assert got == want, f"call {self.calls}: changed cells {got} != {want}"
+        for k, (a, b) in enumerate(zip(args, copies)):
+            if isinstance(a, np.ndarray):
+                assert a.dtype == b.dtype and np.array_equal(a, b), f"call {self.calls}: argument {k}"
+        self.calls += 1
+        self.changed += got
+        return got
+
+
+def test_the_grid_update_gives_the_previous_kernels_bits_on_a_run(monkeypatch):
+    from detection import DetectionConfig, PeopleDetector
+    from recordings.simulate import simulate
+
+    cmp = _Compare(_kernels._grid_update_py)
+    monkeypatch.setattr(_kernels, "_grid_update_py", cmp)
+    detector = PeopleDetector(DetectionConfig(recenter_distance=1.0))
+    frames = 0
+    for frame in simulate("hall", seed=41, duration=3):
+        detector.detect(frame, frame.truth.robot_pose)
+        frames += 1
+    assert cmp.calls == frames > 20 and cmp.changed > 10_000
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_grid_update_gives_the_previous_kernels_bits_on_random_beams(seed, monkeypatch):
+    from detection import DetectionConfig
+    from detection.grid import OccupancyGrids
+
+    rng = np.random.default_rng(seed)
+    cmp = _Compare(_kernels._grid_update_py)
+    monkeypatch.setattr(_kernels, "_grid_update_py", cmp)
+    grids = OccupancyGrids(DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3))
+    x = y = th = 0.0
+    for _ in range(12):
+        x, y, th = x + rng.normal(0, 0.3), y + rng.normal(0, 0.3), th + rng.normal(0, 0.2)
+        n = int(rng.integers(1, 400))
+        a = rng.uniform(-math.pi, math.pi, n)
+        r = rng.choice([rng.uniform(0.0, 5.0), 0.0, 0.04], n, p=[0.9, 0.05, 0.05]) if n else a
+        hits = np.column_stack((x + r * np.cos(a), y + r * np.sin(a)))
+        origins = np.tile((x, y), (n, 1)) + rng.normal(0, 0.05, (n, 2))
+        grids.update((x, y, th), origins, hits, rng.random(n) < 0.2)
+    assert cmp.calls == 12 and cmp.changed > 100
