@@ -260,19 +260,16 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
     if has.any():
         h = np.flatnonzero(has)
         n = len(h)
-        xp, Pp, loglik = _pda(X[h].reshape(2 * n, 4), P[h].reshape(2 * n, 4, 4),
-                              np.repeat(zs[h], 2, axis=0), np.repeat(Rs[h], 2, axis=0),
-                              np.repeat(w[h], 2, axis=0))
-        with np.errstate(divide="ignore"):
-            log_b0 = np.log(beta0[h])
-            log_b = np.log(betas[h])
-        terms = np.concatenate((np.repeat(log_b0, 2)[:, None],
-                                np.repeat(log_b, 2, axis=0) + loglik
-                                - np.repeat(loglik_combined[h], 2, axis=0)), axis=1)
-        top = terms.max(axis=1)
-        finite = np.isfinite(top)
-        safe = np.where(finite, top, 0.0)
-        with np.errstate(invalid="ignore"):
+        hh = h.repeat(2)  # each track's rows twice: its two modes
+        xp, Pp, loglik = _pda(X[h].reshape(2 * n, 4), P[h].reshape(2 * n, 4, 4), zs[hh], Rs[hh],
+                              w[hh])
+        terms = np.empty((2 * n, betas.shape[1] + 1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            terms[:, 0] = np.log(beta0[hh])
+            np.subtract(np.log(betas[hh]) + loglik, loglik_combined[hh], out=terms[:, 1:])
+            top = terms.max(axis=1)
+            finite = np.isfinite(top)
+            safe = np.where(finite, top, 0.0)
             logL = np.where(finite, safe + np.log(np.exp(terms - safe[:, None]).sum(axis=1)), 0.0)
         logL = logL.reshape(n, 2)
         mu[h] = cbar[h] * np.exp(logL - logL.max(axis=1, keepdims=True))
