@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
            "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate",
-           "option_rows"]
+           "option_rows", "cluster_prep", "lone_marginals"]
 
 try:
     from numba import njit, types
@@ -624,12 +624,95 @@ def _option_rows_reference(track: np.ndarray, legs: np.ndarray, z: np.ndarray, R
     return zs, Rs, b, ll, b0, vm, vs, explained, best, counts
 
 
+def _cluster_prep(track: np.ndarray, legs: np.ndarray, logw: np.ndarray, z: np.ndarray,
+                  n_tracks: int, n_legs: int):
+    """The bookkeeping of :func:`tracker.leg_association._clusters` before its logarithms, in
+    one pass (:func:`_cluster_prep_reference` is the numpy code): each track's largest option
+    log weight (``np.maximum.at`` from −∞, NaN propagates), its option count, its cluster
+    label (:func:`_track_components`), whether it is alone with options, whether it shares
+    a cluster, and the mean position of its options (``np.bincount`` sums / max(count, 1))."""
+    T, K = n_tracks, track.shape[0]
+    top = np.full(T, -np.inf)
+    counts = np.zeros(T, dtype=np.int64)
+    sx = np.zeros(T)
+    sy = np.zeros(T)
+    for k in range(K):
+        t = track[k]
+        a, v = top[t], logw[k]
+        if not (a >= v or a != a):  # np.maximum(a, v)
+            top[t] = v
+        counts[t] += 1
+        sx[t] += z[k, 0]
+        sy[t] += z[k, 1]
+    label = _components(track, legs, T, n_legs)
+    per_label = np.zeros(T, dtype=np.int64)
+    for t in range(T):
+        per_label[label[t]] += 1
+    alone = np.empty(T, dtype=np.bool_)
+    shared = np.empty(T, dtype=np.bool_)
+    cx = np.empty(T)
+    cy = np.empty(T)
+    for t in range(T):
+        alone[t] = per_label[label[t]] == 1 and counts[t] > 0
+        shared[t] = per_label[label[t]] > 1
+        c = float(max(counts[t], 1))
+        cx[t] = sx[t] / c
+        cy[t] = sy[t] / c
+    return top, counts, label, alone, shared, cx, cy
+
+
+def _cluster_prep_reference(track: np.ndarray, legs: np.ndarray, logw: np.ndarray,
+                            z: np.ndarray, n_tracks: int, n_legs: int):
+    """:func:`_cluster_prep` in numpy (the code it replaced)."""
+    T = n_tracks
+    top = np.full(T, -np.inf)
+    np.maximum.at(top, track, logw)
+    counts = np.bincount(track, minlength=T)
+    label = _track_components(track, legs, T, n_legs)
+    per_label = np.bincount(label, minlength=T)
+    n_opt = np.maximum(counts, 1)
+    return (top, counts, label, (per_label[label] == 1) & (counts > 0), per_label[label] > 1,
+            np.bincount(track, z[:, 0], minlength=T) / n_opt,
+            np.bincount(track, z[:, 1], minlength=T) / n_opt)
+
+
+def _lone_marginals(track: np.ndarray, ws: np.ndarray, w0s: np.ndarray, alone: np.ndarray,
+                    beta: np.ndarray, beta0: np.ndarray) -> None:
+    """The closed-form marginals of the tracks alone with their options (written into
+    ``beta`` / ``beta0``): ``β = w / (w₀ + Σ w)``, ``β₀ = w₀ / (w₀ + Σ w)`` (the sum in option
+    order from 0, as ``np.bincount``); :func:`_lone_marginals_reference` is the numpy code."""
+    T = w0s.shape[0]
+    acc = np.zeros(T)
+    for k in range(track.shape[0]):
+        acc[track[k]] += ws[k]
+    total = np.empty(T)
+    for t in range(T):
+        total[t] = w0s[t] + acc[t]
+    for k in range(track.shape[0]):
+        if alone[track[k]]:
+            beta[k] = ws[k] / total[track[k]]
+    for t in range(T):
+        if alone[t]:
+            beta0[t] = w0s[t] / total[t]
+
+
+def _lone_marginals_reference(track: np.ndarray, ws: np.ndarray, w0s: np.ndarray,
+                              alone: np.ndarray, beta: np.ndarray, beta0: np.ndarray) -> None:
+    """:func:`_lone_marginals` in numpy (the code it replaced)."""
+    total = w0s + np.bincount(track, ws, minlength=len(w0s))
+    mine = alone[track]
+    beta[mine] = ws[mine] / total[track[mine]]
+    beta0[alone] = w0s[alone] / total[alone]
+
+
 if HAVE_NUMBA:
     _wrap_pi = njit(cache=True, inline="always")(_wrap_pi)
     ray_fractions = njit(cache=True, nogil=True)(_ray_fractions)
     spd_certain = njit(cache=True, nogil=True)(_spd_certain)
     leg_gate = njit(cache=True, nogil=True, error_model="numpy")(_leg_gate)  # x / 0 as numpy
     option_rows = njit(cache=True, nogil=True)(_option_rows)
+    cluster_prep = njit(cache=True, nogil=True)(_cluster_prep)
+    lone_marginals = njit(cache=True, nogil=True, error_model="numpy")(_lone_marginals)
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
@@ -646,6 +729,8 @@ else:  # pragma: no cover
     spd_certain = _spd_certain
     leg_gate = _leg_gate
     option_rows = _option_rows_reference
+    cluster_prep = _cluster_prep_reference
+    lone_marginals = _lone_marginals_reference
 
 
 def track_components(track: np.ndarray, legs: np.ndarray, n_tracks: int, n_legs: int) -> np.ndarray:

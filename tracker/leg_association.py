@@ -38,8 +38,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from tracker._kernels import (HAVE_NUMBA, cluster_marginals, leg_gate, option_marginals_kernel,
-                              track_components)
+from tracker._kernels import (HAVE_NUMBA, cluster_marginals, cluster_prep, leg_gate,
+                              lone_marginals, option_marginals_kernel)
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
@@ -366,36 +366,35 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
     first written by :func:`tracker._kernels.cluster_marginals` (into the last two items
     returned) and only the clusters it leaves (too wide) are prepared here."""
     T = n_tracks
-    top = np.full(T, -np.inf)
-    np.maximum.at(top, opt.track, opt.logw)
+    # each track's largest option weight, its cluster (tracks joined by a shared leg:
+    # connected components of the track–leg graph), whether it is alone, and the mean
+    # position of its options (which orders the tracks of a cluster)
+    track64, legs64 = opt.track.astype(np.int64), opt.legs.astype(np.int64)
+    top, counts, label, lone_tracks, in_shared, cx, cy = cluster_prep(
+        track64, legs64, np.ascontiguousarray(opt.logw, dtype=np.float64),
+        np.ascontiguousarray(opt.z, dtype=np.float64), T, n_legs)
     log_scale = np.maximum(np.log(opt.w0), top)  # per-track scaling keeps products in range
     ws = np.exp(opt.logw - log_scale[opt.track])
     w0s = np.exp(np.log(opt.w0) - log_scale)
-    # tracks joined by a shared leg: connected components of the track–leg graph
-    label = track_components(opt.track, opt.legs, T, n_legs)
-    per_label = np.bincount(label, minlength=T)
-    starts = np.searchsorted(opt.track, np.arange(T + 1))
-    counts = np.diff(starts)
-    lone_tracks = (per_label[label] == 1) & (counts > 0)
     shared, approx = [], 0
     beta, beta0 = np.zeros(opt.size), np.ones(T)
-    many = np.flatnonzero(per_label[label] > 1)
+    many = np.flatnonzero(in_shared)
     if len(many) == 0:
         return shared, lone_tracks, ws, w0s, approx, beta, beta0
-    # each track's mean option position orders the tracks of a cluster
-    n_opt = np.maximum(counts, 1)
-    cx = np.bincount(opt.track, opt.z[:, 0], minlength=T) / n_opt
-    cy = np.bincount(opt.track, opt.z[:, 1], minlength=T) / n_opt
     if compiled:
-        dx, dy = cx[many] - cx[many].mean(), cy[many] - cy[many].mean()
+        cm, cn = cx[many], cy[many]
+        dx, dy = cm - cm.sum() / len(cm), cn - cn.sum() / len(cn)  # (ndarray.mean's operations)
         angle = 0.5 * math.atan2(2.0 * float(dx @ dy), float(dx @ dx - dy @ dy))
         key = cx * math.cos(angle) + cy * math.sin(angle)  # one axis for all clusters
-        left = cluster_marginals(opt.track.astype(np.int64), opt.legs.astype(np.int64), ws,
+        left = cluster_marginals(track64, legs64, ws,
                                  w0s, label, key, n_legs, int(math.log2(max_events)),
                                  beta, beta0)
+        if len(left) == 0:  # (the usual case: every shared cluster done)
+            return shared, lone_tracks, ws, w0s, approx, beta, beta0
         many = many[np.isin(label[many], left)]
         if len(many) == 0:
             return shared, lone_tracks, ws, w0s, approx, beta, beta0
+    starts = np.concatenate(([0], np.cumsum(counts)))
     by_label = many[np.argsort(label[many], kind="stable")]
     cuts = np.flatnonzero(np.diff(label[by_label])) + 1
     for ts_arr in np.split(by_label, cuts):
@@ -441,10 +440,8 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
         return np.zeros(0), np.ones(n_tracks), 0
     shared, alone, ws, w0s, approx, beta, beta0 = _clusters(opt, n_tracks, n_legs, max_events,
                                                             compiled=HAVE_NUMBA)
-    total = w0s + np.bincount(opt.track, ws, minlength=n_tracks)  # a track alone: closed form
-    mine = alone[opt.track]
-    beta[mine] = ws[mine] / total[opt.track[mine]]
-    beta0[alone] = w0s[alone] / total[alone]
+    # a track alone: closed form
+    lone_marginals(opt.track.astype(np.int64), ws, w0s, alone, beta, beta0)
     for ts, ks, options, miss in shared:
         b, b0, total = _marginals(options, miss)
         for t, k, row, r0 in zip(ts, ks, b, b0):

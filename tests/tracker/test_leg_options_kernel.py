@@ -95,3 +95,34 @@ def test_option_rows_kernel_equals_numpy(seed):
         assert np.shape(u) == np.shape(v)
         np.testing.assert_array_equal(u, v)
         assert np.asarray(u, dtype=np.float64).tobytes() == np.asarray(v, dtype=np.float64).tobytes()
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_cluster_bookkeeping_kernels_equal_numpy(seed):
+    """The compiled bookkeeping of the leg JPDA's clusters (largest weight, counts, labels,
+    alone / shared, mean option position) and the closed-form marginals of lone tracks, bit
+    for bit against the numpy code they replaced."""
+    from tracker._kernels import (_cluster_prep_reference, _lone_marginals_reference,
+                                  cluster_prep, lone_marginals)
+
+    rng = np.random.default_rng(100 + seed)
+    T, n = int(rng.integers(1, 10)), int(rng.integers(1, 16))
+    xy, centres, P, spread = _case(rng, T, n, float(rng.uniform(0.5, 5.0)))
+    opt = leg_options(xy, centres, P, spread, 0.1, 0.8, 0.05, gate_threshold(0.999), 0.9)
+    track, legs = opt.track.astype(np.int64), opt.legs.astype(np.int64)
+    logw = opt.logw.copy()
+    if seed % 5 == 2 and opt.size:
+        logw[rng.integers(0, opt.size)] = np.nan
+    got = cluster_prep(track, legs, logw, opt.z, T, n)
+    with np.errstate(invalid="ignore"):  # np.maximum of a NaN
+        ref = _cluster_prep_reference(track, legs, logw, opt.z, T, n)
+    for u, v in zip(got, ref):
+        assert np.asarray(u).tobytes() == np.asarray(v).tobytes()
+    alone = got[3]
+    ws, w0s = rng.uniform(0, 2, opt.size), rng.uniform(0, 1, T)
+    b1, b01, b2, b02 = np.zeros(opt.size), np.ones(T), np.zeros(opt.size), np.ones(T)
+    lone_marginals(track, ws, w0s, alone, b1, b01)
+    _lone_marginals_reference(track, ws, w0s, alone, b2, b02)
+    assert b1.tobytes() == b2.tobytes() and b01.tobytes() == b02.tobytes()
+    if seed == 0:
+        assert alone.any() or got[4].any()
