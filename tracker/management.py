@@ -52,8 +52,9 @@ class TrackState:
         if self.occluded:
             flags.append("occluded")
         status = "tentative" if not self.confirmed else ("coasting" if self.misses else "confirmed")
-        return Track(id=self.id, stamp=self.stamp, x=float(x[0]), y=float(x[1]), vx=float(x[2]),
-                     vy=float(x[3]), covariance=P.copy(), moving=self.p_moving >= 0.5,
+        px, py, vx, vy = x.tolist()  # (the floats of float(x[i]))
+        return Track(id=self.id, stamp=self.stamp, x=px, y=py, vx=vx, vy=vy,
+                     covariance=P.copy(), moving=self.p_moving >= 0.5,
                      p_moving=float(self.p_moving), confirmed=self.confirmed, status=status,
                      legs=self.legs, mode_probability=self.motion.p_cv, hits=self.hits,
                      misses=self.misses, age=self.age, flags=tuple(flags))
@@ -128,7 +129,8 @@ def deletion_reason(track: TrackState, config: TrackerConfig) -> str | None:
         limit = min(limit, config.max_misses_seen_empty)
     if track.misses >= limit:
         return f"{track.misses} misses" + (" (occluded)" if track.occluded else "")
-    a, b, d = float(P[0, 0]), 0.5 * float(P[0, 1] + P[1, 0]), float(P[1, 1])
+    (a, b01), (b10, d) = P[:2, :2].tolist()
+    b = 0.5 * (b01 + b10)
     top = 0.5 * (a + d) + math.sqrt(0.25 * (a - d) ** 2 + b * b)  # largest eigenvalue (2×2)
     sigma = math.sqrt(max(top, 0.0))
     if sigma > config.max_position_sigma:

@@ -293,11 +293,12 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
         mo.cv.P, mo.static.P = P[k, 0], P[k, 1]
     xc = x[..., None]
     xc_post, Pc_post = xc.copy(), Pc.copy()
-    for k, (mo, observed) in enumerate(zip(motions, (beta0 < 0.5).tolist())):
+    for mo, observed, mu_k, cbar_k, omega_k, xc_k, Pc_k, xcp_k, Pcp_k in zip(
+            motions, (beta0 < 0.5).tolist(), mu, cbar_new, omega, xc, Pc, xc_post, Pc_post):
         imm = mo.imm
-        imm.mu, imm.cbar, imm.omega = mu[k], cbar_new[k], omega[k]
-        imm.x, imm.P = xc[k], Pc[k]
-        imm.x_post, imm.P_post = xc_post[k], Pc_post[k]
+        imm.mu, imm.cbar, imm.omega = mu_k, cbar_k, omega_k
+        imm.x, imm.P = xc_k, Pc_k
+        imm.x_post, imm.P_post = xcp_k, Pcp_k
         mo.observed = observed
 
 
@@ -538,16 +539,18 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     Xc_prior, Pp_prior = Xc.copy(), Pp.copy()
     xc = x[..., None]
     xc_prior, Pc_prior = xc.copy(), Pc.copy()
-    for k, m in enumerate(imms):
+    # (zip over the stacks: the same row views as indexing them, made faster)
+    for m, M_k, cbar_k, omega_k, x_k, P_k, xp_k, Pp_k, xc_k, Pc_k, xcp_k, Pcp_k in zip(
+            imms, M, cbar, omega, Xc, Pp, Xc_prior, Pp_prior, xc, Pc, xc_prior, Pc_prior):
         imm, cv, st = m.imm, m.cv, m.static
-        imm.M, imm.cbar, imm.omega = M[k], cbar[k], omega[k]
+        imm.M, imm.cbar, imm.omega = M_k, cbar_k, omega_k
         cv.F, cv.Q, st.F, st.Q = Fc, Qc, Fs, Qs
-        cv.x, st.x = Xc[k, 0], Xc[k, 1]
-        cv.P, st.P = Pp[k, 0], Pp[k, 1]
-        cv.x_prior, st.x_prior = Xc_prior[k, 0], Xc_prior[k, 1]
-        cv.P_prior, st.P_prior = Pp_prior[k, 0], Pp_prior[k, 1]
-        imm.x, imm.P = xc[k], Pc[k]
-        imm.x_prior, imm.P_prior = xc_prior[k], Pc_prior[k]
+        cv.x, st.x = x_k
+        cv.P, st.P = P_k
+        cv.x_prior, st.x_prior = xp_k
+        cv.P_prior, st.P_prior = Pp_k
+        imm.x, imm.P = xc_k, Pc_k
+        imm.x_prior, imm.P_prior = xcp_k, Pcp_k
 
 
 def _predict_many_reference(imms: Sequence["IMMMotion"], dt: float) -> None:
@@ -678,11 +681,12 @@ def _imm_estimates(imms: Sequence[IMMMotion], Xn: np.ndarray, Pn: np.ndarray,
         Pc += mu[:, r, None, None] * (y[:, :, None] * y[:, None, :] + P[:, r])
     xc = x[..., None]
     xc_post, Pc_post = xc.copy(), Pc.copy()
-    for k, m in enumerate(imms):
+    for m, cbar_k, omega_k, xc_k, Pc_k, xcp_k, Pcp_k in zip(imms, cbar, omega, xc, Pc, xc_post,
+                                                             Pc_post):
         imm = m.imm
-        imm.cbar, imm.omega = cbar[k], omega[k]
-        imm.x, imm.P = xc[k], Pc[k]
-        imm.x_post, imm.P_post = xc_post[k], Pc_post[k]
+        imm.cbar, imm.omega = cbar_k, omega_k
+        imm.x, imm.P = xc_k, Pc_k
+        imm.x_post, imm.P_post = xcp_k, Pcp_k
 
 
 def _imm_estimates_reference(imms: Sequence[IMMMotion]) -> None:
