@@ -40,6 +40,7 @@ import dataclasses
 import json
 import math
 import os
+import pickle
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -237,7 +238,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                  trim_interval: int = 0) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
-    pool, scan, reply))`` (segment values: :func:`segment_values` tuples, or a
+    pool, scan, reply))``, or ``("frames", [those tuples])`` for a batch of frames sent
+    without reply (segment values: :func:`segment_values` tuples, or a
     :class:`detection.detector.SegmentColumns` made into them here; ``scan``:
     :func:`_scan_arrays` or None; ``pool`` None: the aid pool is made here of the segment
     values), tracks
@@ -262,29 +264,31 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
             msg = conn.recv()
             if msg is None:
                 break
-            if failed:  # after an error: wait for the stop
-                continue
-            index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = msg[1]
-            if not isinstance(segments, list):  # SegmentColumns: the tuples made here
-                segments = segments.values()
-            if pool is None:  # packed by the pipeline: the aid pool from the segments
-                pool = _pool_of_values(segments, pipeline_config)
-            measurements = _unpack_legs(legs)
-            aid_pool = _unpack_legs(pool, len(legs))
-            if gap:
-                stage.reset()
-            try:
-                tracks, given = stage.step(measurements, aid_pool, stamp, sensor, scan)
-            except QftrackError as exc:
-                conn.send(("error", exc))
-                failed = True
-                continue
-            outputs.write_frame(pose_line, segment_text(index, stamp, segments), index, stamp, tracks)
-            n += 1
-            if trim_interval and n % trim_interval == 0:
-                trim_heap()
-            if reply:
-                conn.send(("ok", (tracks, [m.segment.slot for m in given])))
+            for payload in ((msg[1],) if msg[0] == "frame" else msg[1]):  # "frames": a batch
+                if failed:  # after an error: wait for the stop
+                    break
+                index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = payload
+                if not isinstance(segments, list):  # SegmentColumns: the tuples made here
+                    segments = segments.values()
+                if pool is None:  # packed by the pipeline: the aid pool from the segments
+                    pool = _pool_of_values(segments, pipeline_config)
+                measurements = _unpack_legs(legs)
+                aid_pool = _unpack_legs(pool, len(legs))
+                if gap:
+                    stage.reset()
+                try:
+                    tracks, given = stage.step(measurements, aid_pool, stamp, sensor, scan)
+                except QftrackError as exc:
+                    conn.send(("error", exc))
+                    failed = True
+                    break
+                outputs.write_frame(pose_line, segment_text(index, stamp, segments), index, stamp,
+                                    tracks)
+                n += 1
+                if trim_interval and n % trim_interval == 0:
+                    trim_heap()
+                if reply:
+                    conn.send(("ok", (tracks, [m.segment.slot for m in given])))
         conn.send(("done", n))
     finally:
         outputs.close()
@@ -297,6 +301,12 @@ class _TrackingWorker:
     k + 1 while the worker tracks and writes frame k. With ``reply`` the tracks come back
     (:meth:`result`, in order) for the evaluator and ``on_frame``; without, nothing comes
     back until :meth:`close`."""
+
+    #: frames sent without reply go ``batch`` at a time (one pipe write and one wake-up of the
+    #: tracking process per batch instead of per frame: 0.106 -> 0.059 CPU ms a frame in this
+    #: process, hall seed 3); every frame submitted is still written (:meth:`close` sends the
+    #: rest first). Two frames (≈ 40 kB) fit the pipe's 64 kB buffer.
+    batch: int = 2
 
     def __init__(self, out_dir: Path, tracker_config: Any, pipeline_config: Any,
                  trim_interval: int = 0) -> None:
@@ -313,6 +323,7 @@ class _TrackingWorker:
         child.close()
         self.frames: int | None = None  # frames written, known after close()
         self.error: BaseException | None = None
+        self._batch: list[tuple] = []
 
     def submit(self, f: "_Front", reply: bool, scan: bool = False) -> None:
         fr = f.frame
@@ -323,9 +334,27 @@ class _TrackingWorker:
         else:
             legs, pool = _pack_legs(f.measurements), _pack_legs(f.aid_pool)
             values = segment_values(f.detections) if f.detections is not None else []
-        self._conn.send(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
-                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool,
-                                   _scan_arrays(fr, f.pose) if scan else None, reply)))
+        payload = (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
+                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool,
+                   _scan_arrays(fr, f.pose) if scan else None, reply)
+        if reply:  # its tracks are awaited: sent at once
+            self._flush()
+            self._send(("frame", payload))
+            return
+        self._batch.append(payload)
+        if len(self._batch) >= self.batch:
+            self._flush()
+
+    def _send(self, msg: Any) -> None:
+        # plain pickle (the message holds no connection or other object that needs
+        # multiprocessing's reducers; Connection.recv unpickles it the same way)
+        self._conn.send_bytes(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def _flush(self) -> None:
+        """Send the frames batched so far (one message, one wake-up of the tracking process)."""
+        if self._batch:
+            batch, self._batch = self._batch, []
+            self._send(("frames", batch))
 
     def _recv(self) -> tuple[str, Any]:
         try:
@@ -356,6 +385,7 @@ class _TrackingWorker:
         taken by :meth:`result`, in order."""
         replies: list[Any] = []
         try:
+            self._flush()  # the frames batched: written like the others
             self._conn.send(None)
             while self.frames is None:
                 kind, value = self._recv()

@@ -133,3 +133,20 @@ def test_the_tracking_process_trims_its_heap_every_heap_trim_interval_frames(tmp
     run_pipeline(_Run(frames, run), tmp_path / "one", _config(workers=1))
     for name in ("poses.csv", "segments.csv", "tracks.csv"):
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("batch", [1, 3])
+def test_frames_batched_to_the_tracking_process_give_the_one_process_bytes(tmp_path, monkeypatch, batch):
+    """The frames sent without reply go to the tracking process ``_TrackingWorker.batch`` at a
+    time (2 by default, the other tests); any batch writes the same files, the last partial
+    batch included (21 frames)."""
+    from tracker import pipeline
+
+    monkeypatch.setattr(pipeline._TrackingWorker, "batch", batch)
+    run = simulate("hall", seed=37, duration=2)
+    frames = list(run)
+    run_pipeline(_Run(frames, run), tmp_path / "two", _config(workers=2))
+    run_pipeline(_Run(frames, run), tmp_path / "one", _config(workers=1))
+    for name in ("poses.csv", "segments.csv", "tracks.csv"):
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
+    assert len((tmp_path / "two" / "poses.csv").read_text().splitlines()) == 22  # header + 21
