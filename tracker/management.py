@@ -114,10 +114,14 @@ def moving_probability(track: TrackState, config: TrackerConfig) -> float:
     return 1.0 / (1.0 + math.exp(-max(min(a, 50.0), -50.0)))
 
 
-def deletion_reason(track: TrackState, config: TrackerConfig) -> str | None:
-    """Why the track must go now, or None."""
-    x, P = track.motion.x, track.motion.P
-    if not (np.isfinite(x).all() and np.isfinite(P).all()):
+def deletion_reason(track: TrackState, config: TrackerConfig,
+                    finite: bool | None = None) -> str | None:
+    """Why the track must go now, or None (``finite``: whether its state and covariance are
+    finite, when the caller tested that already, for many tracks at once)."""
+    P = track.motion.P
+    if finite is None:
+        finite = bool(np.isfinite(track.motion.x).all() and np.isfinite(P).all())
+    if not finite:
         return "state not finite"
     if not track.confirmed:
         if track.misses >= config.tentative_max_misses:

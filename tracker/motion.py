@@ -632,7 +632,7 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
     X = np.array([f.x[:, 0] for _, f in modes])
     P = np.array([f.P for _, f in modes])
     pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (n,))
-    pd_modes = np.array([pd[k] for k, _ in modes])
+    pd_modes = pd[[k for k, _ in modes]]
     Xn, Pn, like, hid = negative_update(X, P, view, samples, pd_modes, margin, half_width)
     for (_, f), x, Pk in zip(modes, Xn, Pn):
         f.x = x.reshape(-1, 1)

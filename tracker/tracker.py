@@ -357,8 +357,14 @@ class MultiTargetTracker:
                 t.occluded = False
         keep = []
         dup = duplicates(self._tracks, c)
-        for i, track in enumerate(self._tracks):
-            reason = "duplicate of an older track" if i in dup else deletion_reason(track, c)
+        finite = [True] * len(self._tracks)
+        if self._tracks:  # every state and covariance finite? (one test for all)
+            xs = np.array([t.motion.x for t in self._tracks])
+            Ps = np.array([t.motion.P for t in self._tracks])
+            finite = (np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))).tolist()
+        for i, (track, ok) in enumerate(zip(self._tracks, finite)):
+            reason = ("duplicate of an older track" if i in dup
+                      else deletion_reason(track, c, finite=ok))
             if reason is None:
                 keep.append(track)
             else:
@@ -385,8 +391,10 @@ class MultiTargetTracker:
         """A new (tentative) track from ``cand``, unless a track is within the initiation
         distance of it."""
         c = self.config
-        if any(np.hypot(*(t.motion.x[:2] - cand.z)) < c.initiation_distance for t in self._tracks):
-            return
+        if self._tracks:
+            d = np.array([t.motion.x[:2] for t in self._tracks]) - cand.z  # the same hypot, batched
+            if (np.hypot(d[:, 0], d[:, 1]) < c.initiation_distance).any():
+                return
         self._tracks.append(initiate(cand, cand_legs, stamp, self._next_id, c))
         self._next_id += 1
 

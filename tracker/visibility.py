@@ -195,7 +195,9 @@ def negative_update(means: np.ndarray, covs: np.ndarray, view: ScanView, samples
     w_, V = np.linalg.eigh(S)
     L = V * np.sqrt(np.clip(w_, 0.0, None))[:, None, :]  # L Lᵀ = P, also for PSD P
     pts = means[:, None, :] + np.einsum("kij,nj->kni", L, samples)  # (K, N, 4)
-    pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (K,))
+    pd = np.asarray(p_detect, dtype=np.float64)
+    if pd.shape != (K,):
+        pd = np.broadcast_to(pd, (K,))
     ell, hid = miss_likelihood(view, pts[..., :2].reshape(-1, 2),
                                np.repeat(pd, samples.shape[0]), margin, half_width)
     ell = ell.reshape(K, -1)
