@@ -355,19 +355,30 @@ def _ray_fractions(bearing: np.ndarray, ranges: np.ndarray, max_gap: float, phi:
     hidden = np.zeros(K)
     if n == 0:
         return free, hidden  # every ray NaN: neither free nor hidden
+    pos = 0
+    prev = 0.0
     for k in range(K):
         rk = r[k]
         nf = 0
         nh = 0
         for j in range(O):
             ph = _wrap_pi(phi[k, j])
-            lo_i, hi_i = 0, n  # searchsorted(bearing, ph, side="left")
-            while lo_i < hi_i:
-                mid = (lo_i + hi_i) >> 1
-                if bearing[mid] < ph:
-                    lo_i = mid + 1
-                else:
-                    hi_i = mid
+            # searchsorted(bearing, ph, side="left"): the rays of a point go up in bearing
+            # (until the wrap): from the previous ray's index a walk up finds the same index
+            if j > 0 and ph >= prev:
+                lo_i = pos
+                while lo_i < n and bearing[lo_i] < ph:
+                    lo_i += 1
+            else:
+                lo_i, hi_i = 0, n
+                while lo_i < hi_i:
+                    mid = (lo_i + hi_i) >> 1
+                    if bearing[mid] < ph:
+                        lo_i = mid + 1
+                    else:
+                        hi_i = mid
+            pos = lo_i
+            prev = ph
             hi = lo_i if lo_i < n else 0
             lo = hi - 1 if hi > 0 else n - 1
             gap_hi = abs(_wrap_pi(bearing[hi] - ph))
