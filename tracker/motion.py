@@ -253,7 +253,7 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
                 mo.kf.P = Pp[k]
         return
     cbar = np.array([mo.imm.cbar for mo in motions])  # (T, 2)
-    X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions])  # (T, 2, 4)
+    X = np.array([(mo.cv.x, mo.static.x) for mo in motions]).reshape(T, 2, 4)  # (columns)
     P = np.array([(mo.cv.P, mo.static.P) for mo in motions])  # (T, 2, 4, 4)
     has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
     mu = cbar.copy()  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
@@ -486,11 +486,15 @@ def _imm_mixing(imms: Sequence["IMMMotion"], dt: float) -> tuple[np.ndarray, ...
     the modes' Kalman predicts): transition matrices M, mode probabilities μ, predicted
     mode probabilities c̄, mixing probabilities ω and the mixed mean / covariance of each
     mode's filter (an unobserved track keeps its modes: M = I)."""
-    M = np.array([m._transition(dt) if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
+    step = {}  # the transition of each switching rate (IMMMotion._transition, cached)
+    for m in imms:
+        if m.rate not in step:
+            step[m.rate] = m._transition(dt)
+    M = np.array([step[m.rate] if m.observed else _EYE2 for m in imms])  # (T, 2, 2)
     mu = np.array([m.imm.mu for m in imms])  # (T, 2)
     cbar = np.einsum("ti,tij->tj", mu, M)
     omega = M * mu[:, :, None] / cbar[:, None, :]
-    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
+    X = np.array([(m.cv.x, m.static.x) for m in imms]).reshape(len(imms), 2, 4)  # (columns)
     P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
     Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
     dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
@@ -629,7 +633,7 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
     for k, mo in enumerate(motions):
         kfs = (mo.kf,) if isinstance(mo, CVMotion) else (mo.cv, mo.static)
         modes.extend((k, f) for f in kfs)
-    X = np.array([f.x[:, 0] for _, f in modes])
+    X = np.array([f.x for _, f in modes]).reshape(len(modes), 4)  # (columns)
     P = np.array([f.P for _, f in modes])
     pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (n,))
     pd_modes = pd[[k for k, _ in modes]]
