@@ -147,7 +147,7 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     if log_prior is not None:
         logw = logw + log_prior[track]
     if prune > 0 and len(track):
-        keep = np.flatnonzero(logw >= np.log(w0[track] * prune))
+        keep = (logw >= np.log(w0[track] * prune)).nonzero()[0]
         if len(keep) < len(track):
             return LegOptions(track[keep], legs[keep], z[keep], R[keep], logw[keep], ll[keep], w0)
     return LegOptions(track, legs, z, R, logw, ll, w0)
@@ -378,7 +378,7 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
     w0s = np.exp(np.log(opt.w0) - log_scale)
     shared, approx = [], 0
     beta, beta0 = np.zeros(opt.size), np.ones(T)
-    many = np.flatnonzero(in_shared)
+    many = in_shared.nonzero()[0]
     if len(many) == 0:
         return shared, lone_tracks, ws, w0s, approx, beta, beta0
     if compiled:

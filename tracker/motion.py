@@ -247,7 +247,7 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
             X = np.array([mo.kf.x[:, 0] for mo in motions])
             P = np.array([mo.kf.P for mo in motions])
             xp, Pp, _ = _pda(X, P, zs, Rs, w)
-            for k in np.flatnonzero((betas > 0).any(axis=1)):
+            for k in (betas > 0).any(axis=1).nonzero()[0].tolist():
                 mo = motions[k]
                 mo.kf.x = xp[k].reshape(-1, 1)
                 mo.kf.P = Pp[k]
@@ -258,7 +258,7 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
     has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
     mu = cbar.copy()  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
     if has.any():
-        h = np.flatnonzero(has)
+        h = has.nonzero()[0]
         n = len(h)
         hh = h.repeat(2)  # each track's rows twice: its two modes
         xp, Pp, loglik = _pda(X[h].reshape(2 * n, 4), P[h].reshape(2 * n, 4, 4), zs[hh], Rs[hh],
@@ -287,7 +287,7 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
     # rows of the stacks (filterpy replaces x and P; IMMEstimator writes into its combined
     # x / P, rows of their own stack); the posteriors are rows of copies, as filterpy copies
     Xc = X[..., None]
-    for k in np.flatnonzero(has).tolist():
+    for k in has.nonzero()[0].tolist():
         mo = motions[k]
         mo.cv.x, mo.static.x = Xc[k, 0], Xc[k, 1]
         mo.cv.P, mo.static.P = P[k, 0], P[k, 1]
@@ -635,7 +635,8 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
         modes.extend((k, f) for f in kfs)
     X = np.array([f.x for _, f in modes]).reshape(len(modes), 4)  # (columns)
     P = np.array([f.P for _, f in modes])
-    pd = np.broadcast_to(np.asarray(p_detect, dtype=np.float64), (n,))
+    pd = np.asarray(p_detect, dtype=np.float64)
+    pd = np.full(n, pd) if pd.ndim == 0 else np.broadcast_to(pd, (n,))
     pd_modes = pd[[k for k, _ in modes]]
     Xn, Pn, like, hid = negative_update(X, P, view, samples, pd_modes, margin, half_width)
     for (_, f), x, Pk in zip(modes, Xn, Pn):

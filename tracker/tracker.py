@@ -265,10 +265,10 @@ class MultiTargetTracker:
         ok = hit & np.array([t.confirmed for t in self._tracks])
         if not ok.any():
             return
-        miss = np.flatnonzero(~hit)
+        miss = (~hit).nonzero()[0]
         d = np.hypot(X[miss, None, 0] - X[None, :, 0], X[miss, None, 1] - X[None, :, 1])
         near = (d <= c.group_radius) & ok[None, :]
-        rows = np.flatnonzero(near.any(axis=1))
+        rows = near.any(axis=1).nonzero()[0]
         if not len(rows):
             return
         v = (near[rows] @ X[:, 2:]) / near[rows].sum(axis=1, keepdims=True)
@@ -288,7 +288,7 @@ class MultiTargetTracker:
         k = math.log(a / (1.0 - a))
         odds = np.exp(np.clip(k * (np.asarray(votes_moving, dtype=np.float64)
                                    - np.asarray(votes_static, dtype=np.float64)), -30.0, 30.0))
-        rows = [t for t in np.flatnonzero(odds != 1.0).tolist()
+        rows = [t for t in (odds != 1.0).nonzero()[0].tolist()
                 if isinstance(self._tracks[t].motion, IMMMotion)]
         if not rows:
             return
@@ -414,11 +414,11 @@ class MultiTargetTracker:
             # only a track with a leg in its gate has options: a bound on the gate radius
             # (χ² threshold × trace of the innovation covariance, with 1 m² for the leg noise)
             # plus half the widest pair for the two-leg midpoints
-            radius = np.sqrt(self._leg_threshold * (np.trace(P, axis1=1, axis2=2)
-                                                    + np.trace(spread, axis1=1, axis2=2) + 1.0)) \
+            radius = np.sqrt(self._leg_threshold * ((P[:, 0, 0] + P[:, 1, 1])  # the traces
+                                                    + (spread[:, 0, 0] + spread[:, 1, 1]) + 1.0)) \
                 + 0.5 * c.max_leg_separation
             d = np.hypot(X[:, None, 0] - xy[None, :, 0], X[:, None, 1] - xy[None, :, 1])
-            near = np.flatnonzero((d <= radius[:, None]).any(axis=1))
+            near = (d <= radius[:, None]).any(axis=1).nonzero()[0]
             h = np.zeros(T)
             h[near] = hidden_fraction(self._scan, X[near, :2], P[near], self._sample_set(),
                                       c.scan_occluder_margin, c.scan_half_width)

@@ -193,7 +193,7 @@ def negative_update(means: np.ndarray, covs: np.ndarray, view: ScanView, samples
         return means, covs, np.zeros(0), np.zeros(0)
     S = 0.5 * (covs + covs.swapaxes(-1, -2))
     w_, V = np.linalg.eigh(S)
-    L = V * np.sqrt(np.clip(w_, 0.0, None))[:, None, :]  # L Lᵀ = P, also for PSD P
+    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]  # L Lᵀ = P, also for PSD P (np.clip's op)
     pts = means[:, None, :] + np.einsum("kij,nj->kni", L, samples)  # (K, N, 4)
     pd = np.asarray(p_detect, dtype=np.float64)
     if pd.shape != (K,):
@@ -224,7 +224,8 @@ def hidden_fraction(view: ScanView, centres: np.ndarray, covariances: np.ndarray
         return np.zeros(0)
     S = 0.5 * (covariances + covariances.swapaxes(-1, -2))
     w_, V = np.linalg.eigh(S)
-    L = V * np.sqrt(np.clip(w_, 0.0, None))[:, None, :]
+    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]  # (what np.clip(w_, 0, None) calls)
     pts = centres[:, None, :] + np.einsum("kij,nj->kni", L, samples[:, :2])
     _, hid = miss_likelihood(view, pts.reshape(-1, 2), 0.0, margin, half_width)
-    return hid.reshape(T, -1).mean(axis=1)
+    hid = hid.reshape(T, -1)
+    return hid.sum(axis=1) / hid.shape[1]  # (ndarray.mean's operations)
