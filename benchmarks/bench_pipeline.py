@@ -382,7 +382,8 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
 
     pipe, packed = Pipeline(make_config()), Pipeline(make_config())
     front_obj = 0.0
-    seg = {"records, tuples (before)": 0.0, "SegmentColumns (now)": 0.0}
+    seg = {"records, tuples (before)": 0.0, "SegmentColumns + legs (before)": 0.0,
+           "SegmentPacket + leg centres (now)": 0.0}
     for f in frames:
         c = time.process_time()
         _main_message(pipe.front(f))
@@ -397,8 +398,16 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
             pickle.dumps(segment_values(g.detections), protocol=pickle.HIGHEST_PROTOCOL)
             seg["records, tuples (before)"] += time.process_time() - c
             c = time.process_time()
-            pickle.dumps(raw.columns(), protocol=pickle.HIGHEST_PROTOCOL)
-            seg["SegmentColumns (now)"] += time.process_time() - c
+            cols = raw.columns()
+            legs = cols.legs()
+            np.array([(m[0], m[1]) for m in legs], dtype=np.float64).reshape(-1, 2)
+            pickle.dumps((cols, legs), protocol=pickle.HIGHEST_PROTOCOL)
+            seg["SegmentColumns + legs (before)"] += time.process_time() - c
+            c = time.process_time()
+            packet = raw.packet()
+            packet.leg_xy()
+            pickle.dumps((packet, None), protocol=pickle.HIGHEST_PROTOCOL)
+            seg["SegmentPacket + leg centres (now)"] += time.process_time() - c
     n = len(frames)
     print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
     for k, v in cpu.items():
@@ -426,7 +435,7 @@ def _main_message(f: Any) -> bytes:
     from tracker.pipeline import _pack_legs, _pose_line
 
     fr = f.frame
-    if f.packed is not None:
+    if f.values is not None:  # Pipeline.detect(pack=True)
         legs, values, pool = f.packed, f.values, None
     else:
         legs, pool, values = _pack_legs(f.measurements), _pack_legs(f.aid_pool), segment_values(f.detections)

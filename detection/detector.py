@@ -38,7 +38,8 @@ from detection.pnew import segment_values, values_summary
 from detection.segmentation import Segments, segment_scan
 from detection.truth import segment_true_classes
 
-__all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment", "SegmentColumns"]
+__all__ = ["CandidateBatch", "Detections", "PeopleDetector", "Segment", "SegmentColumns",
+           "SegmentPacket"]
 
 
 class CandidateBatch(SegmentBatch):
@@ -130,18 +131,13 @@ class _Records:
         return _records(*self.args)
 
     def columns(self) -> SegmentColumns:
+        return self.packet().columns()
+
+    def packet(self) -> "SegmentPacket":
         segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
-        M = len(segs)
-        # the leg centres alone: transform_points is row by row, the same values as _records'
-        leg = transform_points(pose, feats.leg_centre) if M else np.zeros((0, 2))
-        cand_vals = np.full((3, M), np.nan)
-        cand_vals[0, cand_idx], cand_vals[1, cand_idx], cand_vals[2, cand_idx] = avg, lag, dof
-        pred_all: list[str | None] = [None] * M
-        for m, c in zip(cand_idx.tolist(), pred):
-            pred_all[m] = c
-        return SegmentColumns(segs.first_beam, segs.last_beam, feats.n_points, feats.width,
-                              feats.gap, leg, cand_vals[0], cand_vals[1], np.asarray(cand, bool),
-                              pred_all, cand_vals[2], list(true))
+        return SegmentPacket(pose, segs.first_beam, segs.last_beam, feats.n_points, feats.width,
+                             feats.gap, feats.leg_centre, np.asarray(cand, bool), cand_idx, avg,
+                             lag, dof, pred, true)
 
     def values(self) -> list[tuple]:
         segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
@@ -156,6 +152,74 @@ class _Records:
 
 _CODE = {None: "-", "mp": "m", "sp": "s", "so": "o"}  # a class as one character (pickling)
 _NAME = {v: k for k, v in _CODE.items()}
+
+
+class SegmentPacket:
+    """A frame's segments as the detector's own arrays (:meth:`Detections.segment_packet`):
+    nothing computed to make it, two arrays and two strings to pickle. :meth:`columns` gives
+    :meth:`Detections.segment_columns` (the same values: it is how they are made), and
+    :meth:`leg_xy` the world centres of the segments classified ``mp`` / ``sp`` (those of
+    ``columns().legs()``, in order) without making the others'. The pipeline's main process
+    sends it to the tracking process, which makes the columns."""
+
+    __slots__ = ("pose", "first", "last", "n_points", "width", "gap", "leg_robot", "cand",
+                 "cand_idx", "avg", "lag", "dof", "pred", "true")
+
+    def __init__(self, pose: tuple[float, float, float], first: np.ndarray, last: np.ndarray,
+                 n_points: np.ndarray, width: np.ndarray, gap: np.ndarray, leg_robot: np.ndarray,
+                 cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
+                 dof: np.ndarray, pred: list[str | None], true: list[str | None]) -> None:
+        self.pose, self.first, self.last, self.n_points = pose, first, last, n_points
+        self.width, self.gap, self.leg_robot, self.cand = width, gap, leg_robot, cand
+        self.cand_idx, self.avg, self.lag, self.dof = cand_idx, avg, lag, dof
+        self.pred, self.true = pred, true  # candidates' predicted / every segment's true class
+
+    def __len__(self) -> int:
+        return len(self.true)
+
+    def __getstate__(self) -> tuple:
+        code = _CODE.__getitem__  # (map: no Python frame per class)
+        ints = np.concatenate((self.first, self.last, self.n_points, self.cand_idx)).astype(np.int64, copy=False)
+        floats = np.concatenate((np.asarray(self.leg_robot, np.float64).reshape(-1), self.width,
+                                 self.gap, self.avg, self.lag, self.dof))
+        return (self.pose, ints, floats, self.cand.tobytes(), "".join(map(code, self.pred)),
+                "".join(map(code, self.true)))
+
+    def __setstate__(self, state: tuple) -> None:
+        self.pose, ints, floats, cand, pred, true = state
+        M, n = len(true), len(pred)
+        self.first, self.last, self.n_points, self.cand_idx = (
+            ints[:M], ints[M:2 * M], ints[2 * M:3 * M], ints[3 * M:])
+        self.leg_robot = floats[:2 * M].reshape(M, 2)
+        self.width, self.gap = floats[2 * M:3 * M], floats[3 * M:4 * M]
+        self.avg, self.lag, self.dof = (floats[4 * M:4 * M + n], floats[4 * M + n:4 * M + 2 * n],
+                                        floats[4 * M + 2 * n:])
+        self.cand = np.frombuffer(cand, np.bool_)
+        self.pred = list(map(_NAME.__getitem__, pred))
+        self.true = list(map(_NAME.__getitem__, true))
+
+    def columns(self) -> "SegmentColumns":
+        """The :class:`SegmentColumns` of these segments."""
+        M = len(self.true)
+        cand_idx = self.cand_idx
+        # the leg centres alone: transform_points is row by row, the same values as _records'
+        leg = transform_points(self.pose, self.leg_robot) if M else np.zeros((0, 2))
+        cand_vals = np.full((3, M), np.nan)
+        cand_vals[0, cand_idx], cand_vals[1, cand_idx], cand_vals[2, cand_idx] = self.avg, self.lag, self.dof
+        pred_all: list[str | None] = [None] * M
+        for m, c in zip(cand_idx.tolist(), self.pred):
+            pred_all[m] = c
+        return SegmentColumns(self.first, self.last, self.n_points, self.width, self.gap, leg,
+                              cand_vals[0], cand_vals[1], np.asarray(self.cand, bool), pred_all,
+                              cand_vals[2], list(self.true))
+
+    def leg_xy(self) -> np.ndarray:
+        """(k, 2) world centres of the segments classified ``mp`` / ``sp``, in segment order:
+        the (x, y) of ``columns().legs()`` (row by row the same transform)."""
+        idx = [m for m, c in zip(self.cand_idx.tolist(), self.pred) if c == "mp" or c == "sp"]
+        if not idx:
+            return np.zeros((0, 2))
+        return transform_points(self.pose, self.leg_robot[idx])
 
 
 class SegmentColumns:
@@ -263,6 +327,13 @@ class Detections:
         return [(s.index, s.first_beam, s.last_beam, s.leg_centre_world[0], s.leg_centre_world[1],
                  s.n_points, s.width, s.gap, s.average_pnew, s.t_pnew, s.is_candidate, s.pred_class,
                  s.dof, s.true_class) for s in self.segments]
+
+    def segment_packet(self) -> SegmentPacket | None:
+        """The segments as :class:`SegmentPacket` (the detector's arrays, for the pipeline's
+        tracking process), or None once the records are made (then use
+        :meth:`segment_columns`)."""
+        v = self.__dict__.get("_segments")
+        return v.packet() if isinstance(v, _Records) else None
 
     def segment_columns(self) -> SegmentColumns:
         """The fields of the segments as arrays (:class:`SegmentColumns`), made from the

@@ -240,9 +240,10 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
     pool, scan, reply))``, or ``("frames", [those tuples])`` for a batch of frames sent
     without reply (segment values: :func:`segment_values` tuples, or a
-    :class:`detection.detector.SegmentColumns` made into them here; ``scan``:
-    :func:`_scan_arrays` or None; ``pool`` None: the aid pool is made here of the segment
-    values), tracks
+    :class:`detection.detector.SegmentColumns` made into them here, or a
+    :class:`detection.detector.SegmentPacket` made into columns first; ``legs`` None: the
+    columns' legs, made here; ``scan``: :func:`_scan_arrays` or None; ``pool`` None: the aid
+    pool is made here of the segment values), tracks
     the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
     ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
     pool``). ``None`` = stop: every frame received before it is written
@@ -252,6 +253,7 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     the OS (:func:`odometry.heap.trim_heap`, as the odometry does in the main process)."""
     import signal
 
+    from detection.detector import SegmentPacket
     from odometry.heap import trim_heap
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
@@ -268,6 +270,10 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                 if failed:  # after an error: wait for the stop
                     break
                 index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = payload
+                if isinstance(segments, SegmentPacket):  # the detector's arrays: columns here
+                    segments = segments.columns()
+                if legs is None:  # the legs of the columns, made here
+                    legs = segments.legs()
                 if not isinstance(segments, list):  # SegmentColumns: the tuples made here
                     segments = segments.values()
                 if pool is None:  # packed by the pipeline: the aid pool from the segments
@@ -329,7 +335,7 @@ class _TrackingWorker:
         fr = f.frame
         if not reply and self._conn.poll():  # an error before close(): stop now
             self._take(self._conn.recv())
-        if f.packed is not None:  # Pipeline.detect(pack=True): no objects made for the legs
+        if f.values is not None:  # Pipeline.detect(pack=True): no objects made for the legs
             legs, values, pool = f.packed, f.values, None
         else:
             legs, pool = _pack_legs(f.measurements), _pack_legs(f.aid_pool)
@@ -496,9 +502,10 @@ class _Front:
     detections: Any
     measurements: list[Any] | None  # None when packed
     aid_pool: list[Any] | None
-    # ``Pipeline.detect(pack=True)``: the segments as :class:`detection.detector.SegmentColumns`
-    # (the tracking process makes their segment_values tuples and the aid pool) and the legs
-    # as :func:`_pack_legs`
+    # ``Pipeline.detect(pack=True)``: the segments as :class:`detection.detector.SegmentPacket`
+    # (the tracking process makes their columns, segment_values tuples, legs and aid pool;
+    # ``packed`` None), or as :class:`detection.detector.SegmentColumns` with the legs as
+    # :func:`_pack_legs` (``packed``) when the records were made already
     values: Any = None
     packed: list[tuple[float, float, int, float, int | None]] | None = None
 
@@ -589,18 +596,24 @@ class Pipeline:
         the tracker and the pool of track-aided leg candidates.
 
         ``pack`` (the QFTR detector, for the tracking process when nothing comes back): the
-        segments only as :class:`detection.detector.SegmentColumns` and the legs as plain
-        tuples, no ``LegMeasurement`` made and no aid pool (the tracking process makes it of
-        the segments); the same values."""
+        segments only as :class:`detection.detector.SegmentPacket` (the detector's arrays; the
+        tracking process makes the columns, the legs and the aid pool of them) and here only
+        the legs' world centres for the people mask, no ``LegMeasurement`` made; the same
+        values."""
         from tracker.oracle import truth_legs
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
         detections = self.detector.detect(frame, pose)
         if pack and p.detector == "qftr":
-            # the segments as arrays (no Segment records, no tuples: the tracking process
-            # makes the tuples of segment_values), the legs straight from them
-            columns = detections.segment_columns()
+            # the segments as the detector's arrays (no Segment records, no columns, no
+            # tuples: the tracking process makes the columns, their segment_values tuples and
+            # the legs); here only the legs' world centres, for the people mask
+            packet = detections.segment_packet()
+            if packet is not None:
+                self._legs.append(packet.leg_xy())
+                return _Front(frame, pose, flags, detections, None, None, packet, None)
+            columns = detections.segment_columns()  # (records already made: from them)
             packed = columns.legs()
             self._legs.append(np.array([(m[0], m[1]) for m in packed], dtype=np.float64).reshape(-1, 2))
             return _Front(frame, pose, flags, detections, None, None, columns, packed)

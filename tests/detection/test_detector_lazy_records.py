@@ -95,3 +95,37 @@ def test_segment_columns_pickle_to_the_same_values(hall_detections):
         assert back.legs() == cols.legs()
         n += len(cols.legs())
     assert n > 0
+
+
+def test_segment_packets_pickle_to_the_same_columns_and_legs(hall_detections):
+    """:class:`SegmentPacket` (what the pipeline's main process sends): its columns, pickled or
+    not, are :meth:`Detections.segment_columns`; its leg centres are the (x, y) of their legs,
+    bit for bit; with true classes (this run has truth) and with no segment at all."""
+    import numpy as np
+
+    from detection.detector import SegmentPacket
+
+    n = 0
+    for d in hall_detections[::3]:
+        packet = _unmade(d).segment_packet()
+        assert isinstance(packet, SegmentPacket) and len(packet) == len(d.segments)
+        back = pickle.loads(pickle.dumps(packet, protocol=pickle.HIGHEST_PROTOCOL))
+        for p in (packet, back):
+            cols = p.columns()
+            _same(cols.values(), segment_values(d))
+            legs = cols.legs()
+            want = np.array([(m[0], m[1]) for m in legs], dtype=np.float64).reshape(-1, 2)
+            got = p.leg_xy()
+            assert got.dtype == want.dtype and got.shape == want.shape
+            assert got.tobytes() == want.tobytes()
+        assert any(v[13] is not None for v in segment_values(d)) or not len(d.segments)
+        n += len(legs)
+    assert n > 0
+    made = _unmade(hall_detections[1])
+    assert made.segments  # the records made: no packet any more
+    assert made.segment_packet() is None
+    empty = SegmentPacket((0.0, 0.0, 0.0), *(np.zeros(0, np.int64),) * 3, *(np.zeros(0),) * 2,
+                          np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, np.int64),
+                          *(np.zeros(0),) * 3, [], [])
+    for p in (empty, pickle.loads(pickle.dumps(empty))):
+        assert p.columns().values() == [] and p.leg_xy().shape == (0, 2)

@@ -3,6 +3,8 @@ packed straight from the segment values (the same values as the objects they rep
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -49,17 +51,20 @@ def test_legs_and_aid_pool_from_segment_values_are_the_packed_objects():
         f = pipe.front(frame)
         g = packed.front(frame, pack=True)
         assert g.measurements is None and g.aid_pool is None
-        values = g.values.values()  # SegmentColumns: the tuples as the tracking process makes them
+        assert g.packed is None  # SegmentPacket: the columns and legs made by the tracking process
+        columns = pickle.loads(pickle.dumps(g.values, protocol=pickle.HIGHEST_PROTOCOL)).columns()
+        values = columns.values()  # the tuples as the tracking process makes them
         assert repr(values) == repr(segment_values(f.detections))  # (repr: NaN = NaN)
         assert [tuple(map(type, v)) for v in values] == [tuple(map(type, v)) for v in segment_values(f.detections)]
-        assert _legs_of_values(values) == g.packed == _pack_legs(f.measurements)
+        assert _legs_of_values(values) == columns.legs() == _pack_legs(f.measurements)
+        assert repr(g.values.columns().values()) == repr(values)  # unpickled or not
         assert _pool_of_values(values, pipe.config.pipeline) == _pack_legs(f.aid_pool)
         assert repr(f.detections.segment_columns().values()) == repr(values)  # from the records
         assert np.array_equal(pipe._legs[-1], packed._legs[-1])
         legs, pool = legs + len(f.measurements), pool + len(f.aid_pool)
         pipe.tracking.step(f.measurements, f.aid_pool, frame.stamp, f.pose[:2])
     assert legs > 20 and pool > 5
-    assert _pool_of_values(g.values.values(), _config(aid_radius=0.0).pipeline) == []
+    assert _pool_of_values(g.values.columns().values(), _config(aid_radius=0.0).pipeline) == []
 
 
 class _Run:
