@@ -53,11 +53,11 @@ class TrackState:
             flags.append("occluded")
         status = "tentative" if not self.confirmed else ("coasting" if self.misses else "confirmed")
         px, py, vx, vy = x.tolist()  # (the floats of float(x[i]))
-        return Track(id=self.id, stamp=self.stamp, x=px, y=py, vx=vx, vy=vy,
-                     covariance=P.copy(), moving=self.p_moving >= 0.5,
-                     p_moving=float(self.p_moving), confirmed=self.confirmed, status=status,
-                     legs=self.legs, mode_probability=self.motion.p_cv, hits=self.hits,
-                     misses=self.misses, age=self.age, flags=tuple(flags))
+        return Track._of(id=self.id, stamp=self.stamp, x=px, y=py, vx=vx, vy=vy,
+                         covariance=P.copy(), moving=self.p_moving >= 0.5,
+                         p_moving=float(self.p_moving), confirmed=self.confirmed, status=status,
+                         legs=self.legs, mode_probability=self.motion.p_cv, hits=self.hits,
+                         misses=self.misses, age=self.age, flags=tuple(flags))
 
 
 def initiate(candidate: PersonCandidate, legs: tuple[LegMeasurement, ...], stamp: float,
