@@ -1,15 +1,23 @@
 """The main process's detection chain of ``workers = 2`` (issue 8), old code against new,
 interleaved frame by frame in one process (CPU time, ``time.process_time``).
 
-``--old REV`` (default ``HEAD~1``): the detection modules of that revision
-(``detection/detector.py``, ``detection/cli.py``; read with ``git show REV:path`` into a
-temporary module) run beside the current ones on the same frames (hall, ``--seed``,
-``--duration`` s, 720 beams, KISS-ICP poses of one shared registration):
+``--old REV`` (default ``HEAD~1``): the modules of the main chain at that revision
+(``detection/detector.py``, ``detection/grid.py``, ``detection/_kernels.py``,
+``detection/qftr.py``, ``recordings/model.py``'s ``merge_scans``, ``detection/cli.py``; read
+with ``git show REV:path`` into modules of their own, the old detector wired to the old grid,
+kernels and classifier; kept as files under the temporary folder so that numba caches their
+kernels) run beside the current ones on the same frames (hall, ``--seed``, ``--duration`` s,
+720 beams, KISS-ICP poses of one shared registration):
 
-1. ``PeopleDetector.detect`` per frame, old and new, and its stages (``stage_times``); the
-   segments of the message to the tracking process (``segment_columns()`` pickled);
-2. the tracking process's text: ``segment_text`` of a frame's segment values, old and new;
-3. ``load_classifier`` of the shipped rule file (a ``Pipeline`` is made with it), old and new.
+1. ``merge_scans`` per frame, old and new;
+2. ``PeopleDetector.detect`` per frame, old and new, and its stages (``stage_times``); what
+   the main process does with a frame's segments for the tracking process: the segments
+   (``segment_columns()`` and its legs before, ``segment_packet()`` and its leg centres when
+   the revision has it), pickled;
+3. the message through a real pipe to a process that drains it: one ``Connection.send`` per
+   frame (before) against the frames two at a time, plain pickle and ``send_bytes`` (now);
+4. the tracking process's text: ``segment_text`` of a frame's segment values, old and new;
+5. ``load_classifier`` of the shipped rule file (a ``Pipeline`` is made with it), old and new.
 
 Every frame's segment values must be equal old and new (checked: the run stops otherwise).
 
@@ -33,18 +41,29 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
 def old_module(rev: str, path: str, name: str):
-    """The module ``path`` as it was at ``rev`` (imported under ``name``)."""
-    text = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
+    """The module ``path`` as it was at ``rev`` (imported under ``name``). Its source stays
+    in the temporary folder under a name of the revision and path (numba caches compiled
+    kernels next to their source file, so a later run does not compile them again)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", rev], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    text = subprocess.run(["git", "-C", str(ROOT), "show", f"{sha}:{path}"], check=True,
                           capture_output=True, text=True).stdout
-    fd, tmp = tempfile.mkstemp(suffix=".py", prefix=name + "_")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
+    folder = Path(tempfile.gettempdir()) / f"qftrack_old_{sha[:12]}"
+    folder.mkdir(exist_ok=True)
+    tmp = folder / (path.replace("/", "_"))
+    if not tmp.exists() or tmp.read_text() != text:
+        tmp.write_text(text)
     spec = importlib.util.spec_from_file_location(name, tmp)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
-    os.unlink(tmp)
     return mod
+
+
+def _drain(conn) -> None:  # the other end of the pipe (a forked process)
+    while True:
+        if conn.recv_bytes() == b"stop":
+            return
 
 
 def main() -> None:
@@ -62,35 +81,70 @@ def main() -> None:
     from detection.detector import PeopleDetector
     from tracker.pipeline import Pipeline
 
+    import dataclasses
+    import multiprocessing as mp
+
+    import numpy as np
+
+    import recordings.model as new_model
+    from detection import qftr as new_qftr
+
+    old_kernels = old_module(args.old, "detection/_kernels.py", "_old_kernels")
+    old_grid = old_module(args.old, "detection/grid.py", "_old_grid")
+    old_grid._kernels = old_kernels
     old_det = old_module(args.old, "detection/detector.py", "_old_detector")
+    old_det._kernels, old_det.OccupancyGrids = old_kernels, old_grid.OccupancyGrids
+    old_qftr = old_module(args.old, "detection/qftr.py", "_old_qftr")
+    old_model = old_module(args.old, "recordings/model.py", "_old_model")
     old_cli = old_module(args.old, "detection/cli.py", "_old_detection_cli")
     frames, info, path = simulated(args.seed, args.duration)
     if args.no_truth:
-        import dataclasses
         frames = [dataclasses.replace(f, truth=None) for f in frames]
     pipe = Pipeline(make_config())
     cfg, clf = pipe.detector.config, pipe.detector.classifier
+    assert isinstance(clf, new_qftr.QFTRClassifier)
+    old_clf = old_qftr.QFTRClassifier(clf.rules, weights=clf.weights,  # (a RuleBase: duck-typed)
+                                      aggregation=clf.aggregation, slope=clf.slope,
+                                      backend=clf.backend, min_psi=clf.min_psi)
+    clfs = {"old": old_clf, "new": clf}
     warm = Pipeline(make_config())
-    for d in (old_det.PeopleDetector(cfg, clf), PeopleDetector(cfg, clf)):  # compile, load caches
+    for d in (old_det.PeopleDetector(cfg, old_clf), PeopleDetector(cfg, clf)):  # compile, caches
         for f in frames[:5]:
             d.detect(f, warm.register(f)[0])
-    dets = {"old": old_det.PeopleDetector(cfg, clf), "new": PeopleDetector(cfg, clf)}
+    dets = {"old": old_det.PeopleDetector(cfg, old_clf), "new": PeopleDetector(cfg, clf)}
     for d in dets.values():
         d.stage_times = {}
+    merges = {"old": old_model.merge_scans, "new": new_model.merge_scans}
     cpu = {"old": 0.0, "new": 0.0}
+    merge = {"old": 0.0, "new": 0.0}
     msg = {"old": 0.0, "new": 0.0}
     values = []
+    payloads: dict[str, list] = {"old": [], "new": []}
     for k, f in enumerate(frames):
         pose, _ = pipe.register(f)
         pipe._legs.append(pipe._exclude_xy)  # (the mask is not what is measured here)
         got = {}
         for name in (("old", "new") if k % 2 == 0 else ("new", "old")):
             c = time.process_time()
+            merges[name](f.scans, f.truth)
+            merge[name] += time.process_time() - c
+            c = time.process_time()
             det = dets[name].detect(f, pose)
             cpu[name] += time.process_time() - c
-            c = time.process_time()  # the message's segments: SegmentColumns, pickled
-            pickle.dumps(det.segment_columns(), protocol=pickle.HIGHEST_PROTOCOL)
+            # what the main process makes of the segments for the tracking process, pickled
+            c = time.process_time()
+            packet = det.segment_packet() if hasattr(det, "segment_packet") else None
+            if packet is not None:  # the detector's arrays and the legs' centres
+                packet.leg_xy()
+                seg, legs = packet, None
+            else:  # the columns and their legs
+                seg = det.segment_columns()
+                legs = seg.legs()
+                np.array([(m[0], m[1]) for m in legs], dtype=np.float64).reshape(-1, 2)
+            pickle.dumps((seg, legs), protocol=pickle.HIGHEST_PROTOCOL)
             msg[name] += time.process_time() - c
+            payloads[name].append((f.index, f.stamp, pose[:2], False, "", seg, legs, None,
+                                   (pose[:2], f.merged().bearing + pose[2], f.merged().ranges), False))
             got[name] = det.segment_values()
         if got["old"] != got["new"]:
             # NaN != NaN inside tuples compares by identity: compare the text
@@ -101,13 +155,40 @@ def main() -> None:
     n = len(frames)
     print(f"== hall seed {args.seed}, {n} frames, {info.lasers[0].beams if hasattr(info, 'lasers') else 720} beams; "
           f"old = {args.old}, new = working tree; CPU ms per frame, interleaved (order alternated)")
+    print(f"  merge_scans                old {1000 * merge['old'] / n:7.3f}   new {1000 * merge['new'] / n:7.3f}"
+          f"   saved {1000 * (merge['old'] - merge['new']) / n:6.3f}")
     print(f"  PeopleDetector.detect      old {1000 * cpu['old'] / n:7.3f}   new {1000 * cpu['new'] / n:7.3f}"
           f"   saved {1000 * (cpu['old'] - cpu['new']) / n:6.3f}")
     for stage in dets["new"].stage_times:
         o, w = dets["old"].stage_times.get(stage, 0.0), dets["new"].stage_times[stage]
         print(f"    {stage:22s}   old {1000 * o / n:7.3f}   new {1000 * w / n:7.3f}")
-    print(f"  segment_columns + pickle   old {1000 * msg['old'] / n:7.3f}   new {1000 * msg['new'] / n:7.3f}"
-          f"   (the segments of the message to the tracking process)")
+    print(f"  segments for the message   old {1000 * msg['old'] / n:7.3f}   new {1000 * msg['new'] / n:7.3f}"
+          f"   saved {1000 * (msg['old'] - msg['new']) / n:6.3f}   (made and pickled)")
+    # the message through a pipe to a process that drains it (as the tracking process does,
+    # here without the tracking): one Connection.send a frame, or two frames a message
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    here, there = ctx.Pipe()
+    drain = ctx.Process(target=_drain, args=(there,), daemon=True)
+    drain.start()
+    there.close()
+    pipe_cpu = {"old": 0.0, "new": 0.0}
+    for rep in range(args.repeats):
+        for j in range(0, n - 1, 2):
+            for name in (("old", "new") if (j // 2 + rep) % 2 == 0 else ("new", "old")):
+                a, b = payloads[name][j], payloads[name][j + 1]
+                c = time.process_time()
+                if name == "old":
+                    here.send(("frame", a))
+                    here.send(("frame", b))
+                else:
+                    here.send_bytes(pickle.dumps(("frames", [a, b]), protocol=pickle.HIGHEST_PROTOCOL))
+                pipe_cpu[name] += time.process_time() - c
+                time.sleep(0.0005)  # the reader waits for the next message, as it mostly does
+    here.send_bytes(b"stop")
+    drain.join()
+    m = 2 * (n // 2) * args.repeats
+    print(f"  message through the pipe   old {1000 * pipe_cpu['old'] / m:7.3f}   new {1000 * pipe_cpu['new'] / m:7.3f}"
+          f"   (old: Connection.send a frame; new: two frames a message, pickle + send_bytes)")
     text = {"old": 0.0, "new": 0.0}
     for rep in range(args.repeats):
         for j, (i, stamp, v) in enumerate(values):
