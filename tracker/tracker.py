@@ -307,6 +307,9 @@ class MultiTargetTracker:
         groups: dict[type, list[int]] = {}
         for t, track in enumerate(self._tracks):
             groups.setdefault(type(track.motion), []).append(t)
+        if len(groups) == 1:  # one motion model for all (the usual case): no row selection
+            update_pda_many([t.motion for t in self._tracks], zs, Rs, b0, b, ll)
+            return
         for members in groups.values():
             update_pda_many([self._tracks[t].motion for t in members], zs[members],
                             Rs[members], b0[members], b[members], ll[members])
