@@ -253,7 +253,7 @@ def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, R
                 mo.kf.P = Pp[k]
         return
     cbar = np.array([mo.imm.cbar for mo in motions])  # (T, 2)
-    X = np.array([(mo.cv.x, mo.static.x) for mo in motions]).reshape(T, 2, 4)  # (columns)
+    X = np.array([(mo.cv.x[:, 0], mo.static.x[:, 0]) for mo in motions])  # (T, 2, 4)
     P = np.array([(mo.cv.P, mo.static.P) for mo in motions])  # (T, 2, 4, 4)
     has = (betas > 0).any(axis=1) if m else np.zeros(T, bool)
     mu = cbar.copy()  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
@@ -494,7 +494,7 @@ def _imm_mixing(imms: Sequence["IMMMotion"], dt: float) -> tuple[np.ndarray, ...
     mu = np.array([m.imm.mu for m in imms])  # (T, 2)
     cbar = np.einsum("ti,tij->tj", mu, M)
     omega = M * mu[:, :, None] / cbar[:, None, :]
-    X = np.array([(m.cv.x, m.static.x) for m in imms]).reshape(len(imms), 2, 4)  # (columns)
+    X = np.array([(m.cv.x[:, 0], m.static.x[:, 0]) for m in imms])  # (T, 2, 4)
     P = np.array([(m.cv.P, m.static.P) for m in imms])  # (T, 2, 4, 4)
     Xm = np.einsum("tji,tjk->tik", omega, X)  # mixed mean of filter i
     dX = X[:, None, :, :] - Xm[:, :, None, :]  # [t, i, j] = x_j − x̄_i
@@ -633,7 +633,7 @@ def miss_update_many(motions: Sequence[CVMotion | IMMMotion], view: Any, samples
     for k, mo in enumerate(motions):
         kfs = (mo.kf,) if isinstance(mo, CVMotion) else (mo.cv, mo.static)
         modes.extend((k, f) for f in kfs)
-    X = np.array([f.x for _, f in modes]).reshape(len(modes), 4)  # (columns)
+    X = np.array([f.x[:, 0] for _, f in modes])
     P = np.array([f.P for _, f in modes])
     pd = np.asarray(p_detect, dtype=np.float64)
     pd = np.full(n, pd) if pd.ndim == 0 else np.broadcast_to(pd, (n,))
