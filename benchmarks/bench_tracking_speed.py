@@ -1,7 +1,11 @@
 """The tracking stage's CPU cost now against a base revision of the speed files, side by side (issue 8).
 
-    nice python benchmarks/bench_tracking_speed.py [--base 1e77bdf] [--seed 3] [--duration 30]
-        [--repeats 3] [--files tracker/motion.py,tracker/visibility.py,tracker/_kernels.py]
+    nice python benchmarks/bench_tracking_speed.py [--base be883bf] [--seed 3] [--duration 30]
+        [--repeats 3] [--files tracker/tracker.py,tracker/motion.py,...]
+
+The defaults measure session 6's speed work (issue 8's bar: ≤ 1.2 CPU ms a step): the files
+it changed, against ``be883bf`` (session 5's last commit). Session 5's figures:
+``--base 1e77bdf --files tracker/motion.py,tracker/visibility.py,tracker/_kernels.py``.
 
 The tracker's inputs of the end-to-end pipeline (hall ``--seed``, KISS odometry, QFTR
 detections, the frame's scan: what :class:`tracker.pipeline.TrackingStage` gives
@@ -34,7 +38,8 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-SPEED_FILES = "tracker/motion.py,tracker/visibility.py,tracker/_kernels.py"
+SPEED_FILES = ("tracker/tracker.py,tracker/motion.py,tracker/management.py,tracker/visibility.py,"
+               "tracker/leg_association.py,tracker/_kernels.py,tracker/types.py")
 
 
 def base_package(rev: str, files: list[str], where: Path) -> Any:
@@ -83,7 +88,7 @@ def _key(tracks: list[Any]) -> list[tuple]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", default="1e77bdf", help="git revision of the files before the change")
+    ap.add_argument("--base", default="be883bf", help="git revision of the files before the change")
     ap.add_argument("--files", default=SPEED_FILES, help="comma list of tracker files taken from --base")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--duration", type=float, default=30.0)
