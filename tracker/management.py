@@ -159,15 +159,17 @@ def occluded(positions: np.ndarray, others: np.ndarray, sensor: tuple[float, flo
     return np.any(closer & (dbear < width), axis=1)
 
 
-def duplicates(tracks: list[TrackState], config: TrackerConfig) -> set[int]:
+def duplicates(tracks: list[TrackState], config: TrackerConfig,
+               states: np.ndarray | None = None) -> set[int]:
     """Indices of tracks that duplicate an older one: still tentative and closer than
     ``initiation_distance``, or confirmed, closer than ``duplicate_distance`` and moving
-    with it (velocity difference below 0.5 m/s)."""
+    with it (velocity difference below 0.5 m/s). ``states`` (n, 4): the tracks' states,
+    when the caller stacked them already."""
     out: set[int] = set()
     n = len(tracks)
     if n < 2:
         return out
-    X = np.array([t.motion.x for t in tracks])
+    X = np.array([t.motion.x for t in tracks]) if states is None else states
     d = np.hypot(X[:, None, 0] - X[None, :, 0], X[:, None, 1] - X[None, :, 1])
     dv = np.hypot(X[:, None, 2] - X[None, :, 2], X[:, None, 3] - X[None, :, 3])
     tentative = np.array([not t.confirmed for t in tracks])

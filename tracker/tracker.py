@@ -359,12 +359,13 @@ class MultiTargetTracker:
             for t in self._tracks:
                 t.occluded = False
         keep = []
-        dup = duplicates(self._tracks, c)
         finite = [True] * len(self._tracks)
+        xs = None
         if self._tracks:  # every state and covariance finite? (one test for all)
             xs = np.array([t.motion.x for t in self._tracks])
             Ps = np.array([t.motion.P for t in self._tracks])
             finite = (np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))).tolist()
+        dup = duplicates(self._tracks, c, states=xs)
         for i, (track, ok) in enumerate(zip(self._tracks, finite)):
             reason = ("duplicate of an older track" if i in dup
                       else deletion_reason(track, c, finite=ok))
