@@ -862,6 +862,78 @@ def _infer_numba() -> Any:
     return _INFER[0]
 
 
+_dof_kernel_c: Any = None  # the compiled kernels :func:`_classify_kernel_py` calls (set on compile)
+_infer_kernel_c: Any = None
+
+
+def _classify_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_width,
+                        window, f_s, q_s, q_tau, f_tau, slope, out, delta, cls, aggregate_sum,
+                        min_psi, out_cls, out_dof, psi):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`_dof_kernel_py` then :func:`_infer_kernel_py` in one compiled call (the same
+    kernels: the same bits, one dispatch and no Python in between)."""
+    _dof_kernel_c(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_width, window,
+                  f_s, q_s, q_tau, f_tau, slope, out)
+    _infer_kernel_c(out, delta, cls, aggregate_sum, min_psi, out_cls, out_dof, psi)
+
+
+_CLASSIFY: list[Any] = []
+
+
+def _classify_numba() -> Any:
+    """The compiled :func:`_classify_kernel_py`, or None without numba."""
+    if not _CLASSIFY:
+        global _dof_kernel_c, _infer_kernel_c
+        _dof_kernel_c, _infer_kernel_c = _numba_kernel(), _infer_numba()
+        if _dof_kernel_c is None or _infer_kernel_c is None:
+            _CLASSIFY.append(None)
+        else:
+            import numba
+            _CLASSIFY.append(numba.njit(cache=True)(_classify_kernel_py))
+    return _CLASSIFY[0]
+
+
+def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classification | None":
+    """:meth:`QFTRClassifier.classify` with the numba backend in one compiled call
+    (:func:`_classify_kernel_py`): what :func:`dof_matrix` then :func:`infer` return, or None
+    when that path does not apply (no numba, the numpy backend, no rule or no segment)."""
+    rules = clf.rule_arrays
+    if clf.backend not in ("auto", "numba") or len(rules) == 0 or len(batch) == 0:
+        return None
+    kernel = _classify_numba()
+    if kernel is None:
+        return None
+    _check(rules, batch)
+    _check_method(str(clf.weights), str(clf.aggregation))
+    min_psi = _check_min_psi(clf.min_psi)  # type: ignore[arg-type]
+    f64 = np.float64
+    R, n = len(rules), len(batch)
+    npts = np.ascontiguousarray(batch.n_points, np.int64)
+    vals = _compact_values(batch)
+    compact = vals is not None
+    if compact:
+        first = np.zeros(n, np.int64)
+        np.cumsum(npts[:-1], out=first[1:])
+        pnew = np.zeros((0, 1, 1, 1))
+        vals = np.ascontiguousarray(vals, f64)
+    else:
+        pnew = np.ascontiguousarray(batch.pnew, f64)
+        vals, first = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
+    delta = np.ones(R) if clf.weights == "N" else np.asarray(rules.confidence, dtype=f64)
+    out = np.zeros((R, n))
+    cls_out = np.zeros(n, np.int64)
+    dof_best = np.zeros(n)
+    psi_t = np.zeros((3, n))
+    kernel(np.ascontiguousarray(batch.gap, f64), npts, np.ascontiguousarray(batch.width, f64), pnew,
+           vals, first, compact, np.ascontiguousarray(rules.gap, f64),
+           np.ascontiguousarray(rules.n_points, f64), np.ascontiguousarray(rules.width, f64),
+           np.ascontiguousarray(rules.window, np.int64), np.ascontiguousarray(rules.f_s, f64),
+           np.ascontiguousarray(rules.q_s, f64), np.ascontiguousarray(rules.q_tau, f64),
+           np.ascontiguousarray(rules.f_tau, f64), float(clf.slope), out,  # type: ignore[arg-type]
+           np.ascontiguousarray(delta), np.ascontiguousarray(rules.cls, np.int64),
+           clf.aggregation == "A", min_psi, cls_out, dof_best, psi_t)
+    return Classification(cls=cls_out, dof=dof_best, psi=np.ascontiguousarray(psi_t.T))
+
+
 def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
           aggregation: str = "M", min_psi: float = 0.0, *, backend: str = "auto"
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -978,6 +1050,10 @@ class QFTRClassifier:
 
     def classify(self, batch: SegmentBatch | PreparedBatch) -> Classification:
         """Classify every segment of ``batch`` (Eq. 25–26)."""
+        if not isinstance(batch, PreparedBatch):  # numba: the two kernels in one call
+            fused = _classify_fused(self, batch)
+            if fused is not None:
+                return fused
         dof = self.dof_matrix(batch)
         cls, best, psi = infer(dof, self.rule_arrays, str(self.weights), str(self.aggregation),
                                float(self.min_psi),  # type: ignore[arg-type]

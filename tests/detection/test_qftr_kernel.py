@@ -351,3 +351,28 @@ def test_odd_cheap_trapezoids_give_the_previous_kernels_bits(seed):
     # and on ordinary rules, the oracle of the other tests agrees with it
     plain = random_rules(rng, 10, windows, lags, 0.1)
     assert np.array_equal(_dof_gap_branch(plain, batch), _dof_previous(plain, batch))
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), weights=st.sampled_from("NW"), aggregation=st.sampled_from("MA"),
+       min_psi=st.sampled_from([0.0, 0.3]), compact=st.booleans())
+def test_classify_in_one_call_is_the_dof_matrix_then_infer(seed, weights, aggregation, min_psi, compact):
+    """QFTRClassifier.classify with numba (the DOF and inference kernels in one compiled call)
+    gives the bits of dof_matrix then infer, ψ included."""
+    rng = np.random.default_rng(seed)
+    windows, lags, H = int(rng.integers(1, 4)), int(rng.integers(1, 6)), int(rng.integers(1, 9))
+    rules = random_rules(rng, int(rng.integers(1, 30)), windows, lags, 0.1)
+    rules.gap[:] = (-1.0, -1.0, 2.0, 2.0)  # the cheap propositions pass: DOFs above 0
+    rules.n_points[:] = (0.0, 1.0, 50.0, 60.0)
+    rules.width[:] = (-1.0, -1.0, 2.0, 2.0)
+    batch = random_batch(rng, int(rng.integers(1, 25)), windows, lags, H, 0.1)
+    if compact:
+        batch = CandidateBatch(batch.gap, batch.n_points, batch.width, np.concatenate(
+            [batch.pnew[i, :, :, :batch.n_points[i]].transpose(2, 0, 1) for i in range(len(batch))]))
+    clf = qftr.QFTRClassifier(rules, weights=weights, aggregation=aggregation, min_psi=min_psi)
+    got = clf.classify(batch)
+    dof = dof_matrix(rules, batch, backend="numba")
+    cls, best, psi = qftr.infer(dof, rules, weights, aggregation, min_psi, backend="numba")
+    for a, b in ((got.cls, cls), (got.dof, best), (got.psi, psi)):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    assert qftr._classify_fused(clf, batch) is not None  # (the one-call path ran)
