@@ -140,13 +140,141 @@ def _pda_many(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
     return x_post, P_post, loglik
 
 
+def _find(slots: np.ndarray, base: int, bits: int, keys: np.ndarray, key: int) -> int:
+    """The entry index of ``key`` in the open-addressing table ``slots[base:base + 2**bits]``
+    (-1: absent; a free slot holds -1)."""
+    size_mask = (1 << bits) - 1
+    h = key * -7046029254386353131  # Fibonacci hashing (wraps), the high bits mixed down
+    h = (h ^ (h >> 29)) & size_mask
+    while True:
+        e = slots[base + h]
+        if e < 0 or keys[e] == key:
+            return e
+        h = (h + 1) & size_mask
+
+
+def _slot(slots: np.ndarray, base: int, bits: int, keys: np.ndarray, key: int) -> int:
+    """The slot of ``key`` in the table (its own, or the free one where it would go)."""
+    size_mask = (1 << bits) - 1
+    h = key * -7046029254386353131
+    h = (h ^ (h >> 29)) & size_mask
+    while True:
+        e = slots[base + h]
+        if e < 0 or keys[e] == key:
+            return base + h
+        h = (h + 1) & size_mask
+
+
 def _option_marginals(start: np.ndarray, mask: np.ndarray, w: np.ndarray, miss: np.ndarray,
                       ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """:func:`tracker.leg_association.option_marginals` (the frontier dynamic programme over
     taken-leg masks) with flat arrays: the options of track t are ``start[t]:start[t+1]``
     with leg bit masks ``mask`` and weights ``w``; ``ahead[t]`` the legs tracks ≥ t want.
     The backward sums ``G_{t+1}`` are needed only at the states of the forward layer
-    ``t + 1``, so they are computed layer by layer on those keys."""
+    ``t + 1``, so they are computed layer by layer on those keys.
+
+    The states of every layer are kept in insertion order in flat arrays, found through one
+    open-addressing table per layer (:func:`_find`): the same sums in the same order as
+    with dicts (:func:`_option_marginals_dict`, the same numbers bit for bit), without a
+    typed dict's cost per operation."""
+    T = len(miss)
+    lstart = np.zeros(T + 2, dtype=np.int64)  # layer t: entries lstart[t]:lstart[t + 1]
+    hbase = np.zeros(T + 1, dtype=np.int64)  # layer t's table: slots[hbase[t]:][:2**hbits[t]]
+    hbits = np.zeros(T + 1, dtype=np.int64)
+    cap = 256
+    keys = np.empty(cap, dtype=np.int64)
+    vals = np.empty(cap)
+    slots = np.full(1024, -1, dtype=np.int64)
+    keys[0] = 0
+    vals[0] = 1.0
+    lstart[1] = 1
+    hbits[0] = 1
+    slots[_slot(slots, 0, 1, keys, 0)] = 0
+    used = 2
+    for t in range(T):
+        keep = ahead[t + 1]
+        a, b = lstart[t], lstart[t + 1]
+        bound = (b - a) * (1 + start[t + 1] - start[t])
+        pc = 0
+        x = keep
+        while x:
+            x &= x - 1
+            pc += 1
+        if pc < 40:
+            bound = min(bound, 1 << pc)
+        bits = 1
+        while (1 << bits) < 2 * bound:
+            bits += 1
+        if used + (1 << bits) > len(slots):
+            grown = np.full(max(2 * len(slots), used + (1 << bits)), -1, dtype=np.int64)
+            grown[:used] = slots[:used]
+            slots = grown
+        if b + bound > cap:
+            cap = max(2 * cap, b + bound)
+            k2 = np.empty(cap, dtype=np.int64)
+            v2 = np.empty(cap)
+            k2[:b] = keys[:b]
+            v2[:b] = vals[:b]
+            keys, vals = k2, v2
+        base = used
+        hbase[t + 1], hbits[t + 1] = base, bits
+        used += 1 << bits
+        n = b
+        for e in range(a, b):
+            m, p = keys[e], vals[e]
+            k = m & keep
+            s_ = _slot(slots, base, bits, keys, k)
+            if slots[s_] < 0:  # nxt[k] = nxt.get(k, 0.0) + p * miss[t]
+                slots[s_] = n
+                keys[n] = k
+                vals[n] = 0.0 + p * miss[t]
+                n += 1
+            else:
+                vals[slots[s_]] = vals[slots[s_]] + p * miss[t]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    k = (m | mask[o]) & keep
+                    s_ = _slot(slots, base, bits, keys, k)
+                    if slots[s_] < 0:
+                        slots[s_] = n
+                        keys[n] = k
+                        vals[n] = 0.0 + p * w[o]
+                        n += 1
+                    else:
+                        vals[slots[s_]] = vals[slots[s_]] + p * w[o]
+        lstart[t + 2] = n
+    g = np.empty(lstart[T + 1])  # G_t at the states of layer t
+    for e in range(lstart[T], lstart[T + 1]):
+        g[e] = 1.0
+    for t in range(T - 1, -1, -1):
+        keep = ahead[t + 1]
+        base, bits = hbase[t + 1], hbits[t + 1]
+        for e in range(lstart[t], lstart[t + 1]):
+            m = keys[e]
+            v = miss[t] * g[_find(slots, base, bits, keys, m & keep)]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    v += w[o] * g[_find(slots, base, bits, keys, (m | mask[o]) & keep)]
+            g[e] = v
+    total = g[0]
+    beta = np.zeros(len(w))
+    beta0 = np.zeros(T)
+    for t in range(T):
+        keep = ahead[t + 1]
+        base, bits = hbase[t + 1], hbits[t + 1]
+        for e in range(lstart[t], lstart[t + 1]):
+            m, p = keys[e], vals[e]
+            beta0[t] += p * miss[t] * g[_find(slots, base, bits, keys, m & keep)]
+            for o in range(start[t], start[t + 1]):
+                if m & mask[o] == 0:
+                    beta[o] += p * w[o] * g[_find(slots, base, bits, keys, (m | mask[o]) & keep)]
+    return beta, beta0, total
+
+
+def _option_marginals_dict(start: np.ndarray, mask: np.ndarray, w: np.ndarray, miss: np.ndarray,
+                      ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`_option_marginals` with numba's typed dicts (the kernel it replaced; its oracle,
+    bit for bit: the same sums in the same order, the states in insertion order)."""
     T = len(miss)
     layers = List()
     first = Dict.empty(key_type=types.int64, value_type=types.float64)
@@ -726,7 +854,10 @@ if HAVE_NUMBA:
     lone_marginals = njit(cache=True, nogil=True, error_model="numpy")(_lone_marginals)
     joint_event_marginals = njit(cache=True)(_joint_event_marginals)
     pda_many = njit(cache=True)(_pda_many)
+    _find = njit(cache=True, inline="always")(_find)
+    _slot = njit(cache=True, inline="always")(_slot)
     option_marginals_kernel = njit(cache=True)(_option_marginals)
+    option_marginals_dict = njit(cache=True)(_option_marginals_dict)
     _option_marginals = option_marginals_kernel  # what the cluster kernel calls
     _components = njit(cache=True)(_track_components)
     cluster_marginals = njit(cache=True)(_cluster_marginals)
@@ -734,6 +865,7 @@ else:  # pragma: no cover
     joint_event_marginals = _joint_event_marginals
     pda_many = None
     option_marginals_kernel = None
+    option_marginals_dict = None
     _components = _track_components
     cluster_marginals = None
     ray_fractions = _ray_fractions

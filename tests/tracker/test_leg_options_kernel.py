@@ -126,3 +126,41 @@ def test_cluster_bookkeeping_kernels_equal_numpy(seed):
     assert b1.tobytes() == b2.tobytes() and b01.tobytes() == b02.tobytes()
     if seed == 0:
         assert alone.any() or got[4].any()
+
+
+@pytest.mark.parametrize("seed", list(range(12)) + [1000, 1001])
+def test_table_dynamic_programme_equals_the_dict_one_bit_for_bit(seed):
+    """The frontier dynamic programme with flat insertion-ordered states and open-addressing
+    tables (tracker._kernels.option_marginals_kernel) against the typed-dict kernel it
+    replaced: the same sums in the same order, so the same bits (crowded clusters too)."""
+    from tracker._kernels import HAVE_NUMBA, option_marginals_dict, option_marginals_kernel
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(500 + seed)
+    crowd = seed >= 1000  # 12 tracks on 12 legs, 4 each: thousands of states (tables grow)
+    T = 12 if crowd else int(rng.integers(2, 10))
+    n = 12 if crowd else int(rng.integers(2, 16))
+    counts, masks, ws = [], [], []
+    for _t in range(T):
+        size = 4 if crowd else int(rng.integers(0, min(n, 4) + 1))
+        legs = rng.choice(n, size=size, replace=False)
+        ops = [1 << int(i) for i in legs]
+        ops += [(1 << int(i)) | (1 << int(j)) for a, i in enumerate(legs) for j in legs[a + 1:]]
+        counts.append(len(ops))
+        masks += ops
+        ws += list(rng.uniform(0.01, 5, len(ops)))
+    start = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+    mask = np.array(masks, dtype=np.int64)
+    w = np.array(ws, dtype=np.float64)
+    miss = rng.uniform(0.05, 1, T)
+    ahead = np.zeros(T + 1, dtype=np.int64)
+    for t in range(T - 1, -1, -1):
+        m = int(ahead[t + 1])
+        for o in range(start[t], start[t + 1]):
+            m |= int(mask[o])
+        ahead[t] = m
+    b, b0, tot = option_marginals_kernel(start, mask, w, miss, ahead)
+    rb, rb0, rtot = option_marginals_dict(start, mask, w, miss, ahead)
+    assert b.tobytes() == rb.tobytes() and b0.tobytes() == rb0.tobytes() and tot == rtot
+    assert tot > 0 and np.all(b >= 0)
