@@ -7,8 +7,16 @@ overhead per event. :func:`pda_many` is :func:`tracker.motion._pda` (the numpy r
 in loops: the Kalman posterior of every measurement (Joseph form), their mixture with the
 prior reduced to its first two moments, the log-likelihoods. ``HAVE_NUMBA`` says whether numba imports; without it the caller uses
 its pure-Python dynamic programme (same numbers). :func:`option_marginals_kernel` is the
-leg-level JPDA's frontier dynamic programme (:mod:`tracker.leg_association`). Compiled on
-first use, cached on disk.
+leg-level JPDA's frontier dynamic programme (:mod:`tracker.leg_association`; its states in
+flat arrays with open-addressing tables, bit for bit the typed-dict kernel
+:func:`option_marginals_dict`). Issue 8's speed work added the per-step glue of the leg
+association, each with the numpy code it replaced as ``_..._reference`` (tested bit for bit):
+:func:`leg_gate` (the gating and arithmetic of ``leg_options`` but its logarithms: numpy's
+``log`` / ``exp`` / ``arctan2`` are SIMD code, not libm's to the last bit, and stay numpy's),
+:func:`option_rows` (the options laid out per track, votes, explained legs, likeliest
+option), :func:`cluster_prep` and :func:`lone_marginals` (the clusters' bookkeeping).
+numba does not fuse multiply-adds (no ``fastmath``), so ``+ − × ÷`` give numpy's bits.
+Compiled on first use, cached on disk.
 """
 
 from __future__ import annotations
