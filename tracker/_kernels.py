@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HAVE_NUMBA", "joint_event_marginals", "pda_many", "option_marginals_kernel",
-           "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate",
+           "track_components", "cluster_marginals", "ray_fractions", "spd_certain", "leg_gate", "leg_weights",
            "option_rows", "cluster_prep", "lone_marginals"]
 
 try:
@@ -586,7 +586,8 @@ def _spd_certain(Ps: np.ndarray) -> np.ndarray:
 
 
 def _leg_gate(xy: np.ndarray, centres: np.ndarray, cov: np.ndarray, spread: np.ndarray,
-              rp: float, threshold: float, ok: np.ndarray, stride_scale: float):
+              rp: float, threshold: float, ok: np.ndarray, stride_scale: float,
+              p: np.ndarray, w0: np.ndarray, prune: float):
     """The gating and the arithmetic of :func:`tracker.leg_association.leg_options` but the
     logarithms (numpy's ``log`` is not libm's to the last bit), the same operations in the
     same order: ``R1 = Σ_leg + R_pair``, ``S1 = P + R1``; for each track t (in order) its lone
@@ -596,11 +597,12 @@ def _leg_gate(xy: np.ndarray, centres: np.ndarray, cov: np.ndarray, spread: np.n
 
     Returns per option ``track``, ``legs`` (K, 2) (second -1: lone), ``z`` (K, 2), ``R``
     (K, 2, 2), ``d2`` (K,), ``d2s`` (K,) (the stride's; 0 for a lone leg), ``pair`` (K,)
-    bool, and per track the determinants of ``S1``, ``P + R_pair`` and
-    ``stride_scale·Σ_leg`` (3, T) and ``R1`` (T, 2, 2)."""
+    bool, and per track (6, T) what takes a logarithm next: the determinants of ``S1``,
+    ``P + R_pair`` and ``stride_scale·Σ_leg``, ``2p(1 − p)``, ``2p²`` and ``w₀·prune``; and
+    ``R1`` (T, 2, 2)."""
     n, T = xy.shape[0], centres.shape[0]
     R1 = np.empty((T, 2, 2))
-    dets = np.empty((3, T))
+    dets = np.empty((6, T))
     inside = np.zeros((T, n), dtype=np.bool_)
     d2_all = np.empty((T, n))
     K = 0
@@ -621,6 +623,9 @@ def _leg_gate(xy: np.ndarray, centres: np.ndarray, cov: np.ndarray, spread: np.n
         a_s, b_s = stride_scale * spread[t, 0, 0], stride_scale * spread[t, 0, 1]
         c_s, d_s = stride_scale * spread[t, 1, 0], stride_scale * spread[t, 1, 1]
         dets[2, t] = a_s * d_s - b_s * c_s
+        dets[3, t] = 2.0 * p[t] * (1.0 - p[t])
+        dets[4, t] = 2.0 * (p[t] * p[t])
+        dets[5, t] = w0[t] * prune
         m = 0
         for i in range(n):
             y0 = xy[i, 0] - centres[t, 0]
@@ -852,11 +857,46 @@ def _lone_marginals_reference(track: np.ndarray, ws: np.ndarray, w0s: np.ndarray
     beta0[alone] = w0s[alone] / total[alone]
 
 
+def _leg_weights(track: np.ndarray, pair: np.ndarray, d2: np.ndarray, d2s: np.ndarray,
+                 logs: np.ndarray, log_lam: float, log_prior: np.ndarray, has_prior: bool,
+                 prune: bool, log2pi: float):
+    """The log-likelihoods and log weights of the options of
+    :func:`tracker.leg_association.leg_options` from the logarithms ``logs`` (6, T) of what
+    :func:`_leg_gate` returned, the same operations in the same order as its numpy
+    reference: ``ll = −d2/2 − log det / 2 − log 2π``; a pair's weight
+    ``log 2p² + ll + ll_stride − 2 log λ``, a lone leg's ``log 2p(1 − p) + ll − log λ``; plus
+    the track's log prior; kept when at least ``log(w₀·prune)`` (``prune``)."""
+    K = track.shape[0]
+    ll = np.empty(K)
+    logw = np.empty(K)
+    keep = np.ones(K, dtype=np.bool_)
+    n_keep = 0
+    for k in range(K):
+        t = track[k]
+        if pair[k]:
+            v = -0.5 * d2[k] - 0.5 * logs[1, t] - log2pi
+            s_ = -0.5 * d2s[k] - 0.5 * logs[2, t] - log2pi
+            lw = logs[4, t] + v + s_ - 2.0 * log_lam
+        else:
+            v = -0.5 * d2[k] - 0.5 * logs[0, t] - log2pi
+            lw = logs[3, t] + v - log_lam
+        if has_prior:
+            lw = lw + log_prior[t]
+        ll[k] = v
+        logw[k] = lw
+        if prune:
+            keep[k] = lw >= logs[5, t]
+        if keep[k]:
+            n_keep += 1
+    return ll, logw, keep, n_keep
+
+
 if HAVE_NUMBA:
     _wrap_pi = njit(cache=True, inline="always")(_wrap_pi)
     ray_fractions = njit(cache=True, nogil=True)(_ray_fractions)
     spd_certain = njit(cache=True, nogil=True)(_spd_certain)
     leg_gate = njit(cache=True, nogil=True, error_model="numpy")(_leg_gate)  # x / 0 as numpy
+    leg_weights = njit(cache=True, nogil=True)(_leg_weights)
     option_rows = njit(cache=True, nogil=True)(_option_rows)
     cluster_prep = njit(cache=True, nogil=True)(_cluster_prep)
     lone_marginals = njit(cache=True, nogil=True, error_model="numpy")(_lone_marginals)
@@ -879,6 +919,7 @@ else:  # pragma: no cover
     ray_fractions = _ray_fractions
     spd_certain = _spd_certain
     leg_gate = _leg_gate
+    leg_weights = _leg_weights
     option_rows = _option_rows_reference
     cluster_prep = _cluster_prep_reference
     lone_marginals = _lone_marginals_reference

@@ -39,7 +39,7 @@ from functools import lru_cache
 import numpy as np
 
 from tracker._kernels import (HAVE_NUMBA, cluster_marginals, cluster_prep, leg_gate,
-                              lone_marginals, option_marginals_kernel)
+                              leg_weights, lone_marginals, option_marginals_kernel)
 __all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
            "leg_jpda", "leg_gnn", "brute_force_marginals"]
 
@@ -127,29 +127,34 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
     # the same gating and arithmetic as the reference (see there), compiled; the options
     # come out in its final order (by track: lone legs, then pairs); the logarithms here
-    track, legs, z, R, d2, d2s, pair, dets, _ = leg_gate(
+    track, legs, z, R, d2, d2s, pair, args, _ = leg_gate(
         xy, np.ascontiguousarray(centres, dtype=np.float64),
         np.ascontiguousarray(covariances, dtype=np.float64),
         np.ascontiguousarray(leg_spread, dtype=np.float64), float(pair_sigma) ** 2,
-        float(threshold), dl <= max_separation, float(stride_scale))
-    if (dets > 0).all():
-        logdet = np.log(dets)  # (3, T): S1, P + R_pair, stride_scale·Σ_leg
-    else:  # degenerate: warn only where the reference takes the logarithm
-        logdet = np.log(dets[0])[None].repeat(3, axis=0)
+        float(threshold), dl <= max_separation, float(stride_scale),
+        np.ascontiguousarray(p, dtype=np.float64), w0, float(prune))
+    pruning = prune > 0 and len(track) > 0
+    if not pruning:
+        args = args[:5]
+    # (6, T): log det S1, log det(P + R_pair), log det(stride_scale·Σ_leg), log 2p(1 − p),
+    # log 2p², log(w₀·prune): numpy's logarithms, one call
+    if (args > 0).all():
+        logs = np.log(args)
+    else:  # degenerate: warn only where the reference warns
+        logs = np.empty_like(args)
+        logs[[0, 3, 4]] = np.log(args[[0, 3, 4]])
         with np.errstate(divide="ignore", invalid="ignore"):
-            logdet[1:] = np.log(dets[1:])
-    ll = -0.5 * d2 - 0.5 * np.where(pair, logdet[1][track], logdet[0][track]) - _LOG2PI
-    log_single = np.log(2 * p * (1 - p))  # (T,)
-    log_pair = np.log(2 * p ** 2)
-    lls_ = -0.5 * d2s - 0.5 * logdet[2][track] - _LOG2PI
-    logw = np.where(pair, log_pair[track] + ll + lls_ - 2 * math.log(clutter_density),
-                    log_single[track] + ll - math.log(clutter_density))
-    if log_prior is not None:
-        logw = logw + log_prior[track]
-    if prune > 0 and len(track):
-        keep = (logw >= np.log(w0[track] * prune)).nonzero()[0]
-        if len(keep) < len(track):
-            return LegOptions(track[keep], legs[keep], z[keep], R[keep], logw[keep], ll[keep], w0)
+            logs[1:3] = np.log(args[1:3])
+            logs[5:] = np.log(args[5:])
+    if not pruning:
+        logs = np.concatenate((logs, np.zeros((1, T))))
+    prior = np.zeros(T) if log_prior is None else np.ascontiguousarray(log_prior, dtype=np.float64)
+    ll, logw, keep, n_keep = leg_weights(track, pair, d2, d2s, logs,
+                                         math.log(clutter_density), prior,
+                                         log_prior is not None, pruning, _LOG2PI)
+    if n_keep < len(track):
+        k = keep.nonzero()[0]
+        return LegOptions(track[k], legs[k], z[k], R[k], logw[k], ll[k], w0)
     return LegOptions(track, legs, z, R, logw, ll, w0)
 
 
