@@ -117,6 +117,15 @@ class OdometryConfig:
         from the start and 8-11 % more odometry CPU on the real SLAM logs (KISS-ICP scans the
         whole bucket array for far voxels every frame), so it is off. The poses do not change
         (bit-identical on the hall and on the three real SLAM logs).
+    map_forget_after : float
+        Forget the voxels of KISS-ICP's map that no map update has hit for this many seconds
+        of the run's clock (the frame stamps; 0 = never, as KISS-ICP). See
+        :mod:`odometry.forget`: junk on the floor (mixed pixels, legs the people mask misses)
+        is hit once, a wall in view by every scan.
+    map_forget_interval : float
+        Seconds of the run's clock between two rebuilds of the map from the voxels hit in the
+        last ``map_forget_after`` s (a voxel goes between ``map_forget_after`` and
+        ``map_forget_after + map_forget_interval`` s after its last hit).
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
@@ -161,18 +170,21 @@ class OdometryConfig:
     map_prune_hits: int = 3
     map_prune_range: float = 0.0
     map_reserve_voxels: int = 0
+    map_forget_after: float = 0.0
+    map_forget_interval: float = 10.0
     heap_trim_interval: int = 500
     anchor: str = "auto"
 
     def __post_init__(self) -> None:
-        positive = ("voxel_size", "max_range", "convergence", "normal_radius", "velocity_max_dt")
+        positive = ("voxel_size", "max_range", "convergence", "normal_radius", "velocity_max_dt",
+                    "map_forget_interval")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th", "velocity_min_dt", "map_remove_distance", "map_prune_margin", "map_prune_range")
+                  "min_motion_th", "velocity_min_dt", "map_remove_distance", "map_forget_after", "map_prune_margin", "map_prune_range")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

@@ -23,6 +23,7 @@ import numpy as np
 
 from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
+from odometry.forget import HitClock, rebuild_map
 from odometry.heap import reserve_map, trim_heap
 from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
 from odometry.se2 import Pose2D
@@ -120,6 +121,10 @@ class LaserOdometry:
         self.pruned = 0  # map points removed by the pruning so far
         self._seen: dict[bytes, int] = {}  # map point -> consecutive prune checks it was seen through
         self._frames = 0  # frames registered (for heap_trim_interval)
+        # map_forget_after: the voxels' last hits, the clock of the last rebuild, points dropped
+        self._hits = HitClock(self.config.voxel_size) if self.config.map_forget_after > 0 else None
+        self._forgot_at: float | None = None
+        self.forgotten = 0
         self._kiss = None
         if self.mode == "kiss":
             from kiss_icp.kiss_icp import KissICP
@@ -329,12 +334,42 @@ class LaserOdometry:
         ``map_remove_distance`` since it last ran."""
         local_map, x, y = self._kiss.local_map, float(T[0, 3]), float(T[1, 3])
         d = self.config.map_remove_distance
+        world = None
         if d <= 0.0 or self._removed_at is None or \
                 math.hypot(x - self._removed_at[0], y - self._removed_at[1]) >= d:
             local_map.update(points, T)
             self._removed_at = (x, y)
         else:
-            local_map.add_points(points @ T[:3, :3].T + T[:3, 3])
+            world = points @ T[:3, :3].T + T[:3, 3]
+            local_map.add_points(world)
+        del local_map  # the map may be replaced (and the old one freed) below
+        if self._hits is not None:
+            self._forget(points @ T[:3, :3].T + T[:3, 3] if world is None else world)
+
+    def _forget(self, world: np.ndarray) -> None:
+        """Record the voxels hit by the map points ``world`` just added; every
+        ``map_forget_interval`` s of the run's clock, rebuild KISS-ICP's map from the voxels
+        hit in the last ``map_forget_after`` s (:mod:`odometry.forget`)."""
+        from kiss_icp.mapping import get_voxel_hash_map
+
+        cfg, kiss = self.config, self._kiss
+        now = -math.inf if self._last_stamp is None else self._last_stamp
+        self._hits.hit(world, now)
+        if not math.isfinite(now):
+            return
+        if self._forgot_at is None:
+            self._forgot_at = now
+        if now - self._forgot_at < cfg.map_forget_interval:
+            return
+        self._forgot_at = now
+        keep = self._hits.recent(now, cfg.map_forget_after)
+        new, dropped = rebuild_map(kiss.local_map, keep, cfg.voxel_size,
+                                   lambda: get_voxel_hash_map(kiss.config))
+        if dropped:
+            kiss.local_map = new
+            self.forgotten += dropped
+            del new
+            trim_heap()  # the old map's blocks were freed: give their pages back
 
     def _prune_map(self, merged: MergedScan) -> None:
         """Remove the map points the current scan sees through (``map_prune_interval``).

@@ -1,0 +1,126 @@
+"""Forgetting the voxels of KISS-ICP's local map that no scan has hit for a while (issue 8).
+
+KISS-ICP (Vizzo et al. 2023) keeps a voxel until it lies farther than ``max_range`` from the
+robot. A room smaller than that (the simulated hall) keeps every voxel it ever got: the
+depth-edge returns between a leg and the wall behind it (mixed pixels) and the legs the
+people mask misses fill the floor, one voxel each, and the map grows for the whole run
+(≈ 256 bytes a voxel, plus a hash table that doubles and never shrinks). Such junk is hit
+once; a wall in view is hit by every scan. So the map here is a sliding window in time as
+well as in space:
+
+- every map update records the voxels its points fall in (:class:`HitClock`), with the
+  run's clock (the largest frame stamp so far, s);
+- every ``interval`` seconds the map is rebuilt (:func:`rebuild_map`) from the voxels hit in
+  the last ``after`` seconds: a *new* ``VoxelHashMap`` (so that the hash table is sized to
+  what is kept; ``clear()`` would keep the old bucket array), the kept points added back in
+  the map's own order, so that every kept voxel holds the same points as before.
+
+A voxel is KISS-ICP's: the integer cell ``floor(p / voxel_size)`` of a point ``p`` (x, y, z),
+packed here into one int64 (:func:`voxel_keys`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from odometry.errors import OdometryError
+
+__all__ = ["HitClock", "voxel_keys", "rebuild_map", "KEY_BITS"]
+
+KEY_BITS = 21  # bits per axis of a packed key: cells -2**20 .. 2**20 - 1 (±104 km at 0.1 m)
+_OFFSET = 1 << (KEY_BITS - 1)
+_MASK = (1 << KEY_BITS) - 1
+
+
+def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """The voxel of each point as one int64: ``floor(p / voxel_size)`` per axis, each offset
+    by 2**20 and packed into 21 bits (x high, z low).
+
+    Parameters
+    ----------
+    points : (n, 3) float array
+    voxel_size : float
+
+    Raises
+    ------
+    OdometryError
+        A coordinate is not finite or its cell does not fit in 21 bits.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise OdometryError(f"map forgetting: field 'points': expected (n, 3) points, got {pts.shape}")
+    cells = np.floor(pts / voxel_size)
+    if cells.size and not (np.isfinite(cells).all() and cells.min() >= -_OFFSET and cells.max() < _OFFSET):
+        raise OdometryError(f"map forgetting: field 'points': a point is not finite or lies more "
+                            f"than {_OFFSET} voxels ({_OFFSET * voxel_size:.0f} m) from the map origin")
+    c = cells.astype(np.int64) + _OFFSET
+    return (c[:, 0] << (2 * KEY_BITS)) | (c[:, 1] << KEY_BITS) | c[:, 2]
+
+
+class HitClock:
+    """The last time each voxel was hit, kept for the voxels hit in the last ``after`` s.
+
+    :meth:`hit` only stores the points and the clock (no work per frame beyond a list
+    append); :meth:`recent` folds them in: for each voxel the latest clock it was hit at
+    (the clock must not decrease between calls of :meth:`hit`), then drops the voxels last hit
+    before ``now - after``.
+    """
+
+    def __init__(self, voxel_size: float) -> None:
+        self.voxel_size = float(voxel_size)
+        self._keys = np.empty(0, np.int64)  # sorted unique voxels hit ...
+        self._last = np.empty(0, np.float64)  # ... at these clocks (s)
+        self._pending: list[tuple[np.ndarray, float]] = []
+        self._clock = -np.inf
+
+    def hit(self, points: np.ndarray, clock: float) -> None:
+        """Record that ``points`` (map frame, (n, 3)) were added to the map at ``clock`` (s)."""
+        if not clock >= self._clock:
+            raise OdometryError(f"map forgetting: field 'clock': {clock!r} is before the last "
+                                f"hit's {self._clock!r}")
+        self._clock = clock
+        if len(points):
+            self._pending.append((points, clock))
+
+    def recent(self, now: float, after: float) -> np.ndarray:
+        """Sorted keys (:func:`voxel_keys`) of the voxels hit at a clock ``>= now - after``."""
+        if self._pending:
+            keys = [self._keys] + [voxel_keys(p, self.voxel_size) for p, _ in self._pending]
+            last = [self._last] + [np.full(len(p), c) for p, c in self._pending]
+            self._pending = []
+            k, s = np.concatenate(keys)[::-1], np.concatenate(last)[::-1]
+            # the clocks do not decrease, so a voxel's first entry in the reversed list is its last hit
+            self._keys, first = np.unique(k, return_index=True)
+            self._last = s[first]
+        keep = self._last >= now - after
+        if not keep.all():
+            self._keys, self._last = self._keys[keep], self._last[keep]
+        return self._keys
+
+    def __len__(self) -> int:
+        """Voxels known (as of the last :meth:`recent`)."""
+        return len(self._keys)
+
+
+def rebuild_map(local_map, keep_keys: np.ndarray, voxel_size: float, factory):
+    """A new voxel map holding the points of ``local_map`` whose voxel is in ``keep_keys``
+    (sorted), added in ``local_map``'s own order; ``local_map`` itself when it keeps them all.
+
+    ``factory()`` makes an empty map of the same parameters. Returns ``(map, dropped points)``.
+    """
+    pts = local_map.point_cloud()
+    if pts.shape[0] == 0:
+        return local_map, 0
+    k = voxel_keys(pts, voxel_size)
+    if keep_keys.size == 0:
+        keep = np.zeros(len(k), bool)
+    else:
+        i = np.minimum(np.searchsorted(keep_keys, k), keep_keys.size - 1)
+        keep = keep_keys[i] == k
+    dropped = int(len(k) - keep.sum())
+    if dropped == 0:
+        return local_map, 0
+    new = factory()
+    if dropped < len(k):
+        new.add_points(np.ascontiguousarray(pts[keep]))
+    return new, dropped
