@@ -120,12 +120,31 @@ class OdometryConfig:
     map_forget_after : float
         Forget the voxels of KISS-ICP's map that no map update has hit for this many seconds
         of the run's clock (the frame stamps; 0 = never, as KISS-ICP). See
-        :mod:`odometry.forget`: junk on the floor (mixed pixels, legs the people mask misses)
-        is hit once, a wall in view by every scan.
+        :mod:`odometry.forget`: junk on the floor (mixed pixels at the legs' depth edges, legs
+        the people mask misses) is hit once, a wall in view by every scan. KISS-ICP alone
+        drops only voxels beyond ``max_range``, so in the simulated hall (smaller than that)
+        ≈ 94 % of its map was such junk after 13 500 frames and the pipeline's RSS grew
+        ≈ 12 MB an hour (issue 8). With 60 s, the hour-long hall run
+        (``bench_pipeline.py --skip speed,quality --memory-truth no --long-frames 0``) is
+        flat: RSS after 10 % 293.6 MB -> 292.7 MB at the end (-0.9 MB; slope -0.03 MB per
+        1000 frames), malloc in use 73.6 MB at the end against 189.8 MB without. Every
+        issue-3 bar holds and most local figures improve (``benchmarks/sweep_odometry.py``,
+        0 against 60 s; local relations, translation m / rotation °): intel 0.0289 / 0.890
+        -> 0.0250 / 0.690, fr079 0.0371 / 0.690 -> 0.0355 / 0.530, mit-csail 0.0301 / 0.473
+        -> 0.0311 / 0.464; hall / corridor ATE unchanged (0.0043 / 0.0940 m). The
+        all-relations figures move: mit-csail 0.164 -> 0.188 m, fr079 0.081 -> 0.092 m, intel
+        3.61 -> 2.70 m. The smaller map makes the odometry cheaper (fr079 2.41 -> 1.87 ms a
+        scan, ratio to plain KISS-ICP 1.57 -> 1.29 in the same run; hall 2.51 -> 2.07 ms, both
+        under load). Pipeline MOTA, hall seeds 7, 8: 0.7885 either way over 60 s runs (nothing
+        is forgotten in the first 60 s), 0.6581 -> 0.6572 over 180 s. 30 s scored better
+        locally (intel 0.659°, fr079 0.498°, MOTA 0.7911 / 0.6615) but fr079's all-relations
+        error rose to 0.306 m; 120 s: intel 0.717°, fr079 0.556°.
     map_forget_interval : float
         Seconds of the run's clock between two rebuilds of the map from the voxels hit in the
         last ``map_forget_after`` s (a voxel goes between ``map_forget_after`` and
-        ``map_forget_after + map_forget_interval`` s after its last hit).
+        ``map_forget_after + map_forget_interval`` s after its last hit). A rebuild costs a
+        copy of the map's points (a few ms on the hall's ≈ 5 000-voxel map); when nothing is
+        to go the map is kept as it is.
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
@@ -170,7 +189,7 @@ class OdometryConfig:
     map_prune_hits: int = 3
     map_prune_range: float = 0.0
     map_reserve_voxels: int = 0
-    map_forget_after: float = 0.0
+    map_forget_after: float = 60.0
     map_forget_interval: float = 10.0
     heap_trim_interval: int = 500
     anchor: str = "auto"

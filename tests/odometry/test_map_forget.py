@@ -152,7 +152,7 @@ def test_a_window_longer_than_the_run_changes_nothing(room_frames):
     poses = [(0.05 * i, 0.02 * i, 0.01 * i) for i in range(40)]
     frames = room_frames(poses, odometry=poses, noise=0.01, seed=2)
     out = []
-    for cfg in (OdometryConfig(), OdometryConfig(map_forget_after=1e6, map_forget_interval=0.5)):
+    for cfg in (OdometryConfig(map_forget_after=0.0), OdometryConfig(map_forget_after=1e6, map_forget_interval=0.5)):
         odo = LaserOdometry("kiss", cfg)
         out.append((np.array([tuple(odo.register(f).pose) for f in frames]),
                     odo._kiss.local_map.point_cloud()))
