@@ -63,7 +63,8 @@ class HitClock:
     :meth:`hit` only stores the points and the clock (no work per frame beyond a list
     append); :meth:`recent` folds them in: for each voxel the latest clock it was hit at
     (the clock must not decrease between calls of :meth:`hit`), then drops the voxels last hit
-    before ``now - after``.
+    before ``now - after`` (their number is :attr:`expired`: 0 means that the map, whose
+    voxels all came through :meth:`hit`, has nothing to forget either).
     """
 
     def __init__(self, voxel_size: float) -> None:
@@ -72,6 +73,7 @@ class HitClock:
         self._last = np.empty(0, np.float64)  # ... at these clocks (s)
         self._pending: list[tuple[np.ndarray, float]] = []
         self._clock = -np.inf
+        self.expired = 0  # voxels dropped from the log by the last :meth:`recent`
 
     def hit(self, points: np.ndarray, clock: float) -> None:
         """Record that ``points`` (map frame, (n, 3)) were added to the map at ``clock`` (s)."""
@@ -93,7 +95,8 @@ class HitClock:
             self._keys, first = np.unique(k, return_index=True)
             self._last = s[first]
         keep = self._last >= now - after
-        if not keep.all():
+        self.expired = int(keep.size - np.count_nonzero(keep))
+        if self.expired:
             self._keys, self._last = self._keys[keep], self._last[keep]
         return self._keys
 

@@ -363,6 +363,8 @@ class LaserOdometry:
             return
         self._forgot_at = now
         keep = self._hits.recent(now, cfg.map_forget_after)
+        if not self._hits.expired:  # no voxel's last hit left the window: nothing to drop
+            return
         new, dropped = rebuild_map(kiss.local_map, keep, cfg.voxel_size,
                                    lambda: get_voxel_hash_map(kiss.config))
         if dropped:

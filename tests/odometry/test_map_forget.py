@@ -56,6 +56,8 @@ def test_voxel_keys_reject_bad_points():
 def test_hit_clock_matches_the_reference():
     rng = np.random.default_rng(5)
     clock, hits, t = HitClock(0.1), [], 0.0
+    logged: set[int] = set()
+    since = 0
     for step in range(200):
         t += float(rng.choice([0.0, 0.1, 0.25]))  # repeated clocks too
         pts = rng.uniform(-2, 2, (int(rng.integers(0, 30)), 3))
@@ -68,6 +70,10 @@ def test_hit_clock_matches_the_reference():
             want = _recent_reference(hits, t, after)
             assert got.tolist() == want
             assert len(clock) == len(want) > 0
+            # expired: the voxels of the log (those kept last time and those hit since) not kept now
+            known = logged | {_key_reference(q, 0.1) for pts_i, _, _ in hits[since:] for q in pts_i}
+            assert clock.expired == len(known) - len(want) > 0
+            logged, since = set(want), len(hits)
             assert np.all(np.diff(got) > 0)
     # the clock must not run backwards
     with pytest.raises(OdometryError, match="field 'clock'"):
