@@ -203,7 +203,8 @@ class OdometryConfig:
                 raise OdometryError(f"odometry config: field {name!r}: {v!r} must be a positive number")
         nonneg = ("min_range", "source_voxel", "gate_translation", "gate_translation_rel", "gate_lateral",
                   "gate_rotation", "degeneracy_ratio", "degeneracy_full", "initial_threshold",
-                  "min_motion_th", "velocity_min_dt", "map_remove_distance", "map_forget_after", "map_prune_margin", "map_prune_range")
+                  "min_motion_th", "velocity_min_dt", "map_remove_distance", "map_forget_after",
+                  "map_prune_margin", "map_prune_range")
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

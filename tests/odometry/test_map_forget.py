@@ -114,13 +114,15 @@ def _frames(walls_of, n: int, dt: float = 0.1) -> list[Frame]:
     out = []
     for i in range(n):
         scan = LaserScan(i * dt, raycast(walls_of(i), (0.043, 0.027, 0.0), angles), -math.pi, inc, 0.05, 30.0)
-        out.append(Frame(i, i * dt, (scan,), (0.0, 0.0, 0.0), FrameTruth("world", robot_pose=(0.0, 0.0, 0.0))))
+        truth = FrameTruth("world", robot_pose=(0.0, 0.0, 0.0))
+        out.append(Frame(i, i * dt, (scan,), (0.0, 0.0, 0.0), truth))
     return out
 
 
 def _key_centre(key: int, voxel: float) -> tuple[float, float]:
     off, mask = 1 << (KEY_BITS - 1), (1 << KEY_BITS) - 1
-    return (((key >> (2 * KEY_BITS)) & mask) - off + 0.5) * voxel, (((key >> KEY_BITS) & mask) - off + 0.5) * voxel
+    cx, cy = ((key >> (2 * KEY_BITS)) & mask) - off, ((key >> KEY_BITS) & mask) - off
+    return (cx + 0.5) * voxel, (cy + 0.5) * voxel
 
 
 def _map_keys(odo: LaserOdometry) -> set[int]:
@@ -128,7 +130,8 @@ def _map_keys(odo: LaserOdometry) -> set[int]:
 
 
 def test_a_voxel_hit_once_is_forgotten_and_the_walls_stay():
-    box = np.array([[2.0, 1.0, 2.4, 1.0], [2.4, 1.0, 2.4, 1.4], [2.4, 1.4, 2.0, 1.4], [2.0, 1.4, 2.0, 1.0]])
+    box = np.array([[2.0, 1.0, 2.4, 1.0], [2.4, 1.0, 2.4, 1.4],
+                    [2.4, 1.4, 2.0, 1.4], [2.0, 1.4, 2.0, 1.0]])
     with_box = np.vstack((ROOM, box))
     # the box is there for the first 5 frames (clock 0.0-0.4 s), then gone
     frames = _frames(lambda i: with_box if i < 5 else ROOM, 60)
@@ -147,7 +150,8 @@ def test_a_voxel_hit_once_is_forgotten_and_the_walls_stay():
             assert len(box_keys) >= 4 and len(walls) > 100
         if f.index == 24:  # clock 2.4 s: the box was hit 2.0 s ago, not yet forgotten
             assert box_keys <= _map_keys(odo)
-        assert np.allclose(odo.pose, (0.0, 0.0, 0.0), atol=1e-2)  # (KISS-ICP settles 5 mm off, forgetting or not)
+        # (KISS-ICP settles 5 mm off, forgetting or not)
+        assert np.allclose(odo.pose, (0.0, 0.0, 0.0), atol=1e-2)
     end = _map_keys(odo)
     assert walls <= end  # hit by every scan: kept
     assert not (box_keys & end)  # hit last at 0.4 s: gone by 0.4 + 2.0 + 0.5 s
@@ -158,7 +162,8 @@ def test_a_window_longer_than_the_run_changes_nothing(room_frames):
     poses = [(0.05 * i, 0.02 * i, 0.01 * i) for i in range(40)]
     frames = room_frames(poses, odometry=poses, noise=0.01, seed=2)
     out = []
-    for cfg in (OdometryConfig(map_forget_after=0.0), OdometryConfig(map_forget_after=1e6, map_forget_interval=0.5)):
+    for cfg in (OdometryConfig(map_forget_after=0.0),
+                OdometryConfig(map_forget_after=1e6, map_forget_interval=0.5)):
         odo = LaserOdometry("kiss", cfg)
         out.append((np.array([tuple(odo.register(f).pose) for f in frames]),
                     odo._kiss.local_map.point_cloud()))
@@ -183,7 +188,8 @@ def test_forgetting_frees_the_map_and_its_hash_table():
         pytest.skip("no glibc mallinfo2")
     odo = LaserOdometry("kiss", OdometryConfig(map_forget_after=5.0, map_forget_interval=1.0))
     i = np.arange(60000)
-    junk = np.column_stack(((i % 245) * 0.1 - 12.25, (i // 245) * 0.1 - 12.25, np.zeros(len(i))))  # within max_range
+    # 60 000 voxels within max_range of the origin
+    junk = np.column_stack(((i % 245) * 0.1 - 12.25, (i // 245) * 0.1 - 12.25, np.zeros(len(i))))
     wall = np.column_stack((0.05 + 0.1 * np.arange(20), np.full(20, -13.05), np.zeros(20)))  # 20 voxels
     odo._last_stamp = 0.0
     odo._update_map(np.vstack((junk, wall)), np.eye(4))  # 60 020 voxels, hit at 0 s
