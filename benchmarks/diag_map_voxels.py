@@ -11,6 +11,9 @@ from every wall and furniture surface (the floor: points of people and of mixed 
 the static world). ``--no-mixed-pixels`` simulates without the depth-edge mixed pixels.
 Session 5 (hall seed 4, frame 13 500): pipeline 40 640 voxels, 85 % on the floor; perfect mask
 40 066 / 86 %; no mixed pixels 24 793 / 90 %; both 2 520 / 0 %.
+Session 6, with ``[odometry] map_forget_after = 60`` (voxels not hit for 60 s are forgotten):
+pipeline 8 074 / 9 839 / 7 909 voxels at frames 5 000 / 9 000 / 13 500 (was 26 886 / 32 766 /
+40 640), 80 / 73 / 85 % on the floor: what stays is the junk of the last minute.
 """
 
 from __future__ import annotations

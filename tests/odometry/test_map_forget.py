@@ -210,3 +210,20 @@ def test_forget_config_is_checked():
     with pytest.raises(OdometryError, match="map_forget_interval"):
         OdometryConfig(map_forget_interval=0.0)
     assert OdometryConfig.from_mapping({"map_forget_after": 60}).map_forget_after == 60
+
+
+def test_stamps_out_of_order_or_missing_do_not_break_the_clock():
+    """The clock is the largest stamp so far: a stamp going back or NaN does not run it back."""
+    from dataclasses import replace
+
+    frames = _frames(lambda i: ROOM, 40)
+    stamps = [0.1 * i for i in range(40)]
+    stamps[0] = math.nan  # no clock yet: the first map update is hit at -inf
+    stamps[10], stamps[20] = 0.2, math.nan
+    frames = [replace(f, stamp=s) for f, s in zip(frames, stamps)]
+    odo = LaserOdometry("kiss", OdometryConfig(map_forget_after=1.0, map_forget_interval=0.5))
+    flags = [odo.register(f).flags for f in frames]
+    assert "stamp_not_increasing" in flags[10] and "stamp_not_increasing" in flags[20]
+    assert odo._hits._clock == pytest.approx(3.9)
+    assert len(_map_keys(odo)) > 100  # the room, hit by every scan, is kept
+    assert np.allclose(odo.pose, (0.0, 0.0, 0.0), atol=1e-2)
