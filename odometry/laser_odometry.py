@@ -25,12 +25,15 @@ from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
 from odometry.forget import HitClock, rebuild_map
 from odometry.heap import reserve_map, trim_heap
-from odometry.registration import beam_times, correct_step, information_2d, scan_points, seen_through
+from odometry._kernels import HAVE_NUMBA, scan_points_sums
+from odometry.registration import (beam_times, correct_step, information_2d, information_eigen,
+                                   scan_points, seen_through)
 from odometry.se2 import Pose2D
 from recordings.errors import where
 from recordings.model import Frame, MergedScan
 
-__all__ = ["LaserOdometry", "OdometryResult", "StepDiagnostics", "poses_for_run", "kiss_config"]
+__all__ = ["LaserOdometry", "OdometryResult", "StepDiagnostics", "poses_for_run", "kiss_config", "scan_arrays",
+           "scan_arrays_reference"]
 
 
 @dataclass(frozen=True)
@@ -129,8 +132,15 @@ class LaserOdometry:
         if self.mode == "kiss":
             from kiss_icp.kiss_icp import KissICP
 
+            from kiss_icp.pybind import kiss_icp_pybind
+            from kiss_icp.threshold import FixedThreshold
+
             self._kiss = KissICP(kiss_config(self.config))
             reserve_map(self._kiss.local_map, self.config.map_reserve_voxels)
+            # the pybind calls of KISS-ICP's Python wrappers (voxel_down_sample, registration)
+            self._vector = kiss_icp_pybind._Vector3dVector
+            self._down_sample = kiss_icp_pybind._voxel_down_sample
+            self._fixed_threshold = type(self._kiss.adaptive_threshold) is FixedThreshold
 
     @property
     def pose(self) -> Pose2D | None:
@@ -239,9 +249,10 @@ class LaserOdometry:
                 raise OdometryError(f"{where(self.source, frame=frame.index, field='exclude')}: "
                                     f"expected a bool mask of {len(merged)} beams, got "
                                     f"{exclude.dtype} {exclude.shape}")
-        keep = scan_points(merged.xy, merged.valid, merged.ranges, exclude, cfg.min_range, cfg.max_range)
-        xy = merged.xy[keep]
-        self.diagnostics = StepDiagnostics(n_points=int(xy.shape[0]))
+        keep, points, info = scan_arrays(merged, exclude, cfg.min_range, cfg.max_range,
+                                         cfg.normal_radius)
+        n_points = points.shape[0]
+        self.diagnostics = StepDiagnostics(n_points=n_points)
         # 1. predict, in the map frame of KISS-ICP (the first frame's robot pose): the wheel
         #    motion since the last frame whose odometry changed, from that frame's pose (a
         #    stale reading, repeated for several scans and then catching up, is not counted
@@ -263,7 +274,7 @@ class LaserOdometry:
             self._pending_ref = odom
         else:
             self._pending_ref = None
-        if xy.shape[0] < cfg.min_points:
+        if n_points < cfg.min_points:
             flags.append("few_points")
             return self._accept(guess, guess, None)
         # 1b. fuse the wheel rotation with a constant-angular-velocity rotation, each weighted
@@ -279,23 +290,24 @@ class LaserOdometry:
                 self._pred = (sg.theta, th_cv)
                 guess = last_local @ Pose2D(sg.x, sg.y, (1.0 - a) * sg.theta + a * th_cv)
                 step = last_local.between(guess)
-        points = np.column_stack((xy, np.zeros(xy.shape[0])))
         if cfg.deskew:
             counts = np.array([sc.beams for sc in frame.scans])
             times = beam_times(merged.source[keep], merged.beam[keep], counts)
             points = kiss.preprocessor.preprocess(points, times, step.to_se3())
-        map_points = _voxel_down_sample(points, cfg.voxel_size * 0.5)
-        source = points if cfg.source_voxel <= 0 else _voxel_down_sample(points, cfg.source_voxel)
+        # KISS-ICP's voxel_down_sample and registration on one std::vector of the points (the
+        # pybind calls its Python wrappers make, without their conversions back and forth)
+        vector = self._vector(points)
+        map_points = np.asarray(self._down_sample(vector, cfg.voxel_size * 0.5))
+        source = vector if cfg.source_voxel <= 0 else self._down_sample(vector, cfg.source_voxel)
         if self._pose is None or kiss.local_map.empty():
             return self._accept(guess, guess, map_points)
         # 2. align to the local map from the prediction
         sigma = kiss.adaptive_threshold.get_threshold()
-        T = kiss.registration.align_points_to_map(
-            points=source, voxel_map=kiss.local_map, initial_guess=guess.to_se3(),
+        T = kiss.registration._registration._align_points_to_map(
+            points=source, voxel_map=kiss.local_map._internal_map, initial_guess=guess.to_se3(),
             max_correspondance_distance=3 * sigma, kernel=sigma)
         correction = guess.between(Pose2D.from_se3(T))
         # 3. check against the wheel step and the corridor test, fuse
-        info = information_2d(xy, cfg.normal_radius)
         if has_step:
             check = correct_step(correction, step, info, gate_translation=cfg.gate_translation,
                                  gate_translation_rel=cfg.gate_translation_rel,
@@ -319,7 +331,8 @@ class LaserOdometry:
         kiss = self._kiss
         T = pose_local.to_se3()
         if map_points is not None:
-            kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
+            if not self._fixed_threshold:  # (a fixed threshold ignores it)
+                kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
             self._update_map(map_points, T)
             self._map_updates += 1
         kiss.last_delta = _se3_between(kiss.last_pose, T)
@@ -419,10 +432,37 @@ def _se3_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-def _voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
-    from kiss_icp.voxelization import voxel_down_sample
+def scan_arrays(merged: MergedScan, exclude: np.ndarray | None, min_range: float, max_range: float,
+                normal_radius: float, fast: bool = True,
+                ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, np.ndarray]]:
+    """``(keep, points, info)`` of a merged scan: the beams to register
+    (:func:`odometry.registration.scan_points`), their points ``(m, 3)`` with z = 0 as KISS-ICP
+    takes them, and :func:`odometry.registration.information_2d` of their ``xy``. ``fast``
+    does it in one compiled call (:func:`odometry._kernels.scan_points_sums`, the same bits)
+    when numba is there and the arrays are those of :func:`recordings.model.merge_scans`."""
+    xy, valid, ranges = merged.xy, merged.valid, merged.ranges
+    if fast and HAVE_NUMBA and xy.dtype == np.float64 and xy.ndim == 2 and xy.shape[1] == 2 \
+            and valid.dtype == np.bool_ and ranges.dtype == np.float64:
+        keep, points, a, b, c, count = scan_points_sums(
+            xy, valid, ranges, _NO_EXCLUDE if exclude is None else exclude, float(min_range),
+            float(max_range), float(normal_radius), 0.1)
+        if points.shape[0] < 3:
+            return keep, points, (0.0, 0.0, np.array([1.0, 0.0]))
+        return keep, points, information_eigen(a, b, c, count)
+    return scan_arrays_reference(merged, exclude, min_range, max_range, normal_radius)
 
-    return voxel_down_sample(points, voxel)
+
+def scan_arrays_reference(merged: MergedScan, exclude: np.ndarray | None, min_range: float,
+                          max_range: float, normal_radius: float,
+                          ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, np.ndarray]]:
+    """:func:`scan_arrays` in numpy, step by step (the reference of the compiled call)."""
+    keep = scan_points(merged.xy, merged.valid, merged.ranges, exclude, min_range, max_range)
+    xy = merged.xy[keep]
+    points = np.column_stack((xy, np.zeros(xy.shape[0])))
+    return keep, points, information_2d(xy, normal_radius)
+
+
+_NO_EXCLUDE = np.zeros(0, dtype=bool)
 
 
 def poses_for_run(run: Iterable[Frame], mode: str = "kiss", config: OdometryConfig | None = None,

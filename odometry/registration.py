@@ -15,8 +15,8 @@ import numpy as np
 from odometry._kernels import HAVE_NUMBA, information_sums
 from odometry.se2 import Pose2D, wrap_angle
 
-__all__ = ["scan_points", "beam_times", "information_2d", "information_sums_reference", "correct_step",
-           "StepCheck", "seen_through"]
+__all__ = ["scan_points", "beam_times", "information_2d", "information_eigen",
+           "information_sums_reference", "correct_step", "StepCheck", "seen_through"]
 
 
 def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: np.ndarray | None,
@@ -142,6 +142,12 @@ def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1,
                                           float(max_gap), float(min_gap))
     else:
         a, b, c, count = information_sums_reference(xy, max_gap, min_gap)
+    return information_eigen(a, b, c, count)
+
+
+def information_eigen(a: float, b: float, c: float, count: int) -> tuple[float, float, np.ndarray]:
+    """:func:`information_2d` from the sums ``(Σ n_x², Σ n_x n_y, Σ n_y², count)`` of a scan of
+    at least 3 points (what :func:`odometry._kernels.scan_points_sums` returns with the points)."""
     if count == 0:
         return 0.0, 0.0, np.array([1.0, 0.0])
     # closed-form eigen-decomposition of the symmetric 2×2 [[a, b], [b, c]]

@@ -1,0 +1,104 @@
+"""Issue 8's cheaper odometry glue gives the bits of the plain chain it replaced."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from odometry import LaserOdometry, OdometryConfig
+from odometry._kernels import HAVE_NUMBA
+from odometry.laser_odometry import scan_arrays, scan_arrays_reference
+from odometry.registration import information_2d
+from recordings.model import MergedScan
+
+needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+
+
+@pytest.fixture
+def frames(room_frames):
+    """24 noisy frames along an arc, with drifting wheel odometry."""
+    truth, p = [], (0.0, 0.0, 0.0)
+    for _ in range(24):
+        truth.append(p)
+        p = (p[0] + 0.08 * np.cos(p[2]), p[1] + 0.08 * np.sin(p[2]), p[2] + 0.02)
+    odo = [(1.06 * x, 1.06 * y, th + 0.01 * i) for i, (x, y, th) in enumerate(truth)]
+    return room_frames(truth, odometry=odo, noise=0.005, seed=3)
+
+
+def same_arrays(fast, ref) -> None:
+    (k0, p0, i0), (k1, p1, i1) = fast, ref
+    assert k0.dtype == k1.dtype == np.bool_ and np.array_equal(k0, k1)
+    assert p0.dtype == p1.dtype == np.float64 and p0.shape == p1.shape and p0.flags.c_contiguous
+    assert p0.tobytes() == p1.tobytes()
+    assert (i0[0], i0[1]) == (i1[0], i1[1]) and i0[2].tobytes() == i1[2].tobytes()
+
+
+def merged_of(xy: np.ndarray, valid: np.ndarray) -> MergedScan:
+    n = xy.shape[0]
+    with np.errstate(invalid="ignore"):
+        ranges = np.hypot(xy[:, 0], xy[:, 1])
+    return MergedScan(bearing=np.arctan2(xy[:, 1], xy[:, 0]), ranges=ranges, xy=xy, valid=valid,
+                      source=np.zeros(n, np.int32), beam=np.arange(n, dtype=np.int32), wraps=True)
+
+
+@needs_numba
+def test_scan_arrays_match_the_plain_chain_on_room_frames(frames):
+    rng = np.random.default_rng(5)
+    for f in frames:
+        m = f.merged()
+        for exclude in (None, rng.random(len(m)) < 0.2, np.zeros(len(m), bool), np.ones(len(m), bool)):
+            for lo, hi in ((0.05, 30.0), (1.0, 4.0)):
+                same_arrays(scan_arrays(m, exclude, lo, hi, 0.3), scan_arrays_reference(m, exclude, lo, hi, 0.3))
+    # the reference is the chain the odometry ran before (mask, gather, column_stack, kernel sums)
+    m = frames[0].merged()
+    keep, points, info = scan_arrays_reference(m, None, 0.05, 30.0, 0.3)
+    assert np.array_equal(points[:, :2], m.xy[keep]) and not points[:, 2].any()
+    assert info[0] == information_2d(m.xy[keep], 0.3)[0]
+
+
+@needs_numba
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 60), seed=st.integers(0, 2**31 - 1), nan_share=st.floats(0.0, 0.5))
+def test_scan_arrays_match_with_nans_and_tiny_scans(n, seed, nan_share):
+    rng = np.random.default_rng(seed)
+    xy = rng.normal(0.0, 3.0, (n, 2))
+    xy[rng.random(n) < nan_share] = np.nan
+    xy[rng.random(n) < 0.1, 1] = np.inf
+    valid = rng.random(n) > 0.1
+    m = merged_of(xy, valid)
+    exclude = rng.random(n) < 0.3 if seed % 2 else None
+    same_arrays(scan_arrays(m, exclude, 0.05, 6.0, 0.3), scan_arrays_reference(m, exclude, 0.05, 6.0, 0.3))
+
+
+def test_scan_arrays_fall_back_on_other_dtypes():
+    rng = np.random.default_rng(2)
+    xy = rng.normal(0.0, 3.0, (40, 2)).astype(np.float32)
+    m = merged_of(xy, np.ones(40, bool))
+    same_arrays(scan_arrays(m, None, 0.05, 30.0, 0.3), scan_arrays_reference(m, None, 0.05, 30.0, 0.3))
+
+
+def test_adaptive_threshold_still_gets_the_model_deviation(frames):
+    odo = LaserOdometry("kiss", OdometryConfig(fixed_threshold=None))
+    assert not odo._fixed_threshold
+    seen = []
+    inner = odo._kiss.adaptive_threshold.update_model_deviation
+    odo._kiss.adaptive_threshold.update_model_deviation = lambda d: (seen.append(d), inner(d))
+    for f in frames[:6]:
+        odo.register(f)
+    assert len(seen) == 6 and all(d.shape == (4, 4) for d in seen)
+    assert LaserOdometry("kiss")._fixed_threshold
+
+
+def test_poses_do_not_depend_on_the_fast_scan_arrays(frames, monkeypatch):
+    """The whole registration with the compiled scan arrays and with the plain chain."""
+    import odometry.laser_odometry as lo
+
+    def run():
+        odo = LaserOdometry("kiss")
+        return np.array([tuple(odo.register(f).pose) for f in frames])
+
+    fast = run()
+    monkeypatch.setattr(lo, "scan_arrays", lambda *a, **k: scan_arrays_reference(*a[:5]))
+    assert fast.tobytes() == run().tobytes()
