@@ -870,17 +870,39 @@ def _classify_kernel_py(gap, npts, width, pnew, vals, first, compact, t_gap, t_n
                         window, f_s, q_s, q_tau, f_tau, slope, out, delta, cls, aggregate_sum,
                         min_psi, out_cls, out_dof, psi):  # type: ignore[no-untyped-def]  # pragma: no cover
     """:func:`_dof_kernel_py` then :func:`_infer_kernel_py` in one compiled call (the same
-    kernels: the same bits, one dispatch and no Python in between)."""
+    kernels: the same bits, one dispatch and no Python in between). ``out`` (R, n) is scratch,
+    zeroed here first (compiled: cheaper than numpy's zeros of a fresh array)."""
+    out[:, :] = 0.0
     _dof_kernel_c(gap, npts, width, pnew, vals, first, compact, t_gap, t_np, t_width, window,
                   f_s, q_s, q_tau, f_tau, slope, out)
     _infer_kernel_c(out, delta, cls, aggregate_sum, min_psi, out_cls, out_dof, psi)
+
+
+def _prep_kernel_py(npts, window, first):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """(least and total n_points, least and largest rule window) in one compiled pass, and
+    ``first`` (the exclusive cumulative sum of ``npts``: each segment's first compact row)."""
+    n = npts.shape[0]
+    lo = npts[0] if n else 0
+    tot = 0
+    for i in range(n):
+        first[i] = tot
+        tot += npts[i]
+        lo = min(lo, npts[i])
+    R = window.shape[0]
+    wlo = window[0] if R else 0
+    whi = wlo
+    for r in range(R):
+        wlo = min(wlo, window[r])
+        whi = max(whi, window[r])
+    return lo, tot, wlo, whi
 
 
 _CLASSIFY: list[Any] = []
 
 
 def _classify_numba() -> Any:
-    """The compiled :func:`_classify_kernel_py`, or None without numba."""
+    """The compiled (:func:`_classify_kernel_py`, :func:`_prep_kernel_py`), or None without
+    numba."""
     if not _CLASSIFY:
         global _dof_kernel_c, _infer_kernel_c
         _dof_kernel_c, _infer_kernel_c = _numba_kernel(), _infer_numba()
@@ -888,50 +910,106 @@ def _classify_numba() -> Any:
             _CLASSIFY.append(None)
         else:
             import numba
-            _CLASSIFY.append(numba.njit(cache=True)(_classify_kernel_py))
+            _CLASSIFY.append((numba.njit(cache=True)(_classify_kernel_py),
+                              numba.njit(cache=True)(_prep_kernel_py)))
     return _CLASSIFY[0]
+
+
+_RULE_FIELDS = ("gap", "n_points", "width", "window", "f_s", "q_s", "q_tau", "f_tau", "cls",
+                "confidence")
+
+
+def _rule_args(clf: "QFTRClassifier", rules: RuleArrays) -> tuple:
+    """The rule-side arguments of :func:`_classify_kernel_py` (contiguous float64 / int64
+    trapezoids, windows, quantifiers, δ, classes, slope, aggregation, min_psi), kept on the
+    classifier while its rule arrays are the same objects, already of those types (then the
+    arguments ARE those arrays: values changed in place are seen) and the method unchanged;
+    made again otherwise (the same arrays as making them every call)."""
+    key = (rules, tuple(getattr(rules, k) for k in _RULE_FIELDS), clf.weights, clf.aggregation,
+           clf.slope, clf.min_psi)
+    held = clf._rule_args
+    if held is not None and held[0][0] is key[0] and held[0][2:] == key[2:] and all(
+            a is b for a, b in zip(held[0][1], key[1])):
+        return held[1]
+    _check_method(str(clf.weights), str(clf.aggregation))
+    min_psi = _check_min_psi(clf.min_psi)  # type: ignore[arg-type]
+    f64 = np.float64
+    delta = np.ones(len(rules)) if clf.weights == "N" else np.asarray(rules.confidence, dtype=f64)
+    args = (np.ascontiguousarray(rules.gap, f64), np.ascontiguousarray(rules.n_points, f64),
+            np.ascontiguousarray(rules.width, f64), np.ascontiguousarray(rules.window, np.int64),
+            np.ascontiguousarray(rules.f_s, f64), np.ascontiguousarray(rules.q_s, f64),
+            np.ascontiguousarray(rules.q_tau, f64), np.ascontiguousarray(rules.f_tau, f64),
+            float(clf.slope),  # type: ignore[arg-type]
+            np.ascontiguousarray(delta), np.ascontiguousarray(rules.cls, np.int64),
+            clf.aggregation == "A", min_psi)
+    same = (args[0] is rules.gap and args[1] is rules.n_points and args[2] is rules.width
+            and args[3] is rules.window and args[4] is rules.f_s and args[5] is rules.q_s
+            and args[6] is rules.q_tau and args[7] is rules.f_tau and args[10] is rules.cls
+            and (clf.weights == "N" or args[9] is rules.confidence))
+    clf._rule_args = (key, args) if same else None
+    return args
 
 
 def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classification | None":
     """:meth:`QFTRClassifier.classify` with the numba backend in one compiled call
     (:func:`_classify_kernel_py`): what :func:`dof_matrix` then :func:`infer` return, or None
-    when that path does not apply (no numba, the numpy backend, no rule or no segment)."""
+    when that path does not apply (no numba, the numpy backend, no rule or no segment).
+
+    The checks of :func:`_check` (the same errors) from one compiled pass over the batch's
+    n_points and the rules' windows (:func:`_prep_kernel_py`, which also makes the compact
+    rows' offsets), the rule-side arguments kept across calls (:func:`_rule_args`)."""
     rules = clf.rule_arrays
     if clf.backend not in ("auto", "numba") or len(rules) == 0 or len(batch) == 0:
         return None
-    kernel = _classify_numba()
-    if kernel is None:
+    kernels = _classify_numba()
+    if kernels is None:
         return None
-    _check(rules, batch)
-    _check_method(str(clf.weights), str(clf.aggregation))
-    min_psi = _check_min_psi(clf.min_psi)  # type: ignore[arg-type]
+    kernel, prep = kernels
+    vals = _compact_values(batch)
+    npts = batch.n_points
+    fast = (vals is not None and type(npts) is np.ndarray and npts.dtype == np.int64
+            and npts.ndim == 1 and type(rules.window) is np.ndarray
+            and rules.window.dtype == np.int64 and rules.window.ndim == 1)
+    if fast:  # _check's tests from one compiled pass (the same errors, in the same order)
+        npts = np.ascontiguousarray(npts)
+        first = np.empty(len(batch), np.int64)
+        lo, tot, wlo, whi = prep(npts, np.ascontiguousarray(rules.window), first)
+        if lo < 0 or tot != vals.shape[0]:
+            raise ValueError(f"batch n_points must be >= 0 and add up to the {vals.shape[0]} "
+                             "rows of its compact patterns")
+        if wlo < 0 or whi >= batch.windows:
+            _check(rules, batch)  # (names the rule)
+    else:
+        _check(rules, batch)
+    (t_gap, t_np, t_width, window, f_s, q_s, q_tau, f_tau, slope, delta, cls, agg,
+     min_psi) = _rule_args(clf, rules)
     f64 = np.float64
     R, n = len(rules), len(batch)
-    npts = np.ascontiguousarray(batch.n_points, np.int64)
-    vals = _compact_values(batch)
     compact = vals is not None
     if compact:
-        first = np.zeros(n, np.int64)
-        np.cumsum(npts[:-1], out=first[1:])
-        pnew = np.zeros((0, 1, 1, 1))
+        if not fast:
+            npts = np.ascontiguousarray(npts, np.int64)
+            first = np.zeros(n, np.int64)
+            np.cumsum(npts[:-1], out=first[1:])
+        pnew = _NO_PNEW
         vals = np.ascontiguousarray(vals, f64)
     else:
+        npts = np.ascontiguousarray(npts, np.int64)
         pnew = np.ascontiguousarray(batch.pnew, f64)
-        vals, first = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
-    delta = np.ones(R) if clf.weights == "N" else np.asarray(rules.confidence, dtype=f64)
-    out = np.zeros((R, n))
+        vals, first = _NO_VALS, _NO_FIRST
+    out = np.empty((R, n))  # (zeroed by the kernel)
     cls_out = np.zeros(n, np.int64)
     dof_best = np.zeros(n)
     psi_t = np.zeros((3, n))
     kernel(np.ascontiguousarray(batch.gap, f64), npts, np.ascontiguousarray(batch.width, f64), pnew,
-           vals, first, compact, np.ascontiguousarray(rules.gap, f64),
-           np.ascontiguousarray(rules.n_points, f64), np.ascontiguousarray(rules.width, f64),
-           np.ascontiguousarray(rules.window, np.int64), np.ascontiguousarray(rules.f_s, f64),
-           np.ascontiguousarray(rules.q_s, f64), np.ascontiguousarray(rules.q_tau, f64),
-           np.ascontiguousarray(rules.f_tau, f64), float(clf.slope), out,  # type: ignore[arg-type]
-           np.ascontiguousarray(delta), np.ascontiguousarray(rules.cls, np.int64),
-           clf.aggregation == "A", min_psi, cls_out, dof_best, psi_t)
+           vals, first, compact, t_gap, t_np, t_width, window, f_s, q_s, q_tau, f_tau, slope, out,
+           delta, cls, agg, min_psi, cls_out, dof_best, psi_t)
     return Classification(cls=cls_out, dof=dof_best, psi=np.ascontiguousarray(psi_t.T))
+
+
+_NO_PNEW = np.zeros((0, 1, 1, 1))
+_NO_VALS = np.zeros((0, 1, 1))
+_NO_FIRST = np.zeros(0, np.int64)
 
 
 def infer(dof: np.ndarray, rules: RuleArrays, weights: str = "N",
@@ -1028,6 +1106,7 @@ class QFTRClassifier:
     backend: str = "auto"
     min_psi: float | None = None
     rule_arrays: RuleArrays = field(init=False)
+    _rule_args: Any = field(init=False, default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         base = self.rules

@@ -376,3 +376,65 @@ def test_classify_in_one_call_is_the_dof_matrix_then_infer(seed, weights, aggreg
     for a, b in ((got.cls, cls), (got.dof, best), (got.psi, psi)):
         assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
     assert qftr._classify_fused(clf, batch) is not None  # (the one-call path ran)
+
+
+def _compact(batch):
+    return CandidateBatch(batch.gap, batch.n_points, batch.width, np.concatenate(
+        [batch.pnew[i, :, :, :batch.n_points[i]].transpose(2, 0, 1) for i in range(len(batch))]))
+
+
+def test_classify_keeps_rule_arguments_only_while_they_are_the_same():
+    """The rule-side arguments kept across classify calls: values changed in place are seen,
+    a replaced array or a changed method makes them again (the bits of dof_matrix then infer
+    every time)."""
+    rng = np.random.default_rng(11)
+    rules = random_rules(rng, 20, 3, 5, 0.1)
+    rules.gap[:] = (-1.0, -1.0, 2.0, 2.0)
+    rules.n_points[:] = (0.0, 1.0, 50.0, 60.0)
+    rules.width[:] = (-1.0, -1.0, 2.0, 2.0)
+    batch = _compact(random_batch(rng, 12, 3, 5, 6, 0.1))
+    clf = qftr.QFTRClassifier(rules, weights="W", aggregation="A")
+
+    def same() -> None:
+        got = clf.classify(batch)
+        dof = dof_matrix(clf.rule_arrays, batch, backend="numba")
+        cls, best, psi = qftr.infer(dof, clf.rule_arrays, str(clf.weights), str(clf.aggregation),
+                                    float(clf.min_psi), backend="numba")
+        for a, b in ((got.cls, cls), (got.dof, best), (got.psi, psi)):
+            assert a.tobytes() == b.tobytes()
+
+    same()
+    held = clf._rule_args
+    assert held is not None
+    same()
+    assert clf._rule_args is held  # (kept)
+    rules.f_s[:] = rules.f_s[::-1].copy()  # in place
+    rules.confidence[:] = rng.random(len(rules))
+    same()
+    rules.q_s = rng.random(len(rules))  # replaced
+    same()
+    assert clf._rule_args is not held
+    clf.weights, clf.aggregation = "N", "M"
+    same()
+    rules.window = rules.window.astype(np.int32)  # a converted copy: not kept
+    same()
+    assert clf._rule_args is None
+
+
+def test_classify_fast_checks_name_the_same_errors():
+    rng = np.random.default_rng(12)
+    rules = random_rules(rng, 6, 3, 5, 0.1)
+    batch = _compact(random_batch(rng, 5, 3, 5, 4, 0.1))
+    clf = qftr.QFTRClassifier(rules)
+    for shift in ([1, -1, 0, 0, 0], [0, 0, 0, 0, 1]):  # a point moved, one point too many
+        bad = CandidateBatch(batch.gap, batch.n_points, batch.width, batch.values)
+        npts = batch.n_points + np.array(shift)
+        if shift[1]:
+            npts[0], npts[1] = npts[0] + npts[1] + 1, -1  # the same sum, one count below 0
+        object.__setattr__(bad, "n_points", npts)
+        assert bad.n_points.dtype == np.int64
+        with pytest.raises(ValueError, match="n_points must be >= 0 and add up to the"):
+            clf.classify(bad)
+    rules.window[1] = 7
+    with pytest.raises(ValueError, match="rule 1: window 7 out of range 0..2"):
+        clf.classify(batch)
