@@ -416,7 +416,8 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
     one call: (candidate mask, candidate indices, their n_points, gap and width, the row of
     every candidate point in the distinct cells, the distinct cells' count, their cache
     entries and the number of pending log-odds written to the scratch ``pend_val``, their
-    positions to ``pend_pos``, each with room for ``len(beams) · (1 + (A + 1)(W + 1))``)."""
+    positions to ``pend_pos``, each with room for ``len(beams) · (1 + (A + 1)(W + 1))``, and
+    the candidates' largest n_points (0 without a candidate))."""
     cand, ucells, inverse = _candidate_cells_py(xy, beams, offsets, width, x, y, c, s,
                                                 cell_size, i0, j0, N, margin, max_width,
                                                 min_points, max_points, idmap)
@@ -442,7 +443,10 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
     k = _pnew_maxima_py(ring_flat, NN, N, slots, ucells, W, cur_id, stamp, cmap, e_cell,
                         e_epoch, e_used, call, e_lo, e_hi, e_vals, next_e, epoch, ent,
                         pend_val, pend_pos, counts, recent)
-    return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k
+    H = 0
+    for q in range(nc):
+        H = max(H, npts[q])
+    return cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k, H
 
 
 @_jit
@@ -454,7 +458,8 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
     ``P_new = P_occ(t)[u] · (1 − s)`` (Eq. 2; ``sig[u]`` = P_occ(t), ``s`` the sigmoid of the
     square's max log-odds in the grid a + 1 frames back); NaN for lags a >= A; and Eq. 16–17
     at ``window`` as :func:`_summary_py` on the patterns padded to ``H`` points (``avg``,
-    ``lag``): the same values as the padded layout of :class:`detection.patterns.SegmentBatch`."""
+    ``lag``, every entry written: NaN where no lag has a value): the same values as the
+    padded layout of :class:`detection.patterns.SegmentBatch`."""
     Wp = e_vals.shape[2]
     S = e_vals.shape[1]
     flat = e_vals.reshape(-1)
@@ -499,6 +504,9 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         if arg >= 0 and H > 0:
             avg[i] = best / m
             lag[i] = arg + 1
+        else:
+            avg[i] = nan
+            lag[i] = nan
         p += m
 
 
@@ -1166,12 +1174,12 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     log = grids.change_log
     stamp = grids.stamps
     cur_id = grids.grid_id
-    slots = grids.slots()
+    slots = grids._slots_now()
     A = slots.shape[0] - 1
     log.refresh(stamp, cur_id)
     i0, j0 = grids.origin
     pend_val, pend_pos = cache.scratch(beams.shape[0] * (1 + (A + 1) * (W + 1)))
-    cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k = _pnew_front_py(
+    cand, cand_idx, npts, gap_c, width_c, inverse, u, ent, k, H = _pnew_front_py(
         xy, beams, offsets, width, gap, float(x), float(y), math.cos(th), math.sin(th),
         float(grids.cell_size), int(i0), int(j0), N, int(margin), float(max_width),
         int(min_points), int(max_points), idmap, ring.reshape(-1), N * N, slots, W, cur_id,
@@ -1179,10 +1187,9 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
         cache.e_hi, cache.e_vals, cache.next_e, grids.epoch, cache.counts, log.recent,
         pend_val, pend_pos)
     m = cand_idx.shape[0]
-    H = int(npts.max()) if m else 0
     vals = np.empty((inverse.shape[0], W + 1, grids.lags))
-    avg = np.full(m, np.nan)
-    lag = np.full(m, np.nan)
+    avg = np.empty(m)  # (NaN where no summary: written by _pnew_fill_py)
+    lag = np.empty(m)
     if m:
         # detection.grid.sigmoid, 1 / (1 + exp(-l)), the same ufuncs in place (same values)
         sig = pend_val[:k]

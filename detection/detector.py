@@ -67,6 +67,16 @@ class CandidateBatch(SegmentBatch):
                          else candidate_index)):
             object.__setattr__(self, name, v)
 
+    @classmethod
+    def _of(cls, gap: np.ndarray, n_points: np.ndarray, width: np.ndarray, values: np.ndarray,
+            candidate_index: np.ndarray) -> "CandidateBatch":
+        """The detector's own batch, without the checks of ``__init__`` (its arrays are
+        consistent by construction: int64 n_points adding up to the rows of ``values``)."""
+        b = cls.__new__(cls)
+        b.__dict__.update(gap=gap, n_points=n_points, width=width, values=values,
+                          candidate_index=candidate_index)
+        return b
+
     def __getattr__(self, name: str) -> Any:
         # only called when the attribute is missing: the padded view, built once
         if name == "pnew":
@@ -474,7 +484,7 @@ class PeopleDetector:
                 self.grids, scan.xy, segs.beams, segs.offsets, feats.width, feats.gap, pose,
                 c.windows, c.candidate_max_width, c.candidate_min_points,
                 c.candidate_max_points, self._idmap, c.windows, c.default_window)
-            batch = CandidateBatch(gap_c, n_cand, width_c, values, cand_idx)
+            batch = CandidateBatch._of(gap_c, n_cand, width_c, values, cand_idx)
         else:
             point_world = (transform_points(pose, scan.xy[segs.beams]) if len(segs)
                            else np.zeros((0, 2)))
@@ -494,7 +504,6 @@ class PeopleDetector:
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)
-        dof = np.full(len(cand_idx), np.nan)
         if self.classifier is not None and len(cand_idx):
             result = self.classifier.classify(batch)
             codes = np.asarray(result.cls).reshape(-1)
@@ -504,6 +513,8 @@ class PeopleDetector:
                                      f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
             pred = (list(map(CLASS_NAMES.get, codes.tolist())) if codes.dtype.kind in "iu"
                     else [CLASS_NAMES.get(int(k)) for k in codes])  # ints: one tolist
+        else:
+            dof = np.full(len(cand_idx), np.nan)
         lap("classify")
         # 7. the records
         true = None

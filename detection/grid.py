@@ -230,6 +230,7 @@ class OccupancyGrids:
         self.origin = (0, 0)
         self._last_beams = (np.zeros((0, 2)), np.zeros((0, 2)))
         self._last_weak = np.zeros(0, bool)
+        self._slots_held: tuple[tuple[int, int], np.ndarray] | None = None
 
     @property
     def available_lags(self) -> int:
@@ -254,6 +255,15 @@ class OccupancyGrids:
         if self._count == 0:
             raise DetectionError("occupancy grid: no scan has been added yet")
         return (self._slot - np.arange(self.available_lags + 1, dtype=np.int64)) % (self.lags + 1)
+
+    def _slots_now(self) -> np.ndarray:
+        """:meth:`slots`, the same array while the ring has not moved (for the kernels, which
+        only read it; not to be changed)."""
+        key = (self._slot, self.available_lags)
+        held = self._slots_held
+        if held is None or held[0] != key:
+            held = self._slots_held = (key, self.slots())
+        return held[1]
 
     def logodds(self, lag: int = 0) -> np.ndarray:
         """The log-odds array (read-only view) of the grid ``lag`` frames back."""
