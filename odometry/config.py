@@ -127,7 +127,9 @@ class OdometryConfig:
         ≈ 12 MB an hour (issue 8). With 60 s, the hour-long hall run
         (``bench_pipeline.py --skip speed,quality --memory-truth no --long-frames 0``) is
         flat: RSS after 10 % 293.6 MB -> 292.7 MB at the end (-0.9 MB; slope -0.03 MB per
-        1000 frames), malloc in use 73.6 MB at the end against 189.8 MB without. Every
+        1000 frames), malloc in use 73.6 MB at the end against 89.0 MB without (which grows
+        +13.7 MB, 12.0 MB/h, in the same code). The 2-hour run is flat too: 324.0 -> 323.5 MB
+        (slope -0.009 MB per 1000 frames; malloc in use 93.8-95.1 MB throughout). Every
         issue-3 bar holds and most local figures improve (``benchmarks/sweep_odometry.py``,
         0 against 60 s; local relations, translation m / rotation °): intel 0.0289 / 0.890
         -> 0.0250 / 0.690, fr079 0.0371 / 0.690 -> 0.0355 / 0.530, mit-csail 0.0301 / 0.473
