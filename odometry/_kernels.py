@@ -11,7 +11,10 @@ first use, cached on disk.
 mask of :func:`odometry.registration.scan_points`, the kept points gathered into the ``(m, 3)``
 array KISS-ICP takes (z = 0), and :func:`information_sums` of those points (the same loop on
 the same values, so the same bits as the reference chain ``scan_points`` → ``xy[keep]`` →
-``np.column_stack`` → ``information_sums``; tested).
+``np.column_stack`` → ``information_sums``; tested). :func:`down_sample_pair` is KISS-ICP's
+``voxel_down_sample`` at two voxel sizes in one call, replaying its hash table so that the rows
+come in KISS-ICP's own order (tested against KISS-ICP; where the replay cannot be sure, it
+says so and the caller asks KISS-ICP).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import math
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "information_sums", "scan_points_sums"]
+__all__ = ["HAVE_NUMBA", "information_sums", "scan_points_sums", "down_sample_order", "down_sample_pair"]
 
 try:
     from numba import njit
@@ -98,3 +101,122 @@ if HAVE_NUMBA:
 else:  # pragma: no cover
     information_sums = None
     scan_points_sums = None
+
+
+# -- KISS-ICP's voxel_down_sample, in its own output order ------------------------------------
+
+#: probe distances at which versions of tsl::robin_map start to differ (some grow the table
+#: on the next insert once a probe reaches 128 buckets): from there the caller asks KISS-ICP
+_PROBE_LIMIT = 128
+_INT_LIMIT = 2147483647.0
+
+
+def _down_sample_order(points: np.ndarray, voxel: float) -> tuple[np.ndarray, bool]:
+    """``(order, ok)``: the rows of ``points`` that KISS-ICP's ``VoxelDownsample`` keeps
+    (the first point of each voxel ``floor(p / voxel)``), in the order it returns them.
+
+    KISS-ICP inserts the points, in input order, into a ``tsl::robin_map<Voxel, point>``
+    reserved for ``n`` entries (``2n`` buckets rounded up to a power of two, so that the
+    table never grows) with the hash ``x·73856093 ^ y·19349669 ^ z·83492791`` (32-bit
+    unsigned), and returns the map's values in bucket order. This is that table: robin-hood
+    insertion with linear probing (an entry farther from its ideal bucket than the one in
+    the way takes that bucket and carries the other one on). ``ok`` is False when a point
+    is not finite, a voxel index leaves the int range, or a probe reaches
+    ``_PROBE_LIMIT`` buckets (a rehash in some versions): the caller then asks KISS-ICP.
+    """
+    n = points.shape[0]
+    empty = np.empty(0, np.int64)
+    if n == 0:
+        return empty, True
+    buckets = 1
+    while buckets < 2 * n:
+        buckets <<= 1
+    mask = buckets - 1
+    dist = np.full(buckets, -1, np.int16)  # -1: empty (a probe never reaches _PROBE_LIMIT)
+    keys = np.empty((buckets, 3), np.int32)
+    vals = np.empty(buckets, np.int32)
+    cx, cy, cz, cv = np.int32(0), np.int32(0), np.int32(0), np.int32(0)
+    for i in range(n):
+        fx = np.floor(points[i, 0] / voxel)  # (a float, as std::floor; NaN stays NaN)
+        fy = np.floor(points[i, 1] / voxel)
+        fz = np.floor(points[i, 2] / voxel)
+        if not (abs(fx) < _INT_LIMIT and abs(fy) < _INT_LIMIT and abs(fz) < _INT_LIMIT):
+            return empty, False  # (NaN fails too)
+        kx, ky, kz = np.int32(fx), np.int32(fy), np.int32(fz)
+        h = ((np.uint32(np.int64(kx) & 0xFFFFFFFF) * np.uint32(73856093))
+             ^ (np.uint32(np.int64(ky) & 0xFFFFFFFF) * np.uint32(19349669))
+             ^ (np.uint32(np.int64(kz) & 0xFFFFFFFF) * np.uint32(83492791)))
+        b = np.int64(h) & mask
+        d = 0
+        found = False
+        while d <= dist[b]:
+            if keys[b, 0] == kx and keys[b, 1] == ky and keys[b, 2] == kz:
+                found = True
+                break
+            b = (b + 1) & mask
+            d += 1
+        if found:
+            continue
+        if d >= _PROBE_LIMIT:
+            return empty, False
+        if dist[b] < 0:
+            dist[b] = d
+            keys[b, 0], keys[b, 1], keys[b, 2] = kx, ky, kz
+            vals[b] = i
+            continue
+        # robin hood: take bucket b, carry its entry on
+        cx, cy, cz, cv, cd = kx, ky, kz, np.int32(i), np.int16(d)
+        while True:
+            if dist[b] < 0:
+                dist[b] = cd
+                keys[b, 0], keys[b, 1], keys[b, 2] = cx, cy, cz
+                vals[b] = cv
+                break
+            if cd > dist[b]:
+                cd, dist[b] = dist[b], cd
+                tx, ty, tz, tv = keys[b, 0], keys[b, 1], keys[b, 2], vals[b]
+                keys[b, 0], keys[b, 1], keys[b, 2], vals[b] = cx, cy, cz, cv
+                cx, cy, cz, cv = tx, ty, tz, tv
+            b = (b + 1) & mask
+            cd = np.int16(cd + 1)
+            if cd >= _PROBE_LIMIT:
+                return empty, False
+    count = 0
+    for b in range(buckets):
+        if dist[b] >= 0:
+            count += 1
+    order = np.empty(count, np.int64)
+    j = 0
+    for b in range(buckets):
+        if dist[b] >= 0:
+            order[j] = vals[b]
+            j += 1
+    return order, True
+
+
+def _gather(points: np.ndarray, order: np.ndarray) -> np.ndarray:
+    out = np.empty((order.shape[0], 3))
+    for j in range(order.shape[0]):
+        i = order[j]
+        out[j, 0], out[j, 1], out[j, 2] = points[i, 0], points[i, 1], points[i, 2]
+    return out
+
+
+def _down_sample_pair(points: np.ndarray, voxel_a: float, voxel_b: float):
+    """``(points_a, ok_a, points_b, ok_b)``: the rows :func:`_down_sample_order` keeps at
+    two voxel sizes, gathered, in one call (``voxel_b <= 0``: ``points_b`` is empty)."""
+    order_a, ok_a = _down_sample_order(points, voxel_a)
+    if voxel_b > 0.0:
+        order_b, ok_b = _down_sample_order(points, voxel_b)
+    else:
+        order_b, ok_b = np.empty(0, np.int64), True
+    return _gather(points, order_a), ok_a, _gather(points, order_b), ok_b
+
+
+if HAVE_NUMBA:
+    _down_sample_order = njit(cache=True, error_model="numpy")(_down_sample_order)
+    _gather = njit(cache=True, error_model="numpy")(_gather)
+    down_sample_order = _down_sample_order
+    down_sample_pair = njit(cache=True, error_model="numpy")(_down_sample_pair)
+else:  # pragma: no cover
+    down_sample_order = down_sample_pair = None

@@ -25,7 +25,7 @@ from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
 from odometry.forget import HitClock, rebuild_map
 from odometry.heap import reserve_map, trim_heap
-from odometry._kernels import HAVE_NUMBA, scan_points_sums
+from odometry._kernels import HAVE_NUMBA, down_sample_pair, scan_points_sums
 from odometry.registration import (beam_times, correct_step, information_2d, information_eigen,
                                    scan_points, seen_through)
 from odometry.se2 import Pose2D
@@ -294,18 +294,15 @@ class LaserOdometry:
             counts = np.array([sc.beams for sc in frame.scans])
             times = beam_times(merged.source[keep], merged.beam[keep], counts)
             points = kiss.preprocessor.preprocess(points, times, step.to_se3())
-        # KISS-ICP's voxel_down_sample and registration on one std::vector of the points (the
-        # pybind calls its Python wrappers make, without their conversions back and forth)
-        vector = self._vector(points)
-        map_points = np.asarray(self._down_sample(vector, cfg.voxel_size * 0.5))
-        source = vector if cfg.source_voxel <= 0 else self._down_sample(vector, cfg.source_voxel)
+        # KISS-ICP's voxel_down_sample: the map points (half a map voxel) and the source
+        map_points, source = self._down_sample_pair(points, cfg.voxel_size * 0.5, cfg.source_voxel)
         if self._pose is None or kiss.local_map.empty():
             return self._accept(guess, guess, map_points)
-        # 2. align to the local map from the prediction
+        # 2. align to the local map from the prediction (the pybind call of KISS-ICP's wrapper)
         sigma = kiss.adaptive_threshold.get_threshold()
         T = kiss.registration._registration._align_points_to_map(
-            points=source, voxel_map=kiss.local_map._internal_map, initial_guess=guess.to_se3(),
-            max_correspondance_distance=3 * sigma, kernel=sigma)
+            points=self._vector(source), voxel_map=kiss.local_map._internal_map,
+            initial_guess=guess.to_se3(), max_correspondance_distance=3 * sigma, kernel=sigma)
         correction = guess.between(Pose2D.from_se3(T))
         # 3. check against the wheel step and the corridor test, fuse
         if has_step:
@@ -325,6 +322,21 @@ class LaserOdometry:
         if cfg.map_prune_interval and self._map_updates % cfg.map_prune_interval == 0:
             self._prune_map(merged)
         return pose
+
+    def _down_sample_pair(self, points: np.ndarray, voxel: float, source_voxel: float,
+                          fast: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """KISS-ICP's ``voxel_down_sample`` of ``points`` at ``voxel`` and at ``source_voxel``
+        (0: all the points): the same rows in the same order. ``fast``: one compiled call
+        (:func:`odometry._kernels.down_sample_pair`, KISS-ICP's hash table replayed), KISS-ICP
+        itself where that call gives up (and without numba)."""
+        if fast and HAVE_NUMBA and points.dtype == np.float64 and points.ndim == 2 \
+                and points.shape[1] == 3 and points.flags.c_contiguous:
+            down, ok, down_s, ok_s = down_sample_pair(points, float(voxel), float(source_voxel))
+            if ok and ok_s:
+                return down, points if source_voxel <= 0 else down_s
+        vector = self._vector(points)
+        return (np.asarray(self._down_sample(vector, voxel)),
+                points if source_voxel <= 0 else np.asarray(self._down_sample(vector, source_voxel)))
 
     def _accept(self, guess: Pose2D, pose_local: Pose2D, map_points: np.ndarray | None) -> Pose2D:
         """4. update KISS-ICP's threshold, map and last pose; return the world pose."""

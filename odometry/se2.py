@@ -36,6 +36,8 @@ def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
 
 
 _new = tuple.__new__
+_EYE4 = np.eye(4)
+_EYE4.setflags(write=False)
 _PI, _TAU = math.pi, 2 * math.pi
 
 
@@ -86,7 +88,7 @@ class Pose2D(NamedTuple):
     def to_se3(self) -> np.ndarray:
         """The 4×4 SE(3) matrix KISS-ICP uses (z = 0, roll = pitch = 0)."""
         c, s = math.cos(self.theta), math.sin(self.theta)
-        T = np.eye(4)
+        T = _EYE4.copy()  # (a copy of the identity: a third of np.eye's time, the same array)
         T[0, 0], T[0, 1], T[1, 0], T[1, 1] = c, -s, s, c
         T[0, 3], T[1, 3] = self.x, self.y
         return T
@@ -104,6 +106,9 @@ class Pose2D(NamedTuple):
     @classmethod
     def from_se3(cls, T: np.ndarray) -> "Pose2D":
         """From KISS-ICP's 4×4 SE(3) pose (its yaw; z, roll and pitch are dropped)."""
+        if type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
+            # what from_matrix does with it, without the conversions (the same floats)
+            return _new(cls, (float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])))
         return cls.from_matrix(np.asarray(T).reshape(4, 4))
 
 

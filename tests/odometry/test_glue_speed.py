@@ -102,3 +102,71 @@ def test_poses_do_not_depend_on_the_fast_scan_arrays(frames, monkeypatch):
     fast = run()
     monkeypatch.setattr(lo, "scan_arrays", lambda *a, **k: scan_arrays_reference(*a[:5]))
     assert fast.tobytes() == run().tobytes()
+
+
+def kiss_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """KISS-ICP's own ``voxel_down_sample`` (the C++ the kernel replays)."""
+    from kiss_icp.voxelization import voxel_down_sample
+
+    return np.asarray(voxel_down_sample(points, voxel))
+
+
+@needs_numba
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(0, 900), seed=st.integers(0, 2**31 - 1),
+       voxel=st.sampled_from([0.03, 0.05, 0.1, 0.5, 2.0]), spread=st.sampled_from([0.2, 3.0, 40.0]),
+       planar=st.booleans())
+def test_down_sample_replays_kiss_icp_rows_and_order(n, seed, voxel, spread, planar):
+    from odometry._kernels import down_sample_order, down_sample_pair
+
+    rng = np.random.default_rng(seed)
+    points = rng.normal(0.0, spread, (n, 3))
+    if planar:
+        points[:, 2] = 0.0
+    if n > 4:
+        points[rng.integers(0, n, n // 4)] = points[rng.integers(0, n, n // 4)]  # repeated points
+    order, ok = down_sample_order(points, voxel)
+    assert ok
+    assert points[order].tobytes() == kiss_down_sample(points, voxel).tobytes()
+    a, ok_a, b, ok_b = down_sample_pair(points, voxel, 0.03)
+    assert ok_a and ok_b and a.tobytes() == points[order].tobytes()
+    assert b.tobytes() == kiss_down_sample(points, 0.03).tobytes()
+
+
+def test_down_sample_falls_back_to_kiss_icp(frames):
+    from odometry._kernels import down_sample_order
+
+    odo = LaserOdometry("kiss")
+    # 300 voxels whose hashes share their low 11 bits (x a multiple of 2048 voxels): the probes
+    # pass 128 buckets, where tsl::robin_map versions differ; KISS-ICP decides
+    points = np.zeros((300, 3))
+    points[:, 0] = 0.05 * 2048 * np.arange(300) + 0.01
+    assert not down_sample_order(points, 0.05)[1]
+    bad = np.array([[0.0, 0.0, 0.0], [np.nan, 1.0, 0.0], [1e12, 0.0, 0.0]])
+    assert not down_sample_order(bad[:2], 0.05)[1] and not down_sample_order(bad[::2], 0.05)[1]
+    for cloud in (points, np.ascontiguousarray(bad[::2])):
+        for fast in (True, False):
+            got, src = odo._down_sample_pair(cloud, 0.05, 0.03, fast=fast)
+            assert got.tobytes() == kiss_down_sample(cloud, 0.05).tobytes()
+            assert src.tobytes() == kiss_down_sample(cloud, 0.03).tobytes()
+    # real frames, and source_voxel 0 (the source is every point)
+    for f in frames:
+        _, cloud, _ = scan_arrays(f.merged(), None, 0.05, 30.0, 0.3)
+        got, src = odo._down_sample_pair(cloud, 0.05, 0.0)
+        assert got.tobytes() == kiss_down_sample(cloud, 0.05).tobytes() and src is cloud
+
+
+def test_se3_conversions_are_the_plain_ones():
+    from odometry import Pose2D
+
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        p = Pose2D(*rng.normal(0.0, 10.0, 2), float(rng.uniform(-4.0, 4.0)))
+        T = p.to_se3()
+        ref = np.eye(4)
+        c, s = np.cos(p.theta), np.sin(p.theta)
+        ref[0, 0], ref[0, 1], ref[1, 0], ref[1, 1], ref[0, 3], ref[1, 3] = c, -s, s, c, p.x, p.y
+        assert T.tobytes() == ref.tobytes() and T.flags.writeable and T is not p.to_se3()
+        assert tuple(Pose2D.from_se3(T)) == tuple(Pose2D.from_matrix(T))
+        assert tuple(Pose2D.from_se3(T.ravel())) == tuple(Pose2D.from_matrix(T))
+        assert isinstance(Pose2D.from_se3(T), Pose2D)
