@@ -44,8 +44,8 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged", "ENGINES",
-           "feature_sums", "grid_update", "HAVE_NUMBA", "pad_patterns", "patch_max", "PatchCache",
-           "majority_classes", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
+           "feature_sums", "grid_update", "HAVE_NUMBA", "leg_xy", "pad_patterns", "patch_max",
+           "PatchCache", "majority_classes", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "scan_front", "segment"]
 
 try:
@@ -1200,6 +1200,38 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
         _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, cur_id, A, inverse, npts,
                       int(window), H, vals, avg, lag)
     return cand, cand_idx, npts, gap_c, width_c, vals, avg, lag
+
+
+@_jit
+def _leg_xy_py(x, y, c, s, leg_robot, cand_idx, codes):  # pragma: no cover - compiled
+    """Rows of ``leg_robot`` of the candidates whose code is 1 (mp) or 2 (sp), in order,
+    into the world: ``x + c·u − s·v``, ``y + s·u + c·v`` (the operations, in the order,
+    of :func:`recordings.model.transform_points`)."""
+    k = 0
+    for q in range(codes.shape[0]):
+        if codes[q] == 1 or codes[q] == 2:
+            k += 1
+    out = np.empty((k, 2))
+    k = 0
+    for q in range(codes.shape[0]):
+        if codes[q] == 1 or codes[q] == 2:
+            m = cand_idx[q]
+            u = leg_robot[m, 0]
+            v = leg_robot[m, 1]
+            out[k, 0] = x + c * u - s * v
+            out[k, 1] = y + s * u + c * v
+            k += 1
+    return out
+
+
+def leg_xy(pose: tuple[float, float, float], leg_robot: np.ndarray, cand_idx: np.ndarray,
+           codes: np.ndarray) -> np.ndarray:
+    """(k, 2) world centres of the candidates (rows ``cand_idx`` of ``leg_robot`` (M, 2), the
+    robot frame) classified mp / sp (int64 ``codes`` 1 / 2), in order: what
+    ``transform_points(pose, leg_robot[idx])`` gives, bit for bit."""
+    x, y, th = pose
+    return _leg_xy_py(float(x), float(y), math.cos(th), math.sin(th),
+                      np.ascontiguousarray(leg_robot), cand_idx, codes)
 
 
 def pad_patterns(vals: np.ndarray, n_points: np.ndarray) -> np.ndarray:

@@ -132,10 +132,11 @@ class _Records:
     until :attr:`Detections.segments` is first read; :meth:`values` gives the records' fields
     as tuples without making the records."""
 
-    __slots__ = ("args",)
+    __slots__ = ("args", "codes")
 
-    def __init__(self, *args: Any) -> None:
+    def __init__(self, *args: Any, codes: np.ndarray | None = None) -> None:
         self.args = args
+        self.codes = codes  # the classifier's class codes of ``pred`` (for SegmentPacket)
 
     def build(self) -> list[Segment]:
         return _records(*self.args)
@@ -147,7 +148,7 @@ class _Records:
         segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
         return SegmentPacket(pose, segs.first_beam, segs.last_beam, feats.n_points, feats.width,
                              feats.gap, feats.leg_centre, np.asarray(cand, bool), cand_idx, avg,
-                             lag, dof, pred, true)
+                             lag, dof, pred, true, self.codes)
 
     def values(self) -> list[tuple]:
         segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true = self.args
@@ -173,16 +174,20 @@ class SegmentPacket:
     sends it to the tracking process, which makes the columns."""
 
     __slots__ = ("pose", "first", "last", "n_points", "width", "gap", "leg_robot", "cand",
-                 "cand_idx", "avg", "lag", "dof", "pred", "true")
+                 "cand_idx", "avg", "lag", "dof", "pred", "true", "codes")
 
     def __init__(self, pose: tuple[float, float, float], first: np.ndarray, last: np.ndarray,
                  n_points: np.ndarray, width: np.ndarray, gap: np.ndarray, leg_robot: np.ndarray,
                  cand: np.ndarray, cand_idx: np.ndarray, avg: np.ndarray, lag: np.ndarray,
-                 dof: np.ndarray, pred: list[str | None], true: list[str | None]) -> None:
+                 dof: np.ndarray, pred: list[str | None], true: list[str | None],
+                 codes: np.ndarray | None = None) -> None:
         self.pose, self.first, self.last, self.n_points = pose, first, last, n_points
         self.width, self.gap, self.leg_robot, self.cand = width, gap, leg_robot, cand
         self.cand_idx, self.avg, self.lag, self.dof = cand_idx, avg, lag, dof
         self.pred, self.true = pred, true  # candidates' predicted / every segment's true class
+        # the classifier's int64 class codes of ``pred`` (CLASS_NAMES), when known: leg_xy in
+        # one compiled pass (not pickled)
+        self.codes = codes
 
     def __len__(self) -> int:
         return len(self.true)
@@ -192,11 +197,15 @@ class SegmentPacket:
         ints = np.concatenate((self.first, self.last, self.n_points, self.cand_idx)).astype(np.int64, copy=False)
         floats = np.concatenate((np.asarray(self.leg_robot, np.float64).reshape(-1), self.width,
                                  self.gap, self.avg, self.lag, self.dof))
-        return (self.pose, ints, floats, self.cand.tobytes(), "".join(map(code, self.pred)),
-                "".join(map(code, self.true)))
+        # the arrays as raw bytes (pickled as one copy each, not by numpy's reducer)
+        return (self.pose, ints.tobytes(), floats.tobytes(), self.cand.tobytes(),
+                "".join(map(code, self.pred)), "".join(map(code, self.true)))
 
     def __setstate__(self, state: tuple) -> None:
         self.pose, ints, floats, cand, pred, true = state
+        ints = np.frombuffer(ints, np.int64).copy()  # (writable, like the arrays pickled)
+        floats = np.frombuffer(floats, np.float64).copy()
+        self.codes = None
         M, n = len(true), len(pred)
         self.first, self.last, self.n_points, self.cand_idx = (
             ints[:M], ints[M:2 * M], ints[2 * M:3 * M], ints[3 * M:])
@@ -226,6 +235,11 @@ class SegmentPacket:
     def leg_xy(self) -> np.ndarray:
         """(k, 2) world centres of the segments classified ``mp`` / ``sp``, in segment order:
         the (x, y) of ``columns().legs()`` (row by row the same transform)."""
+        codes = self.codes
+        if (HAVE_NUMBA and type(codes) is np.ndarray and codes.dtype == np.int64
+                and codes.shape == self.cand_idx.shape and self.cand_idx.dtype == np.int64
+                and self.leg_robot.dtype == np.float64):
+            return _kernels.leg_xy(self.pose, self.leg_robot, self.cand_idx, codes)
         idx = [m for m, c in zip(self.cand_idx.tolist(), self.pred) if c == "mp" or c == "sp"]
         if not idx:
             return np.zeros((0, 2))
@@ -504,6 +518,7 @@ class PeopleDetector:
         lap("pnew")
         # 6. classification (next issue's QFTR rule base) when plugged in
         pred: list[str | None] = [None] * len(cand_idx)
+        kept = None  # the int64 class codes, kept for SegmentPacket.leg_xy
         if self.classifier is not None and len(cand_idx):
             result = self.classifier.classify(batch)
             codes = np.asarray(result.cls).reshape(-1)
@@ -513,6 +528,8 @@ class PeopleDetector:
                                      f"{dof.shape[0]} DOFs for {len(cand_idx)} candidates")
             pred = (list(map(CLASS_NAMES.get, codes.tolist())) if codes.dtype.kind in "iu"
                     else [CLASS_NAMES.get(int(k)) for k in codes])  # ints: one tolist
+            if codes.dtype == np.int64:
+                kept = codes.copy()  # (the classifier's array may be reused by it)
         else:
             dof = np.full(len(cand_idx), np.nan)
         lap("classify")
@@ -524,7 +541,7 @@ class PeopleDetector:
             true = _kernels.majority_classes(scan.beam_class, segs.beams, segs.offsets)
         if true is None:
             true = segment_true_classes(frame, scan, segs, feats.leg_centre)
-        segments = _Records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true)
+        segments = _Records(segs, feats, pose, cand, cand_idx, avg, lag, pred, dof, true, codes=kept)
         lap("records")
         return Detections(frame.index, frame.stamp, pose, segments, batch, cand_idx, segs, tuple(flags))
 

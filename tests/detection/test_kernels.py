@@ -307,3 +307,23 @@ def test_majority_classes_of_no_segment():
     from detection._kernels import majority_classes
 
     assert majority_classes(np.zeros(5, np.int8), np.zeros(0, np.int64), np.zeros(1, np.int64)) == []
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_leg_xy_kernel_is_transform_points_of_the_legs(seed):
+    """detection._kernels.leg_xy: the candidates coded mp (1) / sp (2), in order, through
+    transform_points, bit for bit (other codes, 0 and 3, are not legs)."""
+    from detection._kernels import leg_xy
+    from recordings.model import transform_points
+
+    rng = np.random.default_rng(seed)
+    M = int(rng.integers(0, 40))
+    leg = rng.normal(size=(M, 2)) * 5.0
+    cand_idx = np.sort(rng.choice(M, size=int(rng.integers(0, M + 1)), replace=False)).astype(np.int64)
+    codes = rng.integers(0, 4, size=cand_idx.shape[0]).astype(np.int64)
+    pose = (float(rng.normal()), float(rng.normal()), float(rng.uniform(-4, 4)))
+    got = leg_xy(pose, leg, cand_idx, codes)
+    idx = [int(m) for m, c in zip(cand_idx, codes) if c in (1, 2)]
+    want = transform_points(pose, leg[idx]) if idx else np.zeros((0, 2))
+    assert got.dtype == want.dtype and got.shape == want.shape
+    assert got.tobytes() == want.tobytes()
