@@ -193,6 +193,33 @@ def _scan_arrays(frame: Frame, pose: tuple[float, float, float]) -> _ScanArrays:
     return polar_of_merged(frame.merged(), pose)
 
 
+class _PolarScan:
+    """What :func:`_scan_arrays` is made of, sent to the tracking process as it is (the merged
+    scan's bearings, ranges and valid flags as raw bytes, and the pose): :meth:`arrays` makes
+    :func:`_scan_arrays` there, with the same operations on the same values."""
+
+    __slots__ = ("pose", "bearing", "ranges", "valid")
+
+    def __init__(self, frame: Frame, pose: tuple[float, float, float]) -> None:
+        m = frame.merged()
+        self.pose = pose
+        self.bearing, self.ranges, self.valid = m.bearing, m.ranges, m.valid
+
+    def __getstate__(self) -> tuple:
+        return (self.pose, *((a.dtype.str, a.tobytes()) for a in (self.bearing, self.ranges,
+                                                                   self.valid)))
+
+    def __setstate__(self, state: tuple) -> None:
+        self.pose = state[0]
+        self.bearing, self.ranges, self.valid = (np.frombuffer(b, np.dtype(t)) for t, b in state[1:])
+
+    def arrays(self) -> _ScanArrays:
+        """:func:`_scan_arrays` of the frame (:func:`tracker.visibility.polar_of_merged`)."""
+        from tracker.visibility import polar_of_merged
+
+        return polar_of_merged(self, self.pose)
+
+
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}
 _CLASS_NAME = (None, "mp", "sp")
 
@@ -242,7 +269,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     without reply (segment values: :func:`segment_values` tuples, or a
     :class:`detection.detector.SegmentColumns` made into them here, or a
     :class:`detection.detector.SegmentPacket` made into columns first; ``legs`` None: the
-    columns' legs, made here; ``scan``: :func:`_scan_arrays` or None; ``pool`` None: the aid
+    columns' legs, made here; ``scan``: :class:`_PolarScan` (made into :func:`_scan_arrays`
+    here) or None; ``pool`` None: the aid
     pool is made here of the segment values), tracks
     the frame, writes its poses / segments / tracks rows (flushed) and, when ``reply``, sends
     ``("ok", (tracks, slots))`` back (slots of the legs given to the tracker in ``legs +
@@ -276,6 +304,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                     legs = segments.legs()
                 if not isinstance(segments, list):  # SegmentColumns: the tuples made here
                     segments = segments.values()
+                if isinstance(scan, _PolarScan):  # the scan's world bearings and ranges here
+                    scan = scan.arrays()
                 if pool is None:  # packed by the pipeline: the aid pool from the segments
                     pool = _pool_of_values(segments, pipeline_config)
                 measurements = _unpack_legs(legs)
@@ -342,7 +372,7 @@ class _TrackingWorker:
             values = segment_values(f.detections) if f.detections is not None else []
         payload = (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
                    _pose_line(fr, f.pose, f.pose_flags), values, legs, pool,
-                   _scan_arrays(fr, f.pose) if scan else None, reply)
+                   _PolarScan(fr, f.pose) if scan else None, reply)
         if reply:  # its tracks are awaited: sent at once
             self._flush()
             self._send(("frame", payload))

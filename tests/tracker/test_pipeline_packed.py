@@ -155,3 +155,22 @@ def test_frames_batched_to_the_tracking_process_give_the_one_process_bytes(tmp_p
     for name in ("poses.csv", "segments.csv", "tracks.csv"):
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
     assert len((tmp_path / "two" / "poses.csv").read_text().splitlines()) == 22  # header + 21
+
+
+def test_the_scan_sent_as_bytes_makes_the_scan_arrays_of_the_frame():
+    """_PolarScan (the merged scan sent to the tracking process): pickled and made into
+    arrays there, the bits of _scan_arrays of the frame (NaN where no return)."""
+    from tracker.pipeline import _PolarScan, _scan_arrays
+
+    run = simulate("hall", seed=5, duration=1.0)
+    n = 0
+    for k, frame in enumerate(run):
+        pose = (0.5 * k, -0.25, 0.1 * k - 0.3)
+        want = _scan_arrays(frame, pose)
+        back = pickle.loads(pickle.dumps(_PolarScan(frame, pose), protocol=pickle.HIGHEST_PROTOCOL))
+        got = back.arrays()
+        assert got[0] == want[0]
+        for a, b in zip(got[1:], want[1:]):
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+        n += int(np.isnan(got[2]).sum())
+    assert n > 0  # (beams without return were there)
