@@ -136,6 +136,7 @@ def _down_sample_order(points: np.ndarray, voxel: float) -> tuple[np.ndarray, bo
     keys = np.empty((buckets, 3), np.int32)
     vals = np.empty(buckets, np.int32)
     cx, cy, cz, cv = np.int32(0), np.int32(0), np.int32(0), np.int32(0)
+    count = 0  # entries in the table
     for i in range(n):
         fx = np.floor(points[i, 0] / voxel)  # (a float, as std::floor; NaN stays NaN)
         fy = np.floor(points[i, 1] / voxel)
@@ -157,6 +158,7 @@ def _down_sample_order(points: np.ndarray, voxel: float) -> tuple[np.ndarray, bo
             d += 1
         if found:
             continue
+        count += 1
         if d >= _PROBE_LIMIT:
             return empty, False
         if dist[b] < 0:
@@ -181,10 +183,6 @@ def _down_sample_order(points: np.ndarray, voxel: float) -> tuple[np.ndarray, bo
             cd = np.int16(cd + 1)
             if cd >= _PROBE_LIMIT:
                 return empty, False
-    count = 0
-    for b in range(buckets):
-        if dist[b] >= 0:
-            count += 1
     order = np.empty(count, np.int64)
     j = 0
     for b in range(buckets):
