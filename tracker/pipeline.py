@@ -264,7 +264,8 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any,
                  trim_interval: int = 0) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
-    per frame it gets ``("frame", (index, stamp, sensor, gap, pose_line, segment values, legs,
+    per frame it gets ``("frame", (index, stamp, sensor, gap, pose row (text, or (pose, flags)
+    made into it here), segment values, legs,
     pool, scan, reply))``, or ``("frames", [those tuples])`` for a batch of frames sent
     without reply (segment values: :func:`segment_values` tuples, or a
     :class:`detection.detector.SegmentColumns` made into them here, or a
@@ -318,6 +319,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                     conn.send(("error", exc))
                     failed = True
                     break
+                if type(pose_line) is tuple:  # (pose, flags): the row made here
+                    pose_line = _pose_row(index, stamp, *pose_line)
                 outputs.write_frame(pose_line, segment_text(index, stamp, segments), index, stamp,
                                     tracks)
                 n += 1
@@ -371,7 +374,7 @@ class _TrackingWorker:
             legs, pool = _pack_legs(f.measurements), _pack_legs(f.aid_pool)
             values = segment_values(f.detections) if f.detections is not None else []
         payload = (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
-                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool,
+                   (f.pose, f.pose_flags + fr.flags), values, legs, pool,
                    _PolarScan(fr, f.pose) if scan else None, reply)
         if reply:  # its tracks are awaited: sent at once
             self._flush()
@@ -738,8 +741,15 @@ class RunSummary:
 
 def _pose_line(frame: Frame, pose: tuple[float, float, float], flags: tuple[str, ...]) -> str:
     """The ``poses.csv`` row of a frame as CSV text (what ``csv.writer`` writes)."""
-    return (f"{frame.index},{frame.stamp:.6f},{pose[0]:.6f},{pose[1]:.6f},{pose[2]:.6f},"
-            f"{';'.join(dict.fromkeys(flags + frame.flags))}\r\n")
+    return _pose_row(frame.index, frame.stamp, pose, flags + frame.flags)
+
+
+def _pose_row(index: int, stamp: float, pose: tuple[float, float, float],
+              flags: tuple[str, ...]) -> str:
+    """:func:`_pose_line` of the frame ``index`` at ``stamp`` with every flag (the pose's,
+    then the frame's) in ``flags``."""
+    return (f"{index},{stamp:.6f},{pose[0]:.6f},{pose[1]:.6f},{pose[2]:.6f},"
+            f"{';'.join(dict.fromkeys(flags))}\r\n")
 
 
 def _g(v: float) -> str:
