@@ -41,6 +41,7 @@ import json
 import math
 import os
 import pickle
+import select
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -360,13 +361,19 @@ class _TrackingWorker:
                                  daemon=True, name="qftrack-tracking")
         self._proc.start()
         child.close()
+        # the check for a message before close() in every submit: one poll(2) call (the
+        # Connection's poll makes and closes a selector each time: 3.4 -> 0.5 us)
+        self._poller: Any = None
+        if hasattr(select, "poll"):
+            self._poller = select.poll()
+            self._poller.register(self._conn.fileno(), select.POLLIN)
         self.frames: int | None = None  # frames written, known after close()
         self.error: BaseException | None = None
         self._batch: list[tuple] = []
 
     def submit(self, f: "_Front", reply: bool, scan: bool = False) -> None:
         fr = f.frame
-        if not reply and self._conn.poll():  # an error before close(): stop now
+        if not reply and self._ready():  # an error before close(): stop now
             self._take(self._conn.recv())
         if f.values is not None:  # Pipeline.detect(pack=True): no objects made for the legs
             legs, values, pool = f.packed, f.values, None
@@ -383,6 +390,12 @@ class _TrackingWorker:
         self._batch.append(payload)
         if len(self._batch) >= self.batch:
             self._flush()
+
+    def _ready(self) -> bool:
+        """Whether a message (or the end of the pipe) waits: ``Connection.poll()``."""
+        if self._poller is None:
+            return self._conn.poll()
+        return bool(self._poller.poll(0))
 
     def _send(self, msg: Any) -> None:
         # plain pickle (the message holds no connection or other object that needs
