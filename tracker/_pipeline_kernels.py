@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "people_mask", "people_mask_numpy"]
+__all__ = ["HAVE_NUMBA", "people_mask", "people_mask_numpy", "people_mask_xy"]
 
 try:
     from numba import njit
@@ -55,7 +55,40 @@ def _people_mask_py(x: Any, y: Any, valid: Any, legs: Any, r2: float, out: Any) 
     return any_in
 
 
+def _people_mask_xy_py(xy: Any, valid: Any, world: Any, px: float, py: float, c: float, s: float,
+                       r2: float, out: Any) -> bool:  # pragma: no cover
+    """:func:`_people_mask_py` of the columns of ``xy`` (n, 2) and the legs ``world`` (k, 2)
+    brought into the robot frame first as :func:`recordings.model.transform_points` does
+    with the pose (px, py, θ), ``c`` = cos θ, ``s`` = sin θ (the same operations in its
+    order)."""
+    k = world.shape[0]
+    legs = np.empty((k, 2))
+    for q in range(k):
+        u = world[q, 0]
+        v = world[q, 1]
+        legs[q, 0] = px + c * u - s * v
+        legs[q, 1] = py + s * u + c * v
+    any_in = False
+    for i in range(xy.shape[0]):
+        if not valid[i]:
+            out[i] = False
+            continue
+        xi = xy[i, 0]
+        yi = xy[i, 1]
+        hit = False
+        for q in range(k):
+            dx = xi - legs[q, 0]
+            dy = yi - legs[q, 1]
+            if dx * dx + dy * dy <= r2:
+                hit = True
+                break
+        out[i] = hit
+        any_in = any_in or hit
+    return any_in
+
+
 _KERNEL = njit(cache=True)(_people_mask_py) if HAVE_NUMBA else None
+_KERNEL_XY = njit(cache=True)(_people_mask_xy_py) if HAVE_NUMBA else None
 
 
 def people_mask(x: np.ndarray, y: np.ndarray, valid: np.ndarray, legs: np.ndarray,
@@ -69,4 +102,24 @@ def people_mask(x: np.ndarray, y: np.ndarray, valid: np.ndarray, legs: np.ndarra
     hit = _KERNEL(np.ascontiguousarray(x, np.float64), np.ascontiguousarray(y, np.float64),
                   np.ascontiguousarray(valid, np.bool_), np.ascontiguousarray(legs, np.float64),
                   float(r2), out)
+    return out if hit else None
+
+
+def people_mask_xy(xy: np.ndarray, valid: np.ndarray, legs_world: np.ndarray,
+                   pose: tuple[float, float, float], r2: float) -> np.ndarray | None:
+    """``people_mask(xy[:, 0], xy[:, 1], valid, transform_points(pose, legs_world), r2)`` in
+    one compiled call (the legs' transform inside it, with the same operations: the same
+    booleans); ``xy`` (n, 2) the beams in the robot frame, ``pose`` the transform of the
+    legs (the inverse of the robot's pose)."""
+    import math
+
+    if _KERNEL_XY is None:  # pragma: no cover
+        from recordings.model import transform_points
+
+        return people_mask(xy[:, 0], xy[:, 1], valid, transform_points(pose, legs_world), r2)
+    x, y, th = pose
+    out = np.empty(xy.shape[0], dtype=np.bool_)
+    hit = _KERNEL_XY(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(valid, np.bool_),
+                     np.ascontiguousarray(legs_world, np.float64), float(x), float(y),
+                     math.cos(th), math.sin(th), float(r2), out)
     return out if hit else None

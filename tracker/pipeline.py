@@ -55,7 +55,7 @@ from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, tran
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
-from tracker._pipeline_kernels import people_mask
+from tracker._pipeline_kernels import people_mask_xy
 from tracker.settings import Config, dump_config
 
 __all__ = [
@@ -734,10 +734,11 @@ class Pipeline:
         scan = frame.merged()
         if not len(scan):
             return None
-        # the few legs into the robot frame (not the hundreds of beams into the world)
-        legs = transform_points(invert_pose(tuple(predicted)), self._exclude_xy)
-        # one compiled pass over the beams (the numpy loop over the legs: the same booleans)
-        return people_mask(scan.xy[:, 0], scan.xy[:, 1], scan.valid, legs, self._mask_radius ** 2)
+        # the few legs into the robot frame (not the hundreds of beams into the world), then
+        # one compiled pass over the beams (the numpy loop over the legs: the same booleans),
+        # both in one call
+        return people_mask_xy(scan.xy, scan.valid, self._exclude_xy, invert_pose(tuple(predicted)),
+                              self._mask_radius ** 2)
 
 
 @dataclass

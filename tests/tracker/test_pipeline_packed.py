@@ -174,3 +174,33 @@ def test_the_scan_sent_as_bytes_makes_the_scan_arrays_of_the_frame():
             assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
         n += int(np.isnan(got[2]).sum())
     assert n > 0  # (beams without return were there)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_people_mask_with_the_legs_transform_inside_is_the_two_steps(seed):
+    """people_mask_xy: the legs brought into the robot frame by transform_points, then
+    people_mask, in one compiled call: the same booleans (beams on the radius included)."""
+    from recordings.model import invert_pose, transform_points
+    from tracker._pipeline_kernels import people_mask_xy
+
+    rng = np.random.default_rng(seed)
+    inside = 0
+    for _ in range(200):
+        n, k = int(rng.integers(0, 400)), int(rng.integers(0, 7))
+        xy = rng.normal(0, 2, (n, 2))
+        xy[rng.random(n) < 0.1] = np.nan  # no return
+        valid = rng.random(n) < 0.9
+        world = rng.normal(0, 2, (k, 2)) + 5.0
+        pose = invert_pose((5.0 + float(rng.normal()), 5.0 + float(rng.normal()),
+                            float(rng.uniform(-4, 4))))
+        legs = transform_points(pose, world)
+        if n and k and np.isfinite(xy[0, 0]):  # a beam exactly on the radius
+            xy[0] = (legs[0, 0], legs[0, 1] + 0.35)
+        want = people_mask(xy[:, 0], xy[:, 1], valid, legs, 0.35 ** 2)
+        got = people_mask_xy(xy, valid, world, pose, 0.35 ** 2)
+        if want is None:
+            assert got is None
+        else:
+            assert got is not None and np.array_equal(got, want)
+            inside += int(want.sum())
+    assert inside > 50
