@@ -212,11 +212,31 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
 @_jit
 def _saturated_py(flat, l_min64, sat):  # pragma: no cover - compiled
     """The bitmap ``sat`` (bit c: ``sat[c >> 3] >> (c & 7)``) of the cells at ``l_min``
-    (as float32)."""
+    (as float32), written a byte (eight cells) at a time without branches; the bits past the
+    last cell 0 (as :func:`_saturated_reference`)."""
     l_min = np.float32(l_min64)
+    n = flat.shape[0]
+    full = n >> 3
+    for B in range(full):
+        base = B << 3
+        b = 0
+        for k in range(8):
+            b |= np.int64(flat[base + k] == l_min) << k
+        sat[B] = np.uint8(b)
+    for B in range(full, sat.shape[0]):
+        b = 0
+        for c in range(B << 3, min(n, (B + 1) << 3)):
+            b |= np.int64(flat[c] == l_min) << (c & 7)
+        sat[B] = np.uint8(b)
+
+
+def _saturated_reference(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
+    """:func:`_saturated_py` cell by cell (the tests' oracle): every bit cleared, then bit c
+    set where ``flat[c]`` is ``l_min`` as float32."""
+    lm = np.float32(l_min)
     sat[:] = 0
     for c in range(flat.shape[0]):
-        if flat[c] == l_min:
+        if flat[c] == lm:
             sat[c >> 3] |= np.uint8(1 << (c & 7))
 
 

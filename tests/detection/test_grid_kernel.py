@@ -195,3 +195,22 @@ def test_the_grid_update_gives_the_previous_kernels_bits_on_random_beams(seed, m
         origins = np.tile((x, y), (n, 1)) + rng.normal(0, 0.05, (n, 2))
         grids.update((x, y, th), origins, hits, rng.random(n) < 0.2)
     assert cmp.calls == 12 and cmp.changed > 100
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 64, 1001])
+def test_saturated_bitmap_byte_by_byte_is_the_cell_loop(n):
+    """The bitmap of cells at l_min (a byte of eight cells at a time) is the cell-by-cell
+    loop's, tail bits and a longer bitmap included."""
+    from detection import _kernels
+
+    rng = np.random.default_rng(n)
+    l_min = -2.0
+    flat = rng.choice(np.array([l_min, 0.0, -1.5, np.float32(l_min) + 1e-6, np.nan], np.float32),
+                      size=n)
+    for extra in (0, 2):
+        want = np.full((n + 7) // 8 + extra, 0xA5, np.uint8)
+        got = want.copy()
+        _kernels._saturated_reference(flat, l_min, want)
+        _kernels.saturated(flat, l_min, got)
+        assert got.tobytes() == want.tobytes()
+    assert n < 8 or int(np.unpackbits(got, bitorder="little").sum()) > 0
