@@ -198,8 +198,12 @@ class SegmentPacket:
         floats = np.concatenate((np.asarray(self.leg_robot, np.float64).reshape(-1), self.width,
                                  self.gap, self.avg, self.lag, self.dof))
         # the arrays as raw bytes (pickled as one copy each, not by numpy's reducer)
+        true = self.true
+        M = len(true)
+        # (no truth: every true class None, counted in C)
+        true_s = _CODE[None] * M if true.count(None) == M else "".join(map(code, true))
         return (self.pose, ints.tobytes(), floats.tobytes(), self.cand.tobytes(),
-                "".join(map(code, self.pred)), "".join(map(code, self.true)))
+                "".join(map(code, self.pred)), true_s)
 
     def __setstate__(self, state: tuple) -> None:
         self.pose, ints, floats, cand, pred, true = state

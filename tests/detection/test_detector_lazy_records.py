@@ -129,3 +129,21 @@ def test_segment_packets_pickle_to_the_same_columns_and_legs(hall_detections):
                           *(np.zeros(0),) * 3, [], [])
     for p in (empty, pickle.loads(pickle.dumps(empty))):
         assert p.columns().values() == [] and p.leg_xy().shape == (0, 2)
+
+
+def test_segment_packet_without_truth_pickles_to_the_same_classes():
+    """A packet whose true classes are all None (a recording without truth), or mixed,
+    unpickles to the same lists."""
+    import numpy as np
+
+    from detection.detector import SegmentPacket
+
+    M = 5
+    for true in ([None] * M, ["so", None, "mp", "sp", None]):
+        p = SegmentPacket((1.0, 2.0, 0.5), *(np.arange(M, dtype=np.int64),) * 3,
+                          *(np.linspace(0, 1, M),) * 2, np.ones((M, 2)), np.ones(M, bool),
+                          np.array([1, 3], np.int64), *(np.array([0.5, 0.25]),) * 3,
+                          ["mp", None], list(true))
+        back = pickle.loads(pickle.dumps(p, protocol=pickle.HIGHEST_PROTOCOL))
+        assert back.true == true and back.pred == ["mp", None]
+        _same(back.columns().values(), p.columns().values())
