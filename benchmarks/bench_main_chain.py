@@ -17,7 +17,10 @@ kernels) run beside the current ones on the same frames (hall, ``--seed``, ``--d
 3. the message through a real pipe to a process that drains it: one ``Connection.send`` per
    frame (before) against the frames two at a time, plain pickle and ``send_bytes`` (now);
 4. the tracking process's text: ``segment_text`` of a frame's segment values, old and new;
-5. ``load_classifier`` of the shipped rule file (a ``Pipeline`` is made with it), old and new.
+5. ``load_classifier`` of the shipped rule file (a ``Pipeline`` is made with it), old and new;
+6. when the working tree has them (session 6, second round), the pipeline's other
+   main-process work, before and now: the people mask, the scan and pose row for the message
+   (pickled), the check for a message from the tracking process (:func:`pipeline_extras`).
 
 Every frame's segment values must be equal old and new (checked: the run stops otherwise).
 
@@ -210,6 +213,84 @@ def main() -> None:
             rules[name] += time.process_time() - c
     r = max(args.repeats, 3)
     print(f"  load_classifier (per Pipeline)   old {1000 * rules['old'] / r:7.2f} ms   new {1000 * rules['new'] / r:7.2f} ms")
+    pipeline_extras(frames, [v[0] for v in values], args.repeats)
+
+
+def pipeline_extras(frames: list, indices: list, repeats: int) -> None:
+    """The main process's other per-frame work of ``workers = 2`` that session 6's second
+    round changed, the two ways side by side (order alternated; the same results checked):
+
+    * the people mask: ``transform_points`` of the legs then ``people_mask`` on the beams'
+      columns (before) against ``people_mask_xy`` (one compiled call);
+    * the frame's scan and pose row for the tracking process, pickled: ``_scan_arrays`` and
+      ``_pose_line`` made here (before) against ``_PolarScan`` and the (pose, flags) tuple;
+    * the check for a message from the tracking process: ``Connection.poll()`` against a
+      kept ``select.poll`` object.
+    """
+    import multiprocessing as mp
+    import select
+
+    import numpy as np
+
+    from recordings.model import invert_pose, transform_points
+    from tracker import pipeline as pl
+    from tracker._pipeline_kernels import people_mask
+
+    if not hasattr(pl, "_PolarScan") or not hasattr(pl, "people_mask_xy"):
+        return
+    rng = np.random.default_rng(0)
+    here, there = mp.Pipe()
+    poller = select.poll()
+    poller.register(here.fileno(), select.POLLIN)
+    t = {k: [0.0, 0.0] for k in ("mask", "scan", "poll")}
+    r2 = 0.35 ** 2
+    m0 = frames[0].merged()  # compile / load both kernels first
+    people_mask(m0.xy[:, 0], m0.xy[:, 1], m0.valid, np.zeros((1, 2)), r2)
+    pl.people_mask_xy(m0.xy, m0.valid, np.zeros((1, 2)), (0.0, 0.0, 0.0), r2)
+    for rep in range(repeats):
+        for k, f in enumerate(frames):
+            m = f.merged()
+            pose = (0.01 * k, -0.02 * k, 0.001 * k)
+            legs = rng.normal(0.0, 2.0, (int(rng.integers(1, 6)), 2))  # world legs near the robot
+            pred = invert_pose(pose)
+            for way in ((0, 1) if (k + rep) % 2 == 0 else (1, 0)):
+                c = time.process_time()
+                if way == 0:
+                    got0 = people_mask(m.xy[:, 0], m.xy[:, 1], m.valid, transform_points(pred, legs), r2)
+                else:
+                    got1 = pl.people_mask_xy(m.xy, m.valid, legs, pred, r2)
+                t["mask"][way] += time.process_time() - c
+                c = time.process_time()
+                if way == 0:
+                    b0 = pickle.dumps((pl._pose_line(f, pose, ()), pl._scan_arrays(f, pose)),
+                                      protocol=pickle.HIGHEST_PROTOCOL)
+                else:
+                    b1 = pickle.dumps(((pose, () + f.flags), pl._PolarScan(f, pose)),
+                                      protocol=pickle.HIGHEST_PROTOCOL)
+                t["scan"][way] += time.process_time() - c
+                c = time.process_time()
+                if way == 0:
+                    here.poll()
+                else:
+                    poller.poll(0)
+                t["poll"][way] += time.process_time() - c
+            if (got0 is None) != (got1 is None) or (got0 is not None and not np.array_equal(got0, got1)):
+                raise SystemExit(f"frame {f.index}: people masks differ")
+            line, (pos, bearing, ranges) = pickle.loads(b0)
+            (p1, flags), scan = pickle.loads(b1)
+            pos1, bearing1, ranges1 = scan.arrays()
+            if (line != pl._pose_row(f.index, f.stamp, p1, flags) or pos != pos1
+                    or bearing.tobytes() != bearing1.tobytes() or ranges.tobytes() != ranges1.tobytes()):
+                raise SystemExit(f"frame {f.index}: the scan or pose row differs")
+    here.close()
+    there.close()
+    n = len(frames) * repeats
+    print("  the pipeline's other main-process work (before / now, CPU ms per frame, interleaved):")
+    for key, label in (("mask", "people mask (legs transformed, mask)"),
+                       ("scan", "scan + pose row for the message, pickled"),
+                       ("poll", "check for a message (poll)")):
+        b, a = (1000 * v / n for v in t[key])
+        print(f"    {label:42s} before {b:7.4f}   now {a:7.4f}   saved {b - a:7.4f}")
 
 
 if __name__ == "__main__":
