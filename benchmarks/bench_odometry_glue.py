@@ -143,17 +143,20 @@ def bench_speed(classes: dict, seed: int, duration: float, passes: int) -> None:
             tot, al, mp = rows[k][-1]
             print(f"  pass {p + 1} {k:3s}: register {1e3 * tot:.3f}  align {1e3 * al:.3f}  map update "
                   f"{1e3 * mp:.3f}  our part {1e3 * (tot - al - mp):.3f}", flush=True)
-    med = {k: [statistics.median(r[j] for r in rows[k]) for j in range(3)] for k in classes}
+    # medians over passes of each column, "our part" and "register − align" per pass first
+    med = {k: [statistics.median(col) for col in zip(*[(t, a, m, t - a - m, t - a) for t, a, m in rows[k]])]
+           for k in classes}
     for k in classes:
-        tot, al, mp = med[k]
+        tot, al, mp, ours, rest = med[k]
         print(f"  median {k:3s}: register {1e3 * tot:.3f}  align {1e3 * al:.3f}  map update {1e3 * mp:.3f}"
-              f"  our part {1e3 * (tot - al - mp):.3f}  (register − align {1e3 * (tot - al):.3f})")
+              f"  our part {1e3 * ours:.3f}  (register − align {1e3 * rest:.3f})")
     if set(classes) == {"old", "new"}:
         o, w = med["old"], med["new"]
-        print(f"  new / old: register {w[0] / o[0]:.3f}; our part {(w[0] - w[1] - w[2]) / (o[0] - o[1] - o[2]):.3f}"
-              f"; register − align {(w[0] - w[1]) / (o[0] - o[1]):.3f}; saved "
-              f"{1e3 * (o[0] - w[0]):.3f} ms a frame (align {1e3 * (o[1] - w[1]):+.3f}, "
-              f"map update {1e3 * (o[2] - w[2]):+.3f})")
+        print(f"  new / old: register {w[0] / o[0]:.3f}; our part {w[3] / o[3]:.3f}; register − align "
+              f"{w[4] / o[4]:.3f}; saved {1e3 * (o[0] - w[0]):.3f} ms a frame of register, "
+              f"{1e3 * (o[3] - w[3]):.3f} of our part (align {1e3 * (o[1] - w[1]):+.3f}, map update "
+              f"{1e3 * (o[2] - w[2]):+.3f}; the two instances' align and map update differ by about "
+              f"±0.015 when old and new are the same code)")
 
 
 def trajectory(cls, frames, masks=None):
