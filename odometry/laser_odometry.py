@@ -257,7 +257,7 @@ class LaserOdometry:
         #    motion since the last frame whose odometry changed, from that frame's pose (a
         #    stale reading, repeated for several scans and then catching up, is not counted
         #    twice); a repeated reading predicts no motion; no odometry: constant velocity
-        last_local = Pose2D.from_se3(kiss.last_pose)
+        last_local = self._last_local = Pose2D.from_se3(kiss.last_pose)
         odom, fresh = self._odom_now, not self._odom_stale
         stamp = float(frame.stamp)
         self._pred = None
@@ -347,7 +347,9 @@ class LaserOdometry:
                 kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
             self._update_map(map_points, T)
             self._map_updates += 1
-        kiss.last_delta = _se3_between(kiss.last_pose, T)
+        # KISS-ICP's last_delta (read only by its own register_frame, never called here): the
+        # planar step from the last pose, as a 4x4 (a third of _se3_between's time)
+        kiss.last_delta = self._last_local.between(pose_local).to_se3()
         kiss.last_pose = T
         if self._pending_ref is not None:
             self._ref = (self._pending_ref, pose_local)

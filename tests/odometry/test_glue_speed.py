@@ -170,3 +170,16 @@ def test_se3_conversions_are_the_plain_ones():
         assert tuple(Pose2D.from_se3(T)) == tuple(Pose2D.from_matrix(T))
         assert tuple(Pose2D.from_se3(T.ravel())) == tuple(Pose2D.from_matrix(T))
         assert isinstance(Pose2D.from_se3(T), Pose2D)
+
+
+def test_last_delta_is_kiss_icps_step(frames):
+    """KISS-ICP's ``last_delta`` (its own constant-velocity prediction) stays inv(previous
+    pose) · pose, now from the planar step (equal to rounding)."""
+    odo = LaserOdometry("kiss")
+    prev = odo._kiss.last_pose.copy()
+    for f in frames[:10]:
+        odo.register(f)
+        now = odo._kiss.last_pose
+        np.testing.assert_allclose(odo._kiss.last_delta, np.linalg.inv(prev) @ now, atol=1e-12)
+        prev = now.copy()
+    assert np.abs(odo._kiss.last_delta[:2, 3]).max() > 1e-3  # the robot moved
