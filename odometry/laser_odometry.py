@@ -207,11 +207,15 @@ class LaserOdometry:
         odom = frame.odometry
         if odom is not None:
             try:
-                odom_pose = Pose2D(*(float(v) for v in odom))
+                if type(odom) is tuple and len(odom) == 3:  # (what the readers give)
+                    odom_pose = Pose2D(float(odom[0]), float(odom[1]), float(odom[2]))
+                else:
+                    odom_pose = Pose2D(*(float(v) for v in odom))
             except (TypeError, ValueError) as exc:
                 raise OdometryError(f"{where(self.source, frame=frame.index, field='odometry')}: "
                                     f"{odom!r} is not (x, y, theta)") from exc
-            if not all(math.isfinite(v) for v in odom_pose):
+            if not (math.isfinite(odom_pose[0]) and math.isfinite(odom_pose[1])
+                    and math.isfinite(odom_pose[2])):
                 odom_pose = None
         else:
             odom_pose = None

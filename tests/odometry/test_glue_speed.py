@@ -183,3 +183,28 @@ def test_last_delta_is_kiss_icps_step(frames):
         np.testing.assert_allclose(odo._kiss.last_delta, np.linalg.inv(prev) @ now, atol=1e-12)
         prev = now.copy()
     assert np.abs(odo._kiss.last_delta[:2, 3]).max() > 1e-3  # the robot moved
+
+
+def test_wheel_readings_parse_as_before(frames):
+    """The tuple fast path of ``_wheel_step`` reads what the generic path read."""
+    import math
+
+    from odometry import OdometryError, Pose2D
+    from recordings.model import Frame
+
+    def reference(odom):  # the parsing as it was written before
+        p = Pose2D(*(float(v) for v in odom))
+        return p if all(math.isfinite(v) for v in p) else None
+
+    f = frames[0]
+    for odom in ((1.0, 2.0, 0.5), [1.0, 2.0, 0.5], np.array([1.0, 2.0, 0.5]), (1, 2, 3),
+                 (np.float32(0.1), 2.0, -3.0), (1.0, float("nan"), 0.0), (1.0, 2.0, float("inf")),
+                 (1.0, 2.0), (4.0,)):
+        odo = LaserOdometry("wheel")
+        odo._wheel_step(Frame(0, 0.0, f.scans, odom, None))
+        got = odo._odom_now
+        ref = reference(odom)
+        assert (got is None and ref is None) or (tuple(got) == tuple(ref) and type(got) is Pose2D)
+    for bad in (("a", 0, 0), (1.0, None, 0.0), (1.0, 2.0, 3.0, 4.0)):
+        with pytest.raises(OdometryError, match=r"frame 0, field 'odometry'.*is not \(x, y, theta\)"):
+            LaserOdometry("wheel")._wheel_step(Frame(0, 0.0, f.scans, bad, None))
