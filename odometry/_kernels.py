@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "information_sums", "scan_points_sums", "down_sample_order", "down_sample_pair"]
+__all__ = ["HAVE_NUMBA", "information_sums", "scan_points_sums", "down_sample_order", "down_sample_pair",
+           "voxel_keys_into", "fold_hits"]
 
 try:
     from numba import njit
@@ -218,3 +219,126 @@ if HAVE_NUMBA:
     down_sample_pair = njit(cache=True, error_model="numpy")(_down_sample_pair)
 else:  # pragma: no cover
     down_sample_order = down_sample_pair = None
+
+
+# map forgetting (issue 8): voxel keys and the fold of HitClock (odometry.forget), same bits as
+# the numpy references there (voxel_keys_reference, HitClockReference)
+_KEY_BITS = 21
+_KEY_OFFSET = 1 << (_KEY_BITS - 1)
+
+
+def _voxel_keys_into(points: np.ndarray, voxel_size: float, out: np.ndarray) -> bool:
+    """``out[i]`` = the packed key of ``floor(points[i] / voxel_size)`` (x high, z low), as
+    :func:`odometry.forget.voxel_keys_reference`; False (``out`` partly written) when a cell is
+    not finite or does not fit in 21 bits."""
+    lo, hi = -float(_KEY_OFFSET), float(_KEY_OFFSET)
+    ok = True
+    for i in range(points.shape[0]):  # no early exit, so that the loop vectorizes
+        cx = np.floor(points[i, 0] / voxel_size)
+        cy = np.floor(points[i, 1] / voxel_size)
+        cz = np.floor(points[i, 2] / voxel_size)
+        ok &= (cx >= lo) & (cx < hi) & (cy >= lo) & (cy < hi) & (cz >= lo) & (cz < hi)
+        # a cell out of range gives a meaningless key here, and False below
+        cx, cy, cz = min(max(cx, lo), hi), min(max(cy, lo), hi), min(max(cz, lo), hi)
+        out[i] = (((np.int64(cx) + _KEY_OFFSET) << (2 * _KEY_BITS))
+                  | ((np.int64(cy) + _KEY_OFFSET) << _KEY_BITS) | (np.int64(cz) + _KEY_OFFSET))
+    return ok
+
+
+def _hash_slot(tkey: np.ndarray, bits: int, k: np.int64) -> int:
+    """The slot of the hash table ``tkey`` (2**bits keys, -1 = empty) that holds key ``k``, or
+    the empty slot where it goes: Fibonacci hashing, linear probing."""
+    mask = np.uint64((1 << bits) - 1)
+    h = (np.uint64(k) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - bits)
+    while True:
+        s = tkey[np.int64(h)]
+        if s < 0 or s == k:
+            return np.int64(h)
+        h = (h + np.uint64(1)) & mask
+
+
+def _insert_run(tkey: np.ndarray, tclock: np.ndarray, bits: int, keys: np.ndarray, lo: int,
+                hi: int, clock: float, fresh: np.ndarray, m: int, m_max: int) -> tuple[int, int]:
+    """Set the clock of ``keys[lo:hi]`` in the table to ``clock``, a key not there yet added
+    (and appended to ``fresh[m:]``); stops early when ``m`` reaches ``m_max`` (the table must
+    grow). Returns ``(where it stopped, m)``."""
+    mask = np.uint64((1 << bits) - 1)
+    shift = np.uint64(64 - bits)
+    for j in range(lo, hi):
+        if m >= m_max:
+            return j, m
+        k = keys[j]
+        hu = (np.uint64(k) * np.uint64(0x9E3779B97F4A7C15)) >> shift  # as _hash_slot
+        while True:
+            s = tkey[np.int64(hu)]
+            if s < 0 or s == k:
+                break
+            hu = (hu + np.uint64(1)) & mask
+        h = np.int64(hu)
+        if s < 0:
+            tkey[h] = k
+            fresh[m] = k
+            m += 1
+        tclock[h] = clock
+    return hi, m
+
+
+def _fold_hits(old_keys: np.ndarray, old_last: np.ndarray, keys: np.ndarray, ends: np.ndarray,
+               clocks: np.ndarray):
+    """``(sorted unique keys, last clock of each)`` of ``old_keys`` (at ``old_last``) followed
+    by the chunks ``keys[ends[c-1]:ends[c]]`` at ``clocks[c]``: a later entry of a key wins
+    (the clocks do not decrease), as ``np.unique`` of the reversed entries in
+    :meth:`odometry.forget.HitClockReference.recent`. An open-addressing hash (key and clock
+    side by side, at most 11/16 full) over the entries, then a sort of the keys new to the log
+    only, merged with ``old_keys`` (sorted, unique). Keys are >= 0 (offset packing), so -1
+    marks an empty slot."""
+    n_old = old_keys.shape[0]
+    n_new = ends[-1] if ends.shape[0] else 0
+    bits = 10
+    while ((1 << bits) * 11 >> 4) < n_old + (n_old >> 2) + 64:  # room for a quarter more
+        bits += 1
+    tkey = np.full(1 << bits, -1, np.int64)
+    tclock = np.empty(1 << bits, np.float64)
+    for j in range(n_old):
+        h = _hash_slot(tkey, bits, old_keys[j])
+        tkey[h], tclock[h] = old_keys[j], old_last[j]
+    fresh = np.empty(n_new, np.int64)  # keys not in old_keys, in the order first seen
+    m = 0
+    start = 0
+    for c in range(ends.shape[0]):
+        j = start
+        while j < ends[c]:
+            j, m = _insert_run(tkey, tclock, bits, keys, j, ends[c], clocks[c], fresh, m,
+                               ((1 << bits) * 11 >> 4) - n_old)
+            if j < ends[c]:  # 11/16 full: grow and re-insert
+                bits += 1
+                nkey = np.full(1 << bits, -1, np.int64)
+                nclock = np.empty(1 << bits, np.float64)
+                for h2 in range(tkey.shape[0]):
+                    if tkey[h2] >= 0:
+                        h3 = _hash_slot(nkey, bits, tkey[h2])
+                        nkey[h3], nclock[h3] = tkey[h2], tclock[h2]
+                tkey, tclock = nkey, nclock
+        start = ends[c]
+    fresh = np.sort(fresh[:m])
+    keys_out = np.empty(n_old + m, np.int64)
+    last_out = np.empty(n_old + m, np.float64)
+    a, b = 0, 0
+    for o in range(n_old + m):  # merge the two sorted runs (they share no key)
+        if b >= m or (a < n_old and old_keys[a] < fresh[b]):
+            k = old_keys[a]
+            a += 1
+        else:
+            k = fresh[b]
+            b += 1
+        keys_out[o], last_out[o] = k, tclock[_hash_slot(tkey, bits, k)]
+    return keys_out, last_out
+
+
+if HAVE_NUMBA:
+    voxel_keys_into = njit(cache=True, error_model="numpy")(_voxel_keys_into)
+    _hash_slot = njit(cache=True, error_model="numpy")(_hash_slot)
+    _insert_run = njit(cache=True, error_model="numpy")(_insert_run)
+    fold_hits = njit(cache=True, error_model="numpy")(_fold_hits)
+else:  # pragma: no cover
+    voxel_keys_into = fold_hits = None

@@ -227,3 +227,92 @@ def test_stamps_out_of_order_or_missing_do_not_break_the_clock():
     assert odo._hits._clock == pytest.approx(3.9)
     assert len(_map_keys(odo)) > 100  # the room, hit by every scan, is kept
     assert np.allclose(odo.pose, (0.0, 0.0, 0.0), atol=1e-2)
+
+
+# the compiled bookkeeping (voxel_keys, HitClock) against the numpy references, bit for bit
+
+def _awkward_points(rng, n: int, voxel: float) -> np.ndarray:
+    """Random points with negative coordinates, points on exact voxel boundaries (and one ulp
+    either side), -0.0, and points near the edge of the 21-bit key range."""
+    pts = rng.uniform(-30, 30, (n, 3))
+    cells = rng.integers(-300, 300, (n // 3, 3)).astype(float) * voxel  # k * voxel: a boundary or not, as rounding has it
+    near = np.nextafter(cells, rng.choice([-np.inf, np.inf], cells.shape))
+    edge = np.array([[-(2.0 ** 20) * voxel, (2.0 ** 20 - 1) * voxel, -0.0],
+                     [np.nextafter(-(2.0 ** 20) * voxel, 0), 0.0, 1e-300], [-1e-300, -0.0, 0.0]])
+    return np.vstack([pts, cells, near, edge])
+
+
+@pytest.mark.parametrize("voxel", [0.1, 0.05, 0.3, 1.0 / 3.0])
+def test_fast_voxel_keys_are_the_reference_bit_for_bit(voxel):
+    from odometry.forget import voxel_keys_reference
+
+    rng = np.random.default_rng(11)
+    pts = _awkward_points(rng, 3000, voxel)
+    assert np.array_equal(voxel_keys(pts, voxel), voxel_keys_reference(pts, voxel))
+    # float32 (not the edge rows: they round out of range), non-contiguous and empty input
+    # as the reference takes them
+    p32 = pts[:-3:2].astype(np.float32)
+    assert np.array_equal(voxel_keys(p32, voxel), voxel_keys_reference(p32, voxel))
+    assert np.array_equal(voxel_keys(np.asfortranarray(pts), voxel), voxel_keys_reference(pts, voxel))
+    assert voxel_keys(np.empty((0, 3)), voxel).shape == (0,)
+
+
+@pytest.mark.parametrize("bad", [[np.inf, 0.0, 0.0], [0.0, -np.inf, 0.0], [0.0, 0.0, np.nan],
+                                 [2.0 ** 20 * 0.1 + 1e-6, 0.0, 0.0], [0.0, -(2.0 ** 20 + 1) * 0.1, 0.0]])
+def test_fast_voxel_keys_reject_what_the_reference_rejects(bad):
+    from odometry.forget import voxel_keys_reference
+
+    pts = np.vstack([np.zeros((5, 3)), [bad], np.ones((3, 3))])
+    for f in (voxel_keys, voxel_keys_reference):
+        with pytest.raises(OdometryError, match="field 'points'.*not finite or lies more than 1048576"):
+            f(pts, 0.1)
+
+
+def test_fast_hit_clock_is_the_reference_bit_for_bit():
+    """Repeated keys across frames, repeated clocks, empty frames, many folds (the hash table
+    grows past its first size), voxels expiring and coming back."""
+    from odometry.forget import HitClockReference
+
+    rng = np.random.default_rng(17)
+    fast, ref = HitClock(0.1), HitClockReference(0.1)
+    walls = rng.uniform(-20, 20, (400, 3))
+    walls[:, 2] = 0.0
+    t, folds, expired = 0.0, 0, 0
+    for step in range(600):
+        t += float(rng.choice([0.0, 0.1, 0.1, 0.35]))
+        kind = rng.integers(0, 4)
+        if kind == 0:
+            pts = np.empty((0, 3))
+        elif kind == 1:  # the same walls, jittered: mostly repeated keys
+            pts = walls + rng.normal(0, 0.02, walls.shape) * [1, 1, 0]
+        else:  # junk on the floor, new keys, some exact boundaries
+            pts = _awkward_points(rng, int(rng.integers(1, 90)), 0.1)
+        fast.hit(pts, t)
+        ref.hit(pts.copy(), t)
+        if step % 37 == 36 or step == 599:
+            after = float(rng.uniform(0.5, 6.0))
+            got, want = fast.recent(t, after).copy(), ref.recent(t, after)
+            assert got.dtype == want.dtype == np.int64
+            assert got.tobytes() == want.tobytes()
+            assert fast._last.tobytes() == ref._last.tobytes()
+            assert fast.expired == ref.expired and len(fast) == len(ref)
+            folds, expired = folds + 1, expired + fast.expired
+    assert folds > 10 and expired > 0 and len(fast) > 1024  # the hash grew past 2**10 slots
+    # a fold with nothing new only expires
+    assert fast.recent(t + 100.0, 1.0).size == 0 == ref.recent(t + 100.0, 1.0).size
+    assert fast.expired == ref.expired > 0
+
+
+def test_fast_hit_clock_reports_bad_points_when_folding_as_the_reference():
+    from odometry.forget import HitClockReference
+
+    for bad, match in ((np.array([[0.0, np.nan, 0.0]]), "not finite"),
+                       (np.zeros((3, 2)), "expected \\(n, 3\\)")):
+        for cls in (HitClock, HitClockReference):
+            hc = cls(0.1)
+            hc.hit(np.zeros((2, 3)), 0.0)
+            hc.hit(bad, 1.0)  # accepted here ...
+            hc.hit(np.ones((2, 3)), 2.0)
+            for _ in range(2):  # ... and reported by every fold
+                with pytest.raises(OdometryError, match=f"field 'points'.*{match}"):
+                    hc.recent(2.0, 10.0)
