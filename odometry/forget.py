@@ -36,7 +36,6 @@ __all__ = ["HitClock", "HitClockReference", "voxel_keys", "voxel_keys_reference"
 
 KEY_BITS = 21  # bits per axis of a packed key: cells -2**20 .. 2**20 - 1 (±104 km at 0.1 m)
 _OFFSET = 1 << (KEY_BITS - 1)
-_MASK = (1 << KEY_BITS) - 1
 
 
 def _check_shape(points) -> np.ndarray:
@@ -179,30 +178,33 @@ class HitClock:
             return
         pts = np.asarray(points, dtype=np.float64)
         if self._bad is None and pts.ndim == 2 and pts.shape[1] == 3:
-            need = self._n + pts.shape[0]
-            if need > self._buf.size:
-                grown = np.empty(max(need, 2 * self._buf.size), np.int64)
-                grown[:self._n] = self._buf[:self._n]
-                self._buf = grown
+            need = self._room(pts.shape[0])
             if _kernels.voxel_keys_into(np.ascontiguousarray(pts), self.voxel_size,
                                         self._buf[self._n:need]):
-                self._n = need
-                self._ends.append(need)
-                self._clocks.append(float(clock))
+                self._commit(need, clock)
                 return
         if self._bad is None:
             self._bad = pts
 
-    def _store(self, keys: np.ndarray, clock: float) -> None:  # pragma: no cover - no numba
-        need = self._n + keys.size
+    def _room(self, n: int) -> int:
+        """Grow the key buffer to hold ``n`` more keys; returns the end they will reach."""
+        need = self._n + n
         if need > self._buf.size:
             grown = np.empty(max(need, 2 * self._buf.size), np.int64)
             grown[:self._n] = self._buf[:self._n]
             self._buf = grown
-        self._buf[self._n:need] = keys
+        return need
+
+    def _commit(self, need: int, clock: float) -> None:
+        """The keys written up to ``need`` are one frame's, hit at ``clock``."""
         self._n = need
         self._ends.append(need)
         self._clocks.append(float(clock))
+
+    def _store(self, keys: np.ndarray, clock: float) -> None:  # pragma: no cover - no numba
+        need = self._room(keys.size)
+        self._buf[self._n:need] = keys
+        self._commit(need, clock)
 
     def recent(self, now: float, after: float) -> np.ndarray:
         """Sorted keys (:func:`voxel_keys`) of the voxels hit at a clock ``>= now - after``."""

@@ -381,8 +381,6 @@ class LaserOdometry:
         """Record the voxels hit by the map points ``world`` just added; every
         ``map_forget_interval`` s of the run's clock, rebuild KISS-ICP's map from the voxels
         hit in the last ``map_forget_after`` s (:mod:`odometry.forget`)."""
-        from kiss_icp.mapping import get_voxel_hash_map
-
         cfg, kiss = self.config, self._kiss
         now = -math.inf if self._last_stamp is None else self._last_stamp
         self._hits.hit(world, now)
@@ -396,6 +394,8 @@ class LaserOdometry:
         keep = self._hits.recent(now, cfg.map_forget_after)
         if not self._hits.expired:  # no voxel's last hit left the window: nothing to drop
             return
+        from kiss_icp.mapping import get_voxel_hash_map
+
         new, dropped = rebuild_map(kiss.local_map, keep, cfg.voxel_size,
                                    lambda: get_voxel_hash_map(kiss.config))
         if dropped:
