@@ -254,9 +254,9 @@ def _merge_one(sc: LaserScan, truth: FrameTruth | None) -> MergedScan:
     bearing = np.where(valid, np.arctan2(xy[:, 1], xy[:, 0]), nominal)
     beam_class = beam_object = None
     if truth is not None and truth.beam_class is not None:
-        beam_class = np.concatenate([np.asarray(truth.beam_class[0])])
+        beam_class = np.array(truth.beam_class[0])  # (a copy, as the reference's concatenate)
     if truth is not None and truth.beam_object is not None:
-        beam_object = np.concatenate([np.asarray(truth.beam_object[0])])
+        beam_object = np.array(truth.beam_object[0])  # (a copy, as the reference's concatenate)
     ranges = np.hypot(xy[:, 0], xy[:, 1])
     wraps = sc.fov >= 2 * math.pi - 1e-6 or abs(sc.angle_increment) * (sc.beams + 1) >= 2 * math.pi - 1e-6
     return MergedScan(bearing, ranges, xy, valid, source, beam, bool(wraps), beam_class, beam_object)
