@@ -6,10 +6,10 @@ interleaved frame by frame in one process, and the poses compared to the byte.
         [--skip-real]
 
 ``--old REV`` (default ``HEAD``): ``odometry/laser_odometry.py``, ``registration.py``,
-``se2.py`` and ``_kernels.py`` as they were at that revision (read with ``git show``, kept
+``se2.py``, ``forget.py`` and ``_kernels.py`` as they were at that revision (read with ``git show``, kept
 as files under the temporary folder so numba caches their kernels, the old
 ``laser_odometry`` wired to the old ``registration`` / ``se2``); the rest of the package
-(``config``, ``forget``, ``heap``, ``recordings``) is the working tree's for both.
+(``config``, ``heap``, ``_glue``, ``recordings``) is the working tree's for both.
 
 1. **Speed** (hall ``--speed-seed``, ``--speed-duration`` s, 720 beams, frames without their
    truth as from a real bag, no people mask; ``--passes`` passes, each pass one fresh
@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 OLD_FILES = ("odometry/_kernels.py", "odometry/se2.py", "odometry/registration.py",
-             "odometry/laser_odometry.py")
+             "odometry/forget.py", "odometry/laser_odometry.py")
 
 
 def old_odometry(rev: str):

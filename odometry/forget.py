@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from odometry import _kernels
+from odometry import _glue, _kernels
 from odometry.errors import OdometryError
 
 __all__ = ["HitClock", "HitClockReference", "voxel_keys", "voxel_keys_reference", "rebuild_map", "KEY_BITS"]
 
+_NO_KEYS = np.empty(0, np.int64)
 KEY_BITS = 21  # bits per axis of a packed key: cells -2**20 .. 2**20 - 1 (±104 km at 0.1 m)
 _OFFSET = 1 << (KEY_BITS - 1)
 
@@ -185,6 +186,31 @@ class HitClock:
                 return
         if self._bad is None:
             self._bad = pts
+
+    def hit_transformed(self, points: np.ndarray, T: np.ndarray, clock: float) -> np.ndarray:
+        """:meth:`hit` of the map points ``points`` (n, 3) of a frame at the pose ``T`` (4×4),
+        transformed and keyed in one compiled call (:func:`odometry._glue.transform_keys`,
+        only when :func:`odometry._glue.matmul_is_fma_chain`); returns the transformed points
+        (:func:`odometry._glue.transform_reference`'s bits). The same keys, clocks and errors
+        as ``hit(transform_reference(points, T), clock)``."""
+        if points.shape[0] < 2:  # numpy's matmul of one row is a gemv: numpy itself
+            world = _glue.transform_reference(points, T)
+            self.hit(world, clock)
+            return world
+        if not clock >= self._clock:
+            raise OdometryError(f"map forgetting: field 'clock': {clock!r} is before the last "
+                                f"hit's {self._clock!r}")
+        self._clock = clock
+        n = points.shape[0]
+        if not n or self._bad is not None:  # (nothing more is recorded after bad points)
+            return _glue.transform_keys(points, T, self.voxel_size, _NO_KEYS)[0]
+        need = self._room(n)
+        world, ok = _glue.transform_keys(points, T, self.voxel_size, self._buf[self._n:need])
+        if ok:
+            self._commit(need, clock)
+        else:
+            self._bad = world
+        return world
 
     def _room(self, n: int) -> int:
         """Grow the key buffer to hold ``n`` more keys; returns the end they will reach."""

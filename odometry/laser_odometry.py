@@ -25,10 +25,12 @@ from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
 from odometry.forget import HitClock, rebuild_map
 from odometry.heap import reserve_map, trim_heap
+from odometry._glue import (glue_back, glue_front, matmul_is_fma_chain, transform_keys,
+                            transform_reference)
 from odometry._kernels import HAVE_NUMBA, down_sample_pair, scan_points_sums
 from odometry.registration import (beam_times, correct_step, information_2d, information_eigen,
                                    scan_points, seen_through)
-from odometry.se2 import Pose2D
+from odometry.se2 import Pose2D, _new
 from recordings.errors import where
 from recordings.model import Frame, MergedScan
 
@@ -92,6 +94,11 @@ class LaserOdometry:
         Name of the run, used in error messages.
     """
 
+    #: ``"kiss"`` mode runs its per-frame steps around the registration as two compiled calls
+    #: (:mod:`odometry._glue`: the same numbers) when numba is there and ``deskew`` is off;
+    #: False: the Python steps (:meth:`_register_kiss_reference`, the tests' oracle)
+    fast = True
+
     def __init__(self, mode: str = "kiss", config: OdometryConfig | None = None,
                  source: str | None = None) -> None:
         if mode not in MODES:
@@ -141,6 +148,18 @@ class LaserOdometry:
             self._vector = kiss_icp_pybind._Vector3dVector
             self._down_sample = kiss_icp_pybind._voxel_down_sample
             self._fixed_threshold = type(self._kiss.adaptive_threshold) is FixedThreshold
+        cfg = self.config
+        self._fast = bool(self.fast and HAVE_NUMBA and not cfg.deskew)
+        # the map points transformed (and keyed) in one compiled call: numpy's bits, checked
+        self._fast_map = self.mode == "kiss" and bool(self.fast) and matmul_is_fma_chain()
+        # correct_step's gates as glue_back takes them (degeneracy_full as correct_step makes it)
+        self._gates = (float(cfg.gate_translation), float(cfg.gate_translation_rel),
+                       float(cfg.gate_rotation), cfg.gate_lateral is not None,
+                       0.0 if cfg.gate_lateral is None else float(cfg.gate_lateral),
+                       float(cfg.degeneracy_ratio),
+                       float(cfg.degeneracy_ratio if cfg.degeneracy_full is None
+                             else max(cfg.degeneracy_full, cfg.degeneracy_ratio)),
+                       float(cfg.along_track_weight), float(cfg.translation_weight))
 
     @property
     def pose(self) -> Pose2D | None:
@@ -157,6 +176,7 @@ class LaserOdometry:
             Beams of ``frame.merged()`` to leave out of the registration (e.g. people's legs).
         """
         flags: list[str] = []
+        last_step = None
         stamp = float(frame.stamp)
         if self._last_stamp is not None and not (math.isfinite(stamp) and stamp > self._last_stamp):
             flags.append("stamp_not_increasing")
@@ -172,10 +192,12 @@ class LaserOdometry:
             pose = self._truth_pose(frame)
         elif self.mode == "wheel":
             pose = self._anchor if self._pose is None else self._pose @ (step if has_step else Pose2D())
+        elif self._fast:
+            pose, last_step = self._register_kiss_fast(frame, exclude, step, has_step, flags)
         else:
-            pose = self._register_kiss(frame, exclude, step, has_step, flags)
+            pose = self._register_kiss_reference(frame, exclude, step, has_step, flags)
         if self._pose is not None:
-            self._last_step = self._pose.between(pose)
+            self._last_step = self._pose.between(pose) if last_step is None else last_step
             if self.mode == "kiss":
                 self._update_rotation_model(stamp, flags)
         self._prev_stamp = stamp
@@ -243,16 +265,107 @@ class LaserOdometry:
                                 f"true robot pose given in {truth.frame!r}, expected 'world'")
         return Pose2D(*truth.robot_pose)
 
-    def _register_kiss(self, frame: Frame, exclude: np.ndarray | None, step: Pose2D,
-                       has_step: bool, flags: list[str]) -> Pose2D:
+    def _check_exclude(self, frame: Frame, merged: MergedScan, exclude) -> np.ndarray:
+        exclude = np.asarray(exclude)
+        if exclude.dtype != bool or exclude.shape != (len(merged),):
+            raise OdometryError(f"{where(self.source, frame=frame.index, field='exclude')}: "
+                                f"expected a bool mask of {len(merged)} beams, got "
+                                f"{exclude.dtype} {exclude.shape}")
+        return exclude
+
+    def _register_kiss_fast(self, frame: Frame, exclude: np.ndarray | None, step: Pose2D,
+                            has_step: bool, flags: list[str]) -> tuple[Pose2D, Pose2D | None]:
+        """:meth:`_register_kiss_reference` with its arithmetic in two compiled calls
+        (:func:`odometry._glue.glue_front` before the registration, :func:`glue_back` after
+        it): the same poses, flags, map and KISS-ICP state. Also returns the step from the
+        last world pose (None when :meth:`register` is to compute it)."""
         cfg, kiss = self.config, self._kiss
         merged = frame.merged()
         if exclude is not None:
-            exclude = np.asarray(exclude)
-            if exclude.dtype != bool or exclude.shape != (len(merged),):
-                raise OdometryError(f"{where(self.source, frame=frame.index, field='exclude')}: "
-                                    f"expected a bool mask of {len(merged)} beams, got "
-                                    f"{exclude.dtype} {exclude.shape}")
+            exclude = self._check_exclude(frame, merged, exclude)
+        xy, valid, ranges = merged.xy, merged.valid, merged.ranges
+        if not (xy.dtype == np.float64 and xy.ndim == 2 and xy.shape[1] == 2
+                and valid.dtype == np.bool_ and ranges.dtype == np.float64):
+            return self._register_kiss_reference(frame, exclude, step, has_step, flags), None
+        # 1. predict (as the reference: the wheel motion since the last fresh reading, none
+        #    for a stale one, else constant velocity), fused with a constant angular velocity
+        odom, fresh, pose = self._odom_now, not self._odom_stale, self._pose
+        self._pred = None
+        if pose is None:
+            case = 0
+        elif odom is not None and self._ref is not None:
+            case = 1
+            if not fresh:
+                flags.append("odometry_stale")
+        else:
+            case = 2
+        self._pending_ref = odom if odom is not None and (fresh or self._ref is None) else None
+        r0, r1 = (_ZERO, _ZERO) if self._ref is None else self._ref
+        o = _ZERO if odom is None else odom
+        omega = self._omega
+        (keep, points, map_points, source, ok, lam_min, lam_max, e0, e1, gx, gy, gt, sx, sy, st,
+         has_step, lx, ly, lt, weight, pred_wheel, pred_cv, G) = glue_front(
+            xy, valid, ranges, _NO_EXCLUDE if exclude is None else exclude, float(cfg.min_range),
+            float(cfg.max_range), float(cfg.normal_radius), cfg.min_points, cfg.voxel_size * 0.5,
+            float(cfg.source_voxel), kiss.last_pose, case, r0[0], r0[1], r0[2], r1[0], r1[1], r1[2],
+            o[0], o[1], o[2], fresh, step[0], step[1], step[2], has_step,
+            cfg.velocity_fusion and pose is not None and omega is not None,
+            0.0 if omega is None else omega, float(frame.stamp) - self._prev_stamp,
+            self._var[0], self._var[1], float(cfg.velocity_max_dt))
+        n_points = points.shape[0]
+        self._last_local = _new(Pose2D, (lx, ly, lt))
+        guess = _new(Pose2D, (gx, gy, gt))
+        if n_points < cfg.min_points:
+            self.diagnostics = StepDiagnostics(n_points=n_points)
+            flags.append("few_points")
+            return self._accept(guess, guess, None), None
+        fused = weight == weight
+        if fused:
+            self._pred = (pred_wheel, pred_cv)
+        else:
+            weight = 0.0
+        if not ok:  # KISS-ICP's own down-sampling, where the replay of its table gives up
+            map_points, source = self._down_sample_pair(points, cfg.voxel_size * 0.5,
+                                                        cfg.source_voxel, fast=False)
+        if pose is None or kiss.local_map.empty():
+            self.diagnostics = StepDiagnostics(n_points=n_points, velocity_weight=weight)
+            return self._accept(guess, guess, map_points), None
+        # 2. align to the local map from the prediction (the pybind call of KISS-ICP's wrapper)
+        sigma = kiss.adaptive_threshold.get_threshold()
+        T = kiss.registration._registration._align_points_to_map(
+            points=self._vector(source), voxel_map=kiss.local_map._internal_map,
+            initial_guess=G, max_correspondance_distance=3 * sigma, kernel=sigma)
+        # 3. check against the wheel step and the corridor test, fuse; 4. the poses
+        a = self._anchor
+        cx, cy, ct, flag, qx, qy, qt, Tq, D, wx, wy, wt, dx, dy, dt = glue_back(
+            T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, *self._gates,
+            lx, ly, lt, a[0], a[1], a[2], pose[0], pose[1], pose[2])
+        if flag:
+            flags.append("fallback_wheel" if flag == 1 else "degenerate")
+        self.diagnostics = StepDiagnostics(n_points, _new(Pose2D, (cx, cy, ct)), lam_min, lam_max,
+                                           weight)
+        # 4. update KISS-ICP's threshold, map and last pose (as _accept)
+        pose_local = _new(Pose2D, (qx, qy, qt))
+        if not self._fixed_threshold:
+            kiss.adaptive_threshold.update_model_deviation(guess.between(pose_local).to_se3())
+        self._update_map(map_points, Tq)
+        self._map_updates += 1
+        kiss.last_delta = D
+        kiss.last_pose = Tq
+        if self._pending_ref is not None:
+            self._ref = (self._pending_ref, pose_local)
+        if cfg.map_prune_interval and self._map_updates % cfg.map_prune_interval == 0:
+            self._prune_map(merged)
+        return _new(Pose2D, (wx, wy, wt)), _new(Pose2D, (dx, dy, dt))
+
+    def _register_kiss_reference(self, frame: Frame, exclude: np.ndarray | None, step: Pose2D,
+                                 has_step: bool, flags: list[str]) -> Pose2D:
+        """The registration of one frame step by step in Python (what :meth:`_register_kiss_fast`
+        computes in two compiled calls; its oracle, and the path with ``deskew``)."""
+        cfg, kiss = self.config, self._kiss
+        merged = frame.merged()
+        if exclude is not None:
+            exclude = self._check_exclude(frame, merged, exclude)
         keep, points, info = scan_arrays(merged, exclude, cfg.min_range, cfg.max_range,
                                          cfg.normal_radius)
         n_points = points.shape[0]
@@ -362,28 +475,53 @@ class LaserOdometry:
     def _update_map(self, points: np.ndarray, T: np.ndarray) -> None:
         """KISS-ICP's ``VoxelHashMap.update`` (add the scan's points at pose ``T``, drop the
         voxels farther than ``max_range``), the second half only once the robot has moved
-        ``map_remove_distance`` since it last ran."""
+        ``map_remove_distance`` since it last ran. The points are transformed by numpy's
+        matmul (:func:`odometry._glue.transform_reference`), or by one compiled call that
+        gives its bits and the forgetting's voxel keys with them (``_fast_map``)."""
         local_map, x, y = self._kiss.local_map, float(T[0, 3]), float(T[1, 3])
         d = self.config.map_remove_distance
+        far = d <= 0.0 or self._removed_at is None or \
+            math.hypot(x - self._removed_at[0], y - self._removed_at[1]) >= d
+        if self._fast_map and points.dtype == np.float64 and points.ndim == 2 \
+                and points.shape[1] == 3 and points.shape[0] >= 2 and T.dtype == np.float64 \
+                and T.shape == (4, 4):  # (numpy's matmul of one row is another BLAS call)
+            hits, world = self._hits, None
+            now = -math.inf if self._last_stamp is None else self._last_stamp
+            if hits is not None:
+                world = hits.hit_transformed(points, T, now)
+            elif not far:
+                world = transform_keys(points, T, 0.0, _NO_KEYS)[0]
+            if far:
+                local_map.update(points, T)
+                self._removed_at = (x, y)
+            else:
+                local_map.add_points(world)
+            del local_map  # the map may be replaced (and the old one freed) below
+            if hits is not None:
+                self._forget_rebuild(now)
+            return
         world = None
-        if d <= 0.0 or self._removed_at is None or \
-                math.hypot(x - self._removed_at[0], y - self._removed_at[1]) >= d:
+        if far:
             local_map.update(points, T)
             self._removed_at = (x, y)
         else:
-            world = points @ T[:3, :3].T + T[:3, 3]
+            world = transform_reference(points, T)
             local_map.add_points(world)
         del local_map  # the map may be replaced (and the old one freed) below
         if self._hits is not None:
-            self._forget(points @ T[:3, :3].T + T[:3, 3] if world is None else world)
+            self._forget(transform_reference(points, T) if world is None else world)
 
     def _forget(self, world: np.ndarray) -> None:
         """Record the voxels hit by the map points ``world`` just added; every
         ``map_forget_interval`` s of the run's clock, rebuild KISS-ICP's map from the voxels
         hit in the last ``map_forget_after`` s (:mod:`odometry.forget`)."""
-        cfg, kiss = self.config, self._kiss
         now = -math.inf if self._last_stamp is None else self._last_stamp
         self._hits.hit(world, now)
+        self._forget_rebuild(now)
+
+    def _forget_rebuild(self, now: float) -> None:
+        """The second half of :meth:`_forget`: the rebuild, when one is due at ``now``."""
+        cfg, kiss = self.config, self._kiss
         if not math.isfinite(now):
             return
         if self._forgot_at is None:
@@ -481,6 +619,8 @@ def scan_arrays_reference(merged: MergedScan, exclude: np.ndarray | None, min_ra
 
 
 _NO_EXCLUDE = np.zeros(0, dtype=bool)
+_ZERO = (0.0, 0.0, 0.0)
+_NO_KEYS = np.empty(0, dtype=np.int64)
 
 
 def poses_for_run(run: Iterable[Frame], mode: str = "kiss", config: OdometryConfig | None = None,

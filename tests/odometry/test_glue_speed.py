@@ -100,6 +100,8 @@ def test_poses_do_not_depend_on_the_fast_scan_arrays(frames, monkeypatch):
         return np.array([tuple(odo.register(f).pose) for f in frames])
 
     fast = run()
+    # the Python steps (the compiled glue calls the kernel itself), with the plain chain
+    monkeypatch.setattr(LaserOdometry, "fast", False)
     monkeypatch.setattr(lo, "scan_arrays", lambda *a, **k: scan_arrays_reference(*a[:5]))
     assert fast.tobytes() == run().tobytes()
 
