@@ -18,7 +18,9 @@ as files under the temporary folder so numba caches their kernels, the old
    ``_align_points_to_map`` inside it (timed by a proxy around the pybind registration
    object), of the map update (``_update_map``, which holds KISS-ICP's own map insertion and
    the map forgetting) and what is left: **our part** = register − align − map update.
-   The medians over passes are printed, and the ratio new / old.
+   The medians over passes are printed, and the ratio new / old. Before the registrations of
+   each frame, ``recordings.model.merge_scans`` of the frame (with its truth, as the
+   pipeline's benchmark runs it) by the old ``model.py`` and the new one, timed the same way.
 2. **Byte identity**: the poses (float64 bytes) and flags of old and new on hall seeds
    ``--seeds`` over ``--duration`` s (frames without truth; once with no mask, once with the
    true legs masked as the pipeline masks detected legs) and on the three real SLAM logs of
@@ -113,50 +115,80 @@ def instrumented(cls, config=None):
     return odo, clock
 
 
-def bench_speed(classes: dict, seed: int, duration: float, passes: int) -> None:
+def old_model(sha: str):
+    """``recordings/model.py`` at ``sha`` as a module of its own (its ``merge_scans``)."""
+    text = subprocess.run(["git", "-C", str(ROOT), "show", f"{sha}:recordings/model.py"], check=True,
+                          capture_output=True, text=True).stdout
+    folder = Path(tempfile.gettempdir()) / f"qftrack_old_odometry_{sha[:12]}"
+    folder.mkdir(exist_ok=True)
+    tmp = folder / "recordings_model.py"
+    if not tmp.exists() or tmp.read_text() != text:
+        tmp.write_text(text)
+    spec = importlib.util.spec_from_file_location("_old_recordings_model", tmp)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # (dataclasses look their module up)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def bench_speed(classes: dict, merges: dict, seed: int, duration: float, passes: int) -> None:
     from recordings.simulate import simulate
 
-    frames = [dataclasses.replace(f, truth=None) for f in simulate("hall", seed=seed, duration=duration)]
+    with_truth = list(simulate("hall", seed=seed, duration=duration))
+    frames = [dataclasses.replace(f, truth=None) for f in with_truth]
     for f in frames:
         f.merged()
     for cls in classes.values():  # compile / load the kernels
         odo = cls("kiss")
         for f in frames[:5]:
             odo.register(f)
+    for merge in merges.values():
+        merge(with_truth[0].scans, with_truth[0].truth)
     n = len(frames)
     print(f"== 1. speed: hall seed {seed}, {n} frames of {len(frames[0].merged())} beams, no truth, "
           f"no mask; {passes} passes, old / new alternating frame by frame (CPU ms a frame, "
-          f"time.thread_time) ==", flush=True)
+          f"time.thread_time); merge_scans of each frame (with its truth: the beam classes "
+          f"copied, as in the pipeline's benchmark) before its registrations ==", flush=True)
     rows: dict[str, list] = {k: [] for k in classes}
     for p in range(passes):
         odos = {k: instrumented(cls) for k, cls in classes.items()}
         total = dict.fromkeys(classes, 0.0)
+        merge = dict.fromkeys(classes, 0.0)
         for i, f in enumerate(frames):
-            for k in (list(classes) if i % 2 == 0 else list(classes)[::-1]):
+            order = list(classes) if i % 2 == 0 else list(classes)[::-1]
+            g = with_truth[i]
+            for k in order:
+                t = time.thread_time()
+                merges[k](g.scans, g.truth)
+                merge[k] += time.thread_time() - t
+            for k in order:
                 odo = odos[k][0]
                 t = time.thread_time()
                 odo.register(f)
                 total[k] += time.thread_time() - t
         for k in classes:
             c = odos[k][1]
-            rows[k].append((total[k] / n, c["align"] / n, c["map"] / n))
-            tot, al, mp = rows[k][-1]
+            rows[k].append((total[k] / n, c["align"] / n, c["map"] / n, merge[k] / n))
+            tot, al, mp, mg = rows[k][-1]
             print(f"  pass {p + 1} {k:3s}: register {1e3 * tot:.3f}  align {1e3 * al:.3f}  map update "
-                  f"{1e3 * mp:.3f}  our part {1e3 * (tot - al - mp):.3f}", flush=True)
+                  f"{1e3 * mp:.3f}  our part {1e3 * (tot - al - mp):.3f}  register − align "
+                  f"{1e3 * (tot - al):.3f}  merge_scans {1e3 * mg:.4f}", flush=True)
     # medians over passes of each column, "our part" and "register − align" per pass first
-    med = {k: [statistics.median(col) for col in zip(*[(t, a, m, t - a - m, t - a) for t, a, m in rows[k]])]
+    med = {k: [statistics.median(col) for col in zip(*[(t, a, m, t - a - m, t - a, g)
+                                                       for t, a, m, g in rows[k]])]
            for k in classes}
     for k in classes:
-        tot, al, mp, ours, rest = med[k]
+        tot, al, mp, ours, rest, mg = med[k]
         print(f"  median {k:3s}: register {1e3 * tot:.3f}  align {1e3 * al:.3f}  map update {1e3 * mp:.3f}"
-              f"  our part {1e3 * ours:.3f}  (register − align {1e3 * rest:.3f})")
+              f"  our part {1e3 * ours:.3f}  (register − align {1e3 * rest:.3f})  merge_scans {1e3 * mg:.4f}")
     if set(classes) == {"old", "new"}:
         o, w = med["old"], med["new"]
         print(f"  new / old: register {w[0] / o[0]:.3f}; our part {w[3] / o[3]:.3f}; register − align "
-              f"{w[4] / o[4]:.3f}; saved {1e3 * (o[0] - w[0]):.3f} ms a frame of register, "
-              f"{1e3 * (o[3] - w[3]):.3f} of our part (align {1e3 * (o[1] - w[1]):+.3f}, map update "
-              f"{1e3 * (o[2] - w[2]):+.3f}; the two instances' align and map update differ by about "
-              f"±0.015 when old and new are the same code)")
+              f"{w[4] / o[4]:.3f}; merge_scans {w[5] / o[5]:.3f}; saved {1e3 * (o[0] - w[0]):.3f} ms a "
+              f"frame of register, {1e3 * (o[4] - w[4]):.3f} of register − align, {1e3 * (o[3] - w[3]):.3f} "
+              f"of our part (align {1e3 * (o[1] - w[1]):+.3f}, map update {1e3 * (o[2] - w[2]):+.3f}; the "
+              f"two instances' align and map update differ by about ±0.015 when old and new are the "
+              f"same code), {1e3 * (o[5] - w[5]):.4f} of merge_scans")
 
 
 def trajectory(cls, frames, masks=None):
@@ -224,9 +256,12 @@ def main() -> int:
 
     old, sha = old_odometry(a.old)
     print(f"old: {a.old} = {sha[:12]}; new: the working tree", flush=True)
+    from recordings.model import merge_scans
+
     classes = {"old": old.LaserOdometry, "new": LaserOdometry}
+    merges = {"old": old_model(sha).merge_scans, "new": merge_scans}
     if not a.skip_speed:
-        bench_speed(classes, a.speed_seed, a.speed_duration, max(1, a.passes))
+        bench_speed(classes, merges, a.speed_seed, a.speed_duration, max(1, a.passes))
     ok = True
     if not a.skip_identity:
         ok = bench_identity(classes, [int(s) for s in a.seeds.split(",") if s], a.duration,

@@ -75,3 +75,31 @@ def test_one_laser_merge_gives_the_reference_bits(seed):
                 assert getattr(got, name) == value, name
     if truth is not None:  # the truth's own arrays are copied, not shared
         assert got.beam_class is not truth.beam_class[0]
+
+
+def test_one_laser_merge_kernel_gives_the_reference_bits_on_many_scans():
+    """The compiled one-laser path (validity, end points, ranges in one loop; numpy's own
+    arctan2 written over the valid beams) against the reference on scans of every kind; the
+    geometry cache shared by keys equal in value (an int and a float angle)."""
+    from recordings.model import LaserScan, _merge_kernel, _merge_scans_reference
+
+    pytest.importorskip("numba")
+    assert _merge_kernel() is not None
+    rng = np.random.default_rng(31)
+    for k in range(150):
+        n = int(rng.integers(1, 1100))
+        ranges = rng.uniform(-1.0, 45.0, n) * 10.0 ** rng.uniform(-3, 0, n)
+        for value, share in ((np.nan, 0.08), (np.inf, 0.04), (-np.inf, 0.02), (0.0, 0.04),
+                             (-0.0, 0.02), (1e-310, 0.01)):
+            ranges[rng.random(n) < share] = value
+        inc = float(rng.choice([2 * np.pi / n, np.deg2rad(0.5), -np.deg2rad(0.25), 1e-3]))
+        mount = [(0.0, 0.0, 0.0), (0, 0, 0), tuple(rng.uniform(-0.5, 0.5, 3)),
+                 (0.2, -0.1, float(rng.uniform(-4, 4)))][k % 4]
+        angle_min = [0, 0.0, float(rng.uniform(-np.pi, 0.0)), -np.pi][k % 4]
+        lo, hi = [(0.05, 30.0), (0, 40), (0.5, 8.0)][k % 3]
+        sc = LaserScan(0.1 * k, ranges, angle_min, inc, lo, hi, mount)
+        got, want = merge_scans((sc,), None), _merge_scans_reference((sc,), None)
+        assert got.wraps == want.wraps and got.beam_class is None
+        for name, value in vars(want).items():
+            if isinstance(value, np.ndarray):
+                _same_bits(getattr(got, name), value, name)
