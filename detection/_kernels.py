@@ -43,7 +43,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged", "ENGINES",
+__all__ = ["block_counts", "candidate_cells", "candidate_patterns", "ChangeLog", "copy_logged", "ENGINES",
            "feature_sums", "grid_update", "HAVE_NUMBA", "leg_xy", "pad_patterns", "patch_max",
            "PatchCache", "majority_classes", "pnew_patterns", "pnew_summary", "resolve_engine", "saturated",
            "scan_front", "segment"]
@@ -76,7 +76,7 @@ def _log_change(c, recent, log_c, log_state):  # pragma: no cover - compiled
 def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_margin, i0, j0, N,
                     K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, sat,
                     stamp, grid_id, recent, log_c, log_state, exp_lo,
-                    exp_hi, S):  # pragma: no cover - compiled
+                    exp_hi, S, blk):  # pragma: no cover - compiled
     """Add one scan to the flat (N·N) float32 log-odds grid ``flat`` in place.
 
     ``mark`` (N·N uint8) holds, per cell, the token (1..255) of the last scan that changed it; a cell is
@@ -103,6 +103,7 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
     u3 = np.uint64(3)
     u7 = np.uint64(7)
     changed = 0
+    nq = (N + 15) >> 4  # blocks per row of blk
     C = log_c.shape[0]
     for g in range(exp_lo, exp_hi):
         c = log_c[g & (C - 1)]
@@ -128,13 +129,17 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                     flat[c] = v
                     stamp[c] = grid_id
                     _log_change(c, recent, log_c, log_state)
-                    sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
+                    if (sat[c >> 3] >> (c & 7)) & 1:
+                        sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
+                        blk[(hi >> 4) * nq + (hj >> 4)] += 1
                     changed += 1
     scale = n_ang / (2.0 * math.pi)
     cbs = np.empty(nb)
     sbs = np.empty(nb)
     counts = np.zeros(nb, np.int64)
     bases = np.zeros(nb, np.int64)
+    ois = np.zeros(nb, np.int64)
+    ojs = np.zeros(nb, np.int64)
     kmax = 0
     for b in range(nb):
         oci = np.floor(origins[b, 0] / cell_size)
@@ -168,6 +173,8 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
         sbs[b] = sb
         counts[b] = np.int64(cnt)
         bases[b] = oi * N + oj
+        ois[b] = oi
+        ojs[b] = oj
         kmax = max(kmax, counts[b])
     # the crossed cells, in bands of 16 samples across all beams (neighbouring beams share
     # cache lines); table[a, k] (detection.grid.traversal_table) recomputed with the same
@@ -181,6 +188,20 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
             cb = cbs[b]
             sb = sbs[b]
             base = bases[b]
+            oi = ois[b]
+            oj = ojs[b]
+            # the band lies in blocks without a clear sat bit: every sample would be skipped
+            kfa = np.float64(k0)
+            kfb = np.float64(k0 + kn - 1)
+            ia = (np.int64(np.floor(0.5 + kfa * cb)) + oi) >> 4
+            ib = (np.int64(np.floor(0.5 + kfb * cb)) + oi) >> 4
+            ja = (np.int64(np.floor(0.5 + kfa * sb)) + oj) >> 4
+            jb = (np.int64(np.floor(0.5 + kfb * sb)) + oj) >> 4
+            # (a band moves at most 15 cells along each axis: adjacent blocks; checked)
+            if ((blk[np.uint64(ia * nq + ja)] | blk[np.uint64(ia * nq + jb)]
+                 | blk[np.uint64(ib * nq + ja)] | blk[np.uint64(ib * nq + jb)]) == 0
+                    and abs(ib - ia) <= 1 and abs(jb - ja) <= 1):
+                continue
             # the band's cells first, in a loop without branches (vectorized: 0.32 -> 0.24
             # CPU ms a hall frame), then walked in the same order as before
             for t in range(kn):
@@ -205,6 +226,9 @@ def _grid_update_py(flat, mark, token, origins, hits, weak, cell_size, free_marg
                         _log_change(c, recent, log_c, log_state)
                         if v == l_min:
                             sat[uc >> u3] |= np.uint8(1 << (c & 7))
+                            kf = np.float64(k0 + t)  # the sample's block
+                            blk[np.uint64(((np.int64(np.floor(0.5 + kf * cb)) + oi) >> 4) * nq
+                                          + ((np.int64(np.floor(0.5 + kf * sb)) + oj) >> 4))] -= 1
                         changed += 1
     return changed
 
@@ -238,6 +262,37 @@ def _saturated_reference(flat: np.ndarray, l_min: float, sat: np.ndarray) -> Non
     for c in range(flat.shape[0]):
         if flat[c] == lm:
             sat[c >> 3] |= np.uint8(1 << (c & 7))
+
+
+@_jit
+def _block_counts_py(sat, N, blk):  # pragma: no cover - compiled
+    """``blk[(i >> 4) · ((N + 15) >> 4) + (j >> 4)]`` = the cells (i, j) of the block whose
+    bit of the bitmap ``sat`` (cell c = i·N + j at ``sat[c >> 3] >> (c & 7)``) is clear."""
+    nq = (N + 15) >> 4
+    blk[:] = 0
+    for i in range(N):
+        row = (i >> 4) * nq
+        c0 = i * N
+        if (c0 & 7) == 0 and (N & 7) == 0:  # the row in whole bytes: 8 cells at a time
+            for B in range(N >> 3):
+                byte = sat[(c0 >> 3) + B]
+                blk[row + (B >> 1)] += 8 - _POPCOUNT8[byte]
+        else:
+            for j in range(N):
+                c = c0 + j
+                blk[row + (j >> 4)] += 1 - ((sat[c >> 3] >> (c & 7)) & 1)
+
+
+def _block_counts_reference(sat: np.ndarray, N: int) -> np.ndarray:
+    """:func:`_block_counts_py` with numpy (the tests' oracle)."""
+    bits = np.unpackbits(sat, bitorder="little")[:N * N].reshape(N, N)
+    nq = (N + 15) >> 4
+    out = np.zeros((nq, nq), np.int64)
+    np.add.at(out, ((np.arange(N) >> 4)[:, None], (np.arange(N) >> 4)[None, :]), 1 - bits.astype(np.int64))
+    return out.reshape(-1).astype(np.int32)
+
+
+_POPCOUNT8 = np.array([bin(b).count("1") for b in range(256)], np.int32)
 
 
 @_jit
@@ -879,13 +934,14 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
                 grid_origin: tuple[int, int], n_cells: int, K: int, ca: np.ndarray,
                 sa: np.ndarray, l_free: float, l_occ: float, l_occ_weak: float, l_min: float,
                 l_max: float, sat: np.ndarray, stamp: np.ndarray,
-                grid_id: int, log: "ChangeLog") -> int:
+                grid_id: int, log: "ChangeLog", blk: np.ndarray) -> int:
     """The numba inverse sensor model (see the module docstring); ``flat`` changes in place.
 
     ``flat`` is the newest grid as a flat float32 view, ``mark`` a uint8 array of the same
     size, ``token`` (1..255) a value not in ``mark``, ``stamp`` an int32 array of the same size
     that gets ``grid_id`` where a cell changed; ``log`` (:class:`ChangeLog`, prepared by
-    :meth:`ChangeLog.begin`) records the changes. Returns the cells changed.
+    :meth:`ChangeLog.begin`) records the changes; ``blk`` the per-block counts of cells whose
+    ``sat`` bit is clear (:func:`block_counts`). Returns the cells changed.
     """
     # Python scalars, not numpy ones: numba's dispatcher types those far faster
     return int(_grid_update_py(
@@ -893,12 +949,18 @@ def grid_update(flat: np.ndarray, mark: np.ndarray, token: int, origins: np.ndar
         float(free_margin), int(grid_origin[0]), int(grid_origin[1]), int(n_cells), int(K),
         int(ca.shape[0]), ca, sa, float(l_free), float(l_occ), float(l_occ_weak), float(l_min),
         float(l_max), sat, stamp, int(grid_id), log.recent, log.log_c, log.state,
-        int(log.exp_lo), int(log.exp_hi), int(log.span)))
+        int(log.exp_lo), int(log.exp_hi), int(log.span), blk))
 
 
 def saturated(flat: np.ndarray, l_min: float, sat: np.ndarray) -> None:
     """Recompute the bitmap ``sat`` of the cells of a flat grid at ``l_min``."""
     _saturated_py(flat, float(l_min), sat)
+
+
+def block_counts(sat: np.ndarray, n_cells: int, blk: np.ndarray) -> None:
+    """Recompute ``blk`` (int32, ((N + 15) >> 4)²): per block of 16 × 16 cells of an N × N
+    grid, the cells whose bit of ``sat`` is clear (see :func:`grid_update`)."""
+    _block_counts_py(sat, int(n_cells), blk)
 
 
 def copy_logged(dst: np.ndarray, src: np.ndarray, log: "ChangeLog", lo: int, hi: int) -> None:

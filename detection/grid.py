@@ -197,6 +197,10 @@ class OccupancyGrids:
         # numba engine: a bit per cell, set when the newest grid's cell is at l_min
         self._sat = np.zeros(-(-self.n_cells ** 2 // 8) if self.engine == "numba" else 0, np.uint8)
         self._sat_stale = False
+        # numba engine: per block of 16 x 16 cells, those whose sat bit is clear (the walk
+        # skips bands of samples in blocks without one)
+        self._blk = np.zeros(((self.n_cells + 15) >> 4) ** 2 if self.engine == "numba" else 0,
+                             np.int32)
         # numba engine: per cell, the id (grid_id) of the last grid in which it changed; a
         # stored grid equals the newest one wherever the stamps are <= its id
         self._stamp = np.zeros(self.n_cells ** 2 if self.engine == "numba" else 0, np.int32)
@@ -217,6 +221,8 @@ class OccupancyGrids:
         self._epoch += 1
         self._sat.fill(0)
         self._sat_stale = False
+        if self.engine == "numba":
+            _kernels.block_counts(self._sat, self.n_cells, self._blk)  # (every bit clear)
         self._stamp.fill(0)  # ids restart at 1; every stored grid is the same (empty) grid
         if self._log is not None:
             self._log.reset()
@@ -457,6 +463,7 @@ class OccupancyGrids:
             K, ca, sa = traversal_directions(self.n_cells)
             if self._sat_stale:
                 _kernels.saturated(flat, self.l_min, self._sat)
+                _kernels.block_counts(self._sat, self.n_cells, self._blk)
                 self._sat_stale = False
             self._log.begin(self._stamp, self._count)
             self._log_starts[self._count] = int(self._log.state[0])
@@ -465,7 +472,7 @@ class OccupancyGrids:
                                  self.cell_size, self.config.free_margin, self.origin,
                                  self.n_cells, K, ca, sa, self.l_free, self.l_occ,
                                  self.l_occ_weak, self.l_min, self.l_max, self._sat,
-                                 self._stamp, self._count, self._log)
+                                 self._stamp, self._count, self._log, self._blk)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,

@@ -22,9 +22,9 @@ def _previous_grid_update_py(flat, mark, token, origins, hits, weak, cell_size, 
                     K, n_ang, ca, sa, l_free64, l_occ64, l_occ_weak64, l_min64, l_max64, sat,
                     stamp, grid_id, recent, log_c, log_state, exp_lo,
                     exp_hi, S):  # pragma: no cover - compiled
-    """The compiled grid update before 2026-12-14 (commit 34c18c9: each sample's cell computed
-    inside the walk), kept verbatim as the oracle: the same cells, values, stamps, bitmaps
-    and change log, entry for entry."""
+    """The compiled grid update before 2026-12-14's band skip (commit a292a31: every sample
+    of every band walked), kept verbatim as the oracle: the same cells, values, stamps,
+    bitmaps and change log, entry for entry."""
     # scalars arrive as Python numbers (cheap to dispatch); the log-odds steps are float32
     l_free = np.float32(l_free64)
     l_occ = np.float32(l_occ64)
@@ -104,15 +104,23 @@ def _previous_grid_update_py(flat, mark, token, origins, hits, weak, cell_size, 
     # the crossed cells, in bands of 16 samples across all beams (neighbouring beams share
     # cache lines); table[a, k] (detection.grid.traversal_table) recomputed with the same
     # float64 operations
+    buf = np.empty(16, np.int64)
     for k0 in range(0, kmax, 16):
         for b in range(nb):
+            kn = min(k0 + 16, counts[b]) - k0
+            if kn <= 0:
+                continue
             cb = cbs[b]
             sb = sbs[b]
             base = bases[b]
-            for k in range(k0, min(k0 + 16, counts[b])):
-                kf = np.float64(k)
-                c = (np.int64(np.floor(0.5 + kf * cb)) * N + np.int64(np.floor(0.5 + kf * sb))
-                     + base)
+            # the band's cells first, in a loop without branches (vectorized: 0.32 -> 0.24
+            # CPU ms a hall frame), then walked in the same order as before
+            for t in range(kn):
+                kf = np.float64(k0 + t)
+                buf[t] = (np.int64(np.floor(0.5 + kf * cb)) * N + np.int64(np.floor(0.5 + kf * sb))
+                          + base)
+            for t in range(kn):
+                c = buf[t]
                 # the sample lies inside the window: an unsigned index (numba then skips the
                 # negative-index wraparound of every array access: 40 % of the walk's time)
                 uc = np.uint64(c)
@@ -143,20 +151,26 @@ def _previous():
 
 
 class _Compare:
-    """Wraps the current kernel: each call also runs the previous one on copies of every
-    argument, and the results and arrays must be equal."""
+    """Wraps the current kernel: each call also runs the previous one (without the block
+    counts, its last argument) on copies of every argument, and the results and arrays must
+    be equal; the block counts must be those of the saturation bitmap before and after."""
 
     def __init__(self, current):
-        self.current, self.calls, self.changed = current, 0, 0
+        self.current, self.calls, self.changed, self.skipped = current, 0, 0, 0
 
     def __call__(self, *args):
-        copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        *args_prev, blk = args
+        N, sat = args[10], args[20]
+        assert np.array_equal(blk, _kernels._block_counts_reference(sat, N)), f"call {self.calls}"
+        copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args_prev]
         want = _previous()(*copies)
         got = self.current(*args)
         assert got == want, f"call {self.calls}: changed cells {got} != {want}"
-        for k, (a, b) in enumerate(zip(args, copies)):
+        for k, (a, b) in enumerate(zip(args_prev, copies)):
             if isinstance(a, np.ndarray):
                 assert a.dtype == b.dtype and np.array_equal(a, b), f"call {self.calls}: argument {k}"
+        assert np.array_equal(blk, _kernels._block_counts_reference(sat, N)), f"call {self.calls}"
+        self.skipped += int((blk == 0).sum())
         self.calls += 1
         self.changed += got
         return got
@@ -174,17 +188,21 @@ def test_the_grid_update_gives_the_previous_kernels_bits_on_a_run(monkeypatch):
         detector.detect(frame, frame.truth.robot_pose)
         frames += 1
     assert cmp.calls == frames > 20 and cmp.changed > 10_000
+    assert cmp.skipped > 0  # blocks without a clear bit: bands were skipped
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_the_grid_update_gives_the_previous_kernels_bits_on_random_beams(seed, monkeypatch):
+@pytest.mark.parametrize("seed, grid_size", [(0, 6.0), (1, 6.0), (2, 6.15), (3, 5.6)])
+def test_the_grid_update_gives_the_previous_kernels_bits_on_random_beams(seed, grid_size,
+                                                                         monkeypatch):
+    """(Grids of 120, 123 and 112 cells: whole blocks of 16, partial blocks and rows that
+    do not start on a byte.)"""
     from detection import DetectionConfig
     from detection.grid import OccupancyGrids
 
     rng = np.random.default_rng(seed)
     cmp = _Compare(_kernels._grid_update_py)
     monkeypatch.setattr(_kernels, "_grid_update_py", cmp)
-    grids = OccupancyGrids(DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3))
+    grids = OccupancyGrids(DetectionConfig(grid_size=grid_size, recenter_distance=1.0, lags=3))
     x = y = th = 0.0
     for _ in range(12):
         x, y, th = x + rng.normal(0, 0.3), y + rng.normal(0, 0.3), th + rng.normal(0, 0.2)
@@ -214,3 +232,19 @@ def test_saturated_bitmap_byte_by_byte_is_the_cell_loop(n):
         _kernels.saturated(flat, l_min, got)
         assert got.tobytes() == want.tobytes()
     assert n < 8 or int(np.unpackbits(got, bitorder="little").sum()) > 0
+
+
+@pytest.mark.parametrize("N", [1, 7, 8, 16, 17, 40, 123])
+def test_block_counts_are_the_clear_bits_of_each_block(N):
+    """Per block of 16 x 16 cells, the cells whose saturation bit is clear: a byte at a
+    time when the rows start on bytes, cell by cell otherwise (numpy's count the oracle);
+    the bits past the last cell do not count."""
+    rng = np.random.default_rng(N)
+    for p in (0.0, 0.5, 0.97, 1.0):
+        sat = np.packbits(rng.random(N * N) < p, bitorder="little")
+        sat[-1] |= np.uint8(0xFF << ((N * N) & 7) & 0xFF) if (N * N) & 7 else 0  # junk tail bits
+        got = np.full(((N + 15) >> 4) ** 2, 7, np.int32)
+        _kernels.block_counts(sat, N, got)
+        want = _kernels._block_counts_reference(sat, N)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        assert got.sum() == N * N - int(np.unpackbits(sat, bitorder="little")[:N * N].sum())
