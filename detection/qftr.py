@@ -897,6 +897,185 @@ def _prep_kernel_py(npts, window, first):  # type: ignore[no-untyped-def]  # pra
     return lo, tot, wlo, whi
 
 
+def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, window, f_s, q_s,
+                        q_tau, f_tau, slope, delta, cls, aggregate_sum, min_psi, out_cls,
+                        out_dof, psi):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`_classify_kernel_py` on compact patterns without the (R, n) DOF matrix: the
+    DOF of each pair as :func:`_dof_kernel_py` computes it (the same statements; a rule's
+    row of the μ_Fτ table made when the rule is first reached), folded into
+    :func:`_infer_kernel_py`'s maxima / sums segment by segment in rule order as soon as it
+    is known; the pairs the DOF kernel leaves at 0 are not visited.
+
+    The same bits as the DOF matrix then the inference when every DOF is finite and >= 0 and
+    every weight δ of a class-1/2 rule finite and >= 0: a φ = DOF · δ of +0.0 then changes
+    no maximum (``>`` is strict) and adds +0.0 to a sum of non-negative terms (the same
+    bits), and a class's first rule initialising its ψ, best φ and best DOF equals starting
+    them at 0. Checked here: the weights, the slope, and the trapezoids and quantifiers of
+    every rule reached (then its DOF is finite and in [0, 1]); returns 1 (outputs partly
+    written) when a check fails, the caller then runs :func:`_classify_kernel_py`; else 0.
+    ``psi`` is (3, n), zero on entry."""
+    n = gap.shape[0]
+    R = window.shape[0]
+    W1 = vals.shape[1]
+    L = vals.shape[2]
+    if not math.isfinite(slope):
+        return 1
+    for r in range(R):
+        if (cls[r] == 1 or cls[r] == 2) and not (math.isfinite(delta[r]) and delta[r] >= 0.0):
+            return 1
+    mu_tau = np.empty((R, L))
+    made = np.zeros(R, np.bool_)  # the rule's mu_tau row is made (and the rule checked)
+    loose = np.empty(R, np.bool_)
+    for r in range(R):
+        fin = True
+        for q in range(4):
+            fin = fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_width[r, q])
+        loose[r] = not fin
+    ok = np.empty((R, n), np.bool_)
+    kf = np.empty(n)
+    for i in range(n):
+        kf[i] = float(npts[i])
+    for r in range(R):
+        g0, g3 = t_gap[r, 0], t_gap[r, 3]
+        n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
+        w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
+        lr = loose[r]
+        for i in range(n):
+            x = gap[i]
+            k = kf[i]
+            xw = width[i]
+            inside = ((((n1 <= k) & (k <= n2)) | ((n0 < k) & (k < n1)) | ((n2 < k) & (k < n3)))
+                      & (((w1 <= xw) & (xw <= w2)) | ((w0 < xw) & (xw < w1))
+                         | ((w2 < xw) & (xw < w3)))) | lr
+            ok[r, i] = (g0 <= x) & (x <= g3) & inside
+    finite = np.empty((W1, L), np.int8)
+    lo = np.empty((W1, L))
+    hi = np.empty((W1, L))
+    pnew = np.zeros((0, 1, 1, 1))  # (_row_range's padded argument, unused: compact)
+    best_phi = np.zeros(3)
+    best_dof = np.zeros(3)
+    for i in range(n):
+        x = gap[i]
+        H = npts[i]
+        best_phi[:] = 0.0
+        best_dof[:] = 0.0
+        if H != 0:
+            k = float(H)
+            xw = width[i]
+            finite[:, :] = -1
+            for r in range(R):
+                if not ok[r, i]:
+                    continue
+                cr = cls[r]
+                if cr != 1 and cr != 2:
+                    continue  # (its DOF reaches no class)
+                if not made[r]:
+                    fin = math.isfinite(q_s[r]) and math.isfinite(q_tau[r])
+                    for q in range(4):
+                        fin = (fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_np[r, q])
+                               and math.isfinite(t_width[r, q]) and math.isfinite(f_s[r, q])
+                               and math.isfinite(f_tau[r, q]))
+                    if not fin:
+                        return 1
+                    for j in range(L):
+                        mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2],
+                                             f_tau[r, 3])
+                    made[r] = True
+                g0, g3 = t_gap[r, 0], t_gap[r, 3]
+                c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
+                            _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),
+                        _mu_bf(xw, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+                if c <= 0.0:
+                    continue
+                w = window[r]
+                a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+                q = q_s[r]
+                qt = q_tau[r]
+                dof = 0.0
+                if qt <= 0.0:  # Eq. 13, as _dof_kernel_py
+                    thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
+                    best = 0.0
+                    seen = False
+                    for j in range(L):
+                        m = mu_tau[r, j]
+                        if m <= 0.0 or (seen and m <= best):
+                            continue
+                        if finite[w, j] < 0:
+                            _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
+                        if finite[w, j] == 0:
+                            continue
+                        tot = 0.0
+                        if hi[w, j] < a or lo[w, j] > d:
+                            full = tot >= thr
+                        else:
+                            full = False
+                            for h in range(H):
+                                tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
+                                if tot >= thr:
+                                    full = True
+                                    break
+                        fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
+                        seen = True
+                        best = max(best, min(fs, m))
+                        if best >= c:
+                            break
+                    if not seen:
+                        continue
+                    dof = min(c, best)
+                else:
+                    num = 0.0
+                    den = 0.0
+                    best = 0.0
+                    worst = 1.0
+                    seen = False
+                    for j in range(L):
+                        m = mu_tau[r, j]
+                        if m <= 0.0:
+                            continue
+                        if finite[w, j] < 0:
+                            _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
+                        if finite[w, j] == 0:
+                            continue
+                        tot = 0.0
+                        if not (hi[w, j] < a or lo[w, j] > d):
+                            for h in range(H):
+                                tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
+                        fs = _q_k(tot / k, q, slope)  # Eq. 11
+                        seen = True
+                        xm = min(fs, m)
+                        num += xm
+                        den += m
+                        best = max(best, xm)
+                        worst = min(worst, max(fs, 1.0 - m))
+                    if not seen:
+                        continue
+                    if qt >= 1.0:
+                        dt = worst  # Eq. 14
+                    else:
+                        dt = _q_k(num / den, qt, slope)  # Eq. 12
+                    dof = min(c, dt)
+                # _infer_kernel_py's step for this rule (φ = DOF · δ)
+                ph = dof * delta[r]
+                if aggregate_sum:
+                    psi[cr, i] = psi[cr, i] + ph
+                elif ph > psi[cr, i]:
+                    psi[cr, i] = ph
+                if ph > best_phi[cr]:
+                    best_phi[cr] = ph
+                    best_dof[cr] = dof
+        pm = psi[1, i]
+        ps = psi[2, i]
+        kk = 1 if (pm > ps or (pm == ps and best_phi[1] >= best_phi[2])) else 2
+        top = max(pm, ps)
+        if top > 0 and top >= min_psi:
+            out_cls[i] = kk
+            out_dof[i] = best_dof[kk]
+        else:
+            out_cls[i] = 0
+            out_dof[i] = 0.0
+    return 0
+
+
 _CLASSIFY: list[Any] = []
 
 
@@ -911,7 +1090,8 @@ def _classify_numba() -> Any:
         else:
             import numba
             _CLASSIFY.append((numba.njit(cache=True)(_classify_kernel_py),
-                              numba.njit(cache=True)(_prep_kernel_py)))
+                              numba.njit(cache=True)(_prep_kernel_py),
+                              numba.njit(cache=True, error_model="numpy")(_classify_sparse_py)))
     return _CLASSIFY[0]
 
 
@@ -964,7 +1144,7 @@ def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classificati
     kernels = _classify_numba()
     if kernels is None:
         return None
-    kernel, prep = kernels
+    kernel, prep, sparse = kernels
     vals = _compact_values(batch)
     npts = batch.n_points
     fast = (vals is not None and type(npts) is np.ndarray and npts.dtype == np.int64
@@ -997,10 +1177,16 @@ def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classificati
         npts = np.ascontiguousarray(npts, np.int64)
         pnew = np.ascontiguousarray(batch.pnew, f64)
         vals, first = _NO_VALS, _NO_FIRST
-    out = np.empty((R, n))  # (zeroed by the kernel)
     cls_out = np.zeros(n, np.int64)
     dof_best = np.zeros(n)
     psi_t = np.zeros((3, n))
+    if compact and sparse(np.ascontiguousarray(batch.gap, f64), npts,
+                          np.ascontiguousarray(batch.width, f64), vals, first, t_gap, t_np,
+                          t_width, window, f_s, q_s, q_tau, f_tau, slope, delta, cls, agg,
+                          min_psi, cls_out, dof_best, psi_t) == 0:
+        return Classification(cls=cls_out, dof=dof_best, psi=np.ascontiguousarray(psi_t.T))
+    psi_t[:, :] = 0.0  # (a check failed: the DOF matrix then the inference)
+    out = np.empty((R, n))  # (zeroed by the kernel)
     kernel(np.ascontiguousarray(batch.gap, f64), npts, np.ascontiguousarray(batch.width, f64), pnew,
            vals, first, compact, t_gap, t_np, t_width, window, f_s, q_s, q_tau, f_tau, slope, out,
            delta, cls, agg, min_psi, cls_out, dof_best, psi_t)

@@ -438,3 +438,70 @@ def test_classify_fast_checks_name_the_same_errors():
     rules.window[1] = 7
     with pytest.raises(ValueError, match="rule 1: window 7 out of range 0..2"):
         clf.classify(batch)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), weights=st.sampled_from("NW"), aggregation=st.sampled_from("MA"),
+       min_psi=st.sampled_from([0.0, 0.3]), odd=st.booleans())
+def test_sparse_classify_kernel_is_the_dof_matrix_kernel_then_infer(seed, weights, aggregation,
+                                                                    min_psi, odd):
+    """The compact-pattern kernel without the DOF matrix (:func:`qftr._classify_sparse_py`,
+    DOFs folded into the inference as they are made) gives the bits of the one-call kernel
+    (the DOF matrix, then the inference over every rule), ψ included, or says it cannot
+    (status 1): rules with a non-finite trapezoid or quantifier that a pair reaches, a
+    negative or non-finite weight, a non-finite slope. Rules of other class codes, unordered
+    and degenerate trapezoids, DOFs of 0 ahead of a class's first non-zero one."""
+    rng = np.random.default_rng(seed)
+    windows, lags, H = int(rng.integers(1, 4)), int(rng.integers(1, 6)), int(rng.integers(1, 9))
+    rules = random_rules(rng, int(rng.integers(1, 30)), windows, lags, 0.1)
+    wide = rng.random(len(rules)) < 0.7  # the cheap propositions pass: DOFs above 0
+    rules.gap[wide] = (-1.0, -1.0, 2.0, 2.0)
+    rules.n_points[wide] = (0.0, 1.0, 50.0, 60.0)
+    rules.width[wide] = (-1.0, -1.0, 2.0, 2.0)
+    if odd:
+        for r in range(len(rules)):
+            u = rng.random()
+            arr = (rules.gap, rules.n_points, rules.width, rules.f_s, rules.f_tau)[int(rng.integers(0, 5))]
+            if u < 0.1:
+                arr[r] = rng.permutation(arr[r])
+            elif u < 0.15:
+                arr[r, int(rng.integers(0, 4))] = rng.choice([np.nan, np.inf, -np.inf])
+            elif u < 0.2:
+                rules.confidence[r] = rng.choice([-0.5, 0.0, np.nan])
+            elif u < 0.25:
+                rules.cls[r] = rng.choice([0, 3])
+            elif u < 0.3:
+                (rules.q_s if rng.random() < 0.5 else rules.q_tau)[r] = np.nan
+    batch = _compact(random_batch(rng, int(rng.integers(1, 25)), windows, lags, H, 0.1))
+    clf = qftr.QFTRClassifier(rules, weights=weights, aggregation=aggregation, min_psi=min_psi)
+    qftr._classify_numba()
+    kernel, prep, sparse = qftr._CLASSIFY[0]
+    (t_gap, t_np, t_width, window, f_s, q_s, q_tau, f_tau, slope, delta, cls, agg,
+     mp) = qftr._rule_args(clf, clf.rule_arrays)
+    n, R = len(batch), len(rules)
+    npts = np.ascontiguousarray(batch.n_points, np.int64)
+    first = np.zeros(n, np.int64)
+    np.cumsum(npts[:-1], out=first[1:])
+    vals = np.ascontiguousarray(batch.values)
+    for sl in (slope, math.nan):
+        got = (np.full(n, -7, np.int64), np.full(n, -7.0), np.zeros((3, n)))
+        want = (np.zeros(n, np.int64), np.zeros(n), np.zeros((3, n)))
+        status = sparse(batch.gap, npts, batch.width, vals, first, t_gap, t_np, t_width, window,
+                        f_s, q_s, q_tau, f_tau, sl, delta, cls, agg, mp, *got)
+        kernel(batch.gap, npts, batch.width, qftr._NO_PNEW, vals, first, True, t_gap, t_np,
+               t_width, window, f_s, q_s, q_tau, f_tau, sl, np.empty((R, n)), delta, cls, agg,
+               mp, *want)
+        if math.isnan(sl):
+            assert status == 1
+            continue
+        if not odd:
+            assert status == 0
+        if status == 0:
+            for a, b in zip(got, want):
+                assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # the classifier's answer is dof_matrix then infer whichever kernel ran
+    res = clf.classify(batch)
+    dof = dof_matrix(rules, batch, backend="numba")
+    c2, best, psi = qftr.infer(dof, rules, weights, aggregation, min_psi, backend="numba")
+    for a, b in ((res.cls, c2), (res.dof, best), (res.psi, psi)):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
