@@ -91,9 +91,9 @@ class _AlignProxy:
     def __init__(self, inner, clock: dict) -> None:
         self._inner, self._clock = inner, clock
 
-    def _align_points_to_map(self, **kw):
+    def _align_points_to_map(self, *args, **kw):
         t = time.thread_time()
-        out = self._inner._align_points_to_map(**kw)
+        out = self._inner._align_points_to_map(*args, **kw)
         self._clock["align"] += time.thread_time() - t
         return out
 

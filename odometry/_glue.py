@@ -32,7 +32,8 @@ import numpy as np
 
 from odometry._kernels import HAVE_NUMBA
 
-__all__ = ["HAVE_NUMBA", "py_hypot", "glue_front", "glue_back", "information_eigen_fast",
+__all__ = ["HAVE_NUMBA", "py_hypot", "glue_front", "glue_back", "front_constants", "back_gates",
+           "information_eigen_fast",
            "transform_keys", "transform_reference", "matmul_is_fma_chain"]
 
 _PI, _TAU = math.pi, 2 * math.pi
@@ -169,21 +170,45 @@ def information_eigen_fast(a: float, b: float, c: float, count: int):
     return _py_max(lam_min, 0.0), lam_max, e0, e1
 
 
-def glue_front(xy, valid, ranges, exclude, min_range, max_range, normal_radius, min_points,
-               voxel_a, voxel_b, last_pose, case, r0x, r0y, r0t, r1x, r1y, r1t, ox, oy, ot,
-               fresh, sx, sy, st, has_step, fuse, omega, dtn, var0, var1, max_dt):
+def front_constants(min_range: float, max_range: float, normal_radius: float, min_points: int,
+                    voxel_a: float, voxel_b: float, max_dt: float) -> np.ndarray:
+    """The ``consts`` of :func:`glue_front` (read-only)."""
+    out = np.array([min_range, max_range, normal_radius, min_points, voxel_a, voxel_b, max_dt],
+                   dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def back_gates(gate_translation: float, gate_translation_rel: float, gate_rotation: float,
+               gate_lateral: float | None, degeneracy_ratio: float, degeneracy_full: float | None,
+               along_track_weight: float, translation_weight: float) -> np.ndarray:
+    """The ``gates`` of :func:`glue_back` from :func:`odometry.registration.correct_step`'s
+    arguments (read-only): ``gate_lateral`` None is no sideways gate, ``degeneracy_full`` is
+    made as ``correct_step`` makes it (``max(degeneracy_full, degeneracy_ratio)``, or
+    ``degeneracy_ratio`` when None)."""
+    full = degeneracy_ratio if degeneracy_full is None else max(degeneracy_full, degeneracy_ratio)
+    out = np.array([gate_translation, gate_translation_rel, gate_rotation,
+                    0.0 if gate_lateral is None else 1.0,
+                    0.0 if gate_lateral is None else gate_lateral, degeneracy_ratio, full,
+                    along_track_weight, translation_weight], dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def glue_front(xy, valid, ranges, exclude, consts, last_pose, case, r0x, r0y, r0t, r1x, r1y, r1t,
+               ox, oy, ot, fresh, sx, sy, st, has_step, fuse, omega, dtn, var0, var1):
     """Everything of a frame before KISS-ICP's registration, in one call.
 
     Parameters
     ----------
-    xy, valid, ranges, exclude, min_range, max_range, normal_radius
-        As :func:`odometry._kernels.scan_points_sums` (its ``max_gap`` is ``normal_radius``,
-        its ``min_gap`` 0.1).
-    min_points : int
-        Fewer kept points: no fusion and no down-sampling (the frame keeps its prediction).
-    voxel_a, voxel_b : float
-        KISS-ICP's two down-sampling voxels (the map's points, the source; ``voxel_b <= 0``:
-        the source is all the points).
+    xy, valid, ranges, exclude
+        As :func:`odometry._kernels.scan_points_sums`.
+    consts : (7,) float array
+        The configuration (:func:`front_constants`): ``min_range, max_range, normal_radius``
+        (``scan_points_sums``' range limits and ``max_gap``; its ``min_gap`` is 0.1),
+        ``min_points`` (fewer kept points: no fusion and no down-sampling, the frame keeps
+        its prediction), KISS-ICP's two down-sampling voxels ``voxel_a, voxel_b`` (the map's
+        points, the source; ``voxel_b <= 0``: the source is all the points), ``max_dt``.
     last_pose : (4, 4) float array
         KISS-ICP's last pose; its planar part is the last pose ``L`` (``Pose2D.from_se3``).
     case : int
@@ -205,6 +230,8 @@ def glue_front(xy, valid, ranges, exclude, min_range, max_range, normal_radius, 
         down-sampling must be asked of KISS-ICP (or was not done: fewer than ``min_points``);
         ``weight`` NaN when the rotation was not fused; ``G`` the 4×4 of the prediction ``g``.
     """
+    min_range, max_range, normal_radius = consts[0], consts[1], consts[2]
+    min_points, voxel_a, voxel_b, max_dt = consts[3], consts[4], consts[5], consts[6]
     keep, points, a, b, c, count = scan_points_sums(xy, valid, ranges, exclude, min_range,
                                                     max_range, normal_radius, 0.1)
     n = points.shape[0]
@@ -249,17 +276,14 @@ def glue_front(xy, valid, ranges, exclude, min_range, max_range, normal_radius, 
             has_step, lx, ly, lt, weight, pred_wheel, pred_cv, _se3(gx, gy, gt))
 
 
-def glue_back(T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, gate_translation,
-              gate_translation_rel, gate_rotation, has_lateral, gate_lateral, degeneracy_ratio,
-              degeneracy_full, along_track_weight, translation_weight, lx, ly, lt, ax, ay, at,
-              px, py, pt):
+def glue_back(T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, gates, lx, ly, lt,
+              ax, ay, at, px, py, pt):
     """Everything of a frame after KISS-ICP's registration ``T``, in one call.
 
     ``g`` is the prediction, ``s`` the wheel step, ``(lam_min, lam_max, e0, e1)`` the corridor
-    test, then the gates of :func:`odometry.registration.correct_step` (``degeneracy_full``
-    already ``max(degeneracy_full, degeneracy_ratio)`` or ``degeneracy_ratio``; ``has_lateral``
-    False: no sideways gate), ``L`` the last pose in the map frame, ``A`` the anchor (the map
-    frame in the world), ``P`` the last world pose.
+    test, ``gates`` those of :func:`odometry.registration.correct_step` (:func:`back_gates`),
+    ``L`` the last pose in the map frame, ``A`` the anchor (the map frame in the world), ``P``
+    the last world pose.
 
     Returns
     -------
@@ -270,6 +294,9 @@ def glue_back(T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, gat
         4×4 of ``L⁻¹ q``), the world pose ``w = A @ q`` and the step ``d = P⁻¹ w``.
     """
     cx, cy, ct = _between(gx, gy, gt, T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
+    gate_translation, gate_translation_rel, gate_rotation = gates[0], gates[1], gates[2]
+    has_lateral, gate_lateral, degeneracy_ratio = gates[3] != 0.0, gates[4], gates[5]
+    degeneracy_full, along_track_weight, translation_weight = gates[6], gates[7], gates[8]
     flag = 0
     if has_step:  # correct_step
         dt_ = py_hypot(cx, cy)

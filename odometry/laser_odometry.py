@@ -25,8 +25,8 @@ from odometry.config import MODES, OdometryConfig
 from odometry.errors import OdometryError
 from odometry.forget import HitClock, rebuild_map
 from odometry.heap import reserve_map, trim_heap
-from odometry._glue import (glue_back, glue_front, matmul_is_fma_chain, transform_keys,
-                            transform_reference)
+from odometry._glue import (back_gates, front_constants, glue_back, glue_front,
+                            matmul_is_fma_chain, transform_keys, transform_reference)
 from odometry._kernels import HAVE_NUMBA, down_sample_pair, scan_points_sums
 from odometry.registration import (beam_times, correct_step, information_2d, information_eigen,
                                    scan_points, seen_through)
@@ -152,14 +152,14 @@ class LaserOdometry:
         self._fast = bool(self.fast and HAVE_NUMBA and not cfg.deskew)
         # the map points transformed (and keyed) in one compiled call: numpy's bits, checked
         self._fast_map = self.mode == "kiss" and bool(self.fast) and matmul_is_fma_chain()
-        # correct_step's gates as glue_back takes them (degeneracy_full as correct_step makes it)
-        self._gates = (float(cfg.gate_translation), float(cfg.gate_translation_rel),
-                       float(cfg.gate_rotation), cfg.gate_lateral is not None,
-                       0.0 if cfg.gate_lateral is None else float(cfg.gate_lateral),
-                       float(cfg.degeneracy_ratio),
-                       float(cfg.degeneracy_ratio if cfg.degeneracy_full is None
-                             else max(cfg.degeneracy_full, cfg.degeneracy_ratio)),
-                       float(cfg.along_track_weight), float(cfg.translation_weight))
+        # the configuration as glue_front and glue_back take it
+        self._front = front_constants(float(cfg.min_range), float(cfg.max_range),
+                                      float(cfg.normal_radius), cfg.min_points,
+                                      cfg.voxel_size * 0.5, float(cfg.source_voxel),
+                                      float(cfg.velocity_max_dt))
+        self._gates = back_gates(cfg.gate_translation, cfg.gate_translation_rel, cfg.gate_rotation,
+                                 cfg.gate_lateral, cfg.degeneracy_ratio, cfg.degeneracy_full,
+                                 cfg.along_track_weight, cfg.translation_weight)
 
     @property
     def pose(self) -> Pose2D | None:
@@ -305,13 +305,12 @@ class LaserOdometry:
         omega = self._omega
         (keep, points, map_points, source, ok, lam_min, lam_max, e0, e1, gx, gy, gt, sx, sy, st,
          has_step, lx, ly, lt, weight, pred_wheel, pred_cv, G) = glue_front(
-            xy, valid, ranges, _NO_EXCLUDE if exclude is None else exclude, float(cfg.min_range),
-            float(cfg.max_range), float(cfg.normal_radius), cfg.min_points, cfg.voxel_size * 0.5,
-            float(cfg.source_voxel), kiss.last_pose, case, r0[0], r0[1], r0[2], r1[0], r1[1], r1[2],
-            o[0], o[1], o[2], fresh, step[0], step[1], step[2], has_step,
+            xy, valid, ranges, _NO_EXCLUDE if exclude is None else exclude, self._front,
+            kiss.last_pose, case, r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], o[0], o[1], o[2], fresh,
+            step[0], step[1], step[2], has_step,
             cfg.velocity_fusion and pose is not None and omega is not None,
             0.0 if omega is None else omega, float(frame.stamp) - self._prev_stamp,
-            self._var[0], self._var[1], float(cfg.velocity_max_dt))
+            self._var[0], self._var[1])
         n_points = points.shape[0]
         self._last_local = _new(Pose2D, (lx, ly, lt))
         guess = _new(Pose2D, (gx, gy, gt))
@@ -330,15 +329,15 @@ class LaserOdometry:
         if pose is None or kiss.local_map.empty():
             self.diagnostics = StepDiagnostics(n_points=n_points, velocity_weight=weight)
             return self._accept(guess, guess, map_points), None
-        # 2. align to the local map from the prediction (the pybind call of KISS-ICP's wrapper)
+        # 2. align to the local map from the prediction (the pybind call of KISS-ICP's wrapper:
+        #    points, voxel_map, initial_guess, max_correspondance_distance, kernel)
         sigma = kiss.adaptive_threshold.get_threshold()
         T = kiss.registration._registration._align_points_to_map(
-            points=self._vector(source), voxel_map=kiss.local_map._internal_map,
-            initial_guess=G, max_correspondance_distance=3 * sigma, kernel=sigma)
+            self._vector(source), kiss.local_map._internal_map, G, 3 * sigma, sigma)
         # 3. check against the wheel step and the corridor test, fuse; 4. the poses
         a = self._anchor
         cx, cy, ct, flag, qx, qy, qt, Tq, D, wx, wy, wt, dx, dy, dt = glue_back(
-            T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, *self._gates,
+            T, gx, gy, gt, sx, sy, st, has_step, lam_min, lam_max, e0, e1, self._gates,
             lx, ly, lt, a[0], a[1], a[2], pose[0], pose[1], pose[2])
         if flag:
             flags.append("fallback_wheel" if flag == 1 else "degenerate")

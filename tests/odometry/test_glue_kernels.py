@@ -82,15 +82,11 @@ def test_information_eigen_is_the_reference():
         assert bits(_glue.information_eigen_fast(a, b, c, count)) == bits([lo, hi, e[0], e[1]])
 
 
-def glue_check(correction, step, info, gates):
-    """``correct_step`` through ``glue_back`` (guess = identity, so the correction is ``T``)."""
-    (gt, gr, grot, lateral, full, ratio, along, tw) = gates
-    has_lat = lateral is not None
-    glue_full = float(ratio if full is None else max(full, ratio))
-    T = Pose2D(*correction).to_se3()
-    out = _glue.glue_back(T, 0.0, 0.0, 0.0, *step, True, info[0], info[1], info[2][0], info[2][1],
-                          gt, gr, grot, has_lat, 0.0 if lateral is None else lateral, ratio,
-                          glue_full, along, tw, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+def glue_check(guess, T, step, info, gates):
+    """``correct_step`` through ``glue_back``: the correction of the registration ``T`` from
+    ``guess``, checked."""
+    out = _glue.glue_back(T, *guess, *step, True, info[0], info[1], info[2][0], info[2][1],
+                          _glue.back_gates(*gates), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     return (out[0], out[1], out[2]), {0: (), 1: ("fallback_wheel",), 2: ("degenerate",)}[out[3]]
 
 
@@ -108,15 +104,16 @@ def test_glue_back_checks_as_correct_step(seed, lateral, full, along, tw):
     e /= math.hypot(*e)
     lam_max = float(rng.uniform(0.0, 100.0)) if seed % 5 else 0.0
     info = (float(rng.uniform(0.0, 0.2)) * lam_max, lam_max, e)
-    gates = (0.2, 0.5, 0.15, lateral, full, 0.05, along, tw)
+    gates = (0.2, 0.5, 0.15, lateral, 0.05, full, along, tw)
     ref_gates = dict(gate_translation=0.2, gate_translation_rel=0.5, gate_rotation=0.15,
                      gate_lateral=lateral, degeneracy_full=full, degeneracy_ratio=0.05,
                      along_track_weight=along, translation_weight=tw)
     for scale in (0.01, 0.1, 0.5):
-        # (a correction as from_se3 of its 4x4 gives it: what glue_back starts from)
-        c = Pose2D.from_se3(Pose2D(*rng.normal(0.0, scale, 2), float(rng.normal(0.0, scale))).to_se3())
+        guess = Pose2D(*rng.normal(0.0, 5.0, 2), float(rng.uniform(-4.0, 4.0)))
+        T = (guess @ Pose2D(*rng.normal(0.0, scale, 2), float(rng.normal(0.0, scale)))).to_se3()
+        c = guess.between(Pose2D.from_se3(T))  # (as the odometry makes the correction)
         ref = correct_step(c, step, info, **ref_gates)
-        got, flags = glue_check(c, step, info, gates)
+        got, flags = glue_check(guess, T, step, info, gates)
         assert bits(got) == bits(ref.correction) and flags == ref.flags
 
 
