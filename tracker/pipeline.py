@@ -39,8 +39,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import mmap
 import os
 import pickle
+import platform
 import select
 import time
 from collections import deque
@@ -55,6 +57,7 @@ from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, tran
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
+from detection.detector import SegmentPacket
 from tracker._pipeline_kernels import people_mask_xy
 from tracker.settings import Config, dump_config
 
@@ -221,6 +224,8 @@ class _PolarScan:
         return polar_of_merged(self, self.pose)
 
 
+_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)  # (dtypes compared by identity)
+
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}
 _CLASS_NAME = (None, "mp", "sp")
 
@@ -262,8 +267,170 @@ def _unpack_legs(packed: list[tuple[float, float, int, float, int | None]], firs
             for k, (x, y, c, score, i) in enumerate(packed)]
 
 
+class _Ring:
+    """A byte ring in shared memory for the frames :class:`_TrackingWorker` sends (an
+    anonymous ``MAP_SHARED`` mmap made before the fork, so both processes map the same
+    pages; every page made resident first). The main process writes each frame into it
+    (the segment packet's and the scan's arrays copied in by ``np.concatenate``, the rest a
+    small pickle: :meth:`_TrackingWorker._put_packet`; or a pickled message) and makes no
+    system call for it; the tracking process looks at the ring every ``_POLL`` s while it
+    has nothing to do (:func:`_worker_main`), copies each record out and frees it.
+
+    Through the pipe, a 40 kB message was pickled (the arrays copied twice on the way),
+    copied through the kernel and read page by page; each message woke the tracking
+    process (≈ 15 µs of this process's CPU a frame, and a pipe's wake-up is a "sync" one
+    that the scheduler may answer by running the woken process on the writer's core, in
+    front of it: ≈ 1 ms a frame of wall time on a busy machine); and the pipe's 64 kB held
+    two messages, so this process blocked whenever the tracking process lagged more. The
+    ring holds ``size`` bytes (≈ 100 frames of 720 beams at 2 MB).
+
+    Layout: a 64-byte header of int64 (bytes written, bytes read: running totals), then the
+    data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
+    or :data:`_IN_PIPE`: the message follows through the pipe) and the message, 8-byte
+    aligned, never across the end (a length of -1 there: go on at the start). The writer
+    publishes a record (``words[0]``) after writing it and waits while a record does not fit
+    beside what the reader has not freed (:meth:`_TrackingWorker._wait_room`); x86's store
+    order makes the record visible before its count (the ring is used only there:
+    :data:`_RING_OK`)."""
+
+    HEAD = 64
+
+    def __init__(self, size: int) -> None:
+        self.size = size = int(size) & ~7
+        self.mm = mmap.mmap(-1, self.HEAD + size)  # anonymous, MAP_SHARED: kept by fork
+        self.mv = memoryview(self.mm)
+        # views of the whole mapping (byte offsets / 8 index the int64 and float64 views)
+        self.words = np.frombuffer(self.mm, np.int64)  # [0] written, [1] read, then data
+        self.f64 = np.frombuffer(self.mm, np.float64)
+        self.flags = np.frombuffer(self.mm, np.bool_)
+        self.words.fill(0)  # every page resident before the fork (not a fault per 4 kB later)
+        self.written = 0  # the writer's running total (published in words[0])
+        self.read = 0  # the reader's (published in words[1])
+
+    @staticmethod
+    def record(n: int) -> int:
+        """Bytes of the record of an ``n``-byte message (length and kind words, padding)."""
+        return (n + 23) & ~7
+
+    def room(self, n: int) -> int:
+        """Free bytes the record of an ``n``-byte message needs at the write position (its
+        pad to the end of the data included), or -1 when it cannot fit (sent by the pipe)."""
+        need = self.record(n)
+        if need > self.size // 2:
+            return -1
+        p = self.written % self.size
+        return need + (self.size - p if p + need > self.size else 0)
+
+    def free(self) -> int:
+        """Bytes the writer may use now (what the reader has freed so far)."""
+        return self.size - (self.written - int(self.words[1]))
+
+    def claim(self, n: int, kind: int) -> int:
+        """The byte offset in :attr:`mm` of an ``n``-byte message's place (its length and
+        kind written; :meth:`room` bytes free, checked by the caller); :meth:`commit` after
+        writing it."""
+        size, w = self.size, self.written
+        p = w % size
+        words = self.words
+        if p + self.record(n) > size:  # not across the end: a pad marker, then the start
+            words[(self.HEAD + p) >> 3] = -1
+            self.written = w = w + size - p
+            p = 0
+        i = (self.HEAD + p) >> 3
+        words[i] = n
+        words[i + 1] = kind
+        return self.HEAD + p + 16
+
+    def commit(self, n: int) -> None:
+        """The claimed ``n``-byte message is written: publish it."""
+        self.written += self.record(n)
+        self.words[0] = self.written
+
+    def put(self, msg: bytes, kind: int) -> None:
+        """Copy ``msg`` in (:meth:`room` bytes free, checked by the caller)."""
+        o = self.claim(len(msg), kind)
+        self.mv[o:o + len(msg)] = msg
+        self.commit(len(msg))
+
+    def pending(self) -> bool:
+        """Whether a record waits (the reader's side)."""
+        return int(self.words[0]) != self.read
+
+    def get(self) -> tuple[int, bytes]:
+        """The next record's kind and message (a copy), the record freed."""
+        size, r = self.size, self.read
+        p = r % size
+        words = self.words
+        i = (self.HEAD + p) >> 3
+        n = int(words[i])
+        if n < 0:  # the pad marker: the record is at the start
+            r += size - p
+            p = 0
+            i = self.HEAD >> 3
+            n = int(words[i])
+        kind = int(words[i + 1])
+        o = self.HEAD + p + 16
+        msg = bytes(self.mv[o:o + n])
+        self.read = r + self.record(n)
+        words[1] = self.read
+        return kind, msg
+
+    def close(self) -> None:
+        del self.words, self.f64, self.flags
+        self.mv.release()
+        self.mm.close()
+
+
+#: the kinds of ring records: a frame of _put_packet, a pickled message, a pickled message
+#: that follows through the pipe (too large for the ring)
+_PACKED, _PICKLED, _IN_PIPE = 1, 2, 3
+#: the tracking process's look at the ring while it has nothing to do, s (its wake-ups)
+_POLL = 0.0005
+#: the ring needs stores seen in program order by the other core (x86's TSO); elsewhere
+#: the messages go through the pipe
+_RING_OK = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686", "x86")
+
+
+def _batch_priority() -> None:
+    """Make this process SCHED_BATCH where Linux has it: its wake-ups then never preempt
+    the running process (the main process, the pipeline's bottleneck, when both share a
+    core on a busy machine); it still gets its share of the CPU. Nothing elsewhere."""
+    if hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_BATCH"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:  # (not allowed here: the usual scheduling)
+            pass
+
+
+def _packed_payload(msg: bytes) -> tuple:
+    """The worker's payload tuple of a frame written by :meth:`_TrackingWorker._put_packet`:
+    the same values as the pickled ``(index, stamp, sensor, gap, (pose, flags), packet,
+    None, None, _PolarScan or None, False)`` (the arrays copied out of ``msg``, like
+    ``SegmentPacket.__setstate__`` does)."""
+    hl = int(np.frombuffer(msg, np.int64, 1)[0])
+    index, stamp, gap, pose, flags, ppose, pred, true, B = pickle.loads(msg[8:8 + hl])
+    M, n = len(true), len(pred)
+    nb = max(B, 0)
+    o = 8 + ((hl + 7) & ~7)
+    ints = np.frombuffer(msg, np.int64, 3 * M + n, o).copy()
+    o += 8 * (3 * M + n)
+    floats = np.frombuffer(msg, np.float64, 4 * M + 3 * n + 2 * nb, o).copy()
+    o += 8 * (4 * M + 3 * n + 2 * nb)
+    flags_b = np.frombuffer(msg, np.bool_, M + nb, o)
+    k = 4 * M + 3 * n
+    packet = SegmentPacket(ppose, ints[:M], ints[M:2 * M], ints[2 * M:3 * M], floats[2 * M:3 * M],
+                           floats[3 * M:4 * M], floats[:2 * M].reshape(M, 2), flags_b[:M],
+                           ints[3 * M:], floats[4 * M:4 * M + n], floats[4 * M + n:4 * M + 2 * n],
+                           floats[4 * M + 2 * n:k], pred, true)
+    scan = None
+    if B >= 0:
+        scan = _PolarScan.__new__(_PolarScan)
+        scan.pose, scan.bearing, scan.ranges, scan.valid = pose, floats[k:k + B], floats[k + B:], flags_b[M:]
+    return (index, stamp, pose[:2], gap, (pose, flags), packet, None, None, scan, False)
+
+
 def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: Any,
-                 trim_interval: int = 0) -> None:
+                 trim_interval: int = 0, ring: _Ring | None = None) -> None:
     """The loop of the tracking process (``pipeline.workers = 2``). It owns the CSV outputs:
     per frame it gets ``("frame", (index, stamp, sensor, gap, pose row (text, or (pose, flags)
     made into it here), segment values, legs,
@@ -280,23 +447,40 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     (so that outputs end at the same frame after Ctrl-C), then ``("done", frames)`` is sent. A
     :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
     stop. Every ``trim_interval`` frames (0 = never) the process's free heap pages go back to
-    the OS (:func:`odometry.heap.trim_heap`, as the odometry does in the main process)."""
+    the OS (:func:`odometry.heap.trim_heap`, as the odometry does in the main process).
+    ``ring``: the frames come through this :class:`_Ring` (looked at every ``_POLL`` s while
+    idle), the pipe brings the stop (and the messages too large for the ring, announced in
+    it); without a ring, everything comes through the pipe."""
     import signal
 
-    from detection.detector import SegmentPacket
     from odometry.heap import trim_heap
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _batch_priority()
     stage = TrackingStage(tracker_config, pipeline_config)
     outputs = _Outputs(Path(out_dir))
     n = 0
     failed = False
     try:
         while True:
-            msg = conn.recv()
-            if msg is None:
-                break
-            for payload in ((msg[1],) if msg[0] == "frame" else msg[1]):  # "frames": a batch
+            if ring is not None and ring.pending():  # the ring first (in the order written)
+                kind, data = ring.get()
+                if kind == _PACKED:  # a frame written as arrays
+                    payloads: Any = (_packed_payload(data),)
+                    msg = None
+                else:
+                    msg = pickle.loads(data if kind == _PICKLED else conn.recv_bytes())
+            elif ring is not None and not conn.poll(_POLL):  # nothing yet: look again
+                continue
+            elif ring is not None and ring.pending():  # records came meanwhile: first
+                continue
+            else:  # through the pipe: the stop, or a message when there is no ring
+                msg = pickle.loads(conn.recv_bytes())
+                if msg is None:
+                    break
+            if msg is not None:
+                payloads = (msg[1],) if msg[0] == "frame" else msg[1]  # "frames": a batch
+            for payload in payloads:
                 if failed:  # after an error: wait for the stop
                     break
                 index, stamp, sensor, gap, pose_line, segments, legs, pool, scan, reply = payload
@@ -340,24 +524,32 @@ class _TrackingWorker:
     (compact: legs and segments as tuples, the pose row as text), and the pipeline registers and detects frame
     k + 1 while the worker tracks and writes frame k. With ``reply`` the tracks come back
     (:meth:`result`, in order) for the evaluator and ``on_frame``; without, nothing comes
-    back until :meth:`close`."""
+    back until :meth:`close`. The frames go through a :class:`_Ring` in shared memory
+    where there is one (forked, x86), else through the pipe."""
 
-    #: frames sent without reply go ``batch`` at a time (one pipe write and one wake-up of the
-    #: tracking process per batch instead of per frame: 0.106 -> 0.059 CPU ms a frame in this
+    #: frames sent without reply as pickled messages (not :meth:`_put_packet`'s) go ``batch``
+    #: at a time (one message instead of one per frame; through the pipe, one pipe write and
+    #: one wake-up of the tracking process per batch: 0.106 -> 0.059 CPU ms a frame in this
     #: process, hall seed 3); every frame submitted is still written (:meth:`close` sends the
-    #: rest first). Two frames (≈ 40 kB) fit the pipe's 64 kB buffer.
+    #: rest first).
     batch: int = 2
+    #: bytes of the shared ring the messages go through (:class:`_Ring`; 0 = the pipe)
+    ring_size: int = 2 << 20
 
     def __init__(self, out_dir: Path, tracker_config: Any, pipeline_config: Any,
                  trim_interval: int = 0) -> None:
         import multiprocessing as mp
 
         methods = mp.get_all_start_methods()
-        ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+        fork = "fork" in methods
+        ctx = mp.get_context("fork" if fork else "spawn")
         self._conn, child = ctx.Pipe()
+        # the frames through a shared ring (forked: both map it; x86), the pipe for the stop
+        # and the replies
+        self._ring = _Ring(self.ring_size) if fork and _RING_OK and self.ring_size else None
         self._proc = ctx.Process(target=_worker_main,
                                  args=(child, str(out_dir), tracker_config, pipeline_config,
-                                       trim_interval),
+                                       trim_interval, self._ring),
                                  daemon=True, name="qftrack-tracking")
         self._proc.start()
         child.close()
@@ -373,8 +565,12 @@ class _TrackingWorker:
 
     def submit(self, f: "_Front", reply: bool, scan: bool = False) -> None:
         fr = f.frame
-        if not reply and self._ready():  # an error before close(): stop now
-            self._take(self._conn.recv())
+        if not reply:
+            if self._ready():  # an error before close(): stop now
+                self._take(self._conn.recv())
+            if (self._ring is not None and type(f.values) is SegmentPacket
+                    and self._put_packet(f, scan)):  # into the ring as arrays
+                return
         if f.values is not None:  # Pipeline.detect(pack=True): no objects made for the legs
             legs, values, pool = f.packed, f.values, None
         else:
@@ -391,6 +587,57 @@ class _TrackingWorker:
         if len(self._batch) >= self.batch:
             self._flush()
 
+    def _put_packet(self, f: "_Front", scan: bool) -> bool:
+        """Write frame ``f`` (its segments a SegmentPacket, no reply) into the ring: a small
+        pickle (index, stamp, gap, pose, flags, the packet's pose and classes, the scan's
+        length), then the packet's int64 and float64 arrays and the scan's bearings and
+        ranges in one ``np.concatenate`` each, and the bools in a third, straight into the
+        shared pages (:func:`_packed_payload` reads it back). False (nothing written) when
+        an array is not of the dtype its place has, or the frame does not fit the ring."""
+        pk, fr, ring = f.values, f.frame, self._ring
+        if scan:
+            m = fr.merged()
+            bearing, ranges, valid = m.bearing, m.ranges, m.valid
+            if not (bearing.dtype is _F64 and ranges.dtype is _F64 and valid.dtype is _BOOL):
+                return False
+            B = bearing.shape[0]
+        else:
+            B = -1
+        cand = pk.cand
+        if cand.dtype is not _BOOL:
+            return False
+        pred, true = pk.pred, pk.true
+        M, n = len(true), len(pred)
+        head = pickle.dumps((fr.index, fr.stamp, "gap" in fr.flags, f.pose, f.pose_flags + fr.flags,
+                             pk.pose, pred, true, B), protocol=pickle.HIGHEST_PROTOCOL)
+        hl = len(head)
+        nb = max(B, 0)
+        ni, nf = 3 * M + n, 4 * M + 3 * n + 2 * nb
+        size = 8 + ((hl + 7) & ~7) + 8 * (ni + nf) + M + nb
+        need = ring.room(size)
+        if need < 0:
+            return False
+        if ring.free() < need:
+            self._wait_room(need)
+        o = ring.claim(size, _PACKED)
+        ring.words[o >> 3] = hl
+        ring.mv[o + 8:o + 8 + hl] = head
+        i = (o + 8 + ((hl + 7) & ~7)) >> 3
+        # (the casts SegmentPacket.__getstate__ makes: int64, float64)
+        np.concatenate((pk.first, pk.last, pk.n_points, pk.cand_idx), out=ring.words[i:i + ni],
+                       casting="unsafe")
+        i += ni
+        floats = (pk.leg_robot.reshape(-1), pk.width, pk.gap, pk.avg, pk.lag, pk.dof)
+        np.concatenate(floats + (bearing, ranges) if scan else floats, out=ring.f64[i:i + nf],
+                       casting="unsafe")
+        i = (i + nf) << 3
+        if scan:
+            np.concatenate((cand, valid), out=ring.flags[i:i + M + nb])
+        else:
+            ring.flags[i:i + M] = cand
+        ring.commit(size)  # (seen by the tracking process at its next look)
+        return True
+
     def _ready(self) -> bool:
         """Whether a message (or the end of the pipe) waits: ``Connection.poll()``."""
         if self._poller is None:
@@ -400,7 +647,30 @@ class _TrackingWorker:
     def _send(self, msg: Any) -> None:
         # plain pickle (the message holds no connection or other object that needs
         # multiprocessing's reducers; Connection.recv unpickles it the same way)
-        self._conn.send_bytes(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+        data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+        ring = self._ring
+        if ring is not None:  # into the ring (or announced in it, then through the pipe)
+            need = ring.room(len(data))
+            kind = _PICKLED if need >= 0 else _IN_PIPE
+            need = need if need >= 0 else ring.room(0)
+            if ring.free() < need:
+                self._wait_room(need)
+            ring.put(data if kind == _PICKLED else b"", kind)
+            if kind == _PICKLED:
+                return
+        self._conn.send_bytes(data)
+
+    def _wait_room(self, need: int) -> None:
+        """Wait until the tracking process has freed ``need`` bytes of the ring (it lags by
+        ≈ 100 frames); an error it sent meanwhile is raised, its end is a PipelineError."""
+        ring = self._ring
+        while ring.free() < need:
+            if self._ready():
+                self._take(self._recv())
+            elif not self._proc.is_alive():
+                raise PipelineError("the tracking process ended unexpectedly")
+            else:
+                time.sleep(0.0002)
 
     def _flush(self) -> None:
         """Send the frames batched so far (one message, one wake-up of the tracking process)."""
@@ -455,6 +725,8 @@ class _TrackingWorker:
                 self._proc.terminate()
                 self._proc.join()
             self._conn.close()
+            if self._ring is not None:
+                self._ring.close()
         return replies
 
 
@@ -556,6 +828,18 @@ class _Front:
     packed: list[tuple[float, float, int, float, int | None]] | None = None
 
 
+def _tracker_config(config: Config) -> Any:
+    """The tracker section of ``config`` with the pipeline's association (written back into
+    ``config.sections`` when it differs, so that config.toml says what ran)."""
+    from tracker.config import TrackerConfig
+
+    trk_cfg = config.sections.get("tracker") or TrackerConfig()
+    if trk_cfg.association != config.pipeline.association:
+        trk_cfg = dataclasses.replace(trk_cfg, association=config.pipeline.association)
+        config.sections["tracker"] = trk_cfg
+    return trk_cfg
+
+
 class Pipeline:
     """Odometry → detection → tracking for one run, frame by frame.
 
@@ -576,16 +860,12 @@ class Pipeline:
         process of ``workers = 3`` uses it."""
         from detection import DetectionConfig, PeopleDetector
         from odometry import LaserOdometry, OdometryConfig
-        from tracker.config import TrackerConfig
 
         self.config = config = config or Config()
         p = config.pipeline
         det_cfg = config.sections.get("detection") or DetectionConfig()
         odo_cfg = config.sections.get("odometry") or OdometryConfig()
-        trk_cfg = config.sections.get("tracker") or TrackerConfig()
-        if trk_cfg.association != p.association:
-            trk_cfg = dataclasses.replace(trk_cfg, association=p.association)
-            config.sections["tracker"] = trk_cfg
+        trk_cfg = _tracker_config(config)
         self.rules_path: Path | None = None
         classifier = None
         if p.detector == "qftr" and detect:
@@ -646,9 +926,6 @@ class Pipeline:
         tracking process makes the columns, the legs and the aid pool of them) and here only
         the legs' world centres for the people mask, no ``LegMeasurement`` made; the same
         values."""
-        from tracker.oracle import truth_legs
-        from tracker.types import LegMeasurement
-
         p = self.config.pipeline
         detections = self.detector.detect(frame, pose)
         if pack and p.detector == "qftr":
@@ -663,6 +940,9 @@ class Pipeline:
             packed = columns.legs()
             self._legs.append(np.array([(m[0], m[1]) for m in packed], dtype=np.float64).reshape(-1, 2))
             return _Front(frame, pose, flags, detections, None, None, columns, packed)
+        from tracker.oracle import truth_legs  # (not imported per frame on the packed path)
+        from tracker.types import LegMeasurement
+
         pool: list[Any] = []
         if p.detector == "truth":
             if frame.truth is None:
@@ -835,6 +1115,19 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def _abandon(worker: "_TrackingWorker | None", odometry: "_OdometryWorker | None",
+             out_dir: Path) -> None:
+    """Stop the processes of a run that could not start (its Pipeline failed: a bad rule
+    file...) and remove the outputs the tracking process had opened (none existed before:
+    :func:`_prepare_out_dir`), as if it had not been started."""
+    if odometry is not None:
+        odometry.close()
+    if worker is not None:
+        worker.close()
+        for name in ("poses.csv", "segments.csv", "tracks.csv"):
+            (out_dir / name).unlink(missing_ok=True)
+
+
 def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
                  overwrite: bool = False, progress: bool = False,
                  on_frame: Callable[[FrameResult], None] | None = None,
@@ -858,7 +1151,21 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     out_dir = Path(out_dir)
     _prepare_out_dir(out_dir, overwrite)
     config = config or Config()
-    pipeline = Pipeline(config)
+    # the other processes first (forked before this process makes the grids, the map and
+    # the rules: they do not share those pages, so the writes to them here after the fork
+    # are not copy-on-write faults, ≈ 26 a frame on the hall run; and the fork copies fewer
+    # page tables)
+    worker = odometry = None
+    if config.pipeline.workers > 1:
+        worker = _TrackingWorker(out_dir, _tracker_config(config), config.pipeline,
+                                 config.odometry.heap_trim_interval)
+    try:
+        if config.pipeline.workers > 2:
+            odometry = _OdometryWorker(config)
+        pipeline = Pipeline(config)
+    except BaseException:
+        _abandon(worker, odometry, out_dir)
+        raise
     header = [f"# run: {run.path}"]
     if pipeline.rules_path is not None:
         header.append(f"# rules: {pipeline.rules_path}")
@@ -873,9 +1180,6 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
-    worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline,
-                             config.odometry.heap_trim_interval) if config.pipeline.workers > 1 else None
-    odometry = _OdometryWorker(config) if config.pipeline.workers > 2 else None
     outputs = _Outputs(out_dir) if worker is None else None  # else the worker writes them
     reply = evaluator is not None or on_frame is not None  # tracks needed back in this process
     pending: deque[_Front] = deque()  # submitted with reply, result not taken yet
