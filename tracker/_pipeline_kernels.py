@@ -60,30 +60,29 @@ def _people_mask_xy_py(xy: Any, valid: Any, world: Any, px: float, py: float, c:
     """:func:`_people_mask_py` of the columns of ``xy`` (n, 2) and the legs ``world`` (k, 2)
     brought into the robot frame first as :func:`recordings.model.transform_points` does
     with the pose (px, py, θ), ``c`` = cos θ, ``s`` = sin θ (the same operations in its
-    order)."""
+    order). Every leg is tried for every beam (no early exit: the inner loop over the legs'
+    contiguous columns has no branch; 4.8 -> 2.9 µs a call with 10 legs); a beam is in when
+    any of its tests ``dx² + dy² <= r2`` holds, the same tests: the same booleans."""
     k = world.shape[0]
-    legs = np.empty((k, 2))
+    lx = np.empty(k)
+    ly = np.empty(k)
     for q in range(k):
         u = world[q, 0]
         v = world[q, 1]
-        legs[q, 0] = px + c * u - s * v
-        legs[q, 1] = py + s * u + c * v
+        lx[q] = px + c * u - s * v
+        ly[q] = py + s * u + c * v
     any_in = False
     for i in range(xy.shape[0]):
-        if not valid[i]:
-            out[i] = False
-            continue
         xi = xy[i, 0]
         yi = xy[i, 1]
         hit = False
         for q in range(k):
-            dx = xi - legs[q, 0]
-            dy = yi - legs[q, 1]
-            if dx * dx + dy * dy <= r2:
-                hit = True
-                break
+            dx = xi - lx[q]
+            dy = yi - ly[q]
+            hit |= dx * dx + dy * dy <= r2
+        hit = hit and valid[i]
         out[i] = hit
-        any_in = any_in or hit
+        any_in |= hit
     return any_in
 
 

@@ -224,7 +224,7 @@ class _PolarScan:
         return polar_of_merged(self, self.pose)
 
 
-_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)  # (dtypes compared by identity)
+_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)
 
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}
 _CLASS_NAME = (None, "mp", "sp")
@@ -284,8 +284,8 @@ class _Ring:
     two messages, so this process blocked whenever the tracking process lagged more. The
     ring holds ``size`` bytes (≈ 100 frames of 720 beams at 2 MB).
 
-    Layout: a 64-byte header of int64 (bytes written, bytes read: running totals), then the
-    data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
+    Layout: a 64-byte header of int64 (bytes written, bytes read: running totals; 1 when
+    the tracking process has sent an error), then the data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
     or :data:`_IN_PIPE`: the message follows through the pipe) and the message, 8-byte
     aligned, never across the end (a length of -1 there: go on at the start). The writer
     publishes a record (``words[0]``) after writing it and waits while a record does not fit
@@ -409,6 +409,8 @@ def _packed_payload(msg: bytes) -> tuple:
     ``SegmentPacket.__setstate__`` does)."""
     hl = int(np.frombuffer(msg, np.int64, 1)[0])
     index, stamp, gap, pose, flags, ppose, pred, true, B = pickle.loads(msg[8:8 + hl])
+    if type(true) is int:  # no true class known: their count
+        true = [None] * true
     M, n = len(true), len(pred)
     nb = max(B, 0)
     o = 8 + ((hl + 7) & ~7)
@@ -502,6 +504,8 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                     tracks, given = stage.step(measurements, aid_pool, stamp, sensor, scan)
                 except QftrackError as exc:
                     conn.send(("error", exc))
+                    if ring is not None:  # (what the main process looks at every frame)
+                        ring.words[2] = 1
                     failed = True
                     break
                 if type(pose_line) is tuple:  # (pose, flags): the row made here
@@ -562,15 +566,21 @@ class _TrackingWorker:
         self.frames: int | None = None  # frames written, known after close()
         self.error: BaseException | None = None
         self._batch: list[tuple] = []
+        self._count = 0  # frames submitted without reply (the pipe looked at every 32)
 
     def submit(self, f: "_Front", reply: bool, scan: bool = False) -> None:
         fr = f.frame
         if not reply:
-            if self._ready():  # an error before close(): stop now
-                self._take(self._conn.recv())
-            if (self._ring is not None and type(f.values) is SegmentPacket
-                    and self._put_packet(f, scan)):  # into the ring as arrays
-                return
+            ring = self._ring
+            if ring is None:
+                if self._ready():  # an error before close(): stop now
+                    self._take(self._conn.recv())
+            else:  # the error flag the tracking process sets in the ring; the pipe's end
+                self._count += 1  # (it ended otherwise) looked at every 32 frames
+                if ring.words[2] or (self._count & 31 == 0 and self._ready()):
+                    self._take(self._recv())
+                if type(f.values) is SegmentPacket and self._put_packet(f, scan):
+                    return  # (into the ring as arrays)
         if f.values is not None:  # Pipeline.detect(pack=True): no objects made for the legs
             legs, values, pool = f.packed, f.values, None
         else:
@@ -598,33 +608,48 @@ class _TrackingWorker:
         if scan:
             m = fr.merged()
             bearing, ranges, valid = m.bearing, m.ranges, m.valid
-            if not (bearing.dtype is _F64 and ranges.dtype is _F64 and valid.dtype is _BOOL):
+            if not (bearing.dtype == _F64 and ranges.dtype == _F64 and valid.dtype == _BOOL):
                 return False
             B = bearing.shape[0]
         else:
             B = -1
         cand = pk.cand
-        if cand.dtype is not _BOOL:
+        if cand.dtype != _BOOL:
             return False
         pred, true = pk.pred, pk.true
         M, n = len(true), len(pred)
         head = pickle.dumps((fr.index, fr.stamp, "gap" in fr.flags, f.pose, f.pose_flags + fr.flags,
-                             pk.pose, pred, true, B), protocol=pickle.HIGHEST_PROTOCOL)
+                             pk.pose, pred, M if true.count(None) == M else true, B),
+                            protocol=pickle.HIGHEST_PROTOCOL)  # (no truth: the count only)
         hl = len(head)
-        nb = max(B, 0)
+        nb = B if B > 0 else 0
         ni, nf = 3 * M + n, 4 * M + 3 * n + 2 * nb
         size = 8 + ((hl + 7) & ~7) + 8 * (ni + nf) + M + nb
-        need = ring.room(size)
-        if need < 0:
+        # the ring's room / claim / commit inline (a record: length, kind, message)
+        rec = (size + 23) & ~7
+        cap = ring.size
+        if rec > cap // 2:
             return False
-        if ring.free() < need:
-            self._wait_room(need)
-        o = ring.claim(size, _PACKED)
-        ring.words[o >> 3] = hl
-        ring.mv[o + 8:o + 8 + hl] = head
-        i = (o + 8 + ((hl + 7) & ~7)) >> 3
+        w = ring.written
+        p = w % cap
+        pad = cap - p if p + rec > cap else 0
+        if cap - (w - int(ring.words[1])) < rec + pad:
+            self._wait_room(rec + pad)
+        words = ring.words
+        if pad:  # not across the end: a pad marker, then the start
+            words[(_Ring.HEAD + p) >> 3] = -1
+            w += pad
+            p = 0
+        o = _Ring.HEAD + p
+        i = o >> 3
+        words[i] = size
+        words[i + 1] = _PACKED
+        words[i + 2] = hl
+        o += 24
+        ring.mv[o:o + hl] = head
+        i = (o + ((hl + 7) & ~7)) >> 3
         # (the casts SegmentPacket.__getstate__ makes: int64, float64)
-        np.concatenate((pk.first, pk.last, pk.n_points, pk.cand_idx), out=ring.words[i:i + ni],
+        np.concatenate((pk.first, pk.last, pk.n_points, pk.cand_idx), out=words[i:i + ni],
                        casting="unsafe")
         i += ni
         floats = (pk.leg_robot.reshape(-1), pk.width, pk.gap, pk.avg, pk.lag, pk.dof)
@@ -635,7 +660,8 @@ class _TrackingWorker:
             np.concatenate((cand, valid), out=ring.flags[i:i + M + nb])
         else:
             ring.flags[i:i + M] = cand
-        ring.commit(size)  # (seen by the tracking process at its next look)
+        ring.written = w = w + rec
+        words[0] = w  # published: seen by the tracking process at its next look
         return True
 
     def _ready(self) -> bool:
