@@ -525,6 +525,53 @@ def _pnew_front_py(xy, beams, offsets, width, gap, x, y, c, s, cell_size, i0, j0
 
 
 @_jit
+def _padded_block_sum(a, start, stride, m, H):  # pragma: no cover - compiled
+    """:func:`_pairwise_block` of the H (<= 128) values ``a[start + h · stride]`` for h < m
+    followed by H − m zeros, without adding the zeros: the same accumulators in the same
+    order (a sum of 8 accumulators when H >= 8, the tail after the last whole 8 added one by
+    one), each addition of +0.0 left out, which leaves a value unchanged unless it is −0.0:
+    the values must be non-negative (P_new: a product of a probability and 1 − one), then no
+    partial sum is −0.0 and the bits are those of the padded row's sum (tested)."""
+    if H < 8:
+        res = 0.0
+        for h in range(m):
+            res += a[start + h * stride]
+        return res
+    n8 = H - H % 8
+    r0 = a[start] if m > 0 else 0.0
+    r1 = a[start + stride] if m > 1 else 0.0
+    r2 = a[start + 2 * stride] if m > 2 else 0.0
+    r3 = a[start + 3 * stride] if m > 3 else 0.0
+    r4 = a[start + 4 * stride] if m > 4 else 0.0
+    r5 = a[start + 5 * stride] if m > 5 else 0.0
+    r6 = a[start + 6 * stride] if m > 6 else 0.0
+    r7 = a[start + 7 * stride] if m > 7 else 0.0
+    i = 8
+    while i < n8 and i < m:
+        q = start + i * stride
+        r0 += a[q]
+        if i + 1 < m:
+            r1 += a[q + stride]
+        if i + 2 < m:
+            r2 += a[q + 2 * stride]
+        if i + 3 < m:
+            r3 += a[q + 3 * stride]
+        if i + 4 < m:
+            r4 += a[q + 4 * stride]
+        if i + 5 < m:
+            r5 += a[q + 5 * stride]
+        if i + 6 < m:
+            r6 += a[q + 6 * stride]
+        if i + 7 < m:
+            r7 += a[q + 7 * stride]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for h in range(n8, m):
+        res += a[start + h * stride]
+    return res
+
+
+@_jit
 def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, H,
                   vals, avg, lag):  # pragma: no cover - compiled
     """Second half of :func:`pnew_patterns`: store the pending sigmoids ``sig[n:]`` in the
@@ -568,9 +615,12 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
         best = -math.inf
         arg = -1
         for a in range(A):
-            for h in range(m):
-                rowbuf[h] = of[(p + h) * Wp * L + window * L + a]
-            t = _pairwise_sum(rowbuf, 0, H)
+            if H <= 128:  # the same sum without the padding's zeros (_padded_block_sum)
+                t = _padded_block_sum(of, p * Wp * L + window * L + a, Wp * L, m, H)
+            else:
+                for h in range(m):
+                    rowbuf[h] = of[(p + h) * Wp * L + window * L + a]
+                t = _pairwise_sum(rowbuf, 0, H)
             if arg < 0 or t > best:
                 best = t
                 arg = a
