@@ -404,7 +404,8 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     """First half of :func:`pnew_patterns`: the log-odds whose sigmoid is still needed.
 
     ``slots[q]`` is the grid q frames back (q = 0..A, the newest first). For distinct cell c,
-    ``pend_val[c]`` is its log-odds in the newest grid (P_occ(t) after the sigmoid); then, for
+    ``pend_val[c]`` is minus its log-odds in the newest grid (P_occ(t) after the sigmoid, whose
+    ``exp(−l)`` the caller takes with numpy: ``exp(pend_val)``); then, for
     every grid q whose square maxima around the cell are not cached yet, the maxima of the
     squares of half-size w = 0..W (paper Eq. 2 by the max-filter identity), pending at
     ``pend_pos`` (flat index into ``e_vals`` (E, S, W + 1), where the caller stores their
@@ -430,7 +431,7 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     uN = np.uint64(N)
     base0 = np.uint64(slots[0]) * np.uint64(NN)
     for c in range(n):
-        pend_val[c] = ring_flat[base0 + np.uint64(cells[c, 0]) * uN + np.uint64(cells[c, 1])]
+        pend_val[c] = -ring_flat[base0 + np.uint64(cells[c, 0]) * uN + np.uint64(cells[c, 1])]
     k = n
     counts[:] = 0
     for c in range(n):
@@ -474,7 +475,7 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
                 counts[1] += 1
             pos = (e * S + gid % S) * Wp
             for w in range(Wp):
-                pend_val[k] = res[kq, w]
+                pend_val[k] = -res[kq, w]
                 pend_pos[k] = pos + w
                 k += 1
         e_lo[e] = cur_id - A
@@ -574,8 +575,10 @@ def _padded_block_sum(a, start, stride, m, H):  # pragma: no cover - compiled
 @_jit
 def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, window, H,
                   vals, avg, lag):  # pragma: no cover - compiled
-    """Second half of :func:`pnew_patterns`: store the pending sigmoids ``sig[n:]`` in the
-    cache, then write the compact patterns ``vals`` (P, W + 1, Λ) of the candidates' points in
+    """Second half of :func:`pnew_patterns`: ``sig`` holds numpy's ``exp(−l)`` of the pending
+    log-odds; their sigmoids ``1 / (1 + exp(−l))`` (:func:`detection.grid.sigmoid`'s
+    operations after its exp: the same bits) are made in place, those of ``sig[n:]`` stored
+    in the cache; then write the compact patterns ``vals`` (P, W + 1, Λ) of the candidates' points in
     order: for point p (distinct cell ``u = inverse[p]``) and lag a < A,
     ``P_new = P_occ(t)[u] · (1 − s)`` (Eq. 2; ``sig[u]`` = P_occ(t), ``s`` the sigmoid of the
     square's max log-odds in the grid a + 1 frames back); NaN for lags a >= A; and Eq. 16–17
@@ -585,6 +588,8 @@ def _pnew_fill_py(sig, n, pend_pos, e_vals, ent, cur_id, A, inverse, n_points, w
     Wp = e_vals.shape[2]
     S = e_vals.shape[1]
     flat = e_vals.reshape(-1)
+    for k in range(sig.shape[0]):
+        sig[k] = 1.0 / (1.0 + sig[k])
     for k in range(n, sig.shape[0]):
         flat[pend_pos[k]] = sig[k]
     P, _, L = vals.shape
@@ -1260,7 +1265,6 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
     log of the last updates (its ``recent`` bitmap). The sigmoids are
     numpy's (``detection.grid.sigmoid``), so the values equal the numpy engine's bit for bit.
     """
-    from detection.grid import sigmoid
     S, N, _ = ring.shape
     n_points = np.asarray(n_points, np.int64)
     m, W = n_points.shape[0], int(windows)
@@ -1279,7 +1283,7 @@ def pnew_patterns(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, invers
                         cache.e_lo, cache.e_hi, cache.e_vals, cache.next_e, int(epoch), ent,
                         pend_val,
                         pend_pos, cache.counts, log.recent)
-    sig = sigmoid(pend_val[:k])
+    sig = np.exp(pend_val[:k])  # (minus the log-odds: the sigmoid's exp; the rest in the fill)
     vals = np.empty((inverse.shape[0], W + 1, lags))
     _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, int(cur_id), A, inverse, n_points,
                   int(window), H, vals, avg, lag)
@@ -1323,12 +1327,11 @@ def candidate_patterns(grids: Any, xy: np.ndarray, beams: np.ndarray, offsets: n
     avg = np.empty(m)  # (NaN where no summary: written by _pnew_fill_py)
     lag = np.empty(m)
     if m:
-        # detection.grid.sigmoid, 1 / (1 + exp(-l)), the same ufuncs in place (same values)
+        # detection.grid.sigmoid, 1 / (1 + exp(-l)): the front wrote -l, numpy's exp in place
+        # here (numba's exp differs in the last bit), the add and the division in the fill
+        # kernel (the same IEEE operations as numpy's: the same values)
         sig = pend_val[:k]
-        np.negative(sig, out=sig)
         np.exp(sig, out=sig)
-        np.add(1.0, sig, out=sig)
-        np.divide(1.0, sig, out=sig)
         _pnew_fill_py(sig, u, pend_pos, cache.e_vals, ent, cur_id, A, inverse, npts,
                       int(window), H, vals, avg, lag)
     return cand, cand_idx, npts, gap_c, width_c, vals, avg, lag
