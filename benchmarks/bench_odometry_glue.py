@@ -21,6 +21,9 @@ as files under the temporary folder so numba caches their kernels, the old
    The medians over passes are printed, and the ratio new / old. Before the registrations of
    each frame, ``recordings.model.merge_scans`` of the frame (with its truth, as the
    pipeline's benchmark runs it) by the old ``model.py`` and the new one, timed the same way.
+1b. **Speed, whole passes**: the same frames, each pass one fresh instance registering them
+   all alone, old and new alternating pass by pass (``--passes`` rounded up to even): register
+   and align per frame, medians (no instance on the other's cache).
 2. **Byte identity**: the poses (float64 bytes) and flags of old and new on hall seeds
    ``--seeds`` over ``--duration`` s (frames without truth; once with no mask, once with the
    true legs masked as the pipeline masks detected legs) and on the three real SLAM logs of
@@ -191,6 +194,44 @@ def bench_speed(classes: dict, merges: dict, seed: int, duration: float, passes:
               f"same code), {1e3 * (o[5] - w[5]):.4f} of merge_scans")
 
 
+def bench_whole_passes(classes: dict, seed: int, duration: float, passes: int) -> None:
+    """Each pass one instance registers every frame alone, old and new passes alternating
+    (the order swapped every pass): no instance runs on the other's cache, as the odometry
+    runs in the pipeline. CPU time of ``register`` and of KISS-ICP's ``_align_points_to_map``."""
+    from recordings.simulate import simulate
+
+    frames = [dataclasses.replace(f, truth=None) for f in simulate("hall", seed=seed, duration=duration)]
+    for f in frames:
+        f.merged()
+    for cls in classes.values():  # past the first fold of the map forgetting (loads its kernel)
+        odo = cls("kiss")
+        for f in frames[:120]:
+            odo.register(f)
+    n = len(frames)
+    print(f"== 1b. speed, whole passes: hall seed {seed}, {n} frames; {passes} passes of each, "
+          f"old and new alternating pass by pass (CPU ms a frame, time.thread_time) ==", flush=True)
+    rows: dict[str, list] = {k: [] for k in classes}
+    for p in range(passes):
+        for k in (list(classes) if p % 2 == 0 else list(classes)[::-1]):
+            odo, clock = instrumented(classes[k])
+            t = time.thread_time()
+            for f in frames:
+                odo.register(f)
+            t = (time.thread_time() - t) / n
+            rows[k].append((t, clock["align"] / n))
+            print(f"  pass {p + 1} {k:3s}: register {1e3 * t:.3f}  align {1e3 * rows[k][-1][1]:.3f}  "
+                  f"register − align {1e3 * (t - rows[k][-1][1]):.3f}", flush=True)
+    med = {k: (statistics.median(t for t, _ in r), statistics.median(a for _, a in r),
+               statistics.median(t - a for t, a in r)) for k, r in rows.items()}
+    for k, (t, a, rest) in med.items():
+        print(f"  median {k:3s}: register {1e3 * t:.3f}  align {1e3 * a:.3f}  register − align {1e3 * rest:.3f}")
+    if set(classes) == {"old", "new"}:
+        o, w = med["old"], med["new"]
+        print(f"  new / old: register {w[0] / o[0]:.3f}; register − align {w[2] / o[2]:.3f}; saved "
+              f"{1e3 * (o[0] - w[0]):.3f} ms a frame of register, {1e3 * (o[2] - w[2]):.3f} of "
+              f"register − align (align {1e3 * (o[1] - w[1]):+.3f})")
+
+
 def trajectory(cls, frames, masks=None):
     odo = cls("kiss")
     poses, flags = [], []
@@ -262,6 +303,7 @@ def main() -> int:
     merges = {"old": old_model(sha).merge_scans, "new": merge_scans}
     if not a.skip_speed:
         bench_speed(classes, merges, a.speed_seed, a.speed_duration, max(1, a.passes))
+        bench_whole_passes(classes, a.speed_seed, a.speed_duration, max(2, a.passes + a.passes % 2))
     ok = True
     if not a.skip_identity:
         ok = bench_identity(classes, [int(s) for s in a.seeds.split(",") if s], a.duration,
