@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "people_mask", "people_mask_numpy", "people_mask_xy"]
+__all__ = ["HAVE_NUMBA", "people_mask", "people_mask_legs", "people_mask_numpy", "people_mask_xy"]
 
 try:
     from numba import njit
@@ -86,8 +86,48 @@ def _people_mask_xy_py(xy: Any, valid: Any, world: Any, px: float, py: float, c:
     return any_in
 
 
+def _people_mask_legs_py(xy: Any, valid: Any, leg_robot: Any, cand_idx: Any, codes: Any,
+                         wx: float, wy: float, wc: float, ws: float, px: float, py: float,
+                         c: float, s: float, r2: float, out: Any) -> bool:  # pragma: no cover
+    """:func:`_people_mask_xy_py` of the legs of a frame's segment packet: the rows
+    ``cand_idx`` of ``leg_robot`` whose class code is 1 or 2 brought into the world with
+    (wx, wy, cos, sin) of the packet's pose as ``detection._kernels.leg_xy`` does (the same
+    operations), then into the robot frame and tested as :func:`_people_mask_xy_py` does."""
+    k = 0
+    for q in range(codes.shape[0]):
+        if codes[q] == 1 or codes[q] == 2:
+            k += 1
+    lx = np.empty(k)
+    ly = np.empty(k)
+    k = 0
+    for q in range(codes.shape[0]):
+        if codes[q] == 1 or codes[q] == 2:
+            m = cand_idx[q]
+            a = leg_robot[m, 0]
+            b = leg_robot[m, 1]
+            u = wx + wc * a - ws * b  # (the world centre, as leg_xy makes it)
+            v = wy + ws * a + wc * b
+            lx[k] = px + c * u - s * v
+            ly[k] = py + s * u + c * v
+            k += 1
+    any_in = False
+    for i in range(xy.shape[0]):
+        xi = xy[i, 0]
+        yi = xy[i, 1]
+        hit = False
+        for q in range(k):
+            dx = xi - lx[q]
+            dy = yi - ly[q]
+            hit |= dx * dx + dy * dy <= r2
+        hit = hit and valid[i]
+        out[i] = hit
+        any_in |= hit
+    return any_in
+
+
 _KERNEL = njit(cache=True)(_people_mask_py) if HAVE_NUMBA else None
 _KERNEL_XY = njit(cache=True)(_people_mask_xy_py) if HAVE_NUMBA else None
+_KERNEL_LEGS = njit(cache=True)(_people_mask_legs_py) if HAVE_NUMBA else None
 
 
 def people_mask(x: np.ndarray, y: np.ndarray, valid: np.ndarray, legs: np.ndarray,
@@ -122,3 +162,30 @@ def people_mask_xy(xy: np.ndarray, valid: np.ndarray, legs_world: np.ndarray,
                      np.ascontiguousarray(legs_world, np.float64), float(x), float(y),
                      math.cos(th), math.sin(th), float(r2), out)
     return out if hit else None
+
+
+def people_mask_legs(xy: np.ndarray, valid: np.ndarray, packet: Any, pose: tuple[float, float, float],
+                     r2: float) -> np.ndarray | None:
+    """``people_mask_xy(xy, valid, packet.leg_xy(), pose, r2)`` in one compiled call: the
+    legs' world centres of the segment packet (``detection.detector.SegmentPacket``, its
+    int64 class codes known: see :func:`packet_legs_ok`) made inside it with the same
+    operations (the same booleans)."""
+    import math
+
+    x, y, th = pose
+    wx, wy, wth = packet.pose
+    out = np.empty(xy.shape[0], dtype=np.bool_)
+    hit = _KERNEL_LEGS(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(valid, np.bool_),
+                       np.ascontiguousarray(packet.leg_robot), packet.cand_idx, packet.codes,
+                       float(wx), float(wy), math.cos(wth), math.sin(wth), float(x), float(y),
+                       math.cos(th), math.sin(th), float(r2), out)
+    return out if hit else None
+
+
+def packet_legs_ok(packet: Any) -> bool:
+    """Whether :func:`people_mask_legs` takes ``packet``'s legs (numba, and the arrays of the
+    kinds ``SegmentPacket.leg_xy``'s compiled pass takes)."""
+    codes = packet.codes
+    return (_KERNEL_LEGS is not None and type(codes) is np.ndarray and codes.dtype == np.int64
+            and codes.shape == packet.cand_idx.shape and packet.cand_idx.dtype == np.int64
+            and packet.leg_robot.dtype == np.float64)

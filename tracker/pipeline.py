@@ -58,7 +58,7 @@ from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, tran
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
 from detection.detector import SegmentPacket
-from tracker._pipeline_kernels import people_mask_xy
+from tracker._pipeline_kernels import packet_legs_ok, people_mask_legs, people_mask_xy
 from tracker.settings import Config, dump_config
 
 __all__ = [
@@ -836,6 +836,23 @@ class _OdometryWorker:
         self._conn.close()
 
 
+class _PacketLegs:
+    """The legs of a frame's segment packet, kept for the people mask of a later frame
+    (:attr:`Pipeline._legs`): their world centres are made there, inside the mask's compiled
+    call (:func:`tracker._pipeline_kernels.people_mask_legs`); :func:`_world_legs` makes them
+    as ``SegmentPacket.leg_xy`` does (the same values)."""
+
+    __slots__ = ("packet",)
+
+    def __init__(self, packet: SegmentPacket) -> None:
+        self.packet = packet
+
+
+def _world_legs(legs: "np.ndarray | _PacketLegs") -> np.ndarray:
+    """(k, 2) world leg centres of an entry of :attr:`Pipeline._legs`."""
+    return legs.packet.leg_xy() if type(legs) is _PacketLegs else legs
+
+
 @dataclass
 class _Front:
     """What stages 1–2 produced for one frame (before tracking)."""
@@ -960,7 +977,9 @@ class Pipeline:
             # the legs); here only the legs' world centres, for the people mask
             packet = detections.segment_packet()
             if packet is not None:
-                self._legs.append(packet.leg_xy())
+                # the legs' world centres made inside the next frame's people mask (one
+                # compiled call), or here
+                self._legs.append(_PacketLegs(packet) if packet_legs_ok(packet) else packet.leg_xy())
                 return _Front(frame, pose, flags, detections, None, None, packet, None)
             columns = detections.segment_columns()  # (records already made: from them)
             packed = columns.legs()
@@ -1032,7 +1051,15 @@ class Pipeline:
         return compose_poses(self._last_pose, compose_poses(invert_pose(self._last_odom), frame.odometry))
 
     def _exclude_mask(self, frame: Frame) -> np.ndarray | None:
-        if not len(self._exclude_xy):
+        legs = self._exclude_xy
+        if type(legs) is _PacketLegs:  # a packet's legs: their world centres in the kernel
+            predicted = self._predict(frame)
+            scan = frame.merged()
+            if predicted is None or not len(scan):
+                return None
+            return people_mask_legs(scan.xy, scan.valid, legs.packet, invert_pose(tuple(predicted)),
+                                    self._mask_radius ** 2)
+        if not len(legs):
             return None
         predicted = self._predict(frame)
         if predicted is None:
@@ -1253,7 +1280,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
             elif odometry is None:
                 track(pipeline.front(frame, pack=not reply))
             else:  # frame k is registered while frame k - 1 is detected: mask the legs of k - 2
-                odometry.submit(frame, pipeline._legs[-1] if pipeline._legs else np.zeros((0, 2)))
+                odometry.submit(frame, _world_legs(pipeline._legs[-1]) if pipeline._legs else np.zeros((0, 2)))
                 registering.append(frame)
                 if len(registering) > 1:
                     track(detect_next())

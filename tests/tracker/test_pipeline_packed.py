@@ -11,7 +11,7 @@ import pytest
 from detection.cli import segment_values
 from recordings.simulate import simulate
 from tracker._pipeline_kernels import people_mask, people_mask_numpy
-from tracker.pipeline import Pipeline, _legs_of_values, _pack_legs, _pool_of_values, run_pipeline
+from tracker.pipeline import Pipeline, _legs_of_values, _pack_legs, _pool_of_values, _world_legs, run_pipeline
 
 from .test_pipeline import _config
 
@@ -60,7 +60,7 @@ def test_legs_and_aid_pool_from_segment_values_are_the_packed_objects():
         assert repr(g.values.columns().values()) == repr(values)  # unpickled or not
         assert _pool_of_values(values, pipe.config.pipeline) == _pack_legs(f.aid_pool)
         assert repr(f.detections.segment_columns().values()) == repr(values)  # from the records
-        assert np.array_equal(pipe._legs[-1], packed._legs[-1])
+        assert np.array_equal(_world_legs(pipe._legs[-1]), _world_legs(packed._legs[-1]))
         legs, pool = legs + len(f.measurements), pool + len(f.aid_pool)
         pipe.tracking.step(f.measurements, f.aid_pool, frame.stamp, f.pose[:2])
     assert legs > 20 and pool > 5
@@ -204,3 +204,46 @@ def test_the_people_mask_with_the_legs_transform_inside_is_the_two_steps(seed):
             assert got is not None and np.array_equal(got, want)
             inside += int(want.sum())
     assert inside > 50
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_the_people_mask_of_a_packets_legs_is_the_mask_of_their_world_centres(seed):
+    """people_mask_legs: the packet's leg centres made in the world inside the mask's call,
+    the same booleans as people_mask_xy of SegmentPacket.leg_xy (beams put on the radius of
+    a leg included); a packet without legs gives no mask."""
+    from recordings.model import invert_pose, transform_points
+    from tracker._pipeline_kernels import packet_legs_ok, people_mask_legs, people_mask_xy
+
+    rng = np.random.default_rng(seed)
+    run = simulate("hall", seed=45 + seed, duration=2)
+    pipe = Pipeline(_config())
+    tried = 0
+    for frame in run:
+        f = pipe.front(frame, pack=True)
+        packet = f.values
+        assert packet_legs_ok(packet)
+        world = packet.leg_xy()
+        scan = frame.merged()
+        xy = scan.xy.copy()
+        pose = invert_pose((f.pose[0] + 0.05, f.pose[1] - 0.03, f.pose[2] + 0.01))
+        robot = transform_points(pose, world) if len(world) else np.zeros((0, 2))
+        for q in range(len(robot)):  # beams on the radius
+            i = int(rng.integers(len(xy)))
+            a = rng.uniform(0.0, 2 * np.pi)
+            xy[i] = robot[q] + 0.35 * np.array([np.cos(a), np.sin(a)])
+        want = people_mask_xy(xy, scan.valid, world, pose, 0.35 ** 2)
+        got = people_mask_legs(xy, scan.valid, packet, pose, 0.35 ** 2)
+        assert (got is None) == (want is None) and (got is None or np.array_equal(got, want))
+        tried += want is not None
+    assert tried > 5
+    none = dataclasses_replace_codes(packet)
+    assert people_mask_legs(scan.xy, scan.valid, none, pose, 0.35 ** 2) is None
+
+
+def dataclasses_replace_codes(packet):
+    """The packet with every candidate classified "so" (no legs)."""
+    import copy
+
+    p = copy.copy(packet)
+    p.codes = np.zeros_like(packet.codes)
+    return p
