@@ -273,7 +273,7 @@ class _Ring:
     pages; every page made resident first). The main process writes each frame into it
     (the segment packet's and the scan's arrays copied in by ``np.concatenate``, the rest a
     small pickle: :meth:`_TrackingWorker._put_packet`; or a pickled message) and makes no
-    system call for it; the tracking process looks at the ring every ``_POLL`` s while it
+    system call for it; the tracking process looks at the ring every ``_POLL_MS`` ms while it
     has nothing to do (:func:`_worker_main`), copies each record out and frees it.
 
     Through the pipe, a 40 kB message was pickled (the arrays copied twice on the way),
@@ -384,8 +384,8 @@ class _Ring:
 #: the kinds of ring records: a frame of _put_packet, a pickled message, a pickled message
 #: that follows through the pipe (too large for the ring)
 _PACKED, _PICKLED, _IN_PIPE = 1, 2, 3
-#: the tracking process's look at the ring while it has nothing to do, s (its wake-ups)
-_POLL = 0.0005
+#: the tracking process's look at the ring while it has nothing to do, ms (its wake-ups)
+_POLL_MS = 1
 #: the ring needs stores seen in program order by the other core (x86's TSO); elsewhere
 #: the messages go through the pipe
 _RING_OK = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686", "x86")
@@ -450,7 +450,7 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     :class:`QftrackError` goes back as ``("error", exc)``; later frames are ignored until the
     stop. Every ``trim_interval`` frames (0 = never) the process's free heap pages go back to
     the OS (:func:`odometry.heap.trim_heap`, as the odometry does in the main process).
-    ``ring``: the frames come through this :class:`_Ring` (looked at every ``_POLL`` s while
+    ``ring``: the frames come through this :class:`_Ring` (looked at every ``_POLL_MS`` ms while
     idle), the pipe brings the stop (and the messages too large for the ring, announced in
     it); without a ring, everything comes through the pipe."""
     import signal
@@ -461,6 +461,14 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     _batch_priority()
     stage = TrackingStage(tracker_config, pipeline_config)
     outputs = _Outputs(Path(out_dir))
+    if ring is not None:  # the pipe's poll with a timeout (a kept poll object: no selector made)
+        if hasattr(select, "poll"):
+            poller = select.poll()
+            poller.register(conn.fileno(), select.POLLIN)
+            poll: Callable[[float], Any] = poller.poll
+        else:  # (Connection.poll takes seconds)
+            def poll(ms: float) -> bool:
+                return conn.poll(ms / 1000.0)
     n = 0
     failed = False
     try:
@@ -472,7 +480,7 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
                     msg = None
                 else:
                     msg = pickle.loads(data if kind == _PICKLED else conn.recv_bytes())
-            elif ring is not None and not conn.poll(_POLL):  # nothing yet: look again
+            elif ring is not None and not poll(_POLL_MS):  # nothing yet: look again
                 continue
             elif ring is not None and ring.pending():  # records came meanwhile: first
                 continue
@@ -1272,18 +1280,29 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
         return pipeline.detect(frame, pose, flags, pack=not reply)
 
     try:
-        for k, frame in enumerate(run):
-            if max_frames is not None and k >= max_frames:
-                break
-            if worker is None:
-                finish(pipeline.step(frame))
-            elif odometry is None:
-                track(pipeline.front(frame, pack=not reply))
-            else:  # frame k is registered while frame k - 1 is detected: mask the legs of k - 2
-                odometry.submit(frame, _world_legs(pipeline._legs[-1]) if pipeline._legs else np.zeros((0, 2)))
-                registering.append(frame)
-                if len(registering) > 1:
-                    track(detect_next())
+        if worker is not None and odometry is None and not reply:
+            # workers = 2, nothing back: the shortest loop (what track() does for it)
+            front, submit, scan = pipeline.front, worker.submit, config.pipeline.scan_occlusion
+            for k, frame in enumerate(run):
+                if max_frames is not None and k >= max_frames:
+                    break
+                submit(front(frame, True), False, scan)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            for k, frame in enumerate(run):
+                if max_frames is not None and k >= max_frames:
+                    break
+                if worker is None:
+                    finish(pipeline.step(frame))
+                elif odometry is None:
+                    track(pipeline.front(frame, pack=not reply))
+                else:  # frame k is registered while frame k - 1 is detected: mask the legs of k - 2
+                    odometry.submit(frame, _world_legs(pipeline._legs[-1]) if pipeline._legs
+                                    else np.zeros((0, 2)))
+                    registering.append(frame)
+                    if len(registering) > 1:
+                        track(detect_next())
         while registering:
             track(detect_next())
         while pending:
