@@ -1104,8 +1104,7 @@ def majority_classes(beam_class: np.ndarray, beams: np.ndarray,
     out = np.empty(max(offsets.shape[0] - 1, 0), np.int64)
     if _majority_py(np.ascontiguousarray(bc), beams, offsets, out):
         return None
-    names = _MAJORITY_NAMES
-    return [names[c] for c in out.tolist()]
+    return list(map(_MAJORITY_NAMES.__getitem__, out.tolist()))  # (no Python frame per name)
 
 
 def segment(ranges: np.ndarray, valid: np.ndarray, wraps: bool, jump_threshold: float):

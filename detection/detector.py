@@ -490,8 +490,8 @@ class PeopleDetector:
         if jumped:
             flags.append("grid_reset")
         self._last_stamp = frame.stamp
-        if not scan.valid.any():
-            flags.append("no_valid_beam")
+        if (beams[0].shape[0] == 0) if beams is not None else not scan.valid.any():
+            flags.append("no_valid_beam")  # (the kernel's world beams are the valid ones)
         lap("grid")
         # 4. candidates: coarse size prefilter, inside the grid window
         # 5. P_new patterns of the candidates (Eq. 1–3) and their summaries (Eq. 16–17)
@@ -561,14 +561,28 @@ def _check_pose(frame: Frame, pose: Any) -> tuple[float, float, float]:
     return (x, y, th)
 
 
+_MOUNTS: dict[tuple, np.ndarray] = {}  # laser mounts -> the (k, 2) array of _scan_front
+
+
 def _scan_front(frame: Frame, scan: MergedScan, pose: tuple[float, float, float],
                 c: DetectionConfig) -> tuple[Segments, SegmentFeatures,
                                              tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
     """numba engine: segments, features and (origins, hits, weak) of the valid beams in the
     world (None when a point is not finite: the grid update's checks then name it)."""
-    mounts = np.array([sc.mount[:2] for sc in frame.scans], dtype=np.float64).reshape(-1, 2)
-    if mounts.shape[0] == 0:
-        mounts = np.zeros((1, 2))
+    try:
+        key: Any = tuple([sc.mount for sc in frame.scans])
+        mounts = _MOUNTS.get(key)
+    except TypeError:  # (a mount that does not hash: made every time)
+        key, mounts = None, None
+    if mounts is None:  # the lasers' mounts as an array, made once per set of mounts (the
+        # kernel only reads it)
+        mounts = np.array([sc.mount[:2] for sc in frame.scans], dtype=np.float64).reshape(-1, 2)
+        if mounts.shape[0] == 0:
+            mounts = np.zeros((1, 2))
+        if key is not None:
+            if len(_MOUNTS) > 64:
+                _MOUNTS.clear()
+            _MOUNTS[key] = mounts
     (status, first, last, n_points, beams, offsets, width, gap, centroid, leg, hits, origins,
      weak) = _kernels.scan_front(
         np.ascontiguousarray(scan.ranges, np.float64), np.ascontiguousarray(scan.valid, np.bool_),

@@ -460,19 +460,21 @@ class OccupancyGrids:
             if self._token > 255:
                 self._mark.fill(0)
                 self._token = 1
-            K, ca, sa = traversal_directions(self.n_cells)
             if self._sat_stale:
                 _kernels.saturated(flat, self.l_min, self._sat)
                 _kernels.block_counts(self._sat, self.n_cells, self._blk)
                 self._sat_stale = False
-            self._log.begin(self._stamp, self._count)
-            self._log_starts[self._count] = int(self._log.state[0])
+            log = self._log
+            log.begin(self._stamp, self._count)
+            self._log_starts[self._count] = int(log.state[0])
             self._log_starts.pop(self._count - self.lags - 1, None)
-            _kernels.grid_update(flat, self._mark, self._token, origins, hits, weak,
-                                 self.cell_size, self.config.free_margin, self.origin,
-                                 self.n_cells, K, ca, sa, self.l_free, self.l_occ,
-                                 self.l_occ_weak, self.l_min, self.l_max, self._sat,
-                                 self._stamp, self._count, self._log, self._blk)
+            # _kernels.grid_update's call with its constant scalars converted once
+            i0, j0 = self.origin
+            _kernels._grid_update_py(flat, self._mark, self._token, origins, hits,
+                                     weak.view(np.uint8), *self._update_consts(), int(i0),
+                                     int(j0), *self._update_consts2, self._sat, self._stamp,
+                                     self._count, log.recent, log.log_c, log.state,
+                                     int(log.exp_lo), int(log.exp_hi), int(log.span), self._blk)
             return jumped
         free, occ, occ_weak = beam_cells(origins, hits, self.cell_size,
                                          self.config.free_margin, self.origin, self.n_cells,
@@ -485,6 +487,19 @@ class OccupancyGrids:
         flat[occ_weak] = np.minimum(before_weak + np.float32(self.l_occ_weak), lmax)
         flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
         return jumped
+
+    def _update_consts(self) -> tuple[float, float]:
+        """The grid update's cell size and free margin (Python floats; :func:`_kernels.
+        grid_update`'s conversions, made when first needed and kept) and, in
+        ``_update_consts2``, N, K, the direction count, cosines, sines and the five log-odds."""
+        held = self.__dict__.get("_consts")
+        if held is None:
+            K, ca, sa = traversal_directions(self.n_cells)
+            held = self._consts = (float(self.cell_size), float(self.config.free_margin))
+            self._update_consts2 = (int(self.n_cells), int(K), int(ca.shape[0]), ca, sa,
+                                    float(self.l_free), float(self.l_occ), float(self.l_occ_weak),
+                                    float(self.l_min), float(self.l_max))
+        return held
 
     def _copy_newest(self, new: int) -> None:
         """Make ring slot ``new`` a copy of the newest grid (before the update that writes it).

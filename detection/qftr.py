@@ -44,6 +44,7 @@ Inference (Eq. 25–26, DESIGN §5) is :func:`infer` (vectorized) / :func:`infer
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field, fields
 from typing import Any, Sequence
 
@@ -1097,6 +1098,7 @@ def _classify_numba() -> Any:
 
 _RULE_FIELDS = ("gap", "n_points", "width", "window", "f_s", "q_s", "q_tau", "f_tau", "cls",
                 "confidence")
+_RULE_GETTER = operator.attrgetter(*_RULE_FIELDS)  # the fields' values as one tuple
 
 
 def _rule_args(clf: "QFTRClassifier", rules: RuleArrays) -> tuple:
@@ -1105,11 +1107,10 @@ def _rule_args(clf: "QFTRClassifier", rules: RuleArrays) -> tuple:
     classifier while its rule arrays are the same objects, already of those types (then the
     arguments ARE those arrays: values changed in place are seen) and the method unchanged;
     made again otherwise (the same arrays as making them every call)."""
-    key = (rules, tuple(getattr(rules, k) for k in _RULE_FIELDS), clf.weights, clf.aggregation,
-           clf.slope, clf.min_psi)
+    key = (rules, _RULE_GETTER(rules), clf.weights, clf.aggregation, clf.slope, clf.min_psi)
     held = clf._rule_args
     if held is not None and held[0][0] is key[0] and held[0][2:] == key[2:] and all(
-            a is b for a, b in zip(held[0][1], key[1])):
+            map(operator.is_, held[0][1], key[1])):  # (C-level: no Python frame per field)
         return held[1]
     _check_method(str(clf.weights), str(clf.aggregation))
     min_psi = _check_min_psi(clf.min_psi)  # type: ignore[arg-type]
