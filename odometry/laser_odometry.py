@@ -481,10 +481,13 @@ class LaserOdometry:
         d = self.config.map_remove_distance
         far = d <= 0.0 or self._removed_at is None or \
             math.hypot(x - self._removed_at[0], y - self._removed_at[1]) >= d
+        hits = self._hits
         if self._fast_map and points.dtype == np.float64 and points.ndim == 2 \
                 and points.shape[1] == 3 and points.shape[0] >= 2 and T.dtype == np.float64 \
-                and T.shape == (4, 4):  # (numpy's matmul of one row is another BLAS call)
-            hits, world = self._hits, None
+                and T.shape == (4, 4) and (hits is None or type(hits) is HitClock):
+            # (numpy's matmul of one row is another BLAS call; a clock swapped in, such as
+            # HitClockReference, is given the points as before)
+            world = None
             now = -math.inf if self._last_stamp is None else self._last_stamp
             if hits is not None:
                 world = hits.hit_transformed(points, T, now)

@@ -247,3 +247,18 @@ def test_fast_runs_with_masks_few_points_and_gaps(room_frames, monkeypatch):
     assert "few_points" in fast[4][1] and "few_points" in fast[17][1]
     assert any("fallback_wheel" in row[1] or "degenerate" in row[1] for row in
                run(frames, True, CONFIGS["tight gates"], masks, monkeypatch)[:-2])
+
+
+@needs_numba
+def test_a_reference_hit_clock_swapped_in_takes_the_numpy_transform(room_frames):
+    """``bench_forget`` swaps ``HitClockReference`` in: it has no ``hit_transformed``, so the
+    map update gives it numpy's points, and the poses stay those of the compiled clock."""
+    from odometry.forget import HitClockReference
+
+    frames = arc_frames(room_frames, n=40)
+    config = CONFIGS["forget fast"]
+    fast, ref = LaserOdometry("kiss", config), LaserOdometry("kiss", config)
+    ref._hits = HitClockReference(config.voxel_size)
+    for f in frames:
+        assert bits(fast.register(f).pose) == bits(ref.register(f).pose)
+    assert fast.forgotten == ref.forgotten > 0
