@@ -426,14 +426,30 @@ def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
         print(f"    {'outputs, ' + k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x)")
 
 
-def _main_message(f: Any) -> bytes:
-    """The message :meth:`tracker.pipeline._TrackingWorker.submit` sends for a frame, pickled
-    as ``multiprocessing``'s pipe does (the main process's share of the messaging)."""
+_WRITER: list = []  # a _TrackingWorker's writing half with its ring (no process)
+
+
+def _main_message(f: Any) -> bytes | None:
+    """What :meth:`tracker.pipeline._TrackingWorker.submit` does with a frame without reply
+    in the main process: a packed frame written into the shared ring (``_put_packet``, when
+    the tree has one; the ring then marked read, as the tracking process would), else the
+    message pickled as ``multiprocessing``'s pipe does (the main process's share of the
+    messaging)."""
     import pickle
 
     from detection.cli import segment_values
+    from tracker import pipeline as pl
     from tracker.pipeline import _pack_legs, _pose_line
 
+    if hasattr(pl, "_Ring") and pl._RING_OK and type(f.values) is pl.SegmentPacket:
+        if not _WRITER:
+            w = pl._TrackingWorker.__new__(pl._TrackingWorker)
+            w._ring = pl._Ring(pl._TrackingWorker.ring_size)
+            _WRITER.append(w)
+        w = _WRITER[0]
+        if w._put_packet(f, True):
+            w._ring.words[1] = w._ring.written  # (read: room for the next one)
+            return None
     fr = f.frame
     if f.values is not None:  # Pipeline.detect(pack=True)
         legs, values, pool = f.packed, f.values, None

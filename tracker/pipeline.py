@@ -53,7 +53,7 @@ from typing import Any, Callable
 import numpy as np
 
 from recordings.errors import QftrackError
-from recordings.model import Frame, FrameTruth, compose_poses, invert_pose, transform_points
+from recordings.model import CLASS_NAMES, Frame, FrameTruth, compose_poses, invert_pose, transform_points
 
 from detection.cli import CSV_COLUMNS as SEGMENT_COLUMNS
 from detection.cli import csv_header, segment_lines, segment_text, segment_values
@@ -224,7 +224,7 @@ class _PolarScan:
         return polar_of_merged(self, self.pose)
 
 
-_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)
+_F64, _I64, _BOOL = np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.bool_)
 
 _CLASS_OF = {None: 0, "mp": 1, "sp": 2}
 _CLASS_NAME = (None, "mp", "sp")
@@ -411,11 +411,16 @@ def _packed_payload(msg: bytes) -> tuple:
     index, stamp, gap, pose, flags, ppose, pred, true, B = pickle.loads(msg[8:8 + hl])
     if type(true) is int:  # no true class known: their count
         true = [None] * true
-    M, n = len(true), len(pred)
-    nb = max(B, 0)
+    M = len(true)
     o = 8 + ((hl + 7) & ~7)
+    coded = type(pred) is int  # the classes as the classifier's codes, after the candidates'
+    n = pred if coded else len(pred)
     ints = np.frombuffer(msg, np.int64, 3 * M + n, o).copy()
     o += 8 * (3 * M + n)
+    if coded:  # (named as the detector names them)
+        pred = list(map(CLASS_NAMES.get, np.frombuffer(msg, np.int64, n, o).tolist()))
+        o += 8 * n
+    nb = max(B, 0)
     floats = np.frombuffer(msg, np.float64, 4 * M + 3 * n + 2 * nb, o).copy()
     o += 8 * (4 * M + 3 * n + 2 * nb)
     flags_b = np.frombuffer(msg, np.bool_, M + nb, o)
@@ -626,12 +631,16 @@ class _TrackingWorker:
             return False
         pred, true = pk.pred, pk.true
         M, n = len(true), len(pred)
+        # the classes: the classifier's int64 codes when the packet has them (the detector
+        # names them CLASS_NAMES.get(code): the names made there), else the names pickled
+        codes = pk.codes
+        coded = type(codes) is np.ndarray and codes.dtype == _I64 and codes.shape == (n,)
         head = pickle.dumps((fr.index, fr.stamp, "gap" in fr.flags, f.pose, f.pose_flags + fr.flags,
-                             pk.pose, pred, M if true.count(None) == M else true, B),
+                             pk.pose, n if coded else pred, M if true.count(None) == M else true, B),
                             protocol=pickle.HIGHEST_PROTOCOL)  # (no truth: the count only)
         hl = len(head)
         nb = B if B > 0 else 0
-        ni, nf = 3 * M + n, 4 * M + 3 * n + 2 * nb
+        ni, nf = 3 * M + n + (n if coded else 0), 4 * M + 3 * n + 2 * nb
         size = 8 + ((hl + 7) & ~7) + 8 * (ni + nf) + M + nb
         # the ring's room / claim / commit inline (a record: length, kind, message)
         rec = (size + 23) & ~7
@@ -657,7 +666,8 @@ class _TrackingWorker:
         ring.mv[o:o + hl] = head
         i = (o + ((hl + 7) & ~7)) >> 3
         # (the casts SegmentPacket.__getstate__ makes: int64, float64)
-        np.concatenate((pk.first, pk.last, pk.n_points, pk.cand_idx), out=words[i:i + ni],
+        np.concatenate((pk.first, pk.last, pk.n_points, pk.cand_idx, codes) if coded
+                       else (pk.first, pk.last, pk.n_points, pk.cand_idx), out=words[i:i + ni],
                        casting="unsafe")
         i += ni
         floats = (pk.leg_robot.reshape(-1), pk.width, pk.gap, pk.avg, pk.lag, pk.dof)
