@@ -60,6 +60,35 @@ except ImportError:  # pragma: no cover - numba is a dependency; the numpy path 
         return fn
 
 
+if HAVE_NUMBA:
+    from llvmlite import ir as _ir
+    from numba import types as _nbtypes
+    from numba.core import cgutils as _cgutils
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _prefetch(typingctx, arr, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
+        """A hint to bring ``arr[idx]``'s cache line in (x86 ``prefetcht0``: no fault, no
+        value; ``idx`` unsigned, inside the array)."""
+        sig = _nbtypes.void(arr, idx)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            aryty = signature.args[0]
+            ary = context.make_array(aryty)(context, builder, args[0])
+            ptr = _cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]],
+                                            wraparound=False, boundscheck=False)
+            i8p = _ir.IntType(8).as_pointer()
+            i32 = _ir.IntType(32)
+            fnty = _ir.FunctionType(_ir.VoidType(), [i8p, i32, i32, i32])
+            fn = _cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+            return context.get_dummy_value()
+        return sig, codegen
+else:  # pragma: no cover - numba is a dependency
+    def _prefetch(arr: np.ndarray, idx: int) -> None:
+        return None
+
+
 @_jit
 def _log_change(c, recent, log_c, log_state):  # pragma: no cover - compiled
     """Log that cell ``c`` changed in the current update: entry ``log_state[0]`` (a global
@@ -432,6 +461,24 @@ def _pnew_maxima_py(ring_flat, NN, N, slots, cells, W, cur_id, stamp, cmap, e_ce
     base0 = np.uint64(slots[0]) * np.uint64(NN)
     for c in range(n):
         pend_val[c] = -ring_flat[base0 + np.uint64(cells[c, 0]) * uN + np.uint64(cells[c, 1])]
+    # the squares of the cells not cached (every grid's, and their stamps) asked for before
+    # they are read: their reads below are scattered over the ring (memory-bound; the same
+    # values, a hint only)
+    uW2 = np.uint64(2 * W)
+    for c in range(n):
+        i = cells[c, 0]
+        j = cells[c, 1]
+        f = i * N + j
+        e = cmap[f]
+        if e < 0 or e_cell[e] != f or e_epoch[e] != epoch:
+            for r in range(2 * W + 1):
+                rowc = np.uint64((i - W + r) * N + j - W)
+                _prefetch(stamp, rowc)
+                _prefetch(stamp, rowc + uW2)
+                for q in range(A + 1):
+                    sq = np.uint64(slots[q]) * np.uint64(NN) + rowc
+                    _prefetch(ring_flat, sq)
+                    _prefetch(ring_flat, sq + uW2)
     k = n
     counts[:] = 0
     for c in range(n):
