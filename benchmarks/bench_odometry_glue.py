@@ -183,12 +183,14 @@ def bench_speed(classes: dict, merges: dict, seed: int, duration: float, passes:
     for k in classes:
         tot, al, mp, ours, rest, mg = med[k]
         print(f"  median {k:3s}: register {1e3 * tot:.3f}  align {1e3 * al:.3f}  map update {1e3 * mp:.3f}"
-              f"  our part {1e3 * ours:.3f}  (register − align {1e3 * rest:.3f})  merge_scans {1e3 * mg:.4f}")
+              f"  our part {1e3 * ours:.3f}  (register − align {1e3 * rest:.3f})  merge_scans "
+              f"{1e3 * mg:.4f}")
     if set(classes) == {"old", "new"}:
         o, w = med["old"], med["new"]
         print(f"  new / old: register {w[0] / o[0]:.3f}; our part {w[3] / o[3]:.3f}; register − align "
               f"{w[4] / o[4]:.3f}; merge_scans {w[5] / o[5]:.3f}; saved {1e3 * (o[0] - w[0]):.3f} ms a "
-              f"frame of register, {1e3 * (o[4] - w[4]):.3f} of register − align, {1e3 * (o[3] - w[3]):.3f} "
+              f"frame of register, {1e3 * (o[4] - w[4]):.3f} of register − align, "
+              f"{1e3 * (o[3] - w[3]):.3f} "
               f"of our part (align {1e3 * (o[1] - w[1]):+.3f}, map update {1e3 * (o[2] - w[2]):+.3f}; the "
               f"two instances' align and map update differ by about ±0.015 when old and new are the "
               f"same code), {1e3 * (o[5] - w[5]):.4f} of merge_scans")
@@ -224,7 +226,8 @@ def bench_whole_passes(classes: dict, seed: int, duration: float, passes: int) -
     med = {k: (statistics.median(t for t, _ in r), statistics.median(a for _, a in r),
                statistics.median(t - a for t, a in r)) for k, r in rows.items()}
     for k, (t, a, rest) in med.items():
-        print(f"  median {k:3s}: register {1e3 * t:.3f}  align {1e3 * a:.3f}  register − align {1e3 * rest:.3f}")
+        print(f"  median {k:3s}: register {1e3 * t:.3f}  align {1e3 * a:.3f}  register − align "
+              f"{1e3 * rest:.3f}")
     if set(classes) == {"old", "new"}:
         o, w = med["old"], med["new"]
         print(f"  new / old: register {w[0] / o[0]:.3f}; register − align {w[2] / o[2]:.3f}; saved "
