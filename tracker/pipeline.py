@@ -285,7 +285,7 @@ class _Ring:
     ring holds ``size`` bytes (≈ 100 frames of 720 beams at 2 MB).
 
     Layout: a 64-byte header of int64 (bytes written, bytes read: running totals; 1 when
-    the tracking process has sent an error), then the data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
+    the tracking process has sent an error; 1 while it sleeps, see ``_SPIN``), then the data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
     or :data:`_IN_PIPE`: the message follows through the pipe) and the message, 8-byte
     aligned, never across the end (a length of -1 there: go on at the start). The writer
     publishes a record (``words[0]``) after writing it and waits while a record does not fit
@@ -384,8 +384,23 @@ class _Ring:
 #: the kinds of ring records: a frame of _put_packet, a pickled message, a pickled message
 #: that follows through the pipe (too large for the ring)
 _PACKED, _PICKLED, _IN_PIPE = 1, 2, 3
-#: the tracking process's look at the ring while it has nothing to do, ms (its wake-ups)
-_POLL_MS = 1
+#: the tracking process looks at the ring every _POLL_MS ms while it has nothing to do;
+#: after _SPIN such looks it sleeps (the flag ``words[3]`` set) until the writer's wake-up
+#: (:data:`_WAKE` through the pipe, sent only when it sees the flag) or _SLEEP_MS ms (the
+#: flag's store and the writer's look at it may pass each other: then the next look finds
+#: the frames). Frames every few ms never meet a sleeping reader (no wake-up per frame);
+#: a slow source (a live robot at 10 Hz) costs a wake-up a frame and 20 looks, not 1000 a
+#: second.
+_POLL_MS, _SPIN, _SLEEP_MS = 1, 20, 50
+_WAKE = b"W"
+
+
+def _recv_message(conn: Any) -> bytes:
+    """The next message through the pipe, past any wake-up (:data:`_WAKE`) before it."""
+    data = conn.recv_bytes()
+    while data == _WAKE:
+        data = conn.recv_bytes()
+    return data
 #: the ring needs stores seen in program order by the other core (x86's TSO); elsewhere
 #: the messages go through the pipe
 _RING_OK = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686", "x86")
@@ -477,19 +492,39 @@ def _worker_main(conn: Any, out_dir: str, tracker_config: Any, pipeline_config: 
     n = 0
     failed = False
     try:
+        idle = 0  # looks at the ring that found nothing, since the last record
         while True:
             if ring is not None and ring.pending():  # the ring first (in the order written)
+                idle = 0
                 kind, data = ring.get()
                 if kind == _PACKED:  # a frame written as arrays
                     payloads: Any = (_packed_payload(data),)
                     msg = None
                 else:
-                    msg = pickle.loads(data if kind == _PICKLED else conn.recv_bytes())
-            elif ring is not None and not poll(_POLL_MS):  # nothing yet: look again
-                continue
-            elif ring is not None and ring.pending():  # records came meanwhile: first
-                continue
-            else:  # through the pipe: the stop, or a message when there is no ring
+                    msg = pickle.loads(data if kind == _PICKLED else _recv_message(conn))
+            elif ring is not None:
+                if idle < _SPIN:  # frames are coming: look again in _POLL_MS
+                    idle += 1
+                    if not poll(_POLL_MS):
+                        continue
+                else:  # asleep until the pipe says otherwise (a wake-up sent by the writer
+                    ring.words[3] = 1  # when it sees this flag), or _SLEEP_MS at most
+                    if ring.pending():
+                        ring.words[3] = 0
+                        continue
+                    ready = poll(_SLEEP_MS)
+                    ring.words[3] = 0
+                    if not ready:
+                        continue
+                if ring.pending():  # records came meanwhile: they go first
+                    continue
+                data = conn.recv_bytes()
+                if data == _WAKE:
+                    continue
+                msg = pickle.loads(data)  # (the stop)
+                if msg is None:
+                    break
+            else:  # no ring: everything through the pipe
                 msg = pickle.loads(conn.recv_bytes())
                 if msg is None:
                     break
@@ -680,6 +715,9 @@ class _TrackingWorker:
             ring.flags[i:i + M] = cand
         ring.written = w = w + rec
         words[0] = w  # published: seen by the tracking process at its next look
+        if words[3]:  # it sleeps: wake it
+            words[3] = 0
+            self._conn.send_bytes(_WAKE)
         return True
 
     def _ready(self) -> bool:
@@ -700,6 +738,9 @@ class _TrackingWorker:
             if ring.free() < need:
                 self._wait_room(need)
             ring.put(data if kind == _PICKLED else b"", kind)
+            if ring.words[3]:  # the tracking process sleeps: wake it
+                ring.words[3] = 0
+                self._conn.send_bytes(_WAKE)
             if kind == _PICKLED:
                 return
         self._conn.send_bytes(data)

@@ -137,3 +137,37 @@ def test_a_pipeline_that_cannot_start_leaves_no_outputs_and_no_process(tmp_path)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == []
     run_pipeline(_Run(list(run), run), tmp_path / "out", _config(workers=2))  # no --overwrite needed
     assert (tmp_path / "out" / "tracks.csv").exists()
+
+
+class _SlowRun(_Run):
+    """Frames with a pause now and then (a live source): the tracking process falls asleep
+    (more than _SPIN looks at an empty ring) and the writer has to wake it."""
+
+    def __iter__(self):
+        import time
+
+        for k, f in enumerate(self.frames):
+            if k % 4 == 1:
+                time.sleep((pl._SPIN * pl._POLL_MS + 15) / 1000.0)
+            yield f
+
+
+@needs_ring
+def test_a_source_with_pauses_wakes_the_sleeping_tracking_process_and_loses_nothing(tmp_path, monkeypatch):
+    asleep = []
+    put = pl._TrackingWorker._put_packet
+
+    def counted(self, f, scan):  # the reader's sleeping flag as each frame is written
+        asleep.append(int(self._ring.words[3]))
+        return put(self, f, scan)
+
+    monkeypatch.setattr(pl._TrackingWorker, "_put_packet", counted)
+    run = simulate("hall", seed=46, duration=1.3)
+    frames = list(run)
+    # one process first: the tracker's kernels loaded here, so the forked tracking process
+    # keeps up (it does not load them at its first frames) and has time to fall asleep
+    run_pipeline(_Run(frames, run), tmp_path / "one", _config(workers=1))
+    run_pipeline(_SlowRun(frames, run), tmp_path / "two", _config(workers=2))
+    for name in ("poses.csv", "segments.csv", "tracks.csv"):
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
+    assert len(asleep) == len(frames) and sum(asleep) >= 2  # woken after pauses
