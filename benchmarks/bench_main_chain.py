@@ -111,9 +111,12 @@ def main() -> None:
                                       backend=clf.backend, min_psi=clf.min_psi)
     clfs = {"old": old_clf, "new": clf}
     warm = Pipeline(make_config())
-    for d in (old_det.PeopleDetector(cfg, old_clf), PeopleDetector(cfg, clf)):  # compile, caches
-        for f in frames[:5]:
-            d.detect(f, warm.register(f)[0])
+    # compile, caches: every frame once (a window shift compiles the kernels it calls, e.g.
+    # the saturation bitmap's rebuild, when first needed: not inside the timed pass)
+    warm_poses = [warm.register(f)[0] for f in frames]
+    for d in (old_det.PeopleDetector(cfg, old_clf), PeopleDetector(cfg, clf)):
+        for f, pose in zip(frames, warm_poses):
+            d.detect(f, pose)
     dets = {"old": old_det.PeopleDetector(cfg, old_clf), "new": PeopleDetector(cfg, clf)}
     for d in dets.values():
         d.stage_times = {}
