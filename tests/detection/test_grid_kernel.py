@@ -248,3 +248,42 @@ def test_block_counts_are_the_clear_bits_of_each_block(N):
         want = _kernels._block_counts_reference(sat, N)
         assert got.dtype == want.dtype and np.array_equal(got, want)
         assert got.sum() == N * N - int(np.unpackbits(sat, bitorder="little")[:N * N].sum())
+
+
+def test_grid_update_wrapper_is_the_grids_update():
+    """``_kernels.grid_update`` (the kernel's Python wrapper, block counts included) writes
+    what :meth:`OccupancyGrids.update` writes on a first scan."""
+    from detection import DetectionConfig
+    from detection.grid import OccupancyGrids, traversal_directions
+
+    rng = np.random.default_rng(3)
+    cfg = DetectionConfig(grid_size=6.15, recenter_distance=1.0, lags=3)
+    grids = OccupancyGrids(cfg)
+    n = 300
+    a = rng.uniform(-math.pi, math.pi, n)
+    r = rng.uniform(0.2, 2.9, n)
+    hits = np.column_stack((0.1 + r * np.cos(a), -0.2 + r * np.sin(a)))
+    origins = np.tile((0.1, -0.2), (n, 1))
+    weak = rng.random(n) < 0.2
+    grids.update((0.1, -0.2, 0.3), origins, hits, weak)
+    other = OccupancyGrids(cfg)
+    other._recenter(0.1, -0.2)
+    N = other.n_cells
+    flat = np.zeros(N * N, np.float32)
+    mark = np.zeros(N * N, np.uint8)
+    sat = np.zeros(-(-N * N // 8), np.uint8)
+    stamp = np.zeros(N * N, np.int32)
+    blk = np.zeros(((N + 15) >> 4) ** 2, np.int32)
+    _kernels.block_counts(sat, N, blk)
+    log = _kernels.ChangeLog(N, cfg.lags + 1)
+    log.begin(stamp, 1)
+    K, ca, sa = traversal_directions(N)
+    changed = _kernels.grid_update(flat, mark, 1, origins, hits, weak, other.cell_size,
+                                   cfg.free_margin, other.origin, N, K, ca, sa, other.l_free,
+                                   other.l_occ, other.l_occ_weak, other.l_min, other.l_max, sat,
+                                   stamp, 1, log, blk)
+    assert changed > 100
+    assert np.array_equal(flat, grids.logodds(0).reshape(-1))
+    assert np.array_equal(stamp, grids.stamps) and np.array_equal(sat, grids._sat)
+    assert np.array_equal(blk, grids._blk)
+    assert np.array_equal(blk, _kernels._block_counts_reference(sat, N))
