@@ -10,6 +10,7 @@ Compiled on first use, cached on disk.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -150,8 +151,6 @@ def people_mask_xy(xy: np.ndarray, valid: np.ndarray, legs_world: np.ndarray,
     one compiled call (the legs' transform inside it, with the same operations: the same
     booleans); ``xy`` (n, 2) the beams in the robot frame, ``pose`` the transform of the
     legs (the inverse of the robot's pose)."""
-    import math
-
     if _KERNEL_XY is None:  # pragma: no cover
         from recordings.model import transform_points
 
@@ -170,8 +169,6 @@ def people_mask_legs(xy: np.ndarray, valid: np.ndarray, packet: Any, pose: tuple
     legs' world centres of the segment packet (``detection.detector.SegmentPacket``, its
     int64 class codes known: see :func:`packet_legs_ok`) made inside it with the same
     operations (the same booleans)."""
-    import math
-
     x, y, th = pose
     wx, wy, wth = packet.pose
     out = np.empty(xy.shape[0], dtype=np.bool_)
