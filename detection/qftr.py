@@ -898,9 +898,97 @@ def _prep_kernel_py(npts, window, first):  # type: ignore[no-untyped-def]  # pra
     return lo, tot, wlo, whi
 
 
+def _support_ok(x, c0, c1, c2, c3, outer_only):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The prefilter's test of one feature value against one rule's trapezoid corners
+    (:func:`_dof_kernel_py`'s expressions): the gap ``c0 <= x <= c3`` (``outer_only``), else
+    ``b <= x <= c`` or ``a < x < b`` or ``c < x < d``."""
+    if outer_only:
+        return (c0 <= x) & (x <= c3)
+    return ((c1 <= x) & (x <= c2)) | ((c0 < x) & (x < c1)) | ((c2 < x) & (x < c3))
+
+
+def _prefilter_tables_py(t, outer_only, loose, tab_b, tab_bits):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The prefilter's test of one feature (corners ``t`` (R, 4); the gap's outer corners
+    only when ``outer_only``) as bitsets over the rules, one per position of a value among
+    the sorted distinct non-NaN corners ``tab_b`` (B,): position 2k + 1 is ``x == b_k``,
+    position 2k lies strictly between ``b_{k−1}`` and ``b_k`` (k = 0: below all, k = B:
+    above all), and position 2B + 1 is NaN; every comparison with a corner has one outcome
+    throughout a position, so the test of any value there is that of a representative
+    (``tab_bits`` (2B + 2, ⌈R / 64⌉) uint64; a rule of ``loose`` passes everywhere when not
+    ``outer_only``; an empty position gets no bit)."""
+    R = t.shape[0]
+    B = tab_b.shape[0]
+    tab_bits[:, :] = 0
+    for pos in range(2 * B + 2):
+        empty = False
+        if pos == 2 * B + 1:
+            x = math.nan
+        elif pos & 1:
+            x = tab_b[pos >> 1]
+        else:
+            k = pos >> 1
+            if B == 0:
+                x = 0.0
+            elif k == 0:
+                x = tab_b[0] - abs(tab_b[0]) - 1.0
+                empty = tab_b[0] == -math.inf
+            elif k == B:
+                x = tab_b[B - 1] + abs(tab_b[B - 1]) + 1.0
+                empty = tab_b[B - 1] == math.inf
+            else:
+                lo = tab_b[k - 1]
+                hi = tab_b[k]
+                if lo == -math.inf:
+                    x = hi - abs(hi) - 1.0 if hi != math.inf else 0.0
+                elif hi == math.inf:
+                    x = lo + abs(lo) + 1.0
+                else:
+                    x = lo * 0.5 + hi * 0.5
+                    empty = not (lo < x < hi)  # (adjacent floats: no value there)
+        if empty:
+            continue
+        for r in range(R):
+            if _support_ok(x, t[r, 0], t[r, 1], t[r, 2], t[r, 3], outer_only) or (
+                    loose[r] and not outer_only):
+                tab_bits[pos, r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+
+
+def _prefilter_position(tab_b, x):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The position of value ``x`` in :func:`_prefilter_tables_py`'s breakpoints."""
+    B = tab_b.shape[0]
+    if x != x:
+        return 2 * B + 1
+    lo = 0
+    hi = B
+    while lo < hi:  # the first breakpoint >= x
+        mid = (lo + hi) >> 1
+        if tab_b[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < B and tab_b[lo] == x:
+        return 2 * lo + 1
+    return 2 * lo
+
+
+def _same_rules_py(a0, a1, a2, b0, b1, b2):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Whether three (R, 4) corner arrays equal three others (NaN equal to NaN: a test with
+    a NaN corner has the same outcome whatever its payload)."""
+    if a0.shape != b0.shape or a1.shape != b1.shape or a2.shape != b2.shape:
+        return False
+    for a, b in ((a0, b0), (a1, b1), (a2, b2)):
+        for r in range(a.shape[0]):
+            for q in range(a.shape[1]):
+                u = a[r, q]
+                v = b[r, q]
+                if not (u == v or (u != u and v != v)):
+                    return False
+    return True
+
+
 def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, window, f_s, q_s,
                         q_tau, f_tau, slope, delta, cls, aggregate_sum, min_psi, out_cls,
-                        out_dof, psi):  # type: ignore[no-untyped-def]  # pragma: no cover
+                        out_dof, psi, use_tabs, bg, tg, bn, tn, bw, tw):  # type: ignore[no-untyped-def]  # pragma: no cover
     """:func:`_classify_kernel_py` on compact patterns without the (R, n) DOF matrix: the
     DOF of each pair as :func:`_dof_kernel_py` computes it (the same statements; a rule's
     row of the μ_Fτ table made when the rule is first reached), folded into
@@ -914,7 +1002,12 @@ def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, win
     them at 0. Checked here: the weights, the slope, and the trapezoids and quantifiers of
     every rule reached (then its DOF is finite and in [0, 1]); returns 1 (outputs partly
     written) when a check fails, the caller then runs :func:`_classify_kernel_py`; else 0.
-    ``psi`` is (3, n), zero on entry."""
+    ``psi`` is (3, n), zero on entry.
+
+    With ``use_tabs`` the prefilter's pairs come from the rule base's bitsets
+    (:func:`_prefilter_tables_py` of the gap, nPoints and width corners, ``bg, tg`` …):
+    a segment's three positions found by binary search, the three bitsets ANDed, the rules
+    visited in order, instead of testing every rule (the same pairs)."""
     n = gap.shape[0]
     R = window.shape[0]
     W1 = vals.shape[1]
@@ -932,11 +1025,12 @@ def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, win
         for q in range(4):
             fin = fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_width[r, q])
         loose[r] = not fin
-    ok = np.empty((R, n), np.bool_)
+    nw = (R + 63) >> 6
+    ok = np.zeros((R if not use_tabs else 0, n), np.bool_)
     kf = np.empty(n)
     for i in range(n):
         kf[i] = float(npts[i])
-    for r in range(R):
+    for r in range(R if not use_tabs else 0):
         g0, g3 = t_gap[r, 0], t_gap[r, 3]
         n0, n1, n2, n3 = t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3]
         w0, w1, w2, w3 = t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]
@@ -964,106 +1058,118 @@ def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, win
             k = float(H)
             xw = width[i]
             finite[:, :] = -1
-            for r in range(R):
-                if not ok[r, i]:
-                    continue
-                cr = cls[r]
-                if cr != 1 and cr != 2:
-                    continue  # (its DOF reaches no class)
-                if not made[r]:
-                    fin = math.isfinite(q_s[r]) and math.isfinite(q_tau[r])
-                    for q in range(4):
-                        fin = (fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_np[r, q])
-                               and math.isfinite(t_width[r, q]) and math.isfinite(f_s[r, q])
-                               and math.isfinite(f_tau[r, q]))
-                    if not fin:
-                        return 1
-                    for j in range(L):
-                        mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2],
-                                             f_tau[r, 3])
-                    made[r] = True
-                g0, g3 = t_gap[r, 0], t_gap[r, 3]
-                c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
-                            _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),
-                        _mu_bf(xw, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
-                if c <= 0.0:
-                    continue
-                w = window[r]
-                a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
-                q = q_s[r]
-                qt = q_tau[r]
-                dof = 0.0
-                if qt <= 0.0:  # Eq. 13, as _dof_kernel_py
-                    thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
-                    best = 0.0
-                    seen = False
-                    for j in range(L):
-                        m = mu_tau[r, j]
-                        if m <= 0.0 or (seen and m <= best):
-                            continue
-                        if finite[w, j] < 0:
-                            _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
-                        if finite[w, j] == 0:
-                            continue
-                        tot = 0.0
-                        if hi[w, j] < a or lo[w, j] > d:
-                            full = tot >= thr
-                        else:
-                            full = False
-                            for h in range(H):
-                                tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
-                                if tot >= thr:
-                                    full = True
-                                    break
-                        fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
-                        seen = True
-                        best = max(best, min(fs, m))
-                        if best >= c:
-                            break
-                    if not seen:
-                        continue
-                    dof = min(c, best)
+            if use_tabs:
+                pg = _prefilter_position(bg, x)
+                pn = _prefilter_position(bn, k)
+                pw = _prefilter_position(bw, xw)
+            for wd in range(nw):
+                if use_tabs:
+                    word = tg[pg, wd] & tn[pn, wd] & tw[pw, wd]
                 else:
-                    num = 0.0
-                    den = 0.0
-                    best = 0.0
-                    worst = 1.0
-                    seen = False
-                    for j in range(L):
-                        m = mu_tau[r, j]
-                        if m <= 0.0:
-                            continue
-                        if finite[w, j] < 0:
-                            _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
-                        if finite[w, j] == 0:
-                            continue
-                        tot = 0.0
-                        if not (hi[w, j] < a or lo[w, j] > d):
-                            for h in range(H):
-                                tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
-                        fs = _q_k(tot / k, q, slope)  # Eq. 11
-                        seen = True
-                        xm = min(fs, m)
-                        num += xm
-                        den += m
-                        best = max(best, xm)
-                        worst = min(worst, max(fs, 1.0 - m))
-                    if not seen:
+                    word = np.uint64(0)
+                    for r in range(wd << 6, min((wd << 6) + 64, R)):
+                        if ok[r, i]:
+                            word |= np.uint64(1) << np.uint64(r & 63)
+                while word:
+                    r = (wd << 6) + np.int64(_cttz(word))
+                    word &= word - np.uint64(1)
+                    cr = cls[r]
+                    if cr != 1 and cr != 2:
+                        continue  # (its DOF reaches no class)
+                    if not made[r]:
+                        fin = math.isfinite(q_s[r]) and math.isfinite(q_tau[r])
+                        for q in range(4):
+                            fin = (fin and math.isfinite(t_gap[r, q]) and math.isfinite(t_np[r, q])
+                                   and math.isfinite(t_width[r, q]) and math.isfinite(f_s[r, q])
+                                   and math.isfinite(f_tau[r, q]))
+                        if not fin:
+                            return 1
+                        for j in range(L):
+                            mu_tau[r, j] = _mu_k(j + 1.0, f_tau[r, 0], f_tau[r, 1], f_tau[r, 2],
+                                                 f_tau[r, 3])
+                        made[r] = True
+                    g0, g3 = t_gap[r, 0], t_gap[r, 3]
+                    c = min(min(_mu_bf(x, g0, t_gap[r, 1], t_gap[r, 2], g3),
+                                _mu_bf(k, t_np[r, 0], t_np[r, 1], t_np[r, 2], t_np[r, 3])),
+                            _mu_bf(xw, t_width[r, 0], t_width[r, 1], t_width[r, 2], t_width[r, 3]))
+                    if c <= 0.0:
                         continue
-                    if qt >= 1.0:
-                        dt = worst  # Eq. 14
+                    w = window[r]
+                    a, b, cc, d = f_s[r, 0], f_s[r, 1], f_s[r, 2], f_s[r, 3]
+                    q = q_s[r]
+                    qt = q_tau[r]
+                    dof = 0.0
+                    if qt <= 0.0:  # Eq. 13, as _dof_kernel_py
+                        thr = q * k * (1.0 + 1e-12) if q > 0.0 else q
+                        best = 0.0
+                        seen = False
+                        for j in range(L):
+                            m = mu_tau[r, j]
+                            if m <= 0.0 or (seen and m <= best):
+                                continue
+                            if finite[w, j] < 0:
+                                _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
+                            if finite[w, j] == 0:
+                                continue
+                            tot = 0.0
+                            if hi[w, j] < a or lo[w, j] > d:
+                                full = tot >= thr
+                            else:
+                                full = False
+                                for h in range(H):
+                                    tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
+                                    if tot >= thr:
+                                        full = True
+                                        break
+                            fs = 1.0 if full else _q_k(tot / k, q, slope)  # Eq. 11
+                            seen = True
+                            best = max(best, min(fs, m))
+                            if best >= c:
+                                break
+                        if not seen:
+                            continue
+                        dof = min(c, best)
                     else:
-                        dt = _q_k(num / den, qt, slope)  # Eq. 12
-                    dof = min(c, dt)
-                # _infer_kernel_py's step for this rule (φ = DOF · δ)
-                ph = dof * delta[r]
-                if aggregate_sum:
-                    psi[cr, i] = psi[cr, i] + ph
-                elif ph > psi[cr, i]:
-                    psi[cr, i] = ph
-                if ph > best_phi[cr]:
-                    best_phi[cr] = ph
-                    best_dof[cr] = dof
+                        num = 0.0
+                        den = 0.0
+                        best = 0.0
+                        worst = 1.0
+                        seen = False
+                        for j in range(L):
+                            m = mu_tau[r, j]
+                            if m <= 0.0:
+                                continue
+                            if finite[w, j] < 0:
+                                _row_range(pnew, vals, first, True, i, w, j, H, finite, lo, hi)
+                            if finite[w, j] == 0:
+                                continue
+                            tot = 0.0
+                            if not (hi[w, j] < a or lo[w, j] > d):
+                                for h in range(H):
+                                    tot += _mu_k(vals[first[i] + h, w, j], a, b, cc, d)
+                            fs = _q_k(tot / k, q, slope)  # Eq. 11
+                            seen = True
+                            xm = min(fs, m)
+                            num += xm
+                            den += m
+                            best = max(best, xm)
+                            worst = min(worst, max(fs, 1.0 - m))
+                        if not seen:
+                            continue
+                        if qt >= 1.0:
+                            dt = worst  # Eq. 14
+                        else:
+                            dt = _q_k(num / den, qt, slope)  # Eq. 12
+                        dof = min(c, dt)
+                    # _infer_kernel_py's step for this rule (φ = DOF · δ)
+                    ph = dof * delta[r]
+                    if aggregate_sum:
+                        psi[cr, i] = psi[cr, i] + ph
+                    elif ph > psi[cr, i]:
+                        psi[cr, i] = ph
+                    if ph > best_phi[cr]:
+                        best_phi[cr] = ph
+                        best_dof[cr] = dof
         pm = psi[1, i]
         ps = psi[2, i]
         kk = 1 if (pm > ps or (pm == ps and best_phi[1] >= best_phi[2])) else 2
@@ -1080,20 +1186,62 @@ def _classify_sparse_py(gap, npts, width, vals, first, t_gap, t_np, t_width, win
 _CLASSIFY: list[Any] = []
 
 
+def _cttz(x):  # type: ignore[no-untyped-def]  # pragma: no cover - replaced when compiled
+    """The trailing zero bits of ``x`` (> 0); numba's intrinsic once compiled."""
+    x = int(x)
+    return (x & -x).bit_length() - 1
+
+
 def _classify_numba() -> Any:
-    """The compiled (:func:`_classify_kernel_py`, :func:`_prep_kernel_py`), or None without
-    numba."""
+    """The compiled (:func:`_classify_kernel_py`, :func:`_prep_kernel_py`,
+    :func:`_classify_sparse_py`, :func:`_prefilter_tables_py`, :func:`_same_rules_py`), or
+    None without numba."""
     if not _CLASSIFY:
-        global _dof_kernel_c, _infer_kernel_c
+        global _dof_kernel_c, _infer_kernel_c, _support_ok, _prefilter_position, _cttz
         _dof_kernel_c, _infer_kernel_c = _numba_kernel(), _infer_numba()
         if _dof_kernel_c is None or _infer_kernel_c is None:
             _CLASSIFY.append(None)
         else:
             import numba
+            from numba.cpython.unsafe.numbers import trailing_zeros
+            _cttz = trailing_zeros
+            _support_ok = numba.njit(cache=True, inline="always")(_support_ok)
+            _prefilter_position = numba.njit(cache=True, inline="always")(_prefilter_position)
             _CLASSIFY.append((numba.njit(cache=True)(_classify_kernel_py),
                               numba.njit(cache=True)(_prep_kernel_py),
-                              numba.njit(cache=True, error_model="numpy")(_classify_sparse_py)))
+                              numba.njit(cache=True, error_model="numpy")(_classify_sparse_py),
+                              numba.njit(cache=True)(_prefilter_tables_py),
+                              numba.njit(cache=True)(_same_rules_py)))
     return _CLASSIFY[0]
+
+
+def _prefilter_tabs(clf: "QFTRClassifier", t_gap: np.ndarray, t_np: np.ndarray,
+                    t_width: np.ndarray, kernels: tuple) -> tuple:
+    """``(use_tabs, bg, tg, bn, tn, bw, tw)`` for :func:`_classify_sparse_py`: the bitsets of
+    the rule base's prefilter (:func:`_prefilter_tables_py`), kept on the classifier and made
+    once the corners have been the same (the values: in-place changes are seen) in two calls
+    in a row; ``use_tabs`` False (the per-pair tests) until then."""
+    tables, same = kernels[3], kernels[4]
+    held = clf.__dict__.get("_prefilter")
+    if held is not None and same(t_gap, t_np, t_width, *held[0]):
+        if held[1] is not None:
+            return held[1]
+        loose = ~(np.isfinite(t_gap).all(axis=1) & np.isfinite(t_width).all(axis=1))
+        out: list = [True]
+        for t, outer in ((t_gap, True), (t_np, False), (t_width, False)):
+            corners = t[:, [0, 3]] if outer else t
+            b = np.unique(corners[~np.isnan(corners)])
+            bits = np.zeros((2 * b.shape[0] + 2, (t.shape[0] + 63) >> 6), np.uint64)
+            tables(np.ascontiguousarray(t), outer, loose, b, bits)
+            out += [b, bits]
+        clf.__dict__["_prefilter"] = (held[0], tuple(out))
+        return clf.__dict__["_prefilter"][1]
+    clf.__dict__["_prefilter"] = ((t_gap.copy(), t_np.copy(), t_width.copy()), None)
+    return _NO_TABS
+
+
+_NO_TABS = (False, np.zeros(0), np.zeros((1, 1), np.uint64), np.zeros(0),
+            np.zeros((1, 1), np.uint64), np.zeros(0), np.zeros((1, 1), np.uint64))
 
 
 _RULE_FIELDS = ("gap", "n_points", "width", "window", "f_s", "q_s", "q_tau", "f_tau", "cls",
@@ -1145,7 +1293,7 @@ def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classificati
     kernels = _classify_numba()
     if kernels is None:
         return None
-    kernel, prep, sparse = kernels
+    kernel, prep, sparse = kernels[:3]
     vals = _compact_values(batch)
     npts = batch.n_points
     fast = (vals is not None and type(npts) is np.ndarray and npts.dtype == np.int64
@@ -1184,7 +1332,8 @@ def _classify_fused(clf: "QFTRClassifier", batch: SegmentBatch) -> "Classificati
     if compact and sparse(np.ascontiguousarray(batch.gap, f64), npts,
                           np.ascontiguousarray(batch.width, f64), vals, first, t_gap, t_np,
                           t_width, window, f_s, q_s, q_tau, f_tau, slope, delta, cls, agg,
-                          min_psi, cls_out, dof_best, psi_t) == 0:
+                          min_psi, cls_out, dof_best, psi_t,
+                          *_prefilter_tabs(clf, t_gap, t_np, t_width, kernels)) == 0:
         return Classification(cls=cls_out, dof=dof_best, psi=np.ascontiguousarray(psi_t.T))
     psi_t[:, :] = 0.0  # (a check failed: the DOF matrix then the inference)
     out = np.empty((R, n))  # (zeroed by the kernel)

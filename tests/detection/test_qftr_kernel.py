@@ -475,7 +475,7 @@ def test_sparse_classify_kernel_is_the_dof_matrix_kernel_then_infer(seed, weight
     batch = _compact(random_batch(rng, int(rng.integers(1, 25)), windows, lags, H, 0.1))
     clf = qftr.QFTRClassifier(rules, weights=weights, aggregation=aggregation, min_psi=min_psi)
     qftr._classify_numba()
-    kernel, prep, sparse = qftr._CLASSIFY[0]
+    kernel, prep, sparse = qftr._CLASSIFY[0][:3]
     (t_gap, t_np, t_width, window, f_s, q_s, q_tau, f_tau, slope, delta, cls, agg,
      mp) = qftr._rule_args(clf, clf.rule_arrays)
     n, R = len(batch), len(rules)
@@ -483,11 +483,15 @@ def test_sparse_classify_kernel_is_the_dof_matrix_kernel_then_infer(seed, weight
     first = np.zeros(n, np.int64)
     np.cumsum(npts[:-1], out=first[1:])
     vals = np.ascontiguousarray(batch.values)
-    for sl in (slope, math.nan):
+    tabs = qftr._prefilter_tabs(clf, t_gap, t_np, t_width, qftr._CLASSIFY[0])
+    assert tabs[0] is False  # (first sight of these corners: no bitsets yet)
+    tabs = qftr._prefilter_tabs(clf, t_gap, t_np, t_width, qftr._CLASSIFY[0])
+    assert tabs[0] is True
+    for sl, tb in ((slope, qftr._NO_TABS), (slope, tabs), (math.nan, tabs)):
         got = (np.full(n, -7, np.int64), np.full(n, -7.0), np.zeros((3, n)))
         want = (np.zeros(n, np.int64), np.zeros(n), np.zeros((3, n)))
         status = sparse(batch.gap, npts, batch.width, vals, first, t_gap, t_np, t_width, window,
-                        f_s, q_s, q_tau, f_tau, sl, delta, cls, agg, mp, *got)
+                        f_s, q_s, q_tau, f_tau, sl, delta, cls, agg, mp, *got, *tb)
         kernel(batch.gap, npts, batch.width, qftr._NO_PNEW, vals, first, True, t_gap, t_np,
                t_width, window, f_s, q_s, q_tau, f_tau, sl, np.empty((R, n)), delta, cls, agg,
                mp, *want)
@@ -505,3 +509,59 @@ def test_sparse_classify_kernel_is_the_dof_matrix_kernel_then_infer(seed, weight
     c2, best, psi = qftr.infer(dof, rules, weights, aggregation, min_psi, backend="numba")
     for a, b in ((res.cls, c2), (res.dof, best), (res.psi, psi)):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+
+def _positions(b, x):
+    """The positions of values ``x`` among the breakpoints ``b`` (qftr._prefilter_position in
+    numpy: 2k + 1 on b[k], 2k strictly below b[k] and above b[k - 1], 2B + 1 for NaN)."""
+    k = np.searchsorted(b, x, side="left")
+    on = (k < len(b)) & (b[np.minimum(k, max(len(b) - 1, 0))] == x) if len(b) else np.zeros(len(x), bool)
+    pos = np.where(on, 2 * k + 1, 2 * k)
+    return np.where(np.isnan(x), 2 * len(b) + 1, pos)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_prefilter_bitsets_give_the_pairs_of_the_per_pair_tests(seed):
+    """The rule base's prefilter as bitsets per position of a value among the sorted corners
+    (qftr._prefilter_tables_py) passes exactly the (rule, segment) pairs of the prefilter's
+    comparisons: unordered, degenerate, infinite and NaN corners, non-finite (loose) gap and
+    width trapezoids, feature values on corners, next to them, NaN and infinite."""
+    rng = np.random.default_rng(seed)
+    rules = random_rules(rng, int(rng.integers(1, 70)), 2, 3, 0.1 if rng.random() < 0.5 else None)
+    feats = {"gap": rng.uniform(-0.2, 1.2, 40), "n": rng.integers(0, 14, 40).astype(float),
+             "width": rng.uniform(-0.2, 0.8, 40)}
+    for name, t in (("gap", rules.gap), ("n", rules.n_points), ("width", rules.width)):
+        for r in range(len(rules)):
+            u = rng.random()
+            if u < 0.15:
+                t[r] = rng.permutation(t[r])
+            elif u < 0.3:
+                t[r, 1], t[r, 2] = t[r, 0], t[r, 3]
+            elif u < 0.37:
+                t[r, int(rng.integers(0, 4))] = rng.choice([-np.inf, np.inf, np.nan])
+        v = feats[name]
+        c = t[rng.integers(0, len(rules), 12), rng.integers(0, 4, 12)]
+        v[:12] = c  # on corners
+        v[12:18] = np.nextafter(c[:6], np.where(rng.random(6) < 0.5, -np.inf, np.inf))
+        v[18:21] = (np.nan, np.inf, -np.inf)
+    qftr._classify_numba()
+    tables = qftr._CLASSIFY[0][3]
+    loose = ~(np.isfinite(rules.gap).all(axis=1) & np.isfinite(rules.width).all(axis=1))
+    for name, t, outer in (("gap", rules.gap, True), ("n", rules.n_points, False),
+                           ("width", rules.width, False)):
+        corners = t[:, [0, 3]] if outer else t
+        b = np.unique(corners[~np.isnan(corners)])
+        bits = np.zeros((2 * len(b) + 2, (len(rules) + 63) >> 6), np.uint64)
+        tables(np.ascontiguousarray(t), outer, loose, b, bits)
+        x = feats[name]
+        rows = bits[_positions(b, x)]  # (40, words)
+        got = np.unpackbits(rows.view(np.uint8), axis=1, bitorder="little")[:, :len(rules)].T.astype(bool)
+        a, b1, c1, d = (t[:, q][:, None] for q in range(4))
+        if outer:
+            want = (a <= x) & (x <= d)
+        else:
+            want = ((b1 <= x) & (x <= c1)) | ((a < x) & (x < b1)) | ((c1 < x) & (x < d))
+            want |= loose[:, None]
+        assert np.array_equal(got, want), name
