@@ -285,7 +285,8 @@ class _Ring:
     ring holds ``size`` bytes (≈ 100 frames of 720 beams at 2 MB).
 
     Layout: a 64-byte header of int64 (bytes written, bytes read: running totals; 1 when
-    the tracking process has sent an error; 1 while it sleeps, see ``_SPIN``), then the data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
+    the tracking process has sent an error; 1 while it sleeps, see ``_SPIN``), then the
+    data; each record is an int64 length, an int64 kind (:data:`_PACKED`, :data:`_PICKLED`
     or :data:`_IN_PIPE`: the message follows through the pipe) and the message, 8-byte
     aligned, never across the end (a length of -1 there: go on at the start). The writer
     publishes a record (``words[0]``) after writing it and waits while a record does not fit
