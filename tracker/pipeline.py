@@ -1228,19 +1228,6 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def _abandon(worker: "_TrackingWorker | None", odometry: "_OdometryWorker | None",
-             out_dir: Path) -> None:
-    """Stop the processes of a run that could not start (its Pipeline failed: a bad rule
-    file...) and remove the outputs the tracking process had opened (none existed before:
-    :func:`_prepare_out_dir`), as if it had not been started."""
-    if odometry is not None:
-        odometry.close()
-    if worker is not None:
-        worker.close()
-        for name in ("poses.csv", "segments.csv", "tracks.csv"):
-            (out_dir / name).unlink(missing_ok=True)
-
-
 def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
                  overwrite: bool = False, progress: bool = False,
                  on_frame: Callable[[FrameResult], None] | None = None,
@@ -1264,21 +1251,7 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     out_dir = Path(out_dir)
     _prepare_out_dir(out_dir, overwrite)
     config = config or Config()
-    # the other processes first (forked before this process makes the grids, the map and
-    # the rules: they do not share those pages, so the writes to them here after the fork
-    # are not copy-on-write faults, ≈ 26 a frame on the hall run; and the fork copies fewer
-    # page tables)
-    worker = odometry = None
-    if config.pipeline.workers > 1:
-        worker = _TrackingWorker(out_dir, _tracker_config(config), config.pipeline,
-                                 config.odometry.heap_trim_interval)
-    try:
-        if config.pipeline.workers > 2:
-            odometry = _OdometryWorker(config)
-        pipeline = Pipeline(config)
-    except BaseException:
-        _abandon(worker, odometry, out_dir)
-        raise
+    pipeline = Pipeline(config)
     header = [f"# run: {run.path}"]
     if pipeline.rules_path is not None:
         header.append(f"# rules: {pipeline.rules_path}")
@@ -1293,6 +1266,11 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, unit="frame", desc=Path(str(run.path)).name, leave=False)
+    # (forked after the Pipeline is made: forked before, its construction here wrote to
+    # pages shared with the tracking process, ≈ 15 ms of copy-on-write faults a run)
+    worker = _TrackingWorker(out_dir, pipeline.tracking.tracker.config, config.pipeline,
+                             config.odometry.heap_trim_interval) if config.pipeline.workers > 1 else None
+    odometry = _OdometryWorker(config) if config.pipeline.workers > 2 else None
     outputs = _Outputs(out_dir) if worker is None else None  # else the worker writes them
     reply = evaluator is not None or on_frame is not None  # tracks needed back in this process
     pending: deque[_Front] = deque()  # submitted with reply, result not taken yet

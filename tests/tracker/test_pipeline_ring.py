@@ -122,9 +122,9 @@ def test_messages_too_large_for_the_ring_go_through_the_pipe_in_their_place(tmp_
 
 
 def test_a_pipeline_that_cannot_start_leaves_no_outputs_and_no_process(tmp_path):
-    """The tracking process is forked before the Pipeline is made; when making it fails (a
-    rule file of another version) the error comes out, the process is stopped and the
-    outputs it had opened are removed, so the folder can be used again."""
+    """When the Pipeline cannot be made (a rule file of another version) the error comes
+    out before the tracking process is forked and before any output is opened, so the
+    folder can be used again."""
     from detection.errors import RuleFileError
 
     bad = tmp_path / "rules.json"
