@@ -23,6 +23,8 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency, the fallback is for safety
     HAVE_NUMBA = False
 
+from detection._kernels import _leg_xy_py as _leg_xy  # the packet's legs into the world (compiled)
+
 
 def people_mask_numpy(x: np.ndarray, y: np.ndarray, valid: np.ndarray, legs: np.ndarray,
                       r2: float) -> np.ndarray:
@@ -92,38 +94,11 @@ def _people_mask_legs_py(xy: Any, valid: Any, leg_robot: Any, cand_idx: Any, cod
                          c: float, s: float, r2: float, out: Any) -> bool:  # pragma: no cover
     """:func:`_people_mask_xy_py` of the legs of a frame's segment packet: the rows
     ``cand_idx`` of ``leg_robot`` whose class code is 1 or 2 brought into the world with
-    (wx, wy, cos, sin) of the packet's pose as ``detection._kernels.leg_xy`` does (the same
-    operations), then into the robot frame and tested as :func:`_people_mask_xy_py` does."""
-    k = 0
-    for q in range(codes.shape[0]):
-        if codes[q] == 1 or codes[q] == 2:
-            k += 1
-    lx = np.empty(k)
-    ly = np.empty(k)
-    k = 0
-    for q in range(codes.shape[0]):
-        if codes[q] == 1 or codes[q] == 2:
-            m = cand_idx[q]
-            a = leg_robot[m, 0]
-            b = leg_robot[m, 1]
-            u = wx + wc * a - ws * b  # (the world centre, as leg_xy makes it)
-            v = wy + ws * a + wc * b
-            lx[k] = px + c * u - s * v
-            ly[k] = py + s * u + c * v
-            k += 1
-    any_in = False
-    for i in range(xy.shape[0]):
-        xi = xy[i, 0]
-        yi = xy[i, 1]
-        hit = False
-        for q in range(k):
-            dx = xi - lx[q]
-            dy = yi - ly[q]
-            hit |= dx * dx + dy * dy <= r2
-        hit = hit and valid[i]
-        out[i] = hit
-        any_in |= hit
-    return any_in
+    (wx, wy, cos, sin) of the packet's pose by ``detection._kernels.leg_xy``'s compiled pass,
+    then into the robot frame and tested by :func:`_people_mask_xy_py` (both compiled: one
+    call from Python)."""
+    world = _leg_xy(wx, wy, wc, ws, leg_robot, cand_idx, codes)
+    return _KERNEL_XY(xy, valid, world, px, py, c, s, r2, out)
 
 
 _KERNEL = njit(cache=True)(_people_mask_py) if HAVE_NUMBA else None

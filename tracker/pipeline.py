@@ -678,27 +678,15 @@ class _TrackingWorker:
         nb = B if B > 0 else 0
         ni, nf = 3 * M + n + (n if coded else 0), 4 * M + 3 * n + 2 * nb
         size = 8 + ((hl + 7) & ~7) + 8 * (ni + nf) + M + nb
-        # the ring's room / claim / commit inline (a record: length, kind, message)
-        rec = (size + 23) & ~7
-        cap = ring.size
-        if rec > cap // 2:
+        need = ring.room(size)
+        if need < 0:
             return False
-        w = ring.written
-        p = w % cap
-        pad = cap - p if p + rec > cap else 0
-        if cap - (w - int(ring.words[1])) < rec + pad:
-            self._wait_room(rec + pad)
+        if ring.free() < need:
+            self._wait_room(need)
+        o = ring.claim(size, _PACKED)
         words = ring.words
-        if pad:  # not across the end: a pad marker, then the start
-            words[(_Ring.HEAD + p) >> 3] = -1
-            w += pad
-            p = 0
-        o = _Ring.HEAD + p
-        i = o >> 3
-        words[i] = size
-        words[i + 1] = _PACKED
-        words[i + 2] = hl
-        o += 24
+        words[o >> 3] = hl
+        o += 8
         ring.mv[o:o + hl] = head
         i = (o + ((hl + 7) & ~7)) >> 3
         # (the casts SegmentPacket.__getstate__ makes: int64, float64)
@@ -714,12 +702,16 @@ class _TrackingWorker:
             np.concatenate((cand, valid), out=ring.flags[i:i + M + nb])
         else:
             ring.flags[i:i + M] = cand
-        ring.written = w = w + rec
-        words[0] = w  # published: seen by the tracking process at its next look
-        if words[3]:  # it sleeps: wake it
+        ring.commit(size)  # published: seen by the tracking process at its next look
+        self._wake()
+        return True
+
+    def _wake(self) -> None:
+        """Wake the tracking process if it sleeps (its flag in the ring; see ``_SPIN``)."""
+        words = self._ring.words
+        if words[3]:
             words[3] = 0
             self._conn.send_bytes(_WAKE)
-        return True
 
     def _ready(self) -> bool:
         """Whether a message (or the end of the pipe) waits: ``Connection.poll()``."""
@@ -739,9 +731,7 @@ class _TrackingWorker:
             if ring.free() < need:
                 self._wait_room(need)
             ring.put(data if kind == _PICKLED else b"", kind)
-            if ring.words[3]:  # the tracking process sleeps: wake it
-                ring.words[3] = 0
-                self._conn.send_bytes(_WAKE)
+            self._wake()
             if kind == _PICKLED:
                 return
         self._conn.send_bytes(data)
