@@ -464,7 +464,7 @@ class LaserOdometry:
             self._update_map(map_points, T)
             self._map_updates += 1
         # KISS-ICP's last_delta (read only by its own register_frame, never called here): the
-        # planar step from the last pose, as a 4x4 (a third of _se3_between's time)
+        # planar step from the last pose, as a 4x4
         kiss.last_delta = self._last_local.between(pose_local).to_se3()
         kiss.last_pose = T
         if self._pending_ref is not None:
@@ -579,15 +579,6 @@ class LaserOdometry:
         kiss.local_map.clear()
         kiss.local_map.add_points(np.ascontiguousarray(pts[~drop]))
         self.pruned += int(drop.sum())
-
-
-def _se3_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A⁻¹ B`` of two rigid 4×4 transforms (the inverse of a rotation is its transpose)."""
-    out = np.eye(4)
-    Rt = A[:3, :3].T
-    out[:3, :3] = Rt @ B[:3, :3]
-    out[:3, 3] = Rt @ (B[:3, 3] - A[:3, 3])
-    return out
 
 
 def scan_arrays(merged: MergedScan, exclude: np.ndarray | None, min_range: float, max_range: float,

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from odometry import LaserOdometry, OdometryConfig, OdometryError, Pose2D
-from odometry.laser_odometry import _se3_between
 from odometry.se2 import wrap_angle
 
 
@@ -36,17 +35,6 @@ def test_pose_algebra_is_bit_identical_to_the_reference():
     # numpy scalars and a plain tuple on the right, as the callers pass them
     p = Pose2D(1.0, 2.0, 3.0) @ (np.float64(0.5), np.float64(-0.25), np.float64(1.0))
     assert p == Pose2D(*reference_compose((1.0, 2.0, 3.0), (0.5, -0.25, 1.0)))
-
-
-def test_se3_between_matches_the_matrix_inverse():
-    rng = np.random.default_rng(12)
-    for _ in range(200):
-        a = Pose2D(*rng.normal(0.0, 50.0, 2), float(rng.uniform(-math.pi, math.pi)))
-        b = Pose2D(*rng.normal(0.0, 50.0, 2), float(rng.uniform(-math.pi, math.pi)))
-        A, B = a.to_se3(), b.to_se3()
-        D = _se3_between(A, B)
-        np.testing.assert_allclose(D, np.linalg.inv(A) @ B, atol=1e-11)
-        assert Pose2D.from_se3(D) == pytest.approx(tuple(a.between(b)), abs=1e-11)
 
 
 def straight(n: int, step: float = 0.1) -> list[tuple[float, float, float]]:
