@@ -168,10 +168,7 @@ class HitClock:
 
     def hit(self, points: np.ndarray, clock: float) -> None:
         """Record that ``points`` (map frame, (n, 3)) were added to the map at ``clock`` (s)."""
-        if not clock >= self._clock:
-            raise OdometryError(f"map forgetting: field 'clock': {clock!r} is before the last "
-                                f"hit's {self._clock!r}")
-        self._clock = clock
+        self._tick(clock)
         if not len(points):
             return
         if _kernels.voxel_keys_into is None:  # pragma: no cover - numba is a dependency
@@ -197,10 +194,7 @@ class HitClock:
             world = _glue.transform_reference(points, T)
             self.hit(world, clock)
             return world
-        if not clock >= self._clock:
-            raise OdometryError(f"map forgetting: field 'clock': {clock!r} is before the last "
-                                f"hit's {self._clock!r}")
-        self._clock = clock
+        self._tick(clock)
         n = points.shape[0]
         if not n or self._bad is not None:  # (nothing more is recorded after bad points)
             return _glue.transform_keys(points, T, self.voxel_size, _NO_KEYS)[0]
@@ -211,6 +205,13 @@ class HitClock:
         else:
             self._bad = world
         return world
+
+    def _tick(self, clock: float) -> None:
+        """The run's clock moves to ``clock`` (it must not decrease)."""
+        if not clock >= self._clock:
+            raise OdometryError(f"map forgetting: field 'clock': {clock!r} is before the last "
+                                f"hit's {self._clock!r}")
+        self._clock = clock
 
     def _room(self, n: int) -> int:
         """Grow the key buffer to hold ``n`` more keys; returns the end they will reach."""
