@@ -470,9 +470,10 @@ class OccupancyGrids:
             self._log_starts.pop(self._count - self.lags - 1, None)
             # _kernels.grid_update's call with its constant scalars converted once
             i0, j0 = self.origin
+            before, after = self._update_consts()
             _kernels._grid_update_py(flat, self._mark, self._token, origins, hits,
-                                     weak.view(np.uint8), *self._update_consts(), int(i0),
-                                     int(j0), *self._update_consts2, self._sat, self._stamp,
+                                     weak.view(np.uint8), *before, int(i0), int(j0), *after,
+                                     self._sat, self._stamp,
                                      self._count, log.recent, log.log_c, log.state,
                                      int(log.exp_lo), int(log.exp_hi), int(log.span), self._blk)
             return jumped
@@ -488,17 +489,17 @@ class OccupancyGrids:
         flat[occ] = np.minimum(before + np.float32(self.l_occ), lmax)
         return jumped
 
-    def _update_consts(self) -> tuple[float, float]:
-        """The grid update's cell size and free margin (Python floats; :func:`_kernels.
-        grid_update`'s conversions, made when first needed and kept) and, in
-        ``_update_consts2``, N, K, the direction count, cosines, sines and the five log-odds."""
+    def _update_consts(self) -> tuple[tuple, tuple]:
+        """The grid update's constant arguments before and after the window's origin: (cell
+        size, free margin) and (N, K, the direction count, cosines, sines, the five log-odds),
+        converted as :func:`_kernels.grid_update` converts them; made when first needed, kept."""
         held = self.__dict__.get("_consts")
         if held is None:
             K, ca, sa = traversal_directions(self.n_cells)
-            held = self._consts = (float(self.cell_size), float(self.config.free_margin))
-            self._update_consts2 = (int(self.n_cells), int(K), int(ca.shape[0]), ca, sa,
-                                    float(self.l_free), float(self.l_occ), float(self.l_occ_weak),
-                                    float(self.l_min), float(self.l_max))
+            held = self._consts = (
+                (float(self.cell_size), float(self.config.free_margin)),
+                (int(self.n_cells), int(K), int(ca.shape[0]), ca, sa, float(self.l_free),
+                 float(self.l_occ), float(self.l_occ_weak), float(self.l_min), float(self.l_max)))
         return held
 
     def _copy_newest(self, new: int) -> None:
