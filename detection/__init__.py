@@ -9,9 +9,14 @@ from detection.config import DetectionConfig
 from detection.detector import CandidateBatch, Detections, PeopleDetector, Segment
 from detection.errors import DetectionError
 from detection.patterns import SegmentBatch
+from detection.rules import load_classifier
+from detection.segments_csv import (SEGMENT_COLUMNS, csv_header, segment_lines, segment_text,
+                                    segment_values)
 from detection.truth import segment_true_class, segment_true_classes
 
 __all__ = [
     "CandidateBatch", "DetectionConfig", "DetectionError", "Detections", "PeopleDetector",
-    "Segment", "SegmentBatch", "segment_true_class", "segment_true_classes",
+    "SEGMENT_COLUMNS", "Segment", "SegmentBatch", "csv_header", "load_classifier",
+    "segment_lines", "segment_text", "segment_true_class", "segment_true_classes",
+    "segment_values",
 ]

@@ -1,11 +1,9 @@
 """``qftrack detect RUN [--rules FILE] [--odometry kiss|wheel|truth] --out DIR``.
 
 Runs the detection front end (:class:`detection.PeopleDetector`) over a recorded run and
-writes ``DIR/segments.csv``, one row per segment of every frame, as the frames are processed
-(a run cut short keeps every finished frame): ``frame, stamp, segment, first_beam, last_beam,
-x, y`` (leg-centre estimate, world frame), ``n_points, width, gap, average_pnew`` (Eq. 16),
-``t_pnew`` (Eq. 17), ``candidate``, ``pred_class, dof`` (empty without a classifier) and
-``true_class`` (empty without ground truth). ``DIR/detect.json`` records the options and the
+writes ``DIR/segments.csv`` (columns: :mod:`detection.segments_csv`), one row per segment of
+every frame, as the frames are processed (a run cut short keeps every finished frame).
+``DIR/detect.json`` records the options and the
 full detection config. ``--plot-frame N`` also draws the Fig. 2-style panels of frame N into
 ``DIR/frame_N.png``.
 """
@@ -14,17 +12,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-__all__ = ["register", "cmd_detect", "CSV_COLUMNS", "pose_source", "load_classifier", "segment_rows",
-           "segment_lines", "segment_text", "segment_values", "csv_header"]
+from detection.rules import load_classifier
+from detection.segments_csv import SEGMENT_COLUMNS as CSV_COLUMNS
+from detection.segments_csv import csv_header, segment_lines, segment_text, segment_values
 
-CSV_COLUMNS = ("frame", "stamp", "segment", "first_beam", "last_beam", "x", "y", "n_points",
-               "width", "gap", "average_pnew", "t_pnew", "candidate", "pred_class", "dof",
-               "true_class")
+# The names after "pose_source" are re-exported for callers not yet moved to
+# detection.segments_csv / detection.rules (the library must not import this module).
+__all__ = ["register", "cmd_detect", "pose_source", "CSV_COLUMNS", "load_classifier",
+           "segment_rows", "segment_lines", "segment_text", "segment_values", "csv_header"]
 
 
 def register(sub: Any) -> None:
@@ -64,108 +63,11 @@ def pose_source(mode: str, source: str | None = None) -> Callable[[Any], tuple[f
     return registered
 
 
-_RULES_CACHE: dict[str, tuple[tuple[int, int, int], Any]] = {}  # path -> (stat key, RuleBase)
-
-
-def _cached_rules(path: Path, load: Callable[[Path], Any]) -> Any:
-    """``load(path)`` (the parsed rule base), parsed once per file version: cached by the
-    resolved path, its size, mtime and inode (a rewritten file is parsed again); each call
-    gets its own deep copy (≈ 5 ms a parse against ≈ 0.1 ms a copy; a Pipeline loads its
-    rule file every time it is made)."""
-    import copy
-
-    try:
-        st = path.stat()
-    except OSError:
-        return load(path)  # load_rules names the missing / unreadable file
-    key = (st.st_mtime_ns, st.st_size, st.st_ino)
-    name = str(path.resolve())
-    hit = _RULES_CACHE.get(name)
-    if hit is None or hit[0] != key:
-        base = load(path)
-        if len(_RULES_CACHE) >= 16:
-            _RULES_CACHE.clear()
-        _RULES_CACHE[name] = hit = (key, base)
-    return copy.deepcopy(hit[1])
-
-
-def load_classifier(rules: str | None, config: Any) -> tuple[Any, str | None]:
-    """(classifier or None, rule file used or None). ``rules`` None = the shipped default;
-    ``"none"`` = no classifier. The rule base must be made for the config's lags and windows."""
-    from detection.errors import DetectionError
-    from detection.qftr import QFTRClassifier
-    from detection.rules import default_rules_path, load_rules
-
-    if rules is not None and rules.lower() == "none":
-        return None, None
-    path = Path(rules) if rules is not None else default_rules_path()
-    base = _cached_rules(path, load_rules)
-    for name in ("lags", "windows"):
-        have, want = getattr(base, name, None), getattr(config, name)
-        if have is not None and int(have) != int(want):
-            raise DetectionError(f"{path}: field {name!r}: the rule base expects {have}, the "
-                                 f"detection config has {want}")
-    return QFTRClassifier(base), str(path)
-
-
-def _fmt(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        if math.isnan(v):
-            return ""
-        return f"{v:.6g}"
-    return str(v)
-
-
 def segment_rows(det: Any) -> Iterator[list[str]]:
-    """The ``segments.csv`` rows (:data:`CSV_COLUMNS`) of one frame's :class:`Detections`."""
-    for s in det.segments:
-        yield [str(det.frame_index), f"{det.stamp:.6f}", str(s.index), str(s.first_beam),
-               str(s.last_beam), f"{s.leg_centre_world[0]:.4f}", f"{s.leg_centre_world[1]:.4f}",
-               str(s.n_points), f"{s.width:.4f}", f"{s.gap:.4f}", _fmt(s.average_pnew),
-               _fmt(None if math.isnan(s.t_pnew) else int(s.t_pnew)), "1" if s.is_candidate else "0",
-               _fmt(s.pred_class), _fmt(s.dof), _fmt(s.true_class)]
-
-
-def _g(v: float | None) -> str:
-    """:func:`_fmt` of an optional float: ``%.6g``, empty for None / NaN."""
-    return "" if v is None or v != v else f"{v:.6g}"
-
-
-def segment_values(det: Any) -> list[tuple]:
-    """The fields of one frame's segments as plain tuples (``index, first_beam, last_beam,
-    x, y, n_points, width, gap, average_pnew, t_pnew, is_candidate, pred_class, dof,
-    true_class``): cheap to build and to pickle; :func:`segment_text` formats them."""
-    return [(s.index, s.first_beam, s.last_beam, s.leg_centre_world[0], s.leg_centre_world[1],
-             s.n_points, s.width, s.gap, s.average_pnew, s.t_pnew, s.is_candidate, s.pred_class,
-             s.dof, s.true_class) for s in det.segments]
-
-
-def segment_text(frame_index: int, stamp: float, values: list[tuple]) -> str:
-    """The ``segments.csv`` rows of :func:`segment_values` as CSV text: the same bytes as
-    ``csv.writer`` (``\\r\\n`` line ends, no field needs quoting) writing
-    :func:`segment_rows`, with one format per row instead of a list of fields (the pipeline
-    writes ≈ 100 rows a frame)."""
-    head = f"{frame_index},{stamp:.6f},"
-    # _g inlined (a function call per field costs ≈ 10 % of the whole)
-    return "".join(
-        f"{head}{i},{first},{last},{x:.4f},{y:.4f},{n},{width:.4f},{gap:.4f},"
-        f"{'' if avg is None or avg != avg else format(avg, '.6g')},"
-        f"{'' if t != t else int(t)},{'1' if cand else '0'},{pred or ''},"
-        f"{'' if dof is None or dof != dof else format(dof, '.6g')},{true or ''}\r\n"
-        for i, first, last, x, y, n, width, gap, avg, t, cand, pred, dof, true in values)
-
-
-def segment_lines(det: Any) -> str:
-    """The ``segments.csv`` rows of one frame's :class:`Detections` as CSV text (see
-    :func:`segment_text`)."""
-    return segment_text(det.frame_index, det.stamp, segment_values(det))
-
-
-def csv_header(columns: tuple[str, ...]) -> str:
-    """A CSV header line as ``csv.writer`` writes it (``\\r\\n``)."""
-    return ",".join(columns) + "\r\n"
+    """The ``segments.csv`` rows (:data:`CSV_COLUMNS`) of one frame's :class:`Detections`
+    as lists of fields (kept for old callers; :func:`segment_lines` gives the text)."""
+    for line in segment_lines(det).splitlines():
+        yield line.split(",")
 
 
 def cmd_detect(args: argparse.Namespace) -> int:

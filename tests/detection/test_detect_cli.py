@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from detection.cli import CSV_COLUMNS
+from detection import SEGMENT_COLUMNS
 from tracker.cli import main
 
 
@@ -31,7 +31,8 @@ def test_detect_writes_segments_csv_and_plot(office_run, tmp_path, capsys):
                "--rules", "none", "--plot-frame", "12", "--no-progress"])
     assert rc == 0
     rows = _read(out / "segments.csv")
-    assert list(rows[0].keys()) == list(CSV_COLUMNS)
+    assert list(rows[0].keys()) == list(SEGMENT_COLUMNS)
+    assert b"\r" not in (out / "segments.csv").read_bytes()  # lines end with \n
     frames = sorted({int(r["frame"]) for r in rows})
     assert frames == list(range(21))  # 2 s at 10 Hz
     assert {r["true_class"] for r in rows} <= {"mp", "sp", "so"} and "mp" in {r["true_class"] for r in rows}
@@ -86,49 +87,23 @@ def test_bad_input(office_run, tmp_path, capsys):
     assert "field 'cell_size'" in capsys.readouterr().err
 
 
-def test_load_classifier_parses_a_rule_file_once_per_version(tmp_path, monkeypatch):
-    import os
-    import shutil
-    from pathlib import Path
+def test_load_classifier_default_none_mismatch_and_missing(tmp_path):
+    import json
 
-    import numpy as np
+    from detection import DetectionConfig, load_classifier
+    from detection.errors import DetectionError, RuleFileError
+    from detection.rules import default_rules_path
 
-    import detection.cli as dcli
-    from detection.errors import RuleFileError
-    from detection.config import DetectionConfig
-    from detection.rules import default_rules_path, load_rules
-
-    calls = []
-
-    def counting(path):
-        calls.append(path)
-        return load_rules(path)
-
-    monkeypatch.setattr("detection.rules.load_rules", counting)
-    dcli._RULES_CACHE.clear()
-    here = Path(__file__).resolve().parents[2] / "detection" / "data"
-    path = tmp_path / "rules.json"
-    shutil.copy(default_rules_path(), path)
     cfg = DetectionConfig()
-    a, used = dcli.load_classifier(str(path), cfg)
-    b, _ = dcli.load_classifier(str(path), cfg)
-    assert used == str(path) and len(calls) == 1
-    # equal rules, but each call has its own copy
-    assert a.rule_arrays is not b.rule_arrays
-    np.testing.assert_array_equal(a.rule_arrays.gap, b.rule_arrays.gap)
-    b.rule_arrays.gap[...] = -1.0
-    c, _ = dcli.load_classifier(str(path), cfg)
-    np.testing.assert_array_equal(c.rule_arrays.gap, a.rule_arrays.gap)
-    assert len(calls) == 1
-    # a rewritten file (other rules, other mtime) is parsed again
-    shutil.copy(here / "handmade_rules.json", path)
-    st = path.stat()
-    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
-    d, _ = dcli.load_classifier(str(path), cfg)
-    assert len(calls) == 2
-    want = load_rules(here / "handmade_rules.json").rules
-    np.testing.assert_array_equal(d.rule_arrays.gap, want.gap)
-    assert d.rule_arrays.gap.shape != a.rule_arrays.gap.shape or not np.array_equal(d.rule_arrays.gap, a.rule_arrays.gap)
+    assert load_classifier("none", cfg) == (None, None)
+    clf, used = load_classifier(None, cfg)
+    assert used == str(default_rules_path()) and len(clf.rule_arrays) > 0
+    data = json.loads(default_rules_path().read_text())
+    data["lags"] = cfg.lags + 1
+    path = tmp_path / "rules.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(DetectionError, match=r"rules.json: field 'lags': the rule base expects"):
+        load_classifier(str(path), cfg)
     path.unlink()
     with pytest.raises(RuleFileError, match="rules.json: no such rule file"):
-        dcli.load_classifier(str(path), cfg)
+        load_classifier(str(path), cfg)

@@ -12,7 +12,7 @@ import pickle
 import pytest
 
 from detection import DetectionConfig, PeopleDetector
-from detection.cli import load_classifier, segment_values
+from detection import load_classifier, segment_values
 from detection.detector import _Records, _records
 from recordings.simulate import simulate
 

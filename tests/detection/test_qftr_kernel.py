@@ -175,7 +175,7 @@ def test_the_kernel_gives_the_previous_kernels_bits(seed, quantized):
 
 def test_the_default_rule_base_gives_the_previous_kernels_bits_on_a_run():
     from detection import DetectionConfig, PeopleDetector
-    from detection.cli import load_classifier
+    from detection import load_classifier
     from recordings.simulate import simulate
 
     clf, _ = load_classifier(None, DetectionConfig())
