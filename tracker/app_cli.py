@@ -28,7 +28,7 @@ def _run_options(args: argparse.Namespace) -> dict:
 def _config(args: argparse.Namespace):
     import dataclasses
 
-    from tracker.settings import MASK_RADIUS_LAG_2, Config, PipelineConfig, load_config
+    from tracker.settings import Config, load_config
 
     config = load_config(args.config) if args.config else Config()
     changes = {k: v for k, v in (("rules", args.rules), ("odometry", args.odometry),
@@ -36,12 +36,6 @@ def _config(args: argparse.Namespace):
                if v is not None}
     if args.truth_topic:
         changes["truth_topic"] = args.truth_topic
-    if getattr(args, "workers", None) is not None:
-        changes["workers"] = args.workers
-        if args.workers == 3:  # frame t masked with the legs of frame t - 2, a wider mask
-            changes["mask_lag"] = 2
-            if config.pipeline.mask_radius == PipelineConfig.mask_radius:
-                changes["mask_radius"] = MASK_RADIUS_LAG_2
     if changes:
         config.pipeline = dataclasses.replace(config.pipeline, **changes)
     return config
@@ -250,12 +244,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--truth-topic", help="bag topic holding ground truth")
     p.add_argument("--truth-csv", help="ground truth from a CSV annotation file")
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
-    p.add_argument("--workers", type=int, choices=(1, 2, 3),
-                   help="2 = track (and write the outputs) in a second process while the next frame "
-                        "is detected (the same outputs); 3 = also register frame t in a third process "
-                        "while frame t-1 is detected (sets pipeline.mask_lag = 2: the people mask of "
-                        "frame t is made of the legs of frame t-2, and a mask_radius of 0.5 m unless "
-                        "the config sets one); default 1 or the config's pipeline.workers")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_track)
 

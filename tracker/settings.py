@@ -27,7 +27,7 @@ from recordings.configs import read_toml
 from recordings.errors import QftrackError
 
 __all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS", "load_config", "dump_config",
-           "config_from_dict", "MASK_RADIUS_LAG_2"]
+           "config_from_dict"]
 
 #: Tracker parameters the pipeline uses unless a ``[tracker]`` table says otherwise, chosen for
 #: the QFTR detector's legs (the tracker's own defaults suit the oracle's): the rules rarely call
@@ -46,13 +46,6 @@ PIPELINE_TRACKER_DEFAULTS: dict[str, Any] = {"clutter_density": 0.002, "accel_si
 
 class ConfigError(QftrackError):
     """A configuration file or value is invalid."""
-
-
-#: the people-mask radius ``qftrack track --workers 3`` uses with ``mask_lag = 2`` (legs two
-#: frames old: a walking leg moves ≈ 0.15 m a frame at 10 Hz). Hall seeds 7, 8 (60 s, kiss /
-#: qftr / JPDA): lag 1, 0.35 m MOTA 0.716, ATE 5.6 mm; lag 2, 0.35 m 0.699, 6.0 mm; lag 2,
-#: 0.5 m 0.714, 6.0 mm; no mask 0.721, 6.8 mm.
-MASK_RADIUS_LAG_2 = 0.5
 
 
 @dataclass
@@ -74,15 +67,8 @@ class PipelineConfig:
     aid_radius: float = 0.5
     aid_min_pnew: float = 0.3
     aid_score: float = 0.5  # the score (class confidence) such a leg carries
-    # the people mask: beams within ``mask_radius`` m of the legs detected ``mask_lag`` frames
-    # before (1 = the previous frame; 2 = the one before, what workers = 3 needs)
+    # the people mask: beams within ``mask_radius`` m of the legs detected in the previous frame
     mask_radius: float = 0.35
-    mask_lag: int = 1  # `qftrack track --workers 3` sets 2 and mask_radius MASK_RADIUS_LAG_2
-    # 1 = every stage in this process; 2 = the tracking stage (and the CSV outputs) in a second
-    # process, one frame behind odometry + detection (uses two cores; the same results frame for
-    # frame); 3 = also the odometry in a third process, registering frame t while frame t - 1 is
-    # detected (needs mask_lag = 2; the same results as one process with mask_lag = 2)
-    workers: int = 1
     # pass each frame's scan to the tracker (:class:`tracker.visibility.ScanView`): a missed
     # track the beams pass beyond is seen empty (negative information moves its prediction into
     # the shadows that can hide it), one the beams stop short of is occluded and coasts longer
@@ -97,13 +83,6 @@ class PipelineConfig:
             raise ConfigError(f"pipeline.association must be jpda or gnn, not {self.association!r}")
         if not (self.match_radius > 0 and math.isfinite(self.match_radius)):
             raise ConfigError(f"pipeline.match_radius must be a positive number, not {self.match_radius!r}")
-        if isinstance(self.workers, bool) or self.workers not in (1, 2, 3):
-            raise ConfigError(f"pipeline.workers must be 1, 2 or 3, not {self.workers!r}")
-        if isinstance(self.mask_lag, bool) or self.mask_lag not in (1, 2):
-            raise ConfigError(f"pipeline.mask_lag must be 1 or 2, not {self.mask_lag!r}")
-        if self.workers == 3 and self.mask_lag != 2:
-            raise ConfigError("pipeline.workers = 3 registers frame t while frame t - 1 is detected, "
-                              "so it needs pipeline.mask_lag = 2")
         if not (self.mask_radius > 0 and math.isfinite(self.mask_radius)):
             raise ConfigError(f"pipeline.mask_radius must be a positive number, not {self.mask_radius!r}")
         for name in ("aid_radius", "aid_min_pnew", "aid_score"):
