@@ -1,9 +1,10 @@
-"""qftrack's tracker: legs fused into person tracks, and the application (pipeline, CLI).
+"""qftrack's tracker: legs fused into person tracks (the tracking core, DESIGN §7).
 
-The tracking core (DESIGN §7): :class:`MultiTargetTracker` fed with
-:class:`LegMeasurement` per frame, configured by :class:`TrackerConfig`, returning
-:class:`Track` snapshots; metrics in :mod:`tracker.metrics`; the oracle detector in
-:mod:`tracker.oracle`. The names are imported lazily so that ``qftrack --help`` (which
+:class:`MultiTargetTracker` is fed with :class:`LegMeasurement` per frame, configured by
+:class:`TrackerConfig`, and returns :class:`Track` snapshots. The core imports none of
+``recordings``, ``odometry``, ``detection`` and ``learning``; the application on top of
+everything (pipeline, outputs, run settings, evaluation, metrics, oracle, plots, batch, CLI)
+is :mod:`tracker.app`. The names are imported lazily so that ``qftrack --help`` (which
 reads ``__version__``) does not load scipy and filterpy.
 """
 

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Mapping
-
-from recordings.configs import dataclass_from_mapping
+from typing import Any
 
 from tracker.errors import TrackerError
 
@@ -224,11 +222,6 @@ class TrackerConfig:
                      "group_radius"):
             if getattr(self, name) < 0:
                 raise TrackerError(f"tracker config: field {name!r}: must be >= 0")
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], source: str = "tracker config") -> "TrackerConfig":
-        """Build from a mapping (e.g. the ``[tracker]`` table of a TOML file); unknown keys fail."""
-        return dataclass_from_mapping(cls, values, TrackerError, source)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,16 +1,14 @@
-"""The errors of the tracker (DESIGN §7, §9).
+"""The error of the tracking core (DESIGN §7, §9).
 
-:class:`TrackerError` derives from :class:`recordings.errors.QftrackError`, the root of every
-qftrack error, so that the CLI prints it as one line. ``recordings.errors`` is a leaf module
-with no dependencies; importing it is the one link from the tracking core to ``recordings``.
+:class:`TrackerError` is a :class:`ValueError`: the tracking core imports nothing of the other
+packages (not even ``recordings.errors``, the root of the other packages' errors), and the
+``qftrack`` command line prints it as one line like every other qftrack error.
 """
 
 from __future__ import annotations
 
-from recordings.errors import QftrackError
-
 __all__ = ["TrackerError"]
 
 
-class TrackerError(QftrackError):
-    """Bad tracker input (measurements, stamps) or an invalid tracker configuration."""
+class TrackerError(ValueError):
+    """Bad tracker input (measurements, stamps, scan) or an invalid tracker configuration."""

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from tracker.cli import main
-from tracker.pipeline import OUTPUT_FILES, sample_run_path
+from tracker.app.cli import main
+from tracker.app.outputs import OUTPUT_FILES
+from tracker.app.pipeline import sample_run_path
 
 
 def test_sample_run_is_shipped():

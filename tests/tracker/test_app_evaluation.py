@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from recordings.model import Frame, FrameTruth, LegTruth, PersonTruth
-from tracker.evaluation import StreamingEvaluator, _persons_from_legs
+from tracker.app.evaluation import StreamingEvaluator, _persons_from_legs
 
 
 def test_unlabelled_legs_pair_into_persons():

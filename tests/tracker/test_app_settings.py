@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tracker.settings import Config, ConfigError, PipelineConfig, config_from_dict, dump_config, load_config
+from tracker.app.settings import Config, ConfigError, PipelineConfig, config_from_dict, dump_config, load_config
 
 
 def test_dump_then_load_gives_the_same_config(tmp_path):

@@ -7,7 +7,6 @@ import pytest
 
 from tracker import LegMeasurement, MultiTargetTracker, TrackerConfig, TrackerError
 from tracker.errors import TrackerError as TE
-from recordings.errors import QftrackError
 
 
 def person(x: float, y: float = 0.0, cls: str | None = "mp") -> list[LegMeasurement]:
@@ -21,8 +20,8 @@ def walked(tracker: MultiTargetTracker, n: int = 10) -> list:
     return tracks
 
 
-def test_tracker_error_is_a_qftrack_error():
-    assert issubclass(TrackerError, QftrackError) and TrackerError is TE
+def test_tracker_error_is_the_cores_own_value_error():
+    assert issubclass(TrackerError, ValueError) and TrackerError is TE
 
 
 def test_nan_positions_are_dropped_and_reported():
@@ -131,7 +130,9 @@ def test_bad_config_is_refused(field, value, match):
         TrackerConfig(**{field: value})
 
 
-def test_config_from_mapping_refuses_unknown_keys():
-    assert TrackerConfig.from_mapping({"association": "gnn"}).association == "gnn"
-    with pytest.raises(TrackerError, match="unknown field.*'pairing'"):
-        TrackerConfig.from_mapping({"pairing": 1.0})
+def test_the_tracker_table_refuses_unknown_keys():
+    from tracker.app.settings import ConfigError, config_from_dict
+
+    assert config_from_dict({"tracker": {"association": "gnn"}}).tracker.association == "gnn"
+    with pytest.raises(ConfigError, match=r"\[tracker\]: unknown key\(s\) pairing"):
+        config_from_dict({"tracker": {"pairing": 1.0}})

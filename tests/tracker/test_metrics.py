@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tracker import Track, TrackerError
-from tracker.metrics import TrackingEvaluator, gospa, ospa
+from tracker.app.metrics import TrackingEvaluator, gospa, ospa
 
 
 def track(tid: int, x: float, y: float, moving: bool = True, confirmed: bool = True) -> Track:

@@ -9,7 +9,7 @@ import motmetrics as mm
 import numpy as np
 import pytest
 
-from tracker.metrics import TrackingEvaluator
+from tracker.app.metrics import TrackingEvaluator
 
 
 @dataclass

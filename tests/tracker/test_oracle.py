@@ -9,7 +9,7 @@ import pytest
 
 from recordings.model import Frame, FrameTruth, LaserScan, LegTruth, PersonTruth
 from tracker import TrackerError
-from tracker.oracle import RecentTruth, truth_legs, truth_persons
+from tracker.app.oracle import RecentTruth, truth_legs, truth_persons
 
 
 def make_frame(frame: str = "world", robot=(0.0, 0.0, 0.0), index: int = 0, stamp: float = 0.0,

@@ -9,10 +9,11 @@ import json
 import pytest
 
 from recordings.simulate import simulate
-from tracker.evaluation import METRIC_KEYS, evaluate_outputs
-from tracker.pipeline import (OUTPUT_FILES, POSE_COLUMNS, SEGMENT_COLUMNS, TRACK_COLUMNS, PipelineError,
-                              run_pipeline)
-from tracker.settings import Config, load_config
+from tracker.app.evaluation import METRIC_KEYS, evaluate_outputs
+from detection import SEGMENT_COLUMNS
+from tracker.app.outputs import OUTPUT_FILES, POSE_COLUMNS, TRACK_COLUMNS
+from tracker.app.pipeline import PipelineError, run_pipeline
+from tracker.app.settings import Config, load_config
 
 
 def _config(**pipeline):

@@ -10,7 +10,8 @@ import math
 import numpy as np
 
 from recordings.simulate import simulate
-from tracker.pipeline import TRACK_COLUMNS, Pipeline, pose_line, track_lines
+from tracker.app.outputs import TRACK_COLUMNS, pose_line, track_lines
+from tracker.app.pipeline import Pipeline
 from tracker.types import LegMeasurement, Track
 
 from .test_pipeline import _config

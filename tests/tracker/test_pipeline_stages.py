@@ -11,8 +11,8 @@ import pytest
 
 from recordings.simulate import simulate
 from tracker.config import TrackerConfig
-from tracker.pipeline import Pipeline, aided_legs, run_pipeline
-from tracker.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError,
+from tracker.app.pipeline import Pipeline, aided_legs, run_pipeline
+from tracker.app.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError,
                               config_from_dict)
 from tracker.types import LegMeasurement, Track
 

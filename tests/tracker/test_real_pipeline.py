@@ -1,7 +1,7 @@
 """``qftrack track`` / ``qftrack evaluate`` end to end on the real recordings of ../shared/data.
 
 Skipped when the data folder is absent. Short runs (``--max-frames``) by default; whole
-recordings are ``slow``. Each run goes through the CLI entry point :func:`tracker.cli.main`
+recordings are ``slow``. Each run goes through the CLI entry point :func:`tracker.app.cli.main`
 (the exit code the user sees) into a temporary folder.
 """
 
@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from tests.conftest import DATA, data_file
-from tracker.cli import main
-from tracker.evaluation import METRIC_KEYS
-from tracker.pipeline import POSE_COLUMNS, SEGMENT_COLUMNS, TRACK_COLUMNS
+from tracker.app.cli import main
+from tracker.app.evaluation import METRIC_KEYS
+from detection import SEGMENT_COLUMNS
+from tracker.app.outputs import POSE_COLUMNS, TRACK_COLUMNS
 
 POSITIVE = "leg_tracker/positive_1_extracted.bag"
 CSV_OUTPUTS = {"poses.csv": POSE_COLUMNS, "segments.csv": SEGMENT_COLUMNS, "tracks.csv": TRACK_COLUMNS}

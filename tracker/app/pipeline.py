@@ -25,9 +25,7 @@ the outputs' file handles, the grids' window and the tracker's state.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,20 +36,13 @@ import numpy as np
 from recordings.errors import QftrackError
 from recordings.model import Frame, compose_poses, invert_pose, transform_points
 
-from detection import SEGMENT_COLUMNS, csv_header, segment_lines
-from tracker.settings import Config, dump_config
+from tracker.app.outputs import OUTPUT_FILES, Outputs, prepare_out_dir, write_json
+from tracker.app.settings import Config, dump_config
 
 __all__ = [
     "OUTPUT_FILES", "FrameResult", "Pipeline", "PipelineError", "RunSummary", "run_pipeline",
     "sample_run_path", "aided_legs",
 ]
-
-OUTPUT_FILES = ("tracks.csv", "segments.csv", "poses.csv", "config.toml", "metrics.json")
-
-TRACK_COLUMNS = ("frame", "stamp", "track", "x", "y", "vx", "vy", "cov_xx", "cov_xy", "cov_yy",
-                 "state", "p_moving", "confirmed", "status", "legs")
-POSE_COLUMNS = ("frame", "stamp", "x", "y", "theta", "flags")
-
 
 class PipelineError(QftrackError):
     """The pipeline cannot run with this input or configuration."""
@@ -59,7 +50,7 @@ class PipelineError(QftrackError):
 
 def sample_run_path() -> Path:
     """The sample run shipped inside the package: a short simulated ``hall`` run with truth."""
-    return Path(__file__).resolve().parent / "data" / "sample_hall.npz"
+    return Path(__file__).resolve().parents[1] / "data" / "sample_hall.npz"
 
 
 @dataclass
@@ -104,7 +95,7 @@ class Pipeline:
     Parameters
     ----------
     config
-        The full :class:`tracker.settings.Config` (defaults when None). ``config.pipeline``
+        The full :class:`tracker.app.settings.Config` (defaults when None). ``config.pipeline``
         chooses the odometry mode, the detector (``qftr`` or the ``truth`` oracle), the
         association (``jpda`` / ``gnn``) and the rule file.
     """
@@ -154,7 +145,7 @@ class Pipeline:
         """Stage 2: the frame's segments (grids, P_new, QFTR classes), the legs for the tracker
         (the rules' ``mp`` / ``sp`` segments, or the oracle's legs) and the pool of track-aided
         leg candidates (candidates the rules do not call a leg, with enough P_new)."""
-        from tracker.oracle import truth_legs
+        from tracker.app.oracle import truth_legs
         from tracker.types import LegMeasurement
 
         p = self.config.pipeline
@@ -250,85 +241,6 @@ class RunSummary:
     skipped: list[str] = field(default_factory=list)
 
 
-def _fixed(v: float) -> str:
-    """A position or velocity to the micrometre (``%.6g`` would round 12.3456789 m to 0.1 mm)."""
-    v = float(v)
-    return "" if math.isnan(v) else f"{v:.6f}"
-
-
-def _g(v: float) -> str:
-    """``%.6g``, empty for NaN."""
-    v = float(v)
-    return "" if math.isnan(v) else f"{v:.6g}"
-
-
-def pose_line(index: int, stamp: float, pose: tuple[float, float, float], flags: tuple[str, ...]) -> str:
-    """The ``poses.csv`` row of frame ``index`` (the flags in order, each once)."""
-    return (f"{index},{stamp:.6f},{pose[0]:.6f},{pose[1]:.6f},{pose[2]:.6f},"
-            f"{';'.join(dict.fromkeys(flags))}\n")
-
-
-def track_lines(index: int, stamp: float, tracks: list[Any]) -> str:
-    """The ``tracks.csv`` rows of one frame (``legs``: the segment indices of the track's legs)."""
-    head = f"{index},{stamp:.6f},"
-    out = []
-    for t in tracks:
-        legs = ";".join(str(i) for i in (getattr(m.segment, "index", None) for m in t.legs)
-                        if i is not None)
-        P = t.covariance
-        out.append(f"{head}{t.id},{_fixed(t.x)},{_fixed(t.y)},{_fixed(t.vx)},{_fixed(t.vy)},"
-                   f"{_g(P[0, 0])},{_g(P[0, 1])},{_g(P[1, 1])},"
-                   f"{'moving' if t.moving else 'static'},{_g(t.p_moving)},"
-                   f"{'1' if t.confirmed else '0'},{t.status},{legs}\n")
-    return "".join(out)
-
-
-class Outputs:
-    """The CSV outputs of a run, written frame by frame as text and flushed every frame."""
-
-    def __init__(self, out_dir: Path) -> None:
-        self._files = [self._open(out_dir / name, header) for name, header in
-                       (("poses.csv", POSE_COLUMNS), ("segments.csv", SEGMENT_COLUMNS),
-                        ("tracks.csv", TRACK_COLUMNS))]
-
-    @staticmethod
-    def _open(path: Path, header: tuple[str, ...]) -> Any:
-        f = open(path, "w", newline="")
-        f.write(csv_header(header))
-        return f
-
-    def write(self, r: FrameResult) -> None:
-        poses, segments, tracks = self._files
-        fr = r.frame
-        poses.write(pose_line(fr.index, fr.stamp, r.pose, r.pose_flags + fr.flags))
-        segments.write(segment_lines(r.detections))
-        tracks.write(track_lines(fr.index, fr.stamp, r.tracks))
-        for f in self._files:
-            f.flush()
-
-    def close(self) -> None:
-        for f in self._files:
-            f.close()
-
-
-def _prepare_out_dir(out_dir: Path, overwrite: bool) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise PipelineError(f"{out_dir}: exists and is not a folder")
-    existing = [n for n in OUTPUT_FILES if (out_dir / n).exists()]
-    if existing and not overwrite:
-        raise PipelineError(f"{out_dir}: already holds results ({', '.join(existing)}); "
-                            "use --overwrite to replace them")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for n in existing:
-        (out_dir / n).unlink()
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
-    os.replace(tmp, path)
-
-
 def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
                  overwrite: bool = False, progress: bool = False,
                  on_frame: Callable[[FrameResult], None] | None = None,
@@ -340,10 +252,10 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
     also when interrupted (Ctrl-C re-raises after the outputs are closed and complete).
     ``on_frame`` sees every :class:`FrameResult` (plots, animations).
     """
-    from tracker.evaluation import StreamingEvaluator
+    from tracker.app.evaluation import StreamingEvaluator
 
     out_dir = Path(out_dir)
-    _prepare_out_dir(out_dir, overwrite)
+    prepare_out_dir(out_dir, overwrite, PipelineError)
     config = config or Config()
     pipeline = Pipeline(config)
     header = [f"# run: {run.path}"]
@@ -386,6 +298,6 @@ def run_pipeline(run: Any, out_dir: str | Path, config: Config | None = None, *,
             metrics = evaluator.metrics()
             metrics["frames"] = n
             metrics["interrupted"] = interrupted
-            _write_json(out_dir / "metrics.json", metrics)
+            write_json(out_dir / "metrics.json", metrics)
         summary = RunSummary(out_dir, n, time.perf_counter() - t0, interrupted, metrics)
     return summary

@@ -2,7 +2,7 @@
 
 Two ways in, one set of figures (the keys of ``metrics.json``):
 
-* :class:`StreamingEvaluator` — fed by :func:`tracker.pipeline.run_pipeline` frame by frame;
+* :class:`StreamingEvaluator` — fed by :func:`tracker.app.pipeline.run_pipeline` frame by frame;
 * :func:`evaluate_outputs` — reads an output folder (``tracks.csv``, ``segments.csv``,
   ``poses.csv``) and any ground truth run, optionally restricted to a bearing sector of the
   laser's field of view, scoring only the frames the ground truth spans.
@@ -84,7 +84,7 @@ def _persons_from_legs(legs: Iterable[Any], pairing_distance: float = 0.7) -> li
     return persons
 
 
-def _persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonTruth]:
+def persons_world(frame: Frame, pose: Pose, align: Pose | None) -> list[PersonTruth]:
     """True persons of ``frame`` in the estimated world frame (made of its legs when only legs
     are annotated, :func:`_persons_from_legs`)."""
     truth = frame.truth
@@ -149,7 +149,7 @@ class StreamingEvaluator:
 
     def __init__(self, match_radius: float = 0.5, sector: tuple[float, float] | None = None,
                  seen_within: float = 1.0) -> None:
-        from tracker.metrics import TrackingEvaluator
+        from tracker.app.metrics import TrackingEvaluator
 
         self.match_radius = match_radius
         self.sector = sector
@@ -163,8 +163,8 @@ class StreamingEvaluator:
         return self.tracking.frames
 
     def add(self, result: Any, align: Pose | None) -> None:
-        """Add one :class:`tracker.pipeline.FrameResult`."""
-        truth = _persons_world(result.frame, result.pose, align)
+        """Add one :class:`tracker.app.pipeline.FrameResult`."""
+        truth = persons_world(result.frame, result.pose, align)
         tracks = list(result.tracks)
         segments = result.detections.segments if result.detections is not None else []
         self.add_frame(result.frame, result.pose, truth, tracks, segments)
@@ -308,7 +308,7 @@ def evaluate_outputs(out_dir: str | Path, truth_run: Any, *, match_radius: float
             align = compose_poses(pose, invert_pose(frame.truth.robot_pose))
         segs = segments.get(idx, [])
         _label_segments(frame, pose, segs, truth_radius)
-        ev.add_frame(frame, pose, _persons_world(frame, pose, align), tracks.get(idx, []), segs)
+        ev.add_frame(frame, pose, persons_world(frame, pose, align), tracks.get(idx, []), segs)
     out = ev.metrics()
     out["first_frame"], out["last_frame"] = first, last
     return out

@@ -1,17 +1,92 @@
-"""``qftrack track``, ``qftrack evaluate``, ``qftrack plot``: the application commands.
+"""The ``qftrack`` command line: one entry point, subcommands registered by each package, and
+the application's own commands ``qftrack track``, ``qftrack evaluate``, ``qftrack plot``.
 
-A thin layer: parse, validate, open the run, call :mod:`tracker.pipeline`,
-:mod:`tracker.evaluation` and :mod:`tracker.plots`. Heavy imports happen inside the commands.
+Each package that offers commands has a ``cli`` module with a ``register(subparsers)``
+function; it adds its subparsers and sets ``func`` on each to a function taking the parsed
+``argparse.Namespace`` and returning an exit code. Those modules import heavy things lazily,
+inside the command functions, so that ``qftrack --help`` stays fast.
+
+Errors: a :class:`recordings.errors.QftrackError` or a :class:`tracker.TrackerError` is
+printed as one line (``qftrack: error: ...``) with exit code 2; Ctrl-C exits with 130 and
+SIGTERM with 143, both after the outputs written so far are closed complete.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import signal
 import sys
 from pathlib import Path
 
-__all__ = ["register"]
+__all__ = ["main", "build_parser", "register"]
+
+# Every package's command module, in the order of --help (this module's own commands last).
+COMMAND_MODULES = (
+    "recordings.cli",            # info
+    "recordings.simulate.cli",   # simulate
+    "odometry.cli",              # odometry
+    "detection.cli",             # detect
+    "detection.rules_cli",       # rules show / rules plot
+    "learning.cli",              # examples, learn, experiment
+)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C so that every ``finally`` closes the
+    outputs complete."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="qftrack",
+        description="Detect and track people in 2D laser range scans "
+                    "(quantified fuzzy temporal rules, Kalman/IMM filters, JPDA/GNN).")
+    from tracker import __version__
+    parser.add_argument("--version", action="version", version=f"qftrack {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # that package offers no commands (yet)
+                continue
+            raise
+        module.register(sub)
+    register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from recordings.errors import QftrackError
+    from tracker.errors import TrackerError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return int(args.func(args) or 0)
+    except (QftrackError, TrackerError) as exc:
+        print(f"qftrack: error: {exc}", file=sys.stderr)
+        return 2
+    except Terminated:
+        print("qftrack: terminated; outputs written so far are complete", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("qftrack: interrupted; outputs written so far are complete", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _run_options(args: argparse.Namespace) -> dict:
@@ -28,7 +103,7 @@ def _run_options(args: argparse.Namespace) -> dict:
 def _config(args: argparse.Namespace):
     import dataclasses
 
-    from tracker.settings import Config, load_config
+    from tracker.app.settings import Config, load_config
 
     config = load_config(args.config) if args.config else Config()
     changes = {k: v for k, v in (("rules", args.rules), ("odometry", args.odometry),
@@ -43,7 +118,7 @@ def _config(args: argparse.Namespace):
 
 def cmd_track(args: argparse.Namespace) -> int:
     from recordings import open_run
-    from tracker.pipeline import PipelineError, run_pipeline, sample_run_path
+    from tracker.app.pipeline import PipelineError, run_pipeline, sample_run_path
 
     run_path = Path(args.run) if args.run else sample_run_path()
     if not args.run and not run_path.is_file():
@@ -58,7 +133,7 @@ def cmd_track(args: argparse.Namespace) -> int:
             raise PipelineError(f"{run_path}: has no ground truth, needed by "
                                 f"--detector truth / --odometry truth")
         if args.plots or args.animate:
-            from tracker.plots import FrameRenderer
+            from tracker.app.plots import FrameRenderer
             renderer = FrameRenderer(run_path.name, animate=args.animate)
         summary = run_pipeline(run, out, config, overwrite=args.overwrite,
                                progress=not args.quiet and sys.stderr.isatty(),
@@ -66,7 +141,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     print(f"{summary.frames} frames of {run_path.name} in {summary.seconds:.1f} s "
           f"({summary.frames / max(summary.seconds, 1e-9):.1f} frames/s) -> {out}")
     if summary.metrics:
-        from tracker.evaluation import format_metrics
+        from tracker.app.evaluation import format_metrics
         print(format_metrics(summary.metrics))
     if renderer is not None:
         _write_plots(renderer, out, summary, args.animate)
@@ -74,9 +149,9 @@ def cmd_track(args: argparse.Namespace) -> int:
 
 
 def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
-    from tracker.plots import plot_frame, plot_map, plot_metrics_over_time, save_animation, _pyplot
+    from tracker.app.plots import plot_frame, plot_map, plot_metrics_over_time, save_animation, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     written = []
     if renderer.best is not None:
         result, trails = renderer.best
@@ -106,11 +181,11 @@ def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
 
 def _metric_series(out: Path):
     """Cumulative precision / recall of leg segments over time, from segments.csv (when it has
-    true classes), counted by :class:`tracker.evaluation.DetectionScorer`."""
+    true classes), counted by :class:`tracker.app.evaluation.DetectionScorer`."""
     import csv
     from types import SimpleNamespace
 
-    from tracker.evaluation import DetectionScorer
+    from tracker.app.evaluation import DetectionScorer
 
     scorer = DetectionScorer()
     stamps, prec, rec = [], [], []
@@ -139,14 +214,14 @@ def _metric_series(out: Path):
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from recordings import open_run
-    from tracker.evaluation import evaluate_outputs, format_metrics
+    from tracker.app.evaluation import evaluate_outputs, format_metrics
 
     opts = {}
     if args.truth_topic:
         opts["truth_topic"] = args.truth_topic
     with open_run(args.truth, **opts) as run:
         if not run.info.has_truth:
-            from tracker.evaluation import EvaluationError
+            from tracker.app.evaluation import EvaluationError
             raise EvaluationError(f"{args.truth}: has no ground truth (try --truth-topic)")
         metrics = evaluate_outputs(args.dir, run, match_radius=args.radius,
                                    sector=tuple(args.sector) if args.sector else None)
@@ -164,8 +239,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     import numpy as np
 
     from recordings import open_run
-    from tracker.evaluation import EvaluationError
-    from tracker.plots import _pyplot, plot_frame
+    from tracker.app.evaluation import EvaluationError
+    from tracker.app.plots import pyplot, plot_frame
 
     out_dir = Path(args.dir)
     run_path = args.run
@@ -216,7 +291,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         frame = next((fr for fr in run if fr.index == args.frame), None)
     if frame is None:
         raise EvaluationError(f"{run_path}: no frame {args.frame}")
-    plt = _pyplot()
+    plt = pyplot()
     fig = plot_frame(frame, pose, segments, tracks, trails=dict(trails), run_name=Path(run_path).name,
                      extent=args.extent)
     fig.savefig(args.out, dpi=120, bbox_inches="tight")
@@ -268,3 +343,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--run", help="the recorded run (default: the one named in DIR/config.toml)")
     q.add_argument("--extent", type=float, default=8.0, help="half-size of the view (m)")
     q.set_defaults(func=cmd_plot)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

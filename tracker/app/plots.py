@@ -28,7 +28,7 @@ CLASS_LABELS = {"mp": "leg of a moving person", "sp": "leg of a static person", 
                 None: "not classified"}
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
@@ -73,7 +73,7 @@ def plot_frame(frame: Frame, pose: Sequence[float], segments: Iterable[Any], tra
     ``moving``, ``confirmed``; ``truth`` (optional) persons with ``x``, ``y`` in the same world
     frame. Returns the matplotlib figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     if ax is None:
         fig, ax = plt.subplots(figsize=(7.5, 7.5))
     else:
@@ -155,7 +155,7 @@ class MapAccumulator:
 def plot_map(acc: MapAccumulator, trails: dict[int, Sequence[tuple[float, float]]],
              moving: dict[int, bool], *, run_name: str = "run") -> Any:
     """The run in the world frame: accumulated scan hits, the robot path, every confirmed track."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 7.5))
     if acc.counts:
         ij = np.array(list(acc.counts.keys()))
@@ -189,7 +189,7 @@ def plot_map(acc: MapAccumulator, trails: dict[int, Sequence[tuple[float, float]
 def plot_metrics_over_time(stamps: Sequence[float], series: dict[str, Sequence[float]], *,
                            run_name: str = "run") -> Any:
     """Cumulative MOTA / precision / recall (or any named series) against time."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     for name, values in series.items():
         ax.plot(stamps, values, label=name)
@@ -255,15 +255,15 @@ class FrameRenderer:
         anchored at the first true pose on simulated runs, so world truth needs no alignment)."""
         if result.frame.truth is None:
             return []
-        from tracker.evaluation import _persons_world
+        from tracker.app.evaluation import persons_world
 
-        return _persons_world(result.frame, result.pose, None)
+        return persons_world(result.frame, result.pose, None)
 
     def render(self, result: Any) -> Any:
         """One frame as a PIL image."""
         from PIL import Image
 
-        plt = _pyplot()
+        plt = pyplot()
         fig = plot_frame(result.frame, result.pose, result.detections.segments if result.detections else [],
                          result.tracks, trails={k: list(v) for k, v in self.trails.items()},
                          truth=self.truth_of(result), run_name=self.run_name, start=self.start)
@@ -289,7 +289,7 @@ def save_animation(images: list[Any], path: str | Path, fps: float = 5.0) -> Pat
         if shutil.which("ffmpeg"):
             import matplotlib.animation as animation
 
-            plt = _pyplot()
+            plt = pyplot()
             fig, ax = plt.subplots(figsize=(6, 6))
             ax.axis("off")
             artist = ax.imshow(np.asarray(images[0]))
