@@ -82,7 +82,7 @@ def main() -> None:
     import detection.cli as new_cli
     from bench_pipeline import make_config, simulated
     from detection.detector import PeopleDetector
-    from tracker.pipeline import Pipeline
+    from tracker.app.pipeline import Pipeline
 
     import dataclasses
     import multiprocessing as mp
@@ -236,7 +236,7 @@ def pipeline_extras(frames: list, indices: list, repeats: int) -> None:
     import numpy as np
 
     from recordings.model import invert_pose, transform_points
-    from tracker import pipeline as pl
+    from tracker.app import pipeline as pl
     from tracker._pipeline_kernels import people_mask
 
     if not hasattr(pl, "_PolarScan") or not hasattr(pl, "people_mask_xy"):

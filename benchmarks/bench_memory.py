@@ -91,8 +91,8 @@ def bench_odometry(seed: int, duration: float, settings: list[str]) -> None:
 
 def bench_quality(seeds: list[int], duration: float, settings: list[str]) -> None:
     from recordings.simulate import simulate
-    from tracker.pipeline import run_pipeline
-    from tracker.settings import Config
+    from tracker.app.pipeline import run_pipeline
+    from tracker.app.settings import Config
 
     print(f"== 2. pipeline quality (kiss + qftr + jpda, default rules), hall {duration:g} s, "
           f"map settings {', '.join(settings)}")

@@ -43,7 +43,7 @@ def floor_share(odo, world) -> tuple[int, int]:
 def main() -> None:
     from odometry import LaserOdometry, OdometryConfig
     from recordings.simulate import simulate
-    from tracker.pipeline import Pipeline
+    from tracker.app.pipeline import Pipeline
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", choices=("pipeline", "truthmask"), default="pipeline")

@@ -76,8 +76,8 @@ def main() -> None:
     args = ap.parse_args()
 
     from recordings.simulate import simulate
-    from tracker.pipeline import Pipeline
-    from tracker.settings import Config
+    from tracker.app.pipeline import Pipeline
+    from tracker.app.settings import Config
 
     run = simulate("hall", seed=args.seed, duration=args.duration)
     pipe = Pipeline(Config())

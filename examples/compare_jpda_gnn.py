@@ -14,8 +14,8 @@ import tempfile
 from pathlib import Path
 
 from recordings.simulate import simulate
-from tracker.pipeline import run_pipeline
-from tracker.settings import Config
+from tracker.app.pipeline import run_pipeline
+from tracker.app.settings import Config
 
 
 def main() -> None:

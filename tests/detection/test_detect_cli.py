@@ -8,7 +8,7 @@ import json
 import pytest
 
 from detection import SEGMENT_COLUMNS
-from tracker.cli import main
+from tracker.app.cli import main
 
 
 @pytest.fixture(scope="module")

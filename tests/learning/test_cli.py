@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def main(argv):
     """Run ``qftrack ARGV`` in a fresh interpreter (the CLI imports every package: run it
     from the project root so that the tests/ folders cannot shadow them)."""
-    proc = subprocess.run([sys.executable, "-m", "tracker.cli", *argv], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "tracker.app.cli", *argv], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     main.out, main.err = proc.stdout, proc.stderr
     return proc.returncode

@@ -9,7 +9,7 @@ import pytest
 
 from recordings import write_run
 from recordings.simulate import simulate
-from tracker.cli import main
+from tracker.app.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -65,7 +65,7 @@ def test_info_bad_input_raises(tmp_path):
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, content):
     path = tmp_path / "bad.bag"
     path.write_bytes(content)
-    out = subprocess.run([sys.executable, "-m", "tracker.cli", "info", str(path)], cwd=ROOT,
+    out = subprocess.run([sys.executable, "-m", "tracker.app.cli", "info", str(path)], cwd=ROOT,
                          capture_output=True, text=True)
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
@@ -75,7 +75,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, content):
 
 def test_cli_info_json_end_to_end(tmp_path):
     path = make_run(tmp_path / "r2")
-    out = subprocess.run([sys.executable, "-m", "tracker.cli", "info", "--json", str(path)],
+    out = subprocess.run([sys.executable, "-m", "tracker.app.cli", "info", "--json", str(path)],
                          cwd=ROOT, capture_output=True, text=True, check=True)
     d = json.loads(out.stdout)
     assert d["format"] == "ros2" and d["frames"] == 11

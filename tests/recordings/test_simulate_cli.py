@@ -100,12 +100,12 @@ def test_simulate_bad_options_are_one_line_errors(tmp_path, capsys):
 
 def test_the_qftrack_command_runs_simulate(tmp_path):
     out = tmp_path / "c.npz"
-    ok = subprocess.run([sys.executable, "-m", "tracker.cli", "simulate", "--scenario", "corridor",
+    ok = subprocess.run([sys.executable, "-m", "tracker.app.cli", "simulate", "--scenario", "corridor",
                          "--duration", "0.2", "--out", str(out), "--quiet"], cwd=tmp_path,
                         capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     assert "wrote 3 frames" in ok.stdout and out.exists()
-    bad = subprocess.run([sys.executable, "-m", "tracker.cli", "simulate", "--scenario", "corridor",
+    bad = subprocess.run([sys.executable, "-m", "tracker.app.cli", "simulate", "--scenario", "corridor",
                           "--out", str(tmp_path / "d.npz"), "--rate", "-5"], cwd=tmp_path,
                          capture_output=True, text=True)
     assert bad.returncode == 2
