@@ -20,8 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from tracker._kernels import HAVE_NUMBA, joint_event_marginals
-from tracker.leg_association import option_marginals
+from tracker._jpda_kernels import joint_event_marginals
 
 __all__ = ["JPDAResult", "association_weights", "clusters", "jpda_exact", "jpda_belief_propagation",
            "jpda", "gnn", "event_count"]
@@ -91,12 +90,9 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     One or two tracks: closed forms (``β ∝ (w_t0, w_t1, …)``; the four kinds of events of a
     pair). Otherwise a candidate gated by one track only never conflicts, so a track's
     private candidates fold into its "missed" weight and only the shared candidates are
-    enumerated: every joint event depth first (:func:`tracker._kernels.joint_event_marginals`,
-    numba), or without numba a dynamic programme over the tracks with the set of taken
-    candidates as the state (``F_t(S)`` sums the partial events of tracks ``< t`` using
-    exactly ``S``, ``G_t(S)`` those of tracks ``≥ t`` avoiding ``S``; ``β_t0 ∝ Σ_S F_t(S)
-    w_t0 G_{t+1}(S)``, ``β_tj ∝ Σ_{S ∌ j} F_t(S) w_tj G_{t+1}(S ∪ {j})``). Same numbers as
-    the brute-force enumeration (tests).
+    enumerated: every joint event depth first
+    (:func:`tracker._jpda_kernels.joint_event_marginals`). Same numbers as the brute-force
+    enumeration to rounding (tests).
 
     Parameters
     ----------
@@ -128,31 +124,13 @@ def jpda_exact(w: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     private = np.where(gated & ~shared[None, :], ws, 0.0).sum(axis=1)
     miss = w0s + private
     cols = np.flatnonzero(shared)
-    if HAVE_NUMBA:
-        b_sh, b0, total = joint_event_marginals(np.ascontiguousarray(ws[:, cols]), miss)
-    else:
-        b_sh, b0, total = _marginals_dp(ws[:, cols], miss)
+    b_sh, b0, total = joint_event_marginals(np.ascontiguousarray(ws[:, cols]), miss)
     beta = np.zeros((t_n, m_n))
     beta[:, cols] = b_sh
     mine = gated & ~shared[None, :]
     share = b0 / miss  # b0: missed or one of the private candidates
     beta = np.where(mine, share[:, None] * ws, beta)
     return beta / total, share * w0s / total
-
-
-def _marginals_dp(ws: np.ndarray, miss: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Unnormalised JPDA marginals by the dynamic programme over taken-candidate masks
-    (see :func:`jpda_exact`); the fallback of :func:`tracker._kernels.joint_event_marginals`.
-    Each candidate is an option of one bit in :func:`tracker.leg_association.option_marginals`
-    (the same programme, for options that take up to two legs)."""
-    t_n, m_n = ws.shape
-    gated = [np.flatnonzero(ws[t] > 0) for t in range(t_n)]
-    b, b0, total = option_marginals([[(1 << int(j), float(ws[t, j])) for j in gated[t]]
-                                     for t in range(t_n)], [float(v) for v in miss])
-    beta = np.zeros((t_n, m_n))
-    for t in range(t_n):
-        beta[t, gated[t]] = b[t]
-    return beta, np.array(b0), total
 
 
 def jpda_belief_propagation(w: np.ndarray, w0: np.ndarray, iterations: int = 200,

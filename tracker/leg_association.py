@@ -34,16 +34,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
-from tracker._kernels import (HAVE_NUMBA, cluster_marginals, cluster_prep, leg_gate,
-                              leg_weights, lone_marginals, option_marginals_kernel)
-__all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
-           "leg_jpda", "leg_gnn", "brute_force_marginals"]
+from tracker._jpda_kernels import (cluster_marginals, cluster_prep, lone_marginals,
+                                   option_marginals_kernel)
+from tracker._leg_kernels import leg_options_kernel
 
-_LOG2PI = math.log(2 * math.pi)
+__all__ = ["LegOptions", "leg_options", "option_marginals", "option_map", "frontier_width",
+           "leg_jpda", "leg_gnn"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,36 +69,12 @@ class LegOptions:
         return len(self.track)
 
 
-def _mahalanobis(y: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Squared Mahalanobis distance and log-determinant of 2-vectors ``y`` (..., 2) with ``S``."""
-    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
-    det = a * d - b * c
-    y0, y1 = y[..., 0], y[..., 1]
-    return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det, np.log(det)
-
-
-@lru_cache(maxsize=16)
-def _pair_noise(pair_sigma: float) -> np.ndarray:
-    """``R_pair = σ² I`` (cached, read-only)."""
-    R = np.eye(2) * pair_sigma ** 2
-    R.flags.writeable = False
-    return R
-
-
-@lru_cache(maxsize=64)
-def _upper(n: int) -> np.ndarray:
-    """The strict upper triangle of an (n, n) boolean matrix (cached, read-only)."""
-    u = np.triu(np.ones((n, n), dtype=bool), 1)
-    u.flags.writeable = False
-    return u
-
-
 def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
                 leg_spread: np.ndarray, pair_sigma: float, p_leg: float | np.ndarray,
                 clutter_density: float, threshold: float, max_separation: float,
                 prune: float = 0.0, log_prior: np.ndarray | None = None,
                 stride_scale: float = 4.0) -> LegOptions:
-    """Every gated option of every track (vectorised over tracks × legs).
+    """Every gated option of every track (:func:`tracker._leg_kernels.leg_options_kernel`).
 
     Parameters
     ----------
@@ -110,12 +85,10 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     threshold : χ²₂ gate of a leg (against ``P_t + Σ_leg + R_pair``); max_separation : two
     legs further apart are not one person; prune : options weighing less than this
     fraction of the miss weight are dropped (they change the marginals by less than that
-    fraction, and dropping them splits crowds into smaller clusters).
+    fraction, and dropping them splits crowds into smaller clusters); log_prior : (T,) a
+    log weight added to every option of a track; stride_scale : ``Σ_s = stride_scale·Σ_leg``.
+    The options come grouped by track: its lone legs, then its pairs.
     """
-    if not HAVE_NUMBA:  # pragma: no cover
-        return _leg_options_reference(xy, centres, covariances, leg_spread, pair_sigma, p_leg,
-                                      clutter_density, threshold, max_separation, prune,
-                                      log_prior, stride_scale)
     n, T = len(xy), len(centres)
     p = np.asarray(p_leg, dtype=np.float64)
     p = np.full(T, p) if p.ndim == 0 else np.broadcast_to(p, (T,))
@@ -123,102 +96,16 @@ def leg_options(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
     if n == 0 or T == 0:
         return LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
                           np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
-    xy = np.ascontiguousarray(xy, dtype=np.float64)
-    dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-    # the same gating and arithmetic as the reference (see there), compiled; the options
-    # come out in its final order (by track: lone legs, then pairs); the logarithms here
-    track, legs, z, R, d2, d2s, pair, args, _ = leg_gate(
-        xy, np.ascontiguousarray(centres, dtype=np.float64),
-        np.ascontiguousarray(covariances, dtype=np.float64),
-        np.ascontiguousarray(leg_spread, dtype=np.float64), float(pair_sigma) ** 2,
-        float(threshold), dl <= max_separation, float(stride_scale),
-        np.ascontiguousarray(p, dtype=np.float64), w0, float(prune))
-    pruning = prune > 0 and len(track) > 0
-    if not pruning:
-        args = args[:5]
-    # (6, T): log det S1, log det(P + R_pair), log det(stride_scale·Σ_leg), log 2p(1 − p),
-    # log 2p², log(w₀·prune): numpy's logarithms, one call
-    if (args > 0).all():
-        logs = np.log(args)
-    else:  # degenerate: warn only where the reference warns
-        logs = np.empty_like(args)
-        logs[[0, 3, 4]] = np.log(args[[0, 3, 4]])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            logs[1:3] = np.log(args[1:3])
-            logs[5:] = np.log(args[5:])
-    if not pruning:
-        logs = np.concatenate((logs, np.zeros((1, T))))
-    prior = np.zeros(T) if log_prior is None else np.ascontiguousarray(log_prior, dtype=np.float64)
-    ll, logw, keep, n_keep = leg_weights(track, pair, d2, d2s, logs,
-                                         math.log(clutter_density), prior,
-                                         log_prior is not None, pruning, _LOG2PI)
-    if n_keep < len(track):
-        k = keep.nonzero()[0]
-        return LegOptions(track[k], legs[k], z[k], R[k], logw[k], ll[k], w0)
-    return LegOptions(track, legs, z, R, logw, ll, w0)
-
-
-def _leg_options_reference(xy: np.ndarray, centres: np.ndarray, covariances: np.ndarray,
-                leg_spread: np.ndarray, pair_sigma: float, p_leg: float | np.ndarray,
-                clutter_density: float, threshold: float, max_separation: float,
-                prune: float = 0.0, log_prior: np.ndarray | None = None,
-                stride_scale: float = 4.0) -> LegOptions:
-    """:func:`leg_options` in numpy (the oracle of its compiled gating, :func:`tracker._kernels.leg_gate`)."""
-    n, T = len(xy), len(centres)
-    Rp = _pair_noise(float(pair_sigma))
-    p = np.asarray(p_leg, dtype=np.float64)
-    p = np.full(T, p) if p.ndim == 0 else np.broadcast_to(p, (T,))
-    w0 = (1.0 - p) ** 2
-    if n == 0 or T == 0:
-        return LegOptions(np.empty(0, np.intp), np.empty((0, 2), np.intp), np.empty((0, 2)),
-                          np.empty((0, 2, 2)), np.empty(0), np.empty(0), w0)
-    R1 = leg_spread + Rp  # (T, 2, 2): a lone leg measures the centre with this
-    S1 = covariances + R1
-    d2, logdet = _mahalanobis(xy[None, :, :] - centres[:, None, :], S1[:, None])  # (T, n)
-    inside = d2 <= threshold
-    ll1 = -0.5 * d2 - 0.5 * logdet - _LOG2PI
-    tt, ii = np.nonzero(inside)
-    log_single = np.log(2 * p * (1 - p))  # (T,)
-    tracks = [tt]
-    lone = np.full((len(ii), 2), -1, dtype=ii.dtype)
-    lone[:, 0] = ii
-    legs = [lone]
-    zs = [xy[ii]]
-    Rs = [R1[tt]]
-    lls = [ll1[tt, ii]]
-    logws = [log_single[tt] + ll1[tt, ii] - math.log(clutter_density)]
-    # pairs: both legs gated by the track, at most max_separation apart
-    counts = inside.sum(axis=1)
-    if (counts >= 2).any():
-        dl = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        ok = (dl <= max_separation) & _upper(n)  # np.triu(·, 1)
-        pt, pi, pj = np.nonzero(inside[:, :, None] & inside[:, None, :] & ok[None])
-        if len(pt):
-            mid = 0.5 * (xy[pi] + xy[pj])
-            Sm = covariances[pt] + Rp
-            d2m, ldm = _mahalanobis(mid - centres[pt], Sm)
-            llm = -0.5 * d2m - 0.5 * ldm - _LOG2PI
-            d2s, lds = _mahalanobis(xy[pi] - xy[pj], stride_scale * leg_spread[pt])
-            lls_ = -0.5 * d2s - 0.5 * lds - _LOG2PI
-            tracks.append(pt)
-            pair = np.empty((len(pt), 2), dtype=pi.dtype)
-            pair[:, 0], pair[:, 1] = pi, pj
-            legs.append(pair)
-            zs.append(mid)
-            Rs.append(np.broadcast_to(Rp, (len(pt), 2, 2)))
-            lls.append(llm)
-            logws.append(np.log(2 * p[pt] ** 2) + llm + lls_ - 2 * math.log(clutter_density))
-    track = np.concatenate(tracks)
-    logw = np.concatenate(logws)
-    if log_prior is not None:
-        logw = logw + log_prior[track]
-    keep = np.ones(len(track), bool)
-    if prune > 0 and len(track):
-        keep = logw >= np.log(w0[track] * prune)
-    order = np.flatnonzero(keep)[np.argsort(track[keep], kind="stable")]
-    return LegOptions(track[order], np.concatenate(legs)[order].astype(np.intp),
-                      np.concatenate(zs)[order], np.concatenate(Rs)[order],
-                      logw[order], np.concatenate(lls)[order], w0)
+    with np.errstate(divide="ignore"):
+        log_keep = np.log(w0 * prune) if prune > 0 else np.full(T, -np.inf)
+    prior = np.zeros(T) if log_prior is None else log_prior
+    f64 = np.ascontiguousarray
+    track, legs, z, R, loglik, logw = leg_options_kernel(
+        f64(xy, dtype=np.float64), f64(centres, dtype=np.float64),
+        f64(covariances, dtype=np.float64), f64(leg_spread, dtype=np.float64),
+        float(pair_sigma) ** 2, float(threshold), float(max_separation), float(stride_scale),
+        f64(p, dtype=np.float64), log_keep, math.log(clutter_density), f64(prior, dtype=np.float64))
+    return LegOptions(track, legs, z, R, logw, loglik, w0)
 
 
 def option_marginals(options: list[list[tuple[int, float]]], miss: list[float]
@@ -327,40 +214,6 @@ def _bounded_keep(masks: list[list[int]], order: list, max_events: int) -> int:
     return lo
 
 
-def _bounded_keep_reference(masks: list[list[int]], order: list, max_events: int) -> int:
-    """:func:`_bounded_keep` by trying every count from the top down (tests)."""
-    keep = max(len(m) for m in masks)
-    while keep > 1:
-        keep -= 1
-        if 2.0 ** frontier_width([[m[i] for i in q[:keep]] for m, q in zip(masks, order)]) \
-                <= max_events:
-            return keep
-    return 1
-
-
-def brute_force_marginals(opt: LegOptions, n_tracks: int) -> tuple[np.ndarray, np.ndarray]:
-    """Reference: every joint event of all tracks at once (tests; exponential)."""
-    import itertools
-
-    per = [[-1] + list(np.flatnonzero(opt.track == t)) for t in range(n_tracks)]
-    w = np.exp(opt.logw)
-    beta, beta0, total = np.zeros(opt.size), np.zeros(n_tracks), 0.0
-    for event in itertools.product(*per):
-        used = [int(x) for k in event if k >= 0 for x in opt.legs[k] if x >= 0]
-        if len(used) != len(set(used)):
-            continue
-        p = 1.0
-        for t, k in enumerate(event):
-            p *= opt.w0[t] if k < 0 else w[k]
-        total += p
-        for t, k in enumerate(event):
-            if k < 0:
-                beta0[t] += p
-            else:
-                beta[k] += p
-    return beta / total, beta0 / total
-
-
 def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
               compiled: bool = False):
     """The clusters of tracks sharing a gated leg, ready for the dynamic programmes:
@@ -368,7 +221,7 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
     for clusters of two or more tracks, the mask (T,) of tracks alone with options, the
     scaled option and miss weights, and how many clusters were bounded (see
     :func:`leg_jpda`). With ``compiled`` the exact marginals of the shared clusters are
-    first written by :func:`tracker._kernels.cluster_marginals` (into the last two items
+    first written by :func:`tracker._jpda_kernels.cluster_marginals` (into the last two items
     returned) and only the clusters it leaves (too wide) are prepared here."""
     T = n_tracks
     # each track's largest option weight, its cluster (tracks joined by a shared leg:
@@ -388,7 +241,7 @@ def _clusters(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int,
         return shared, lone_tracks, ws, w0s, approx, beta, beta0
     if compiled:
         cm, cn = cx[many], cy[many]
-        dx, dy = cm - cm.sum() / len(cm), cn - cn.sum() / len(cn)  # (ndarray.mean's operations)
+        dx, dy = cm - cm.mean(), cn - cn.mean()
         angle = 0.5 * math.atan2(2.0 * float(dx @ dy), float(dx @ dx - dy @ dy))
         key = cx * math.cos(angle) + cy * math.sin(angle)  # one axis for all clusters
         left = cluster_marginals(track64, legs64, ws,
@@ -444,7 +297,7 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
     if opt.size == 0:
         return np.zeros(0), np.ones(n_tracks), 0
     shared, alone, ws, w0s, approx, beta, beta0 = _clusters(opt, n_tracks, n_legs, max_events,
-                                                            compiled=HAVE_NUMBA)
+                                                            compiled=True)
     # a track alone: closed form
     lone_marginals(opt.track.astype(np.int64), ws, w0s, alone, beta, beta0)
     for ts, ks, options, miss in shared:
@@ -457,10 +310,10 @@ def leg_jpda(opt: LegOptions, n_tracks: int, n_legs: int, max_events: int = 2000
 
 def _marginals(options: list[list[tuple[int, float]]], miss: list[float]
                ) -> tuple[list, list, float]:
-    """:func:`option_marginals` by the numba kernel when numba is there (same numbers);
-    clusters of more than 63 legs (never in practice) stay in Python."""
+    """:func:`option_marginals` by the compiled kernel; clusters of more than 62 legs (never
+    in practice) stay in Python."""
     top = max((bit for ops in options for bit, _ in ops), default=0)
-    if not HAVE_NUMBA or top.bit_length() > 62:
+    if top.bit_length() > 62:
         return option_marginals(options, miss)
     counts = [len(ops) for ops in options]
     start = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)

@@ -26,10 +26,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from tracker._kernels import ray_fractions
+from tracker._filter_kernels import ray_fractions
 from tracker.errors import TrackerError
 
-__all__ = ["ScanView", "beam_ranges", "hidden_fraction", "miss_likelihood", "negative_update",
+__all__ = ["ScanView", "hidden_fraction", "miss_likelihood", "negative_update",
            "polar_of_merged", "whitened_samples"]
 
 
@@ -101,29 +101,6 @@ def _ray_bearings(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tu
     return phi, r
 
 
-def beam_ranges(view: ScanView, points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ranges of the beams nearest to the bearings of ``points`` (k, 2) shifted sideways by
-    ``offsets`` (o,) metres at the point's range, and the points' own ranges.
-
-    Returns ``(rho (k, o), r (k,))``; ``rho`` is NaN where the beam has no return or the
-    nearest beam is more than ``view.max_gap`` away in bearing.
-    """
-    phi, r = _ray_bearings(view, points, offsets)
-    n = view.bearing.shape[0]
-    if n == 0:
-        return np.full(phi.shape, np.nan), r
-    phi = _wrap(phi)
-    hi = np.searchsorted(view.bearing, phi)
-    hi[hi == n] = 0
-    lo = hi - 1  # -1 → the last beam
-    gap_hi = np.abs(_wrap(view.bearing[hi] - phi))
-    gap_lo = np.abs(_wrap(view.bearing[lo] - phi))
-    idx = np.where(gap_hi <= gap_lo, hi, lo)
-    gap = np.minimum(gap_hi, gap_lo)
-    rho = np.where(gap <= view.max_gap, view.ranges[idx], np.nan)
-    return rho, r
-
-
 @lru_cache(maxsize=16)
 def _offsets(half_width: float, n_rays: int) -> np.ndarray:
     """The sideways offsets (m) of the rays across a point (cached, read-only)."""
@@ -143,22 +120,10 @@ def miss_likelihood(view: ScanView, points: np.ndarray, p_detect: float, margin:
     with no return, says nothing.
     """
     offsets = _offsets(float(half_width), int(n_rays))
-    # the bearings as beam_ranges computes them, then one compiled pass for the beam
-    # lookup and the two fractions of the reference below (the same operations)
+    # the rays' bearings, then one compiled pass for the beam lookup and the two fractions
     phi, r = _ray_bearings(view, points, offsets)
     free, hidden = ray_fractions(view.bearing, view.ranges, float(view.max_gap), phi, r,
                                  float(margin))
-    return 1.0 - np.asarray(p_detect) * free, hidden
-
-
-def _miss_likelihood_reference(view: ScanView, points: np.ndarray, p_detect: float, margin: float,
-                               half_width: float, n_rays: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`miss_likelihood` in numpy, from :func:`beam_ranges` (the oracle of the kernel)."""
-    offsets = np.linspace(-half_width, half_width, n_rays) if n_rays > 1 else np.zeros(1)
-    rho, r = beam_ranges(view, points, offsets)
-    with np.errstate(invalid="ignore"):
-        free = (rho > r[:, None] + margin).mean(axis=1)
-        hidden = (rho < r[:, None] - margin).mean(axis=1)
     return 1.0 - np.asarray(p_detect) * free, hidden
 
 
@@ -193,7 +158,7 @@ def negative_update(means: np.ndarray, covs: np.ndarray, view: ScanView, samples
         return means, covs, np.zeros(0), np.zeros(0)
     S = 0.5 * (covs + covs.swapaxes(-1, -2))
     w_, V = np.linalg.eigh(S)
-    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]  # L Lᵀ = P, also for PSD P (np.clip's op)
+    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]  # L Lᵀ = P, also for PSD P
     pts = means[:, None, :] + np.einsum("kij,nj->kni", L, samples)  # (K, N, 4)
     pd = np.asarray(p_detect, dtype=np.float64)
     if pd.shape != (K,):
@@ -224,8 +189,8 @@ def hidden_fraction(view: ScanView, centres: np.ndarray, covariances: np.ndarray
         return np.zeros(0)
     S = 0.5 * (covariances + covariances.swapaxes(-1, -2))
     w_, V = np.linalg.eigh(S)
-    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]  # (what np.clip(w_, 0, None) calls)
+    L = V * np.sqrt(np.maximum(w_, 0.0))[:, None, :]
     pts = centres[:, None, :] + np.einsum("kij,nj->kni", L, samples[:, :2])
     _, hid = miss_likelihood(view, pts.reshape(-1, 2), 0.0, margin, half_width)
     hid = hid.reshape(T, -1)
-    return hid.sum(axis=1) / hid.shape[1]  # (ndarray.mean's operations)
+    return hid.mean(axis=1)

@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 
 from tracker.association import jpda, jpda_exact
-from tracker.motion import (CVMotion, IMMMotion, predict_many, repair_covariance,
-                            repair_covariances, repair_motions, update_pda_many)
+from tracker._filter_kernels import pda_many
+from tracker.motion import CVMotion, IMMMotion, repair_covariance, repair_covariances, repair_motions
+from tracker.motion_batch import predict_many, update_pda_many
 
+from . import oracles
 from .test_association import brute_force
 
 
@@ -121,28 +123,8 @@ def test_jpda_shortcuts_match_brute_force(seed):
         np.testing.assert_allclose(b0, b0_ref, atol=1e-12)
 
 
-@pytest.mark.parametrize("seed", range(10))
-def test_jpda_without_numba_uses_the_programme_with_the_same_numbers(seed, monkeypatch):
-    import tracker.association as association
-
-    rng = np.random.default_rng(300 + seed)
-    T, M = int(rng.integers(3, 6)), int(rng.integers(2, 7))
-    w = rng.exponential(2.0, (T, M)) * (rng.random((T, M)) < 0.6)
-    w0 = rng.uniform(0.05, 0.5, T)
-    b_ref, b0_ref, _ = brute_force(w, w0)
-    monkeypatch.setattr(association, "HAVE_NUMBA", False)
-    b, b0 = association.jpda_exact(w, w0)
-    np.testing.assert_allclose(b, b_ref, atol=1e-12)
-    np.testing.assert_allclose(b0, b0_ref, atol=1e-12)
-
-
 @pytest.mark.parametrize("seed", range(5))
-def test_numba_pda_kernel_equals_the_numpy_reference(seed):
-    from tracker._kernels import HAVE_NUMBA, pda_many
-    from tracker.motion import _pda_numpy
-
-    if not HAVE_NUMBA:
-        pytest.skip("numba not installed")
+def test_pda_kernel_equals_the_equations(seed):
     rng = np.random.default_rng(500 + seed)
     N, m = int(rng.integers(1, 9)), int(rng.integers(1, 5))
     A = rng.normal(size=(N, 4, 4))
@@ -154,5 +136,5 @@ def test_numba_pda_kernel_equals_the_numpy_reference(seed):
     w = rng.dirichlet(np.ones(m + 1), N)
     w[:, -1] *= rng.random(N) < 0.5  # some zero (padding) weights
     w /= w.sum(axis=1, keepdims=True)
-    for got, ref in zip(pda_many(x, P, zs, Rs, w), _pda_numpy(x, P, zs, Rs, w)):
+    for got, ref in zip(pda_many(x, P, zs, Rs, w), oracles.pda(x, P, zs, Rs, w)):
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)

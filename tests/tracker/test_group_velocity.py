@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from tracker import LegMeasurement, MultiTargetTracker, TrackerConfig, TrackerError
-from tracker.motion import CVMotion, IMMMotion, blend_velocity_many
+from tracker.motion import CVMotion, IMMMotion
+from tracker.motion_batch import blend_velocity_many
 
 
 def _motions(rng):

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from tracker.gating import gate_threshold
-from tracker.leg_association import (brute_force_marginals, leg_gnn, leg_jpda, leg_options,
+from tracker.leg_association import (leg_gnn, leg_jpda, leg_options,
                                      option_marginals)
 from tracker.legs import leg_covariances
+
+from .oracles import bounded_keep, brute_force_marginals
 
 
 def random_case(rng: np.random.Generator, T: int, n: int):
@@ -148,12 +150,9 @@ def test_leg_gnn_is_the_most_probable_joint_event():
         assert logp(choice) == pytest.approx(best, abs=1e-9)
 
 
-def test_numba_kernel_equals_the_python_programme():
-    from tracker._kernels import HAVE_NUMBA
+def test_compiled_programme_equals_the_python_programme():
     from tracker.leg_association import _marginals
 
-    if not HAVE_NUMBA:
-        pytest.skip("numba not installed")
     rng = np.random.default_rng(11)
     for _ in range(20):
         T = int(rng.integers(2, 7))
@@ -175,27 +174,26 @@ def test_numba_kernel_equals_the_python_programme():
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_compiled_clusters_equal_the_python_path(seed, monkeypatch):
-    """Crowded random cases: the marginals written by the cluster kernel equal those of the
-    per-cluster Python path, and a cluster too wide for the bound goes to the bounded path
-    in both."""
-    import tracker.leg_association as la
-
-    if not la.HAVE_NUMBA:
-        pytest.skip("numba not installed")
+def test_crowded_clusters_match_brute_force_and_the_bound_approximates(seed):
+    """Crowded random cases: the marginals the cluster kernel writes equal the brute-force
+    enumeration; with a tight bound the wide clusters are approximated, still a distribution."""
     rng = np.random.default_rng(100 + seed)
-    T, n = 7, 12
-    xy, centres, P, spread = random_case(rng, T, n)
-    opt = leg_options(xy * 0.6, centres * 0.6, P, spread, 0.1, 0.8, 0.05,
-                      gate_threshold(0.999), 0.9)
-    for bound in (20000, 16):
-        b_fast, b0_fast, a_fast = leg_jpda(opt, T, n, bound)
-        monkeypatch.setattr(la, "HAVE_NUMBA", False)
-        b_ref, b0_ref, a_ref = leg_jpda(opt, T, n, bound)
-        monkeypatch.setattr(la, "HAVE_NUMBA", True)
-        assert a_fast == a_ref
-        np.testing.assert_allclose(b_fast, b_ref, rtol=1e-9, atol=1e-15)
-        np.testing.assert_allclose(b0_fast, b0_ref, rtol=1e-9, atol=1e-15)
+    T, n = 5, 7
+    while True:  # crowded, but few enough joint events to enumerate
+        xy, centres, P, spread = random_case(rng, T, n)
+        opt = leg_options(xy * 0.6, centres * 0.6, P, spread, 0.1, 0.8, 0.05,
+                          gate_threshold(0.999), 0.9, prune=1.0)
+        if np.prod(np.bincount(opt.track, minlength=T) + 1.0) <= 3000 and opt.size > 2 * T:
+            break
+    beta, beta0, approx = leg_jpda(opt, T, n, 20000)
+    b_ref, b0_ref = brute_force_marginals(opt, T)
+    assert approx == 0
+    np.testing.assert_allclose(beta, b_ref, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(beta0, b0_ref, rtol=1e-9, atol=1e-15)
+    beta, beta0, approx = leg_jpda(opt, T, n, 4)
+    if approx:
+        sums = beta0 + np.bincount(opt.track, beta, minlength=T)
+        np.testing.assert_allclose(sums, 1.0, rtol=1e-9)
 
 
 def test_bad_leg_association_config():
@@ -213,7 +211,7 @@ def test_bad_leg_association_config():
 
 @pytest.mark.parametrize("seed", range(40))
 def test_bounded_cluster_keeps_as_many_options_as_the_top_down_search(seed):
-    from tracker.leg_association import _bounded_keep, _bounded_keep_reference
+    from tracker.leg_association import _bounded_keep
 
     rng = np.random.default_rng(seed)
     n_tracks, n_legs = int(rng.integers(2, 8)), int(rng.integers(3, 30))
@@ -227,4 +225,4 @@ def test_bounded_cluster_keeps_as_many_options_as_the_top_down_search(seed):
     if max(len(m) for m in masks) == 0:
         masks[0], order[0] = [1], np.array([0])
     max_events = int(2 ** rng.integers(1, 12))
-    assert _bounded_keep(masks, order, max_events) == _bounded_keep_reference(masks, order, max_events)
+    assert _bounded_keep(masks, order, max_events) == bounded_keep(masks, order, max_events)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from tracker import LegMeasurement, MultiTargetTracker, TrackerConfig, TrackerError
-from tracker.motion import CVMotion, IMMMotion, miss_update_many
-from tracker.visibility import (ScanView, beam_ranges, hidden_fraction, miss_likelihood,
-                                negative_update, whitened_samples)
+from tracker.motion import CVMotion, IMMMotion
+from tracker.motion_batch import miss_update_many
+from tracker.visibility import (ScanView, hidden_fraction, miss_likelihood, negative_update,
+                                whitened_samples)
 
 
 def ring_view(origin=(0.0, 0.0), radius=10.0, n=720, blocks=()):
@@ -88,14 +89,15 @@ def test_from_merged_rotates_into_the_world():
     assert v.ranges[0] == 2.0 and np.isnan(v.ranges[1])
 
 
-def test_beam_ranges_nearest_beam_and_field_of_view():
+def test_the_nearest_beam_says_free_and_outside_the_field_of_view_nothing():
     b = np.radians(np.arange(-90, 91, 1.0))  # a 180° laser looking along +x
-    v = ScanView.from_polar((0, 0), b, np.arange(b.size, dtype=float))
-    rho, r = beam_ranges(v, np.array([[5.0, 0.0], [0.0, 3.0], [-4.0, 0.0]]), np.zeros(1))
-    assert rho[0, 0] == 90.0 and np.isclose(r[0], 5.0)  # bearing 0 → beam 90
-    assert rho[1, 0] == 180.0  # bearing +90°
-    assert np.isnan(rho[2, 0])  # behind the laser: outside the field of view
-
+    r = np.arange(b.size, dtype=float)  # beam k returns at k m
+    r[135] = 1.0  # bearing +45°: something at 1 m
+    v = ScanView.from_polar((0, 0), b, r)
+    pts = np.array([[5.0, 0.0], [0.0, 3.0], [-4.0, 0.0], [2.0, 2.0]])
+    ell, hid = miss_likelihood(v, pts, 0.8, 0.25, 0.0, n_rays=1)
+    np.testing.assert_allclose(ell, [0.2, 0.2, 1.0, 1.0])  # beams 90 and 180 pass beyond
+    np.testing.assert_allclose(hid, [0.0, 0.0, 0.0, 1.0])  # behind: nothing; at 45°: hidden
 
 def test_miss_likelihood_free_hidden_and_unknown():
     v = ring_view(blocks=[(-0.2, 0.2, 2.0)])  # something at 2 m straight ahead

@@ -1,5 +1,5 @@
-"""The compiled / stacked paths of :mod:`tracker.motion` against the code they replaced
-(kept as ``_reference`` functions): the same numbers (issue 8, speed only)."""
+"""The stacked steps of :mod:`tracker.motion_batch` and the compiled covariance test against
+filterpy's own methods and LAPACK, track by track (to rounding)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import copy
 import numpy as np
 import pytest
 
-from tracker.motion import (IMMMotion, _predict_many_reference, _spd, _spd_reference,
-                            predict_many, repair_covariances)
+from tracker.motion import IMMMotion, _spd, repair_covariances
+from tracker.motion_batch import _imm_estimates, predict_many
 
+from . import oracles
 from .test_batched import _motions, _state
 
 
@@ -23,28 +24,25 @@ def _filters_state(m: IMMMotion) -> list[np.ndarray]:
 def test_stacked_predict_equals_filterpy_predict(seed):
     rng = np.random.default_rng(seed)
     batch = _motions(rng, int(rng.integers(1, 9)), "imm")
+    for m in batch:
+        m.observed = True  # (IMMMotion.predict keeps the modes of an unobserved track too)
     ref = copy.deepcopy(batch)
     dt = float(rng.choice([0.05, 0.1, 0.3]))
     for _ in range(3):  # several steps: the written-back arrays feed the next one
         predict_many(batch, dt)
-        _predict_many_reference(ref, dt)
+        for m in ref:
+            m.predict(dt, repair=False)
     for a, b in zip(batch, ref):
         for u, v in zip(_filters_state(a), _filters_state(b)):
             np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-12)
         assert a.cv.F is b.cv.F and a.static.Q is b.static.Q  # the cached models
 
 
-def test_predict_of_tracks_with_other_noise_takes_the_reference_path():
-    rng = np.random.default_rng(3)
-    batch = _motions(rng, 4, "imm")
-    batch[2].accel_sigma = 0.7  # not the first track's: its own models
-    ref = copy.deepcopy(batch)
-    predict_many(batch, 0.1)
-    _predict_many_reference(ref, 0.1)
-    for a, b in zip(batch, ref):
-        for u, v in zip(_filters_state(a), _filters_state(b)):
-            np.testing.assert_array_equal(u, v)
-    assert not np.array_equal(batch[2].cv.Q, batch[0].cv.Q)
+def test_predict_refuses_tracks_of_other_noise_levels():
+    batch = _motions(np.random.default_rng(3), 4, "imm")
+    batch[2].accel_sigma = 0.7
+    with pytest.raises(ValueError, match="noise levels differ"):
+        predict_many(batch, 0.1)
 
 
 def _hard_stack(rng: np.random.Generator) -> np.ndarray:
@@ -66,32 +64,27 @@ def _hard_stack(rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([spd, edge, sym, asym, nan, inf, tiny, np.zeros((5, 4, 4))])
 
 
-@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # the reference on inf
 @pytest.mark.parametrize("seed", range(3))
 def test_compiled_spd_test_equals_lapack(seed):
     Ps = _hard_stack(np.random.default_rng(seed))
     got = _spd(Ps)
-    want = np.array([_spd_reference(Ps[k:k + 1])[0] for k in range(len(Ps))])
+    want = np.array([oracles.spd(P) for P in Ps])
     np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(_spd_reference(Ps), want)
     assert 0 < got.sum() < len(Ps)  # both answers occur
 
 
-@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
 def test_repair_of_a_mixed_stack_changes_only_the_failures():
     Ps = _hard_stack(np.random.default_rng(7))
     finite = np.isfinite(Ps).all(axis=(1, 2))
     fixed, changed = repair_covariances(Ps)
-    ok = _spd_reference(Ps)
+    ok = np.array([oracles.spd(P) for P in Ps])
     np.testing.assert_array_equal(changed, ~ok & finite)
     np.testing.assert_array_equal(fixed[~changed], Ps[~changed])
-    assert _spd_reference(fixed[changed]).all()
+    assert all(oracles.spd(P) for P in fixed[changed])
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_stacked_imm_estimates_equal_filterpys(seed):
-    from tracker.motion import _imm_estimates, _imm_estimates_reference
-
     rng = np.random.default_rng(seed)
     batch = _motions(rng, int(rng.integers(1, 7)), "imm")
     for m in batch:  # other mode probabilities, as after a miss
@@ -100,8 +93,11 @@ def test_stacked_imm_estimates_equal_filterpys(seed):
     Xn = np.array([f.x[:, 0] for m in batch for f in (m.cv, m.static)])
     Pn = np.array([f.P for m in batch for f in (m.cv, m.static)])
     _imm_estimates(batch, Xn, Pn, np.arange(0, 2 * len(batch), 2))
-    _imm_estimates_reference(ref)
+    for m in ref:  # filterpy's own
+        m.imm._compute_mixing_probabilities()
+        m.imm._compute_state_estimate()
     for a, b in zip(batch, ref):
         for u, v in zip((a.imm.x, a.imm.P, a.imm.x_post, a.imm.P_post, a.imm.cbar, a.imm.omega),
-                        (b.imm.x, b.imm.P, b.imm.x_post, b.imm.P_post, b.imm.cbar, b.imm.omega)):
-            assert u.shape == v.shape and u.tobytes() == v.tobytes()  # bit for bit
+                        (b.imm.x, b.imm.P, b.imm.x, b.imm.P, b.imm.cbar, b.imm.omega)):
+            assert u.shape == v.shape
+            np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-15)
