@@ -4,7 +4,8 @@ k folds (contiguous blocks of time) × r runs for any of the 16 methods. A *task
 run: (selection scheme T|U, fold, run); it learns the rule bases of every requested method
 of that scheme at once (the GA's evolution does not depend on the inference method, see
 :mod:`learning.ga`) and yields one record per method. Tasks run on a local process pool
-(``workers``) or on a Dask cluster (``scheduler`` address). Each finished task's records are
+(``workers``) or on a Dask cluster (``scheduler`` address), by
+:func:`learning.parallel.run_tasks`. Each finished task's records are
 appended to ``results.jsonl`` at once (flushed and synced); re-running resumes and redoes
 nothing finished. The first line of ``results.jsonl`` is a header with the configuration;
 resuming with another configuration is refused, naming the fields that differ.
@@ -40,6 +41,7 @@ import numpy as np
 from learning.config import METHODS, LearningConfig, parse_method
 from learning.errors import LearningError
 from learning.examples import ExampleSet, load_many
+from learning.parallel import run_tasks
 
 __all__ = ["Task", "ExperimentSpec", "run_experiment", "run_task", "make_tasks",
            "read_results", "summarize", "table_markdown", "table_csv", "write_tables",
@@ -272,55 +274,21 @@ def run_experiment(spec: ExperimentSpec, out_dir: str | Path, *, workers: int = 
 
         try:
             if scheduler is not None:
-                _run_dask(tasks, scheduler, examples, folds, spec, finished)
+                run_tasks(_dask_task, tasks, finished, args=(spec.config, spec.seed),
+                          scheduler=scheduler, broadcast=(examples, folds), error=LearningError)
             elif workers <= 1:
                 for task in tasks:
                     finished(task, run_task(task, examples, folds, spec.config, spec.seed))
             else:
-                _run_pool(tasks, workers, spec, finished)
+                run_tasks(_pool_task, tasks, finished, args=(spec.config, spec.seed),
+                          workers=workers, initializer=_init_worker,
+                          initargs=(tuple(spec.example_files), spec.folds))
         finally:
             if bar is not None:
                 bar.close()
     records = [r for r in records if r["method"] in spec.methods and r["run"] < spec.runs]
     write_tables(records, out, spec.methods)
     return records
-
-
-def _run_pool(tasks: list[Task], workers: int, spec: ExperimentSpec,
-              finished: Callable[[Task, list[dict[str, Any]]], None]) -> None:
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                             initargs=(tuple(spec.example_files), spec.folds)) as pool:
-        pending = {pool.submit(_pool_task, t, spec.config, spec.seed): t for t in tasks}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = pending.pop(fut)
-                    finished(task, fut.result())
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
-
-
-def _run_dask(tasks: list[Task], scheduler: str, examples: ExampleSet, folds: np.ndarray,
-              spec: ExperimentSpec, finished: Callable[[Task, list[dict[str, Any]]], None]) -> None:
-    from dask.distributed import Client, as_completed
-
-    try:
-        client = Client(scheduler, timeout=30)
-    except (OSError, TimeoutError) as exc:
-        raise LearningError(f"--scheduler {scheduler}: cannot connect: {exc}") from exc
-    try:
-        data = client.scatter((examples, folds), broadcast=True)
-        futures = {client.submit(_dask_task, t, data, spec.config, spec.seed, pure=False): t
-                   for t in tasks}
-        for fut in as_completed(list(futures)):
-            finished(futures[fut], fut.result())
-    finally:
-        client.close()
 
 
 # ---- tables -----------------------------------------------------------------------------
