@@ -6,7 +6,7 @@ order the tasks finish, in this process (``workers`` ≤ 1), on ``workers`` loca
 on the Dask cluster at ``scheduler``. Local worker processes die with this one: on Linux each
 asks the kernel for SIGKILL when its parent dies (``PR_SET_PDEATHSIG``) and exits at once if
 the parent is already gone; elsewhere a thread watches the parent's pid. An exception in this
-process (Ctrl-C) cancels the tasks not started and waits for the running ones.
+process (Ctrl-C, SIGTERM) or in a task stops the pool: its workers get SIGTERM.
 """
 
 from __future__ import annotations
@@ -69,24 +69,23 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[T], finished: Callable[[T,
         _run_pool(fn, tasks, finished, args, workers, initializer, initargs)
 
 
+def _call(job: tuple[int, Callable[..., Any], Any, tuple]) -> tuple[int, Any]:
+    k, fn, task, args = job
+    return k, fn(task, *args)
+
+
 def _run_pool(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any], None],
               args: tuple, workers: int, initializer: Callable[..., None] | None,
               initargs: tuple) -> None:
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    import multiprocessing
 
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_pool,
-                             initargs=(os.getpid(), initializer, initargs)) as pool:
-        pending = {pool.submit(fn, t, *args): t for t in tasks}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = pending.pop(fut)
-                    finished(task, fut.result())
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
+    # leaving the block terminates the pool: SIGTERM to every worker (after an exception
+    # here, the running tasks too), then they are joined
+    with multiprocessing.Pool(workers, initializer=_init_pool,
+                              initargs=(os.getpid(), initializer, initargs)) as pool:
+        jobs = [(k, fn, t, args) for k, t in enumerate(tasks)]
+        for k, result in pool.imap_unordered(_call, jobs):
+            finished(tasks[k], result)
 
 
 def _run_dask(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any], None],
