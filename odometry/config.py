@@ -73,30 +73,10 @@ class OdometryConfig:
     normal_radius : float
         Neighbouring beams farther apart than this (m) do not define a normal.
     map_prune_interval : int
-        Every this many map updates, the points of KISS-ICP's local map that the current scan
-        sees through (:func:`odometry.registration.seen_through`: people who walked away, whose
-        legs were not masked) are removed (0 = never). KISS-ICP itself only drops voxels
-        farther than ``max_range`` from the robot, so in a room smaller than that the map
-        would keep every voxel a walker's legs ever hit, growing with the run until the
-        whole floor is covered (issue 8). Off by default. With ``map_prune_hits = 1``
-        (prune at the first sighting) every 100 updates roughly doubles the all-relations
-        error on the real SLAM logs (mit-csail 0.108 -> 0.236 m); with the default three
-        sightings in a row it is unchanged on mit-csail (0.108 m) and lower on fr079
-        (0.125 -> 0.087 m), but intel's local rotation error rises (0.913 -> 0.997°, above
-        the published plain KISS-ICP's 0.94°) and the simulated hall's trajectory error
-        rises (0.69 -> 1.05 cm mean over 300 s).
-    map_remove_distance : float
-        KISS-ICP's map update drops the voxels farther than ``max_range`` from the robot by
-        walking the whole map, every frame (0.3 ms a frame on fr079's 66 000 map points, more
-        than adding the scan; on intel 0.7 ms). Here the walk runs only once the robot has
-        moved this far (m) since the last one, so every map point farther than
-        ``max_range + map_remove_distance`` is gone (0 = every frame, as KISS-ICP). The
-        points added are the same; a map inside ``max_range`` (the simulated hall) gives the
-        same poses. On the real logs the far points kept a little longer change the
-        trajectories slightly (``benchmarks/sweep_odometry.py``, local relations, 1.0 against
-        0): mit-csail 0.0301 m / 0.473° (0.0308 / 0.471), intel 0.0289 / 0.890°
-        (0.0293 / 0.913), fr079 0.0371 / 0.690° (0.0369 / 0.644); all relations mit-csail
-        0.164 m (0.108), fr079 0.081 m (0.125). Every bar of issue 3 holds.
+        Every this many map updates, remove the points of KISS-ICP's local map that the
+        current scan sees through (:func:`odometry.registration.seen_through`: people who
+        walked away, whose legs were not masked; 0 = never, the default: it raised intel's
+        local rotation error, ``docs/decisions.md`` §3).
     map_prune_margin : float
         Metres the current returns must lie beyond a map point for it to be pruned.
     map_prune_hits : int
@@ -104,55 +84,36 @@ class OdometryConfig:
         checks (1: at the first; a check where it is not seen through starts its count again).
     map_prune_range : float
         Only map points within this distance of the robot are pruned (m; 0 = any distance).
+    map_remove_distance : float
+        KISS-ICP's map update drops the voxels farther than ``max_range`` from the robot by
+        walking the whole map, every frame (0.3 ms a frame on fr079, 0.7 ms on intel). Here
+        the walk runs only once the robot has moved this far (m) since the last one, so every
+        map point farther than ``max_range + map_remove_distance`` is gone (0 = every frame,
+        as KISS-ICP). A map inside ``max_range`` (the simulated hall) gives the same poses.
     map_reserve_voxels : int
         Size KISS-ICP's voxel hash table for this many voxels when the map is created
         (:func:`odometry.heap.reserve_map`; 0 = grow as needed, the default). The table
-        doubles its bucket array each time the map passes half its bucket count (+3.1 MB at
-        32 768 voxels, +6.3 MB at 65 536) and never shrinks it, so on a long run the RSS steps
-        up when the map crosses one (the pipeline's map on the simulated hall's hour run passes
-        32 768 voxels in the robot's first drive and holds ≈ 47 000 after 25 000 frames;
-        KISS-ICP alone, without the people mask, ≈ 76 000 at the end). 65 536 removes that
-        step from the hour run (growth 10 % -> end +11.0 MB instead of +13.9, the same peak)
-        but not the growth of the map itself (≈ 256 bytes a new voxel), and it costs 6.3 MB
-        from the start and 8-11 % more odometry CPU on the real SLAM logs (KISS-ICP scans the
-        whole bucket array for far voxels every frame), so it is off. The poses do not change
-        (bit-identical on the hall and on the three real SLAM logs).
+        doubles its bucket array each time the map passes half its bucket count and never
+        shrinks it (a step in the RSS of a long run); reserving removes the steps, but costs
+        the memory from the start and 8-11 % more odometry CPU on the real SLAM logs. The
+        poses do not change.
     map_forget_after : float
         Forget the voxels of KISS-ICP's map that no map update has hit for this many seconds
-        of the run's clock (the frame stamps; 0 = never, as KISS-ICP). See
-        :mod:`odometry.forget`: junk on the floor (mixed pixels at the legs' depth edges, legs
-        the people mask misses) is hit once, a wall in view by every scan. KISS-ICP alone
-        drops only voxels beyond ``max_range``, so in the simulated hall (smaller than that)
-        ≈ 94 % of its map was such junk after 13 500 frames and the pipeline's RSS grew
-        ≈ 12 MB an hour (issue 8). With 60 s, the hour-long hall run
-        (``bench_pipeline.py --skip speed,quality --memory-truth no --long-frames 0``) is
-        flat: RSS after 10 % 293.6 MB -> 292.7 MB at the end (-0.9 MB; slope -0.03 MB per
-        1000 frames), malloc in use 73.6 MB at the end against 89.0 MB without (which grows
-        +13.7 MB, 12.0 MB/h, in the same code). The 2-hour run is flat too: 324.0 -> 323.5 MB
-        (slope -0.009 MB per 1000 frames; malloc in use 93.8-95.1 MB throughout). Every
-        issue-3 bar holds and most local figures improve (``benchmarks/sweep_odometry.py``,
-        0 against 60 s; local relations, translation m / rotation °): intel 0.0289 / 0.890
-        -> 0.0250 / 0.690, fr079 0.0371 / 0.690 -> 0.0355 / 0.530, mit-csail 0.0301 / 0.473
-        -> 0.0311 / 0.464; hall / corridor ATE unchanged (0.0043 / 0.0940 m). The
-        all-relations figures move: mit-csail 0.164 -> 0.188 m, fr079 0.081 -> 0.092 m, intel
-        3.61 -> 2.70 m. The smaller map makes the odometry cheaper (fr079 2.41 -> 1.87 ms a
-        scan, ratio to plain KISS-ICP 1.57 -> 1.29 in the same run; hall 2.51 -> 2.07 ms, both
-        under load). Pipeline MOTA, hall seeds 7, 8: 0.7885 either way over 60 s runs (nothing
-        is forgotten in the first 60 s), 0.6581 -> 0.6572 over 180 s. 30 s scored better
-        locally (intel 0.659°, fr079 0.498°, MOTA 0.7911 / 0.6615) but fr079's all-relations
-        error rose to 0.306 m; 120 s: intel 0.717°, fr079 0.556°.
+        of the run's clock (the frame stamps; 0 = never, as KISS-ICP; :mod:`odometry.forget`).
+        Junk on the floor (mixed pixels at the legs' depth edges, legs the people mask
+        misses) is hit once, a wall in view by every scan; without forgetting the map of a
+        room smaller than ``max_range`` grows for the whole run (the hall's RSS grew
+        ≈ 12 MB an hour; with 60 s it is flat; ``docs/decisions.md`` §3).
     map_forget_interval : float
         Seconds of the run's clock between two rebuilds of the map from the voxels hit in the
         last ``map_forget_after`` s (a voxel goes between ``map_forget_after`` and
-        ``map_forget_after + map_forget_interval`` s after its last hit). A rebuild costs a
-        copy of the map's points (a few ms on the hall's ≈ 5 000-voxel map); when nothing is
-        to go the map is kept as it is.
+        ``map_forget_after + map_forget_interval`` s after its last hit). When nothing is to
+        go the map is kept as it is.
     heap_trim_interval : int
         Every this many frames, give the C heap's free pages back to the OS
         (:func:`odometry.heap.trim_heap`, glibc's ``malloc_trim``; 0 = never). Freed memory
         that glibc keeps between live blocks otherwise makes the RSS creep up over a long run
-        (the hour-long hall run ends 3 MB lower with it; one trim costs 0.1-0.3 ms). The
-        poses do not change.
+        (one trim costs 0.1-0.3 ms). The poses do not change.
     anchor : str
         ``"auto"``: the world frame is the first frame's true robot pose when the run has
         truth (so all modes share the truth world frame), otherwise the first frame's robot

@@ -3,7 +3,8 @@
 ``scan_points`` selects the points to register, ``information_2d`` measures how well a scan
 constrains the translation (the corridor check), ``correct_step`` applies the checks and the
 fusion of a registration with the wheel-odometry prediction, ``seen_through`` finds the map
-points that the current scan sees through (people who walked away: pruned from the map).
+points that the current scan sees through (people who walked away: pruned from the map),
+``beam_times`` gives KISS-ICP's deskew its per-point times.
 """
 
 from __future__ import annotations
@@ -12,19 +13,20 @@ import math
 
 import numpy as np
 
-from odometry._kernels import HAVE_NUMBA, information_sums
 from odometry.se2 import Pose2D, wrap_angle
 
-__all__ = ["scan_points", "beam_times", "information_2d", "information_eigen",
-           "information_sums_reference", "correct_step", "StepCheck", "seen_through"]
+__all__ = ["scan_points", "beam_times", "information_2d", "correct_step", "StepCheck",
+           "seen_through"]
 
 
 def scan_points(xy: np.ndarray, valid: np.ndarray, ranges: np.ndarray, exclude: np.ndarray | None,
                 min_range: float, max_range: float) -> np.ndarray:
-    """Mask of the beams to register: valid, finite, inside ``[min_range, max_range]``, not excluded."""
+    """Mask of the beams to register: valid, inside ``[min_range, max_range]``, not excluded.
+
+    ``ranges`` are the distances of the points ``xy`` from the robot (as in
+    :class:`recordings.model.MergedScan`), so a range in bounds means a finite point."""
     with np.errstate(invalid="ignore"):
-        keep = (valid & np.isfinite(xy).all(axis=1) & np.isfinite(ranges)
-                & (ranges >= min_range) & (ranges <= max_range))
+        keep = valid & (ranges >= min_range) & (ranges <= max_range)
     if exclude is not None:
         keep &= ~exclude
     return keep
@@ -98,70 +100,39 @@ def beam_times(source: np.ndarray, beam: np.ndarray, counts: np.ndarray) -> np.n
     return t
 
 
-def information_sums_reference(xy: np.ndarray, max_gap: float,
-                               min_gap: float = 0.1) -> tuple[float, float, float, int]:
-    """``(Σ n_x², Σ n_x n_y, Σ n_y², count)`` of the unit normals of a scan, in numpy (the
-    reference of the numba kernel ``odometry._kernels.information_sums``).
+def information_2d(xy: np.ndarray, max_gap: float,
+                   min_gap: float = 0.1) -> tuple[float, float, np.ndarray]:
+    """How well a scan fixes the translation: the eigen-decomposition of ``A = Σ n nᵀ``.
 
-    ``xy`` are points in beam order. Each point is paired with the first point at least
-    ``min_gap`` further along the scan (so that range noise does not swamp the direction);
-    a pair closer than ``max_gap`` (and at least ``min_gap / 2`` apart) gives the unit normal
-    ``n`` of the surface between them.
-    """
-    if xy.shape[0] < 2:
-        return 0.0, 0.0, 0.0, 0
-    step = np.hypot(*np.diff(xy, axis=0).T)
-    s = np.concatenate(([0.0], np.cumsum(step)))
-    j = np.searchsorted(s, s + min_gap)
-    i = np.flatnonzero(j < xy.shape[0])
-    d = xy[j[i]] - xy[i]
-    length = np.hypot(d[:, 0], d[:, 1])
-    ok = (length >= 0.5 * min_gap) & (length < max_gap)
-    if not ok.any():
-        return 0.0, 0.0, 0.0, 0
-    t = d[ok] / length[ok, None]
-    n = np.column_stack((-t[:, 1], t[:, 0]))
-    return (float(n[:, 0] @ n[:, 0]), float(n[:, 0] @ n[:, 1]), float(n[:, 1] @ n[:, 1]),
-            int(ok.sum()))
+    ``xy`` are the registered points in beam order. Each point is paired with the first point
+    at least ``min_gap`` further along the scan (so that range noise does not swamp the
+    direction); a pair closer than ``max_gap`` (and at least ``min_gap / 2`` apart) gives the
+    unit tangent ``t = e^{iθ}`` of the surface between them and its normal ``n`` (point-to-line
+    ICP's Jacobian with respect to the translation). With ``m`` pairs, ``Σ n nᵀ = m I − Σ t tᵀ``
+    and, in the double-angle form, ``S = Σ e^{2iθ}``: the eigenvalues are ``(m ∓ |S|) / 2``
+    and the weak direction (the eigenvector of ``λ_min``) is the mean tangent, at the angle
+    ``arg(S) / 2``.
 
-
-def information_2d(xy: np.ndarray, max_gap: float, min_gap: float = 0.1,
-                   fast: bool = True) -> tuple[float, float, np.ndarray]:
-    """Eigen-decomposition of the translation information ``Σ n nᵀ`` of a scan.
-
-    ``xy`` are the registered points in beam order; the normals ``n`` are those of
-    :func:`information_sums_reference` (point-to-line ICP's Jacobian with respect to the
-    translation). Returns ``(λ_min, λ_max, e_min)``: a small ``λ_min / λ_max`` means the scan
-    does not fix the translation along ``e_min`` (a corridor). ``fast`` uses the numba
-    kernel when numba is available (same numbers).
+    Returns ``(λ_min, λ_max, e_min)``: a small ``λ_min / λ_max`` means the scan does not fix
+    the translation along ``e_min`` (a corridor).
     """
     if xy.shape[0] < 3:
         return 0.0, 0.0, np.array([1.0, 0.0])
-    if fast and HAVE_NUMBA:
-        a, b, c, count = information_sums(np.ascontiguousarray(xy, dtype=np.float64),
-                                          float(max_gap), float(min_gap))
-    else:
-        a, b, c, count = information_sums_reference(xy, max_gap, min_gap)
-    return information_eigen(a, b, c, count)
-
-
-def information_eigen(a: float, b: float, c: float, count: int) -> tuple[float, float, np.ndarray]:
-    """:func:`information_2d` from the sums ``(Σ n_x², Σ n_x n_y, Σ n_y², count)`` of a scan of
-    at least 3 points (what :func:`odometry._kernels.scan_points_sums` returns with the points)."""
-    if count == 0:
+    z = np.ascontiguousarray(xy, dtype=np.float64).view(np.complex128).ravel()  # x + iy
+    s = np.zeros(z.shape[0])  # arc length along the scan
+    np.cumsum(np.abs(np.diff(z)), out=s[1:])
+    j = np.searchsorted(s, s + min_gap)  # (non-decreasing: the pairs are a prefix of the points)
+    k = int(np.searchsorted(j, z.shape[0]))
+    d = z[j[:k]] - z[:k]
+    length = np.abs(d)
+    t = d[(length >= 0.5 * min_gap) & (length < max_gap)]
+    m = t.shape[0]
+    if m == 0:
         return 0.0, 0.0, np.array([1.0, 0.0])
-    # closed-form eigen-decomposition of the symmetric 2×2 [[a, b], [b, c]]
-    mean, dev = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
-    lam_min, lam_max = mean - dev, mean + dev
-    if dev <= 1e-12 * max(mean, 1e-300):
-        e = np.array([1.0, 0.0])
-    elif a >= c:
-        e = np.array([-b, a - lam_min])  # (A − λ_min I) e = 0 from its first row
-        e /= math.hypot(e[0], e[1])
-    else:
-        e = np.array([c - lam_min, -b])  # from its second row
-        e /= math.hypot(e[0], e[1])
-    return max(lam_min, 0.0), lam_max, e
+    t /= np.abs(t)
+    S = complex(t @ t)  # Σ e^{2iθ}
+    phi = 0.5 * math.atan2(S.imag, S.real)
+    return 0.5 * (m - abs(S)), 0.5 * (m + abs(S)), np.array([math.cos(phi), math.sin(phi)])
 
 
 class StepCheck:

@@ -35,12 +35,6 @@ def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
     return (float(a) + math.pi) % (2 * math.pi) - math.pi
 
 
-_new = tuple.__new__
-_EYE4 = np.eye(4)
-_EYE4.setflags(write=False)
-_PI, _TAU = math.pi, 2 * math.pi
-
-
 class Pose2D(NamedTuple):
     """A rigid planar pose (metres, radians)."""
 
@@ -48,26 +42,25 @@ class Pose2D(NamedTuple):
     y: float = 0.0
     theta: float = 0.0
 
-    # The three below run a dozen times per registered frame: they build the tuple directly
-    # and wrap the angle inline (the arithmetic of ``wrap_angle``, so the same numbers).
-
     def __matmul__(self, other: "Pose2D | tuple[float, float, float]") -> "Pose2D":  # type: ignore[override]
         """Compose: the pose ``other`` (expressed in ``self``) in ``self``'s parent frame."""
         ox, oy, ot = other
-        x, y, th = self
-        c, s = math.cos(th), math.sin(th)
-        return _new(Pose2D, (x + c * ox - s * oy, y + s * ox + c * oy,
-                             (float(th + ot) + _PI) % _TAU - _PI))
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return Pose2D(self.x + c * ox - s * oy, self.y + s * ox + c * oy,
+                      wrap_angle(self.theta + float(ot)))
 
     def inverse(self) -> "Pose2D":
         """The pose of the parent frame in this frame (``p @ p.inverse() == identity``)."""
-        x, y, th = self
-        c, s = math.cos(th), math.sin(th)
-        return _new(Pose2D, (-c * x - s * y, s * x - c * y, (float(-th) + _PI) % _TAU - _PI))
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return Pose2D(-c * self.x - s * self.y, s * self.x - c * self.y, wrap_angle(-self.theta))
 
     def between(self, other: "Pose2D | tuple[float, float, float]") -> "Pose2D":
-        """The relative pose ``self⁻¹ @ other`` (``other`` seen from ``self``)."""
-        return self.inverse() @ other
+        """The relative pose ``self⁻¹ @ other`` (``other`` seen from ``self``):
+        ``(R(θ)ᵀ (t_other − t), θ_other − θ)``."""
+        ox, oy, ot = other
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        dx, dy = ox - self.x, oy - self.y
+        return Pose2D(c * dx + s * dy, c * dy - s * dx, wrap_angle(float(ot) - self.theta))
 
     def transform(self, xy: np.ndarray) -> np.ndarray:
         """Map points ``(n, 2)`` from this pose's frame into its parent frame."""
@@ -88,10 +81,8 @@ class Pose2D(NamedTuple):
     def to_se3(self) -> np.ndarray:
         """The 4×4 SE(3) matrix KISS-ICP uses (z = 0, roll = pitch = 0)."""
         c, s = math.cos(self.theta), math.sin(self.theta)
-        T = _EYE4.copy()  # (a copy of the identity: a third of np.eye's time, the same array)
-        T[0, 0], T[0, 1], T[1, 0], T[1, 1] = c, -s, s, c
-        T[0, 3], T[1, 3] = self.x, self.y
-        return T
+        return np.array([[c, -s, 0.0, self.x], [s, c, 0.0, self.y],
+                         [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
     @classmethod
     def from_matrix(cls, T: np.ndarray) -> "Pose2D":
@@ -106,9 +97,6 @@ class Pose2D(NamedTuple):
     @classmethod
     def from_se3(cls, T: np.ndarray) -> "Pose2D":
         """From KISS-ICP's 4×4 SE(3) pose (its yaw; z, roll and pitch are dropped)."""
-        if type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
-            # what from_matrix does with it, without the conversions (the same floats)
-            return _new(cls, (float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])))
         return cls.from_matrix(np.asarray(T).reshape(4, 4))
 
 

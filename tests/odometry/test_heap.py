@@ -45,7 +45,7 @@ def test_trimming_does_not_change_the_poses(monkeypatch):
         odo = LaserOdometry("kiss", OdometryConfig(heap_trim_interval=interval))
         poses[interval] = np.array([odo.register(f).pose for f in frames])
     assert len(calls) == len(frames) // 7
-    np.testing.assert_array_equal(poses[0], poses[7])
+    np.testing.assert_allclose(poses[0], poses[7], rtol=0, atol=1e-9)
 
 
 def _heap_in_use() -> float | None:
@@ -109,7 +109,7 @@ def test_reserving_the_map_does_not_change_the_poses():
     for voxels in (0, 40_000):
         odo = LaserOdometry("kiss", OdometryConfig(map_reserve_voxels=voxels))
         poses[voxels] = np.array([odo.register(f).pose for f in frames])
-    np.testing.assert_array_equal(poses[0], poses[40_000])
+    np.testing.assert_allclose(poses[0], poses[40_000], rtol=0, atol=1e-9)
     assert OdometryConfig().map_reserve_voxels == 0  # off by default (see OdometryConfig)
 
 

@@ -174,9 +174,17 @@ def test_bad_mode_config_and_odometry(room_frames):
     with pytest.raises(OdometryError, match=r"unknown field\(s\) 'voxel'"):
         OdometryConfig.from_mapping({"voxel": 0.1})
     f = room_frames(path(1), odometry=path(1))[0]
-    bad = Frame(3, 0.3, f.scans, ("a", 0, 0), f.truth)
-    with pytest.raises(OdometryError, match=r"frame 3, field 'odometry'"):
-        LaserOdometry("kiss").register(bad)
+    for odom in (("a", 0, 0), (1.0, None, 0.0), (1.0, 2.0), (1.0, 2.0, 3.0, 4.0), 5.0):
+        bad = Frame(3, 0.3, f.scans, odom, f.truth)
+        with pytest.raises(OdometryError, match=r"frame 3, field 'odometry'.*is not \(x, y, theta\)"):
+            LaserOdometry("kiss").register(bad)
+    # a reading that is not finite is no reading; numpy and integer values are readings
+    for odom, flagged in (((1.0, float("nan"), 0.0), True), ((1.0, 2.0, float("inf")), True),
+                          (np.array([1.0, 2.0, 0.5]), False), ((1, 2, 3), False)):
+        odo = LaserOdometry("wheel")
+        odo.register(f)
+        res = odo.register(Frame(1, 0.4, f.scans, odom, f.truth))
+        assert ("no_odometry" in res.flags) == flagged
 
 
 def turning(n: int, step: float = 0.05, seed: int = 0) -> list[tuple[float, float, float]]:

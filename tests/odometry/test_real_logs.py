@@ -1,4 +1,5 @@
-"""The issue's bar on the real Freiburg logs (slow: minutes per log)."""
+"""The odometry on the real Freiburg SLAM logs (slow: minutes per log): it beats the wheel
+odometry and plain KISS-ICP, and its Kümmerle local relation errors stay in their quality band."""
 
 from __future__ import annotations
 
@@ -13,6 +14,9 @@ from tests.conftest import data_file
 # data README, local relations: (wheel, plain KISS-ICP with the wheel guess), (m, deg)
 TABLE = {"mit-csail": ((0.033, 2.88), (0.053, 1.67)), "intel": ((0.032, 1.70), (0.036, 0.94)),
          "fr079": ((0.065, 2.57), (0.060, 1.71))}
+# local relations of LaserOdometry("kiss") when the band was set (session 7, the same before
+# and after the replays were removed): translation m ± 2 mm, rotation ° ± 0.05°
+BAND = {"mit-csail": (0.0311, 0.464), "intel": (0.0250, 0.690), "fr079": (0.0355, 0.530)}
 FILES = {"mit-csail": "slam/mit-csail.clf", "intel": "slam/intel.sort.bag", "fr079": "slam/fr079.sort.bag"}
 
 
@@ -34,3 +38,6 @@ def test_kiss_on_real_logs(name):
     # (the table) in translation and rotation on every log
     assert e.rot_mean_deg < min(rw, rp, w.rot_mean_deg)
     assert e.trans_mean_m < min(tw, tp, w.trans_mean_m)
+    t0, r0 = BAND[name]
+    assert abs(e.trans_mean_m - t0) <= 0.002
+    assert abs(e.rot_mean_deg - r0) <= 0.05

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from odometry import LaserOdometry, Pose2D
+from odometry import LaserOdometry, OdometryConfig, Pose2D
 from odometry.registration import beam_times, correct_step, information_2d
 
 GATES = dict(gate_translation=0.25, gate_translation_rel=0.5, gate_rotation=math.radians(20),
@@ -89,29 +89,56 @@ def test_stale_odometry_is_not_counted_twice(room_frames):
         assert math.hypot(res[k].pose.x - truth[k][0], res[k].pose.y - truth[k][1]) < 0.02
 
 
-def test_information_kernel_matches_the_numpy_reference():
-    from odometry._kernels import HAVE_NUMBA, information_sums
-    from odometry.registration import information_sums_reference
+def _information_reference(xy, max_gap, min_gap=0.1):
+    """Straight from the definition: each point paired with the first one at least ``min_gap``
+    further along the scan, ``Σ n nᵀ`` of the unit normals of the pairs in range, and numpy's
+    eigen-decomposition of it."""
+    n, s = len(xy), [0.0]
+    for k in range(1, n):
+        s.append(s[-1] + math.hypot(*(xy[k] - xy[k - 1])))
+    A, m = np.zeros((2, 2)), 0
+    for i in range(n):
+        j = next((j for j in range(n) if s[j] >= s[i] + min_gap), None)
+        if j is None:
+            continue
+        d = xy[j] - xy[i]
+        length = math.hypot(*d)
+        if 0.5 * min_gap <= length < max_gap:
+            normal = np.array([-d[1], d[0]]) / length
+            A += np.outer(normal, normal)
+            m += 1
+    if m == 0:
+        return 0.0, 0.0, None
+    w, V = np.linalg.eigh(A)
+    return max(w[0], 0.0), w[1], V[:, 0]
 
-    assert HAVE_NUMBA
+
+def test_information_matches_the_definition_on_random_scans():
     rng = np.random.default_rng(7)
     for k in range(200):
-        n = int(rng.integers(2, 400))
+        n = int(rng.integers(3, 300))
         xy = np.cumsum(rng.normal(0.0, 0.05, (n, 2)), axis=0)
         if k % 4 == 0:  # nearly a straight wall
             xy[:, 1] *= 0.01 * rng.random()
         if k % 7 == 0:  # gaps wider than max_gap
             xy[n // 2:] += 1.0
-        ref = information_sums_reference(xy, 0.3, 0.1)
-        fast = information_sums(xy, 0.3, 0.1)
-        assert fast[3] == ref[3]
-        assert fast[:3] == pytest.approx(ref[:3], rel=1e-12, abs=1e-12)
         lo, hi, e = information_2d(xy, 0.3)
-        lo_r, hi_r, e_r = information_2d(xy, 0.3, fast=False)
-        assert (lo, hi) == pytest.approx((lo_r, hi_r), rel=1e-12, abs=1e-12)
-        if ref[3]:
-            A = np.array([[ref[0], ref[1]], [ref[1], ref[2]]])
-            w, V = np.linalg.eigh(A)
-            assert (lo, hi) == pytest.approx((max(w[0], 0.0), w[1]), abs=1e-9)
-            if w[1] - w[0] > 1e-6:
-                assert abs(float(e @ V[:, 0])) == pytest.approx(1.0, abs=1e-6)
+        lo_r, hi_r, e_r = _information_reference(xy, 0.3)
+        assert (lo, hi) == pytest.approx((lo_r, hi_r), rel=1e-9, abs=1e-9)
+        assert abs(math.hypot(*e) - 1.0) < 1e-12
+        if e_r is not None and hi_r - lo_r > 1e-6:
+            assert abs(float(e @ e_r)) == pytest.approx(1.0, abs=1e-6)
+    # not C-contiguous input (a column slice) gives the same
+    xy = np.cumsum(rng.normal(0.0, 0.05, (50, 3)), axis=0)
+    assert information_2d(xy[:, :2], 0.3)[:2] == pytest.approx(information_2d(xy[:, :2].copy(), 0.3)[:2])
+
+
+def test_adaptive_threshold_gets_the_model_deviation(room_frames):
+    truth = [(0.05 * i, 0.0, 0.01 * i) for i in range(6)]
+    odo = LaserOdometry("kiss", OdometryConfig(fixed_threshold=None))
+    seen = []
+    inner = odo._kiss.adaptive_threshold.update_model_deviation
+    odo._kiss.adaptive_threshold.update_model_deviation = lambda d: (seen.append(d), inner(d))
+    for f in room_frames(truth, odometry=truth):
+        odo.register(f)
+    assert len(seen) == 6 and all(d.shape == (4, 4) for d in seen)

@@ -38,6 +38,16 @@ def test_composition_is_associative_and_matches_matrices(a, b, c):
     assert close(Pose2D.from_se3(a.to_se3() @ b.to_se3()), a @ b, 1e-8)
 
 
+@settings(max_examples=200, deadline=None)
+@given(poses, poses)
+def test_between_is_the_inverse_composed_and_the_matrices(a, b):
+    d = a.between(b)
+    assert isinstance(d, Pose2D) and -math.pi <= d.theta < math.pi
+    assert close(d, a.inverse() @ b, 1e-8)
+    assert close(Pose2D.from_matrix(np.linalg.inv(a.to_matrix()) @ b.to_matrix()), d, 1e-8)
+    assert close(a @ d, b, 1e-8)
+
+
 @settings(max_examples=100, deadline=None)
 @given(poses)
 def test_se3_round_trip_and_planarity(p):

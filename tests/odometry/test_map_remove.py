@@ -1,4 +1,4 @@
-"""The cheaper per-frame paths of the odometry give the numbers of the plain ones."""
+"""KISS-ICP's removal of the far voxels, run only once the robot has moved ``map_remove_distance``."""
 
 from __future__ import annotations
 
@@ -7,34 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from odometry import LaserOdometry, OdometryConfig, OdometryError, Pose2D
-from odometry.se2 import wrap_angle
-
-
-def reference_compose(a, b):
-    """``Pose2D.__matmul__`` as it was written before (through ``wrap_angle``)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
-def reference_inverse(a):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
-
-
-def test_pose_algebra_is_bit_identical_to_the_reference():
-    rng = np.random.default_rng(11)
-    for _ in range(2000):
-        a = Pose2D(*rng.normal(0.0, 20.0, 2), float(rng.uniform(-12.0, 12.0)))
-        b = Pose2D(*rng.normal(0.0, 20.0, 2), float(rng.uniform(-12.0, 12.0)))
-        assert tuple(a @ b) == reference_compose(a, b)
-        assert tuple(a.inverse()) == reference_inverse(a)
-        assert tuple(a.between(b)) == reference_compose(reference_inverse(a), b)
-        assert isinstance(a @ b, Pose2D) and isinstance(a.between(tuple(b)), Pose2D)
-        assert -math.pi <= (a @ b).theta < math.pi
-    # numpy scalars and a plain tuple on the right, as the callers pass them
-    p = Pose2D(1.0, 2.0, 3.0) @ (np.float64(0.5), np.float64(-0.25), np.float64(1.0))
-    assert p == Pose2D(*reference_compose((1.0, 2.0, 3.0), (0.5, -0.25, 1.0)))
+from odometry import LaserOdometry, OdometryConfig, OdometryError
 
 
 def straight(n: int, step: float = 0.1) -> list[tuple[float, float, float]]:
@@ -44,7 +17,7 @@ def straight(n: int, step: float = 0.1) -> list[tuple[float, float, float]]:
 def map_reach(odo: LaserOdometry) -> float:
     """Distance (m) of the farthest map point from the robot."""
     pts = odo._kiss.local_map.point_cloud()
-    t = odo._kiss.last_pose[:2, 3]
+    t = np.array(odo.pose[:2])  # (the world frame is the map frame: the run starts at the origin)
     return float(np.hypot(pts[:, 0] - t[0], pts[:, 1] - t[1]).max())
 
 
