@@ -31,7 +31,7 @@ import numpy as np
 
 from recordings.errors import RecordingError, where
 from recordings.model import Frame, LaserInfo, LaserScan, Pose, RunInfo
-from recordings.readers import FrameAssembler, OdomEvent, ScanEvent, check_scan, note
+from recordings._assemble import FrameAssembler, OdomEvent, ScanEvent, check_scan, note
 
 __all__ = ["CarmenRun", "LASER_TYPES"]
 

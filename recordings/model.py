@@ -217,91 +217,14 @@ class MergedScan:
         return int(self.bearing.shape[0])
 
 
-#: per laser geometry (beams, angle_min, angle_increment, mount): the beam angles, their
-#: cosines and sines, the nominal bearings, the source / beam index columns of a one-laser
-#: merge (read-only), the mount as floats with its cosine and sine, and whether the beams wrap
-#: around (a few geometries per process)
-_GEOMETRY: dict[tuple, tuple] = {}
-
-
-def _geometry(sc: LaserScan) -> tuple:
-    mount = sc.mount
-    # (ints, floats and numpy scalars of one value hash and compare alike; every one of them
-    # gives the same angles)
-    key = (sc.ranges.shape[0], sc.angle_min, sc.angle_increment,
-           mount if type(mount) is tuple else tuple(mount))
-    g = _GEOMETRY.get(key)
-    if g is None:
-        if len(_GEOMETRY) >= 16:
-            _GEOMETRY.clear()
-        a = sc.angles()
-        arrays = (a, np.cos(a), np.sin(a), sc.mount[2] + a, np.full(sc.beams, 0, dtype=np.int32),
-                  np.arange(sc.beams, dtype=np.int32))
-        for v in arrays:
-            v.setflags(write=False)
-        x, y, th = sc.mount
-        wraps = sc.fov >= 2 * math.pi - 1e-6 or abs(sc.angle_increment) * (sc.beams + 1) >= 2 * math.pi - 1e-6
-        g = arrays + (float(x), float(y), math.cos(th), math.sin(th), bool(wraps))
-        _GEOMETRY[key] = g
-    return g
-
-
-_MERGE_KERNEL: list = []  # [recordings._merge_kernel.merge_one_arrays or None], on first use
-
-
-def _merge_kernel():
-    if not _MERGE_KERNEL:
-        from recordings._merge_kernel import merge_one_arrays
-
-        _MERGE_KERNEL.append(merge_one_arrays)
-    return _MERGE_KERNEL[0]
-
-
-def _merge_one(sc: LaserScan, truth: FrameTruth | None) -> MergedScan:
-    """:func:`merge_scans` of one laser: the same operations on the same values as
-    :func:`_merge_scans_reference` (the angles, their cosines and sines and the nominal
-    bearings of the laser's geometry computed once; validity, end points and ranges in one
-    compiled loop, :func:`recordings._merge_kernel.merge_one_arrays`, when numba is there
-    and the ranges are float64), the same bits."""
-    a, cos_a, sin_a, nominal, source, beam, x, y, c, s, wraps = _geometry(sc)
-    r_in = sc.ranges
-    kernel = _MERGE_KERNEL[0] if _MERGE_KERNEL else _merge_kernel()
-    if kernel is not None and r_in.dtype == np.float64 and r_in.ndim == 1:
-        valid, xy, ranges, bearing, cols = kernel(r_in, float(sc.range_min), float(sc.range_max),
-                                                  cos_a, sin_a, nominal, x, y, c, s)
-        np.arctan2(cols[1], cols[0], out=bearing, where=valid)  # (numpy's arctan2 of xy)
-    else:
-        valid = sc.valid()
-        r = np.where(valid, r_in, np.nan)
-        px, py = r * cos_a, r * sin_a  # LaserScan.points_laser
-        xy = np.empty((sc.beams, 2))  # transform_points(mount, .)
-        xy[:, 0] = x + c * px - s * py
-        xy[:, 1] = y + s * px + c * py
-        bearing = np.where(valid, np.arctan2(xy[:, 1], xy[:, 0]), nominal)
-        ranges = np.hypot(xy[:, 0], xy[:, 1])
-    beam_class = beam_object = None
-    if truth is not None and truth.beam_class is not None:
-        beam_class = np.array(truth.beam_class[0])  # (a copy, as the reference's concatenate)
-    if truth is not None and truth.beam_object is not None:
-        beam_object = np.array(truth.beam_object[0])  # (a copy, as the reference's concatenate)
-    return MergedScan(bearing, ranges, xy, valid, source, beam, wraps, beam_class, beam_object)
-
-
 def merge_scans(scans: tuple[LaserScan, ...] | list[LaserScan],
                 truth: FrameTruth | None = None) -> MergedScan:
     """Merge the scans of one frame into a :class:`MergedScan` (DESIGN §2).
 
-    One laser (the usual case) takes :func:`_merge_one` (its geometry cached, the same
-    values); several lasers :func:`_merge_scans_reference`."""
-    if len(scans) == 1:
-        return _merge_one(scans[0], truth)
-    return _merge_scans_reference(scans, truth)
-
-
-def _merge_scans_reference(scans: tuple[LaserScan, ...] | list[LaserScan],
-                           truth: FrameTruth | None = None) -> MergedScan:
-    """:func:`merge_scans` laser by laser, every laser's arrays made anew (the code before
-    the one-laser path; the tests' oracle and the path of several lasers)."""
+    Every beam's end point in the robot frame (NaN without a return), its bearing around the
+    robot origin (the nominal bearing of the beam when it has no return) and its range from
+    the robot origin. One laser keeps its own beam order; several are sorted by bearing in
+    [−π, π). The beams wrap around when they cover the whole circle."""
     xs, bs, vs, srcs, beams, bcls, bobj = [], [], [], [], [], [], []
     fov = 0.0
     for k, sc in enumerate(scans):

@@ -45,7 +45,7 @@ import numpy as np
 from recordings.errors import RecordingError, where
 from recordings.model import (NO_RETURN, Frame, FrameTruth, LaserInfo, LaserScan, LegTruth,
                               PersonTruth, RunInfo)
-from recordings.readers import check_scan, note
+from recordings._assemble import check_scan, note
 
 __all__ = ["FORMAT_VERSION", "NpzRun", "NpzWriter", "write_npz"]
 

@@ -2,7 +2,7 @@
 
 Reading (:class:`BagRun`): any ``sensor_msgs/LaserScan`` topic (all of them by default,
 merged per frame: the frame clock is the primary laser, see
-:class:`recordings.readers.FrameAssembler`), wheel odometry from ``nav_msgs/Odometry``
+:class:`recordings._assemble.FrameAssembler`), wheel odometry from ``nav_msgs/Odometry``
 or, when the bag has none, from ``/tf`` (``odom`` → base frame), laser mounting poses
 from ``/tf_static`` + ``/tf`` (base frame → laser frame, identity with a note when
 absent), and ground truth from a topic whose messages carry poses:
@@ -15,118 +15,29 @@ absent), and ground truth from a topic whose messages carry poses:
   and an optional ``id``, with or without a header; without one (or with a zero stamp)
   the bag time is used, and a message belongs to the frame "from this scan until the next".
 
-Writing (:func:`write_bag`): scans on their topics, ``/odom``, ``/tf`` (odom → base_link),
-``/tf_static`` (base_link → each laser frame) and ``/qftrack/truth`` (every frame, with
-``has_truth``), so that a written run reads back identical (ranges and angles to
-``float32``, the precision of ``sensor_msgs/LaserScan``; odometry headings wrapped to
-(−π, π]).
+Writing: :mod:`recordings.rosbag_writer`; the message types and conversions:
+:mod:`recordings.rosbag_msgs`.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import shutil
-import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from recordings._assemble import (FrameAssembler, OdomEvent, ScanEvent, TruthEvent, check_scan, note,
+                                  parse_stamps_option)
 from recordings.errors import RecordingError, where
 from recordings.model import Frame, FrameTruth, LaserInfo, LaserScan, LegTruth, PersonTruth, Pose, RunInfo
-from recordings.readers import (FrameAssembler, OdomEvent, ScanEvent, TruthEvent, check_scan, note,
-                                parse_stamps_option)
+from recordings.rosbag_msgs import (LASER_TYPE, ODOM_TYPE, POSEARRAY_TYPE, QFTRACK_TRUTH_TOPIC,
+                                    QFTRACK_TRUTH_TYPE, TF_TYPE, bag_errors, header_stamp,
+                                    truth_from_msg, xy_of, yaw_of)
 
-__all__ = ["BagRun", "write_bag", "QFTRACK_TRUTH_TYPE", "QFTRACK_TRUTH_TOPIC", "typestore_for",
-           "yaw_of", "quaternion_of"]
-
-QFTRACK_TRUTH_TYPE = "qftrack_msgs/msg/FrameTruth"
-QFTRACK_TRUTH_TOPIC = "/qftrack/truth"
-LASER_TYPE = "sensor_msgs/msg/LaserScan"
-ODOM_TYPE = "nav_msgs/msg/Odometry"
-TF_TYPE = "tf2_msgs/msg/TFMessage"
-POSEARRAY_TYPE = "geometry_msgs/msg/PoseArray"
-
-# qftrack's ground-truth message (ROS1 .msg syntax; registered in the bag's typestore).
-_MSGS = {
-    "qftrack_msgs/msg/PersonTruth": "int32 id\nfloat64 x\nfloat64 y\nint8 moving\n",
-    "qftrack_msgs/msg/LegTruth": ("int32 id\nint32 person_id\nfloat64 x\nfloat64 y\nint8 moving\n"
-                                  "float64 radius\nbool visible\n"),
-    "qftrack_msgs/msg/BeamTruth": "int8[] beam_class\nint32[] beam_object\n",
-    QFTRACK_TRUTH_TYPE: (
-        "# ground truth of one qftrack frame (recordings.model.FrameTruth)\n"
-        "std_msgs/Header header\n"
-        "bool has_truth\n"
-        "string frame\n"
-        "qftrack_msgs/PersonTruth[] persons\n"
-        "qftrack_msgs/LegTruth[] legs\n"
-        "bool has_robot_pose\n"
-        "float64[3] robot_pose\n"
-        "bool has_beam_class\n"
-        "bool has_beam_object\n"
-        "qftrack_msgs/BeamTruth[] beams\n"
-        "string[] flags\n"
-        "bool has_odometry\n"),
-}
-
-_TYPESTORES: dict[int, Any] = {}
-
-
-def typestore_for(ros: int) -> Any:
-    """The rosbags typestore used to write (ROS1 Noetic or ROS2 Humble) + qftrack's types."""
-    if ros not in _TYPESTORES:
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-        store = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
-        types: dict[str, Any] = {}
-        for name, text in _MSGS.items():
-            types.update(get_types_from_msg(text, name))
-        if TF_TYPE not in store.types:  # the Noetic store lacks tf2_msgs
-            types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms\n", TF_TYPE))
-        store.register(types)
-        _TYPESTORES[ros] = store
-    return _TYPESTORES[ros]
-
-
-def _bag_errors() -> tuple[type[BaseException], ...]:
-    from rosbags.highlevel import AnyReaderError
-    from rosbags.rosbag1 import ReaderError as R1Error
-    from rosbags.rosbag2 import ReaderError as R2Error
-    from rosbags.serde import SerdeError
-
-    return (AnyReaderError, R1Error, R2Error, SerdeError, struct.error, ValueError, KeyError,
-            IndexError, EOFError, UnicodeDecodeError, OSError, AssertionError, TypeError)
-
-
-def yaw_of(q: Any) -> float:
-    """Heading (rad) of a quaternion message (rotation about z)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def quaternion_of(theta: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation by ``theta`` about z."""
-    return 0.0, 0.0, math.sin(theta / 2.0), math.cos(theta / 2.0)
-
-
-def _stamp(header: Any) -> float:
-    return header.stamp.sec + header.stamp.nanosec * 1e-9
-
-
-def _xy_of(msg: Any) -> tuple[float, float] | None:
-    """(x, y) of a pose-carrying message or field (Pose, PoseWithCovariance, Point, x/y)."""
-    obj = msg
-    for _ in range(4):
-        if hasattr(obj, "position"):
-            return float(obj.position.x), float(obj.position.y)
-        if hasattr(obj, "pose"):
-            obj = obj.pose
-            continue
-        if hasattr(obj, "x") and hasattr(obj, "y"):
-            return float(obj.x), float(obj.y)
-        return None
-    return None
+__all__ = ["BagRun"]
 
 
 @dataclass
@@ -210,7 +121,7 @@ class BagRun:
         self.odom_frame = odom_frame
         ros1 = p.suffix == ".bag"
         self.info = RunInfo(path=self.path, format="ros1" if ros1 else "ros2")
-        errors = _bag_errors()
+        errors = bag_errors()
         from rosbags.typesys import Stores, get_typestore
 
         try:
@@ -435,14 +346,14 @@ class BagRun:
     def _auto_stamps(self) -> str:
         if self.truth_pairing == "order" and self.truth_type == POSEARRAY_TYPE:
             first = self._first(self.truth_topic)  # type: ignore[arg-type]
-            if first is not None and _stamp(first.header) == 0.0:
+            if first is not None and header_stamp(first.header) == 0.0:
                 dts = []
                 prev = None
                 conns = [c for c in self._reader.connections if c.topic == self.scan_topics[0]]
                 for k, (c, _, raw) in enumerate(self._reader.messages(connections=conns)):
                     if k >= 200:
                         break
-                    s = _stamp(self._reader.deserialize(raw, c.msgtype).header)
+                    s = header_stamp(self._reader.deserialize(raw, c.msgtype).header)
                     if prev is not None and s > prev:
                         dts.append(s - prev)
                     prev = s
@@ -479,7 +390,7 @@ class BagRun:
 
     def _time(self, msg: Any, bag_ns: int) -> float:
         if self.stamp_mode == "header" and hasattr(msg, "header"):
-            s = _stamp(msg.header)
+            s = header_stamp(msg.header)
             if s != 0.0:
                 return s
         return bag_ns * 1e-9
@@ -500,7 +411,7 @@ class BagRun:
             from recordings.truth import infer_leg_motion
 
             frames = infer_leg_motion(frames)
-        errors = _bag_errors()
+        errors = bag_errors()
         try:
             yield from frames
         except RecordingError:
@@ -524,7 +435,7 @@ class BagRun:
             msg = r.deserialize(raw, c.msgtype)
             if topic in self.scan_topics and c.msgtype == LASER_TYPE:
                 ts = self._time(msg, t)
-                src = _stamp(msg.header) if self.stamp_mode == "nominal" else None
+                src = header_stamp(msg.header) if self.stamp_mode == "nominal" else None
                 yield ScanEvent(topic, ts, self._scan(msg, topic, ts, k), k, src)
             elif topic == self.odom_topic:
                 if self.odom_kind == "odom":
@@ -535,7 +446,7 @@ class BagRun:
                     for tr in msg.transforms:
                         if (tr.header.frame_id.lstrip("/") == self.odom_frame
                                 and tr.child_frame_id.lstrip("/") == self.base_frame):
-                            tt = _stamp(tr.header) if self.stamp_mode == "header" else t * 1e-9
+                            tt = header_stamp(tr.header) if self.stamp_mode == "header" else t * 1e-9
                             yield OdomEvent(tt, (float(tr.transform.translation.x),
                                                  float(tr.transform.translation.y),
                                                  yaw_of(tr.transform.rotation)))
@@ -573,7 +484,7 @@ class BagRun:
         t = self._time(msg, bag_ns)
         if self.truth_type == QFTRACK_TRUTH_TYPE:
             flags = tuple(msg.flags)
-            truth = _truth_from_msg(msg) if msg.has_truth else None
+            truth = truth_from_msg(msg) if msg.has_truth else None
             return TruthEvent(t, k, truth, flags, bool(msg.has_odometry))  # type: ignore[arg-type]
         frame_id = msg.header.frame_id if self._truth_has_header else ""
         frame = self._truth_frame_name(frame_id)
@@ -581,7 +492,7 @@ class BagRun:
             xys = [(float(p.position.x), float(p.position.y)) for p in msg.poses]
             ids = list(range(len(xys)))
         else:
-            xy = _xy_of(msg)
+            xy = xy_of(msg)
             if xy is None:
                 raise RecordingError(f"{where(self.path, frame=k, field='pose')}: topic "
                                      f"{self.truth_topic}: message has no position")
@@ -605,7 +516,7 @@ class BagRun:
         if getattr(self, "_reader", None) is not None:
             try:
                 self._reader.close()
-            except _bag_errors():
+            except bag_errors():
                 pass
             self._reader = None
 
@@ -614,222 +525,3 @@ class BagRun:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _truth_from_msg(msg: Any) -> FrameTruth:
-    def moving(v: int) -> bool | None:
-        return None if v < 0 else bool(v)
-
-    persons = tuple(PersonTruth(int(p.id), float(p.x), float(p.y), moving(int(p.moving)))
-                    for p in msg.persons)
-    legs = tuple(LegTruth(int(g.id), int(g.person_id), float(g.x), float(g.y), moving(int(g.moving)),
-                          None if math.isnan(g.radius) else float(g.radius), bool(g.visible))
-                 for g in msg.legs)
-    rp = tuple(float(v) for v in msg.robot_pose) if msg.has_robot_pose else None
-    bc = tuple(np.asarray(b.beam_class, dtype=np.int8) for b in msg.beams) if msg.has_beam_class else None
-    bo = tuple(np.asarray(b.beam_object, dtype=np.int32) for b in msg.beams) \
-        if msg.has_beam_object else None
-    return FrameTruth(frame=msg.frame, persons=persons, legs=legs, robot_pose=rp,  # type: ignore[arg-type]
-                      beam_class=bc, beam_object=bo)
-
-
-# -- writing -------------------------------------------------------------------------------
-
-
-class _BagWriter:
-    """Writes frames to a ROS1 bag or a ROS2 bag folder (see :func:`write_bag`)."""
-
-    def __init__(self, path: Path, ros: int, storage: str) -> None:
-        self.ros = ros
-        self.ts = typestore_for(ros)
-        T = self.ts.types
-        self.T = T
-        if ros == 1:
-            from rosbags.rosbag1 import Writer as W1
-
-            self.writer: Any = W1(path)
-        else:
-            from rosbags.rosbag2 import StoragePlugin, Writer as W2
-
-            plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-            self.writer = W2(path, version=9, storage_plugin=plugin)
-        self.writer.open()
-        self.conns: dict[str, Any] = {}
-        self.seq = 0
-        self.mounts: dict[str, Pose] = {}
-
-    def conn(self, topic: str, msgtype: str, latching: bool = False) -> Any:
-        c = self.conns.get(topic)
-        if c is None:
-            if self.ros == 1:
-                c = self.writer.add_connection(topic, msgtype, typestore=self.ts,
-                                               latching=1 if latching else None)
-            else:
-                c = self.writer.add_connection(topic, msgtype, typestore=self.ts)
-            self.conns[topic] = c
-        return c
-
-    def put(self, topic: str, msgtype: str, msg: Any, ns: int, latching: bool = False) -> None:
-        c = self.conn(topic, msgtype, latching)
-        data = (self.ts.serialize_ros1(msg, msgtype) if self.ros == 1
-                else self.ts.serialize_cdr(msg, msgtype))
-        self.writer.write(c, ns, data)
-
-    def header(self, ns: int, frame_id: str) -> Any:
-        T = self.T
-        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        if self.ros == 1:
-            self.seq += 1
-            return T["std_msgs/msg/Header"](seq=self.seq, stamp=stamp, frame_id=frame_id)
-        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-
-    def transform(self, ns: int, parent: str, child: str, pose: Pose) -> Any:
-        T = self.T
-        qx, qy, qz, qw = quaternion_of(pose[2])
-        return T["geometry_msgs/msg/TransformStamped"](
-            header=self.header(ns, parent), child_frame_id=child,
-            transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=pose[0], y=pose[1], z=0.0),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
-
-    def frame(self, frame: Frame, path: Path) -> None:
-        T = self.T
-        if not (math.isfinite(frame.stamp) and frame.stamp >= 0):
-            raise RecordingError(f"{where(path, frame=frame.index, field='stamp')}: ROS time must be "
-                                 f">= 0, got {frame.stamp}")
-        ns = int(round(frame.stamp * 1e9))
-        new = [sc for sc in frame.scans if self.mounts.get(sc.frame_id) != sc.mount]
-        if new:
-            for sc in new:
-                self.mounts[sc.frame_id] = sc.mount
-            msg = T["tf2_msgs/msg/TFMessage"](transforms=[
-                self.transform(ns, "base_link", f, m) for f, m in self.mounts.items()])
-            self.put("/tf_static", TF_TYPE, msg, ns, latching=True)
-        for sc in frame.scans:
-            sns = int(round(sc.stamp * 1e9)) if sc.stamp >= 0 else ns
-            n = sc.beams
-            msg = T[LASER_TYPE](
-                header=self.header(sns, sc.frame_id), angle_min=sc.angle_min,
-                angle_max=sc.angle_min + sc.angle_increment * (n - 1),
-                angle_increment=sc.angle_increment, time_increment=0.0, scan_time=0.0,
-                range_min=sc.range_min, range_max=sc.range_max,
-                ranges=np.asarray(sc.ranges, dtype=np.float32),
-                intensities=np.zeros(0, dtype=np.float32))
-            self.put(sc.topic, LASER_TYPE, msg, ns)
-        if frame.odometry is not None:
-            x, y, th = frame.odometry
-            qx, qy, qz, qw = quaternion_of(th)
-            pose = T["geometry_msgs/msg/Pose"](
-                position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-                orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))
-            zero6 = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-            msg = T[ODOM_TYPE](
-                header=self.header(ns, "odom"), child_frame_id="base_link",
-                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
-                twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=T["geometry_msgs/msg/Twist"](linear=zero6, angular=zero6),
-                    covariance=np.zeros(36)))
-            self.put("/odom", ODOM_TYPE, msg, ns)
-            self.put("/tf", TF_TYPE, T["tf2_msgs/msg/TFMessage"](
-                transforms=[self.transform(ns, "odom", "base_link", frame.odometry)]), ns)
-        self.put(QFTRACK_TRUTH_TOPIC, QFTRACK_TRUTH_TYPE, self.truth_msg(frame, ns), ns)
-
-    def truth_msg(self, frame: Frame, ns: int) -> Any:
-        T = self.T
-        tr = frame.truth
-
-        def mv(v: bool | None) -> int:
-            return -1 if v is None else int(bool(v))
-
-        persons = [] if tr is None else [
-            T["qftrack_msgs/msg/PersonTruth"](id=p.id, x=float(p.x), y=float(p.y), moving=mv(p.moving))
-            for p in tr.persons]
-        legs = [] if tr is None else [
-            T["qftrack_msgs/msg/LegTruth"](id=g.id, person_id=g.person_id, x=float(g.x),
-                                           y=float(g.y), moving=mv(g.moving),
-                                           radius=math.nan if g.radius is None else float(g.radius),
-                                           visible=bool(g.visible))
-            for g in tr.legs]
-        beams = []
-        bc = tr.beam_class if tr is not None else None
-        bo = tr.beam_object if tr is not None else None
-        if bc is not None or bo is not None:
-            for k, sc in enumerate(frame.scans):
-                beams.append(T["qftrack_msgs/msg/BeamTruth"](
-                    beam_class=np.asarray(bc[k] if bc is not None else [], dtype=np.int8),
-                    beam_object=np.asarray(bo[k] if bo is not None else [], dtype=np.int32)))
-        rp = tr.robot_pose if tr is not None else None
-        return T[QFTRACK_TRUTH_TYPE](
-            header=self.header(ns, tr.frame if tr is not None else ""), has_truth=tr is not None,
-            frame=tr.frame if tr is not None else "", persons=persons, legs=legs,
-            has_robot_pose=rp is not None,
-            robot_pose=np.asarray(rp if rp is not None else (0.0, 0.0, 0.0), dtype=np.float64),
-            has_beam_class=bc is not None, has_beam_object=bo is not None, beams=beams,
-            flags=list(frame.flags), has_odometry=frame.odometry is not None)
-
-    def close(self) -> None:
-        self.writer.close()
-
-
-def write_bag(path: str | os.PathLike[str], frames: Iterable[Frame], *, overwrite: bool = False,
-              storage: str | None = None) -> int:
-    """Write frames as a ROS1 bag (``*.bag``) or a ROS2 bag folder (anything else).
-
-    ``storage`` (ROS2): ``"sqlite3"`` (default; also for ``*.db3``) or ``"mcap"`` (default
-    for ``*.mcap``). The bag is written under a temporary name beside ``path`` and renamed
-    when complete; if the frame stream raises, the frames written so far are kept at
-    ``path`` and the error is re-raised.
-
-    Returns
-    -------
-    int
-        The number of frames written.
-    """
-    from rosbags.rosbag1 import WriterError as W1Error
-    from rosbags.rosbag2 import WriterError as W2Error
-
-    p = Path(path)
-    ros = 1 if p.suffix == ".bag" else 2
-    if storage is None:
-        storage = "mcap" if p.suffix == ".mcap" else "sqlite3"
-    if storage not in ("sqlite3", "mcap"):
-        raise RecordingError(f"{where(p, field='storage')}: {storage!r} is not 'sqlite3' or 'mcap'")
-    if p.exists() and not overwrite:
-        raise RecordingError(f"{p}: exists already (pass overwrite=True to replace it)")
-    if not p.parent.is_dir():
-        raise RecordingError(f"{p}: folder {p.parent} does not exist")
-    # written inside a hidden folder beside the target, under the target's own name (a ROS2
-    # bag names its storage file after its folder), then moved into place
-    work = p.with_name(f".{p.name}.partial")
-    _remove(work)
-    work.mkdir()
-    tmp = work / p.name
-    count = 0
-
-    def finish() -> None:
-        w.close()
-        _remove(p)
-        os.replace(tmp, p)
-        work.rmdir()
-
-    try:
-        w = _BagWriter(tmp, ros, storage)
-    except (W1Error, W2Error, OSError) as exc:
-        _remove(work)
-        raise RecordingError(f"{p}: cannot write: {exc}") from None
-    try:
-        for frame in frames:
-            w.frame(frame, p)
-            count += 1
-    except BaseException:
-        finish()
-        raise
-    finish()
-    return count
-
-
-def _remove(p: Path) -> None:
-    if p.is_dir():
-        shutil.rmtree(p)
-    elif p.exists():
-        p.unlink()

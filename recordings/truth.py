@@ -38,7 +38,7 @@ from typing import Iterable, Iterator, Sequence
 import numpy as np
 
 from recordings.errors import RecordingError, where
-from recordings.readers import note
+from recordings._assemble import note
 from recordings.model import (CLASS_CODES, CLASS_NAMES, NO_RETURN, Frame, FrameTruth, LegTruth,
                               compose_poses, invert_pose,
                               PersonTruth, Pose, RunInfo, transform_points)

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from recordings.errors import RecordingError
 from recordings.model import Frame, FrameTruth, LaserScan, LegTruth, PersonTruth
-from recordings.readers import frame_differences, open_run, write_run
+from tests.recordings.frames import frame_differences
+from recordings.readers import open_run, write_run
 from recordings.npz import NpzWriter, write_npz
 
 

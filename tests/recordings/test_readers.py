@@ -11,8 +11,9 @@ import pytest
 
 from recordings.errors import RecordingError
 from recordings.model import Frame, FrameTruth, LaserScan, PersonTruth, RunInfo
-from recordings.readers import (FrameAssembler, OdomEvent, ScanEvent, TruthEvent, detect_format,
-                                frame_differences, interpolate_pose, open_run, write_run)
+from recordings._assemble import FrameAssembler, OdomEvent, ScanEvent, TruthEvent, interpolate_pose
+from tests.recordings.frames import frame_differences
+from recordings.readers import detect_format, open_run, write_run
 
 
 def scan(t: float, topic: str = "/a", n: int = 5) -> LaserScan:

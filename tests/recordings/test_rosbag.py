@@ -12,8 +12,9 @@ import pytest
 
 from recordings.errors import RecordingError
 from recordings.model import Frame, FrameTruth, LaserScan, LegTruth, PersonTruth
-from recordings.readers import frame_differences, open_run, write_run
-from recordings.rosbag import quaternion_of, typestore_for, yaw_of
+from tests.recordings.frames import frame_differences
+from recordings.readers import open_run, write_run
+from recordings.rosbag_msgs import quaternion_of, typestore_for, yaw_of
 
 
 def make_frames(n: int = 8, seed: int = 0) -> list[Frame]:
