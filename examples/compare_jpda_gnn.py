@@ -28,8 +28,8 @@ def main() -> None:
     for detector in ("truth", "qftr"):
         for association in ("jpda", "gnn"):
             config = Config()
-            config.pipeline = dataclasses.replace(config.pipeline, detector=detector,
-                                                  association=association, odometry="truth")
+            config.pipeline = dataclasses.replace(config.pipeline, detector=detector, odometry="truth")
+            config.sections["tracker"] = dataclasses.replace(config.tracker, association=association)
             run = simulate("hall", seed=args.seed, duration=args.duration)
             s = run_pipeline(run, work / f"{detector}-{association}", config)
             m = s.metrics

@@ -6,7 +6,7 @@ order the tasks finish, in this process (``workers`` ≤ 1), on ``workers`` loca
 on the Dask cluster at ``scheduler``. Local worker processes die with this one: on Linux each
 asks the kernel for SIGKILL when its parent dies (``PR_SET_PDEATHSIG``) and exits at once if
 the parent is already gone; elsewhere a thread watches the parent's pid. An exception in this
-process (Ctrl-C, SIGTERM) or in a task stops the pool: its workers get SIGTERM.
+process (Ctrl-C, SIGTERM) or in a task stops the pool: its running workers get SIGTERM.
 """
 
 from __future__ import annotations
@@ -41,12 +41,6 @@ def die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _init_pool(parent: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
-    die_with_parent(parent)
-    if initializer is not None:
-        initializer(*initargs)
-
-
 def run_tasks(fn: Callable[..., Any], tasks: Iterable[T], finished: Callable[[T, Any], None], *,
               args: tuple = (), workers: int = 1, scheduler: str | None = None,
               initializer: Callable[..., None] | None = None, initargs: tuple = (),
@@ -69,23 +63,66 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[T], finished: Callable[[T,
         _run_pool(fn, tasks, finished, args, workers, initializer, initargs)
 
 
-def _call(job: tuple[int, Callable[..., Any], Any, tuple]) -> tuple[int, Any]:
-    k, fn, task, args = job
-    return k, fn(task, *args)
+def _worker(conn: Any, parent: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+    """A pool process: ``(fn, task, args)`` in, ``(True, result)`` or ``(False, exception)``
+    out, until ``None``."""
+    die_with_parent(parent)
+    if initializer is not None:
+        initializer(*initargs)
+    while True:
+        job = conn.recv()
+        if job is None:
+            return
+        fn, task, args = job
+        try:
+            conn.send((True, fn(task, *args)))
+        except Exception as exc:  # (an interruption ends the process)
+            conn.send((False, exc))
 
 
 def _run_pool(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any], None],
               args: tuple, workers: int, initializer: Callable[..., None] | None,
               initargs: tuple) -> None:
     import multiprocessing
+    from multiprocessing.connection import wait
 
-    # leaving the block terminates the pool: SIGTERM to every worker (after an exception
-    # here, the running tasks too), then they are joined
-    with multiprocessing.Pool(workers, initializer=_init_pool,
-                              initargs=(os.getpid(), initializer, initargs)) as pool:
-        jobs = [(k, fn, t, args) for k, t in enumerate(tasks)]
-        for k, result in pool.imap_unordered(_call, jobs):
-            finished(tasks[k], result)
+    ctx = multiprocessing.get_context()
+    procs, conns = [], []
+    for _ in range(min(workers, len(tasks))):
+        mine, theirs = ctx.Pipe()
+        p = ctx.Process(target=_worker, args=(theirs, os.getpid(), initializer, initargs),
+                        daemon=True, name="qftrack-worker")
+        p.start()
+        theirs.close()
+        procs.append(p)
+        conns.append(mine)
+    todo = list(enumerate(tasks))
+    busy: dict[Any, int] = {}  # connection -> index of its task
+    try:
+        while todo or busy:
+            for c in conns:
+                if c not in busy and todo:
+                    k, t = todo.pop(0)
+                    c.send((fn, t, args))
+                    busy[c] = k
+            for c in wait(list(busy) + [p.sentinel for p in procs]):
+                if c not in busy:
+                    raise RuntimeError("a worker process ended unexpectedly")
+                ok, value = c.recv()
+                k = busy.pop(c)
+                if not ok:
+                    raise value
+                finished(tasks[k], value)
+        for c in conns:
+            c.send(None)
+    finally:  # after an interruption the running tasks get SIGTERM (their clean exit)
+        for p in procs:
+            if p.is_alive() and p.exitcode is None:
+                p.join(timeout=0 if todo or busy else 10)
+                if p.is_alive():
+                    p.terminate()
+        for p in procs:
+            p.join()
 
 
 def _run_dask(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any], None],

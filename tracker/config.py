@@ -22,91 +22,160 @@ _CHOICES = {
 class TrackerConfig:
     """Every parameter of :class:`tracker.MultiTargetTracker` (SI units, world frame).
 
+    The defaults are the pipeline's (``qftrack track``, QFTR legs, leg association, the scan):
+    the issue bars guard its quality. Each entry below documents one field (or a group).
+
     Legs → person candidates
-        ``pairing_distance``: legs closer than this are paired (optimal pairing);
-        ``track_guided_pairing``: first give legs to predicted tracks (two slots each,
-        legs spread ``leg_sigma_along`` along a walking person's heading and
-        ``leg_sigma_across`` across it, pairs at most ``max_leg_separation`` apart);
-        ``pair_sigma`` / ``lone_sigma``: standard deviation (m) of the person position
-        measured by a pair of legs / by a lone leg.
-    Leg-level association (:mod:`tracker.leg_association`; on by default)
-        ``leg_association``: every track takes 0, 1 or 2 legs in the joint events (no
-        pre-pairing; False: pre-paired person candidates, the pairing options above);
-        ``p_leg``: detection probability of one leg; ``leg_spread_along`` /
-        ``leg_spread_across`` (m): spread of a leg around its person's centre along /
-        across a walker's heading (the legs of the simulator: ±0.1 m across, half a step
-        ≈ ±0.33 m along); ``stride_scale``: covariance of the vector between the two legs
-        over the leg spread (4: legs at c ± s/2); ``leg_gate_probability``: χ² gate of a
-        leg; ``option_pruning``: options weighing less than this times the miss weight are
-        dropped; ``tentative_penalty``: log-weight taken off every option of a tentative
-        track. ``pair_sigma`` is the hip noise of a pair's midpoint,
-        ``max_leg_separation`` the farthest two legs of one person; ``max_cluster_events``
-        bounds the states of a cluster's dynamic programme (2 to the number of open legs).
+    ------------------------
+    pairing_distance
+        Legs closer than this (m) are paired into a person candidate (optimal pairing).
+    pair_sigma, lone_sigma
+        Standard deviation (m) of the person position measured by a pair of legs (with leg
+        association: the hip noise of a pair's midpoint) / by a lone leg.
+    track_guided_pairing
+        Candidate level: first give the legs to the predicted tracks (two slots each).
+    leg_sigma_along, leg_sigma_across
+        Candidate level: spread (m) of a walking person's legs along / across its heading.
+    max_leg_separation
+        Two legs farther apart than this (m) are not one person.
+
+    Leg-level association (:mod:`tracker.leg_association`)
+    ------------------------------------------------------
+    leg_association
+        Every track takes 0, 1 or 2 legs in the joint events (false: pre-paired person
+        candidates). Better MOTA on every full hall run (oracle 0.831 → 0.855).
+    p_leg
+        Detection probability of one leg.
+    option_pruning
+        Options weighing less than this times the miss weight are dropped.
+    leg_gate_probability
+        χ² gate of a leg.
+    tentative_penalty
+        Log-weight taken off every option of a tentative track.
+    leg_spread_along, leg_spread_across
+        Spread (m) of a leg around its person's centre along / across a walker's heading
+        (the simulator's legs: ±0.1 m across, half a step ≈ ±0.33 m along).
+    stride_scale
+        Covariance of the vector between the two legs over the leg spread (4: legs at c ± s/2).
+
     Motion
-        ``motion_model``: ``'imm'`` (constant velocity + near-constant position) or
-        ``'cv'``; ``accel_sigma``: white-noise acceleration (m/s²) of the CV model
-        (``Q_discrete_white_noise``; 2.0 since the votes enter the IMM: with vote accuracy
-        0.75, 1.5 / 1.75 / 2.25 / 2.5 gave hall MOTA 0.898 / 0.895 / 0.899 / 0.894 against
-        0.903 at 2.0; without the votes 2.0 gives 0.889); ``static_sigma``: position random walk (m/√s) of
-        the static model; ``mode_switch_rate``: IMM mode switches per second;
-        ``initial_speed_sigma``: velocity standard deviation (m/s) of a new track.
-        ``group_radius`` (m) / ``group_velocity_blend``: with leg association, a missed
-        track's velocity moves ``group_velocity_blend`` of the way to the mean velocity of
-        the confirmed tracks detected within ``group_radius`` of it (a person hidden in a
-        group walks with it; covariances unchanged; radius 0: off; hall, oracle legs, seeds
-        1–5: MOTA 0.881 → 0.890).
+    ------
+    motion_model
+        ``imm`` (constant velocity + near-constant position) or ``cv``.
+    accel_sigma
+        White-noise acceleration (m/s²) of the CV model (``Q_discrete_white_noise``); 2.0 since
+        the votes enter the IMM (hall oracle, vote accuracy 0.75: 1.5 / 1.75 / 2.25 / 2.5 gave
+        MOTA 0.898 / 0.895 / 0.899 / 0.894 against 0.903 at 2.0); it also follows walkers
+        through the frames in which the rules miss both legs.
+    static_sigma
+        Position random walk (m/√s) of the static model.
+    mode_switch_rate
+        IMM mode switches per second.
+    initial_speed_sigma
+        Velocity standard deviation (m/s) of a new track.
+    group_radius, group_velocity_blend
+        Leg level: a missed track's velocity moves ``group_velocity_blend`` of the way to the
+        mean velocity of the confirmed tracks detected within ``group_radius`` (m) of it (a
+        person hidden in a group walks with it; covariances unchanged; radius 0: off; hall
+        oracle seeds 1–5: MOTA 0.881 → 0.890).
+
     Association
-        ``association``: ``'jpda'`` or ``'gnn'``; ``gate_probability``: P_G, the χ² gate
-        is its quantile with 2 degrees of freedom; ``p_detect``: P_D;
-        ``clutter_density``: false candidates (legs) per m²; ``max_cluster_events``: joint events
-        enumerated exactly inside a cluster, beyond which loopy belief propagation
-        approximates the marginals.
+    -----------
+    association
+        ``jpda`` or ``gnn``.
+    gate_probability
+        Candidate level: P_G, the χ² gate is its quantile with 2 degrees of freedom.
+    p_detect
+        Candidate level: P_D.
+    clutter_density
+        False legs (candidates) per m². 0.002 for the QFTR rules, which rarely call a static
+        object a leg (leg precision ≈ 0.99), not the generic 0.01 (hall, 60 s, seeds 1–6:
+        MOTA 0.686 → 0.704 with accel_sigma 2 and max_misses 3; with leg association, hall
+        seeds 1–3, 0.0005 / 0.005 move the mean MOTA 0.756 by ≤ 0.005).
+    max_cluster_events
+        Joint events (states of a cluster's dynamic programme) enumerated exactly, beyond which
+        the marginals are approximated (belief propagation; leg level: each track's likeliest
+        options).
+
     Management
-        ``confirm_hits`` of ``confirm_window`` frames confirm a track (M of N);
-        ``max_misses`` consecutive misses delete a confirmed track,
-        ``max_misses_occluded`` when it is occluded by a closer track (needs the sensor
-        position; default 11 frames, a little over a second at 10 Hz: a hidden walker's
-        constant-velocity prediction is rarely within half a metre of it much longer, and
-        15 cost MOTA on hall), ``tentative_max_misses`` a tentative one; ``max_position_sigma``
-        (m): deleted when the position standard deviation grows past it;
-        ``hit_probability``: a JPDA frame counts as a hit when 1 − β₀ reaches it;
-        ``initiation_threshold``: a candidate starts a track when the association
-        probabilities of existing tracks to it sum below this;
-        ``initiation_distance``: no track starts this close to an existing one, and a
-        tentative track this close to an older one dies (a lone leg is within half a
-        stride of its person); ``duplicate_distance``: a confirmed track this close to an
-        older one moving with it dies;
-        ``occluder_radius`` (m): half-width of the shadow a person or candidate casts
-        (occlusion-aware coasting; used when no scan is given).
-    Scan-based occlusion reasoning (:mod:`tracker.visibility`; only when ``step`` gets
-    ``scan=``)
-        A missed track is *occluded* when at least ``scan_hidden`` of the rays through its
-        posterior return more than ``scan_margin`` (m) short of it, and it then coasts up to
-        ``max_misses_occluded`` frames; with ``negative_information`` its prediction takes
-        the miss likelihood ℓ = 1 − ``scan_p_detect`` × (fraction of the rays across ±
-        ``scan_half_width`` (m) that pass more than ``scan_margin`` beyond it), over
-        ``scan_samples`` fixed whitened samples per mode (it moves into the shadows that can
-        hide it); a missed track whose miss is unlikely (most of it seen empty) is deleted
-        after ``max_misses_seen_empty`` misses. With leg association a track's leg detection
-        probability falls from ``p_leg`` towards ``p_leg_hidden`` with the fraction of its
-        prediction hidden behind returns more than ``scan_occluder_margin`` (m) closer (a
-        margin wider than a stride, so that its own front leg does not hide it).
+    ----------
+    confirm_hits, confirm_window
+        M of N: ``confirm_hits`` hits in the last ``confirm_window`` frames confirm a track.
+    max_misses
+        Consecutive misses that delete a confirmed track: 3 (with the track-aided legs a
+        followed person is rarely missed 3 times, and a lost track coasts less; hall seeds
+        1–3, 4 / 5 move the mean MOTA by ≤ 0.005).
+    max_misses_occluded
+        The same for an occluded track (a little over a second at 10 Hz: a hidden walker's
+        prediction is rarely within half a metre of it much longer; 15 cost MOTA on hall).
+    max_misses_seen_empty
+        The same for a track whose miss is unlikely (most of it seen empty by the scan).
+    tentative_max_misses
+        Misses that delete a tentative track.
+    max_position_sigma
+        A track whose position standard deviation (m) grows past this is deleted.
+    hit_probability
+        A JPDA frame counts as a hit when 1 − β₀ reaches this.
+    initiation_threshold
+        A leg (candidate) starts a track when the association probabilities of the tracks to
+        it sum below this.
+    duplicate_distance
+        A confirmed track this close (m) to an older one moving with it dies.
+    initiation_distance
+        No track starts this close (m) to an existing one, and a tentative track this close to
+        an older one dies (a lone leg is within half a stride of its person).
+    occluder_radius
+        Half-width (m) of the shadow a person casts (occlusion reasoning without a scan).
+
+    Scan-based occlusion reasoning (:mod:`tracker.visibility`; when ``step`` gets ``scan=``)
+    ------------------------------------------------------------------------------------
+    negative_information
+        A missed track's prediction takes the miss likelihood ℓ = 1 − ``scan_p_detect`` × (the
+        fraction of the rays across it that pass beyond it): it moves into the shadows that can
+        hide it.
+    scan_p_detect
+        Detection probability of a person the beams reach.
+    scan_margin
+        A ray passes beyond / stops short of a track when it returns this much (m) farther /
+        nearer.
+    scan_half_width
+        Half-width (m) of the rays across a track.
+    scan_hidden
+        A missed track is occluded when at least this fraction of the rays through its
+        posterior stop short of it.
+    scan_samples
+        Fixed whitened samples per mode of the negative-information update.
+    p_leg_hidden
+        Leg level: the leg detection probability falls from ``p_leg`` towards this with the
+        fraction of a track's prediction hidden behind nearer returns.
+    scan_occluder_margin
+        Returns this much (m) nearer than a track hide it (wider than a stride, so that its own
+        front leg does not).
+
     Moving / static
-        ``vote_weight``: log-odds per unit of leg class vote; ``vote_memory``: time
-        constant (s) of the vote log-odds; ``vote_clip``: bound of the vote log-odds;
-        ``imm_weight``: weight of the IMM mode log-odds; ``static_speed`` (m/s): with the
-        CV-only model, the speed at which the motion evidence is even.
-        ``mode_vote_accuracy``: the votes also enter the IMM itself (the mode probability
-        "fused with the QFTR votes over time"): with accuracy a, P(mp | walking) = P(sp |
-        static) = a, each expected vote multiplies the predicted walking/static odds c̄ by
-        (a / (1 − a))^±1 before the update, so a walker voted ``mp`` keeps little static
-        weight and its prediction and gate are the constant-velocity ones (0.5: off; 0.9,
-        with ``accel_sigma`` 2.0: hall oracle seeds 1–3 MOTA 0.888 → 0.904, seeds 4–5
-        0.894 → 0.909; pipeline, QFTR votes ≈ 95 % right, seeds 7–8 0.766 → 0.789).
+    ---------------
+    static_speed
+        CV-only model: the speed (m/s) at which the motion evidence is even.
+    vote_weight
+        Log-odds per unit of leg class vote.
+    vote_memory
+        Time constant (s) of the vote log-odds.
+    vote_clip
+        Bound of the vote log-odds.
+    imm_weight
+        Weight of the IMM mode log-odds.
+    mode_vote_accuracy
+        The votes also enter the IMM: with accuracy a, P(mp | walking) = P(sp | static) = a,
+        each expected vote multiplies the predicted walking/static odds by (a / (1 − a))^±1
+        (0.5: off; 0.9: hall oracle seeds 1–3 MOTA 0.888 → 0.904, pipeline seeds 7–8
+        0.766 → 0.789).
+
     Bad input
-        ``on_time_reversal``: ``'refuse'`` (raise, tracks untouched) or ``'reset'``
-        (drop all tracks, ids keep counting); ``on_invalid_measurement``: ``'drop'``
-        (flag and skip) or ``'raise'``.
+    ---------
+    on_time_reversal
+        ``refuse`` (raise, tracks untouched) or ``reset`` (drop all tracks, ids keep counting).
+    on_invalid_measurement
+        ``drop`` (flag and skip) or ``raise``.
     """
 
     pairing_distance: float = 0.7
@@ -134,11 +203,11 @@ class TrackerConfig:
     association: str = "jpda"
     gate_probability: float = 0.999
     p_detect: float = 0.9
-    clutter_density: float = 0.01
+    clutter_density: float = 0.002
     max_cluster_events: int = 20000
     confirm_hits: int = 3
     confirm_window: int = 5
-    max_misses: int = 5
+    max_misses: int = 3
     max_misses_occluded: int = 11
     max_misses_seen_empty: int = 5
     tentative_max_misses: int = 2

@@ -8,11 +8,13 @@ from tracker.app.settings import Config, ConfigError, PipelineConfig, config_fro
 
 
 def test_dump_then_load_gives_the_same_config(tmp_path):
-    config = config_from_dict({"pipeline": {"odometry": "wheel", "association": "gnn", "match_radius": 0.3}})
+    config = config_from_dict({"pipeline": {"odometry": "wheel", "match_radius": 0.3},
+                               "tracker": {"association": "gnn"}})
     path = tmp_path / "c.toml"
     path.write_text(dump_config(config))
     again = load_config(path)
-    assert again.pipeline == PipelineConfig(odometry="wheel", association="gnn", match_radius=0.3)
+    assert again.pipeline == PipelineConfig(odometry="wheel", match_radius=0.3)
+    assert again.tracker.association == "gnn"
     assert set(again.sections) == set(config.sections)
     for key, section in config.sections.items():
         assert again.sections[key] == section, key
@@ -41,8 +43,8 @@ def test_unknown_key_is_named(tmp_path):
 
 def test_bad_choice_and_type_are_named(tmp_path):
     path = tmp_path / "c.toml"
-    path.write_text("[pipeline]\nassociation = 'nearest'\n")
-    with pytest.raises(ConfigError, match="association must be jpda or gnn"):
+    path.write_text("[tracker]\nassociation = 'nearest'\n")
+    with pytest.raises(ConfigError, match=r"\[tracker\]: .*'association': 'nearest' is not one of jpda, gnn"):
         load_config(path)
     path.write_text("[pipeline]\nmatch_radius = 'far'\n")
     with pytest.raises(ConfigError, match=r"pipeline\]\.match_radius: expected a number"):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -49,8 +51,8 @@ def _pair_legs(t: float, y: float, speed: float) -> list[LegMeasurement]:
 def _walk_side_by_side(config: TrackerConfig):
     """Two persons 0.6 m apart walk at 1 m/s for 2.8 s; then the group slows to 0.4 m/s and
     the second person is missed from frame 32 on (4 frames). Returns the second person's track speed at
-    the end and the identities."""
-    tracker = MultiTargetTracker(config)
+    the end and the identities (coasting up to 5 misses, not the default 3: the 4 frames)."""
+    tracker = MultiTargetTracker(dataclasses.replace(config, max_misses=5))
     t, x_a, x_b, v = 0.0, 0.0, 0.0, 1.0
     out = []
     for k in range(36):

@@ -12,7 +12,7 @@ import pytest
 from recordings.simulate import simulate
 from tracker.config import TrackerConfig
 from tracker.app.pipeline import Pipeline, aided_legs, run_pipeline
-from tracker.app.settings import (PIPELINE_TRACKER_DEFAULTS, Config, ConfigError,
+from tracker.app.settings import (Config, ConfigError,
                               config_from_dict)
 from tracker.types import LegMeasurement, Track
 
@@ -51,13 +51,15 @@ def test_aided_legs_equal_a_leg_by_leg_search():
     assert aided_legs(pool, tracks, 0.2, 0.6) == want and 0 < len(want) < len(pool)
 
 
-def test_the_pipeline_uses_its_tracker_defaults_unless_the_table_says_otherwise():
-    assert Config().tracker == TrackerConfig(**PIPELINE_TRACKER_DEFAULTS)
-    c = config_from_dict({"tracker": {"accel_sigma": 1.0}})
-    assert c.tracker.accel_sigma == 1.0
-    assert c.tracker.clutter_density == PIPELINE_TRACKER_DEFAULTS["clutter_density"]
+def test_each_tracker_default_lives_in_the_tracker_config():
+    assert Config().tracker == TrackerConfig()
+    c = config_from_dict({"tracker": {"accel_sigma": 1.0, "association": "gnn"}})
+    assert (c.tracker.accel_sigma, c.tracker.association) == (1.0, "gnn")
+    assert c.tracker.clutter_density == TrackerConfig().clutter_density
     with pytest.raises(ConfigError, match="tracker must be a table"):
         config_from_dict({"tracker": 3})
+    with pytest.raises(ConfigError, match=r"\[pipeline\]: unknown key\(s\) association"):
+        config_from_dict({"pipeline": {"association": "gnn"}})
 
 
 @pytest.mark.parametrize("field, value, message", [

@@ -227,12 +227,12 @@ def test_walker_behind_a_pillar_keeps_its_identity(leg_association):
 
 
 def test_walker_gone_in_plain_view_is_dropped_sooner():
-    cfg = TrackerConfig(max_misses_seen_empty=2)
+    cfg = TrackerConfig(max_misses_seen_empty=2, max_misses=5)
     ids, flags = scenario(False, cfg)
     assert ids[29] == [1]
     assert 1 not in ids[32]  # seen empty twice → deleted
     assert not any("occluded" in f for fr in flags[30:40] for f in fr)
-    ids5, _ = scenario(False, TrackerConfig(max_misses_seen_empty=5))
+    ids5, _ = scenario(False, TrackerConfig(max_misses_seen_empty=5, max_misses=5))
     assert 1 in ids5[32]
 
 

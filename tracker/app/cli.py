@@ -107,29 +107,41 @@ def _config(args: argparse.Namespace):
 
     config = load_config(args.config) if args.config else Config()
     changes = {k: v for k, v in (("rules", args.rules), ("odometry", args.odometry),
-                                 ("detector", args.detector), ("association", args.association))
-               if v is not None}
-    if args.truth_topic:
-        changes["truth_topic"] = args.truth_topic
+                                 ("detector", args.detector), ("truth_topic", args.truth_topic))
+               if v}
     if changes:
         config.pipeline = dataclasses.replace(config.pipeline, **changes)
+    if args.association:
+        config.sections["tracker"] = dataclasses.replace(config.tracker, association=args.association)
     return config
 
 
 def cmd_track(args: argparse.Namespace) -> int:
-    from recordings import open_run
-    from tracker.app.pipeline import PipelineError, run_pipeline, sample_run_path
+    from tracker.app.pipeline import PipelineError, sample_run_path
 
-    run_path = Path(args.run) if args.run else sample_run_path()
-    if not args.run and not run_path.is_file():
-        raise PipelineError(f"{run_path}: the sample run is missing from this installation")
     config = _config(args)
     if args.max_frames is not None and args.max_frames < 1:
         raise PipelineError(f"--max-frames must be at least 1, got {args.max_frames}")
+    if args.jobs < 1:
+        raise PipelineError(f"--jobs must be at least 1, got {args.jobs}")
+    if len(args.run) > 1:
+        if args.plots or args.animate:
+            raise PipelineError("--plots / --animate draw one run: give one RUN")
+        return _track_many(args, config)
+    run_path = Path(args.run[0]) if args.run else sample_run_path()
+    if not args.run and not run_path.is_file():
+        raise PipelineError(f"{run_path}: the sample run is missing from this installation")
+    return _track_one(args, config, run_path)
+
+
+def _track_one(args: argparse.Namespace, config, run_path: Path) -> int:
+    from recordings import open_run
+    from tracker.app.pipeline import PipelineError, run_pipeline
+
     out = Path(args.out)
     renderer = None
     with open_run(run_path, **_run_options(args)) as run:
-        if (config.pipeline.detector == "truth" or config.pipeline.odometry == "truth") and not run.info.has_truth:
+        if "truth" in (config.pipeline.detector, config.pipeline.odometry) and not run.info.has_truth:
             raise PipelineError(f"{run_path}: has no ground truth, needed by "
                                 f"--detector truth / --odometry truth")
         if args.plots or args.animate:
@@ -146,6 +158,30 @@ def cmd_track(args: argparse.Namespace) -> int:
     if renderer is not None:
         _write_plots(renderer, out, summary, args.animate)
     return 0
+
+
+def _track_many(args: argparse.Namespace, config) -> int:
+    """Several runs: one folder each under --out, summary.csv, on --jobs processes or Dask."""
+    from tracker.app.batch import track_many
+
+    out = Path(args.out)
+    if args.overwrite and (out / "summary.csv").is_file():
+        (out / "summary.csv").unlink()  # every run again
+    count = [0]
+
+    def show(row: dict) -> None:
+        count[0] += 1
+        figures = f"MOTA {float(row['mota']):.3f}" if row.get("mota") not in (None, "") else ""
+        print(f"[{count[0]}] {row['folder']}: {row['status']}"
+              + (f", {row['frames']} frames in {float(row['seconds']):.1f} s" if row["status"] == "ok" else "")
+              + (f", {figures}" if figures else ""), flush=True)
+
+    rows = track_many(args.run, out, config, jobs=args.jobs, scheduler=args.scheduler,
+                      run_options=_run_options(args), max_frames=args.max_frames, on_row=show)
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows) - len(failed)} run(s) tracked, {len(failed)} failed, "
+          f"{len(args.run) - len(rows)} already done -> {out / 'summary.csv'}")
+    return 2 if failed else 0
 
 
 def _write_plots(renderer, out: Path, summary, animate: bool) -> None:
@@ -301,20 +337,28 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("track", help="run the whole pipeline on a recorded run: tracks, metrics, plots",
+    p = sub.add_parser("track", help="run the whole pipeline on recorded runs: tracks, metrics, plots",
                        description="Odometry → detection (QFTR) → tracking on a recorded run. Without "
-                                   "RUN, the sample run shipped with the package.")
-    p.add_argument("run", nargs="?", help="recorded run (.npz, .bag, ROS2 folder, CARMEN log)")
+                                   "RUN, the sample run shipped with the package. With several RUNs, "
+                                   "one output folder per run under --out and --out/summary.csv "
+                                   "(one row per run, written as each finishes); running the same "
+                                   "command again skips the runs already done.")
+    p.add_argument("run", nargs="*", help="recorded run(s) (.npz, .bag, ROS2 folder, CARMEN log)")
     p.add_argument("--rules", help="rule file (default: the rule base shipped with the package)")
     p.add_argument("--odometry", choices=("kiss", "wheel", "truth"), help="pose source (default kiss)")
     p.add_argument("--detector", choices=("qftr", "truth"),
                    help="qftr (default) or truth: the legs the ground truth says are visible (oracle)")
     p.add_argument("--association", choices=("jpda", "gnn"), help="data association (default jpda)")
     p.add_argument("--config", help="TOML configuration file (tables pipeline, odometry, detection, tracker)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder (several runs: a folder per run in it)")
+    p.add_argument("--jobs", type=int, default=1, help="several runs: how many at once on this "
+                   "machine (processes; default 1)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="several runs: send them to the Dask cluster at this address")
     p.add_argument("--plots", action="store_true", help="write frame.png, map.png, metrics.png")
     p.add_argument("--animate", action="store_true", help="write tracks.gif (MP4 needs ffmpeg)")
-    p.add_argument("--overwrite", action="store_true", help="replace results already in --out")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace results already in --out (several runs: redo every run)")
     p.add_argument("--scan-topic", action="append", help="laser topic(s) of a bag (default: all)")
     p.add_argument("--truth-topic", help="bag topic holding ground truth")
     p.add_argument("--truth-csv", help="ground truth from a CSV annotation file")

@@ -79,16 +79,6 @@ def aided_legs(pool: list[Any], tracks: list[Any], dt: float, radius: float) -> 
     return [m for m, ok in zip(pool, near.tolist()) if ok]
 
 
-def _tracker_config(config: Config) -> Any:
-    """The tracker section of ``config`` with the pipeline's association (written back into
-    ``config.sections`` when it differs, so that config.toml says what ran)."""
-    trk_cfg = config.tracker
-    if trk_cfg.association != config.pipeline.association:
-        trk_cfg = dataclasses.replace(trk_cfg, association=config.pipeline.association)
-        config.sections["tracker"] = trk_cfg
-    return trk_cfg
-
-
 class Pipeline:
     """Odometry → detection → tracking for one run, frame by frame.
 
@@ -96,8 +86,8 @@ class Pipeline:
     ----------
     config
         The full :class:`tracker.app.settings.Config` (defaults when None). ``config.pipeline``
-        chooses the odometry mode, the detector (``qftr`` or the ``truth`` oracle), the
-        association (``jpda`` / ``gnn``) and the rule file.
+        chooses the odometry mode, the detector (``qftr`` or the ``truth`` oracle) and the rule
+        file; ``config.tracker`` the association (``jpda`` / ``gnn``) and every tracker setting.
     """
 
     def __init__(self, config: Config | None = None) -> None:
@@ -114,7 +104,7 @@ class Pipeline:
             self.rules_path = Path(used) if used else None
         self.odometry = LaserOdometry(mode=p.odometry, config=config.odometry)
         self.detector = PeopleDetector(config.detection, classifier)
-        self.tracker = MultiTargetTracker(_tracker_config(config))
+        self.tracker = MultiTargetTracker(config.tracker)
         self._legs = np.zeros((0, 2))  # world leg positions of the previous frame (people mask)
         self._tracks: list[Any] = []  # the previous frame's tracks (track-aided legs)
         self._stamp: float | None = None

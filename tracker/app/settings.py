@@ -1,23 +1,32 @@
 """The one configuration of a qftrack run: every package's config dataclass nested in :class:`Config`.
 
-Loaded from TOML (stdlib ``tomllib``) with one table per package::
+These are the *run settings* of the application; each package's own parameters (and their one
+default each) live in that package's config class: :class:`tracker.config.TrackerConfig`,
+:class:`detection.DetectionConfig`, :class:`odometry.OdometryConfig`,
+:class:`learning.LearningConfig`. Loaded from TOML (stdlib ``tomllib``) with one table per
+package::
 
     [pipeline]
     odometry = "kiss"
-    association = "jpda"
 
-    [detection]
-    cell_size = 0.05
+    [tracker]
+    association = "gnn"
 
 Unknown tables or keys are errors that name the file and the key; values are converted to the
 field's type and then validated by each dataclass's ``__post_init__``. :func:`dump_config` writes
-the full configuration (defaults included) back as TOML, next to a run's outputs.
+the full configuration (defaults included) back as TOML, next to a run's outputs;
+:func:`configuration_reference` writes ``docs/configuration.md`` from the classes
+(``python -m tracker.app.settings > docs/configuration.md``).
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
 import math
+import re
+import textwrap
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,23 +35,8 @@ from typing import Any
 from recordings.configs import read_toml
 from recordings.errors import QftrackError
 
-__all__ = ["ConfigError", "PipelineConfig", "Config", "PIPELINE_TRACKER_DEFAULTS", "load_config", "dump_config",
-           "config_from_dict"]
-
-#: Tracker parameters the pipeline uses unless a ``[tracker]`` table says otherwise, chosen for
-#: the QFTR detector's legs (the tracker's own defaults suit the oracle's): the rules rarely call
-#: a static object a leg (leg precision ≈ 0.99), so far fewer false candidates per m² than the
-#: generic 0.01; a larger acceleration noise follows walking people through the frames in which
-#: the rules miss both legs; and a confirmed track dies after 3 misses, not 5 (with the
-#: track-aided legs a followed person is rarely missed 3 times, a lost track coasts less).
-#: Simulated ``hall``, 60 s, kiss odometry, default rules, JPDA, mean MOTA over seeds 1–6:
-#: tracker defaults 0.686 → these 0.704 → with the track-aided legs (``PipelineConfig.aid_*``)
-#: 0.723; truth odometry 0.673 → 0.707. Re-checked with leg association and the scan (session 4,
-#: hall seeds 1–3, 60 s): each of clutter_density 0.0005 / 0.005, accel_sigma 1.5 / 2.5,
-#: max_misses 4 / 5, p_leg 0.7 / 0.9 moves the mean MOTA (0.756) by ≤ 0.005, so these stay.
-#: The session notes report the pipeline benchmark on seeds 7 and 8 (``--seeds 7,8``).
-PIPELINE_TRACKER_DEFAULTS: dict[str, Any] = {"clutter_density": 0.002, "accel_sigma": 2.0, "max_misses": 3}
-
+__all__ = ["ConfigError", "PipelineConfig", "Config", "load_config", "dump_config",
+           "config_from_dict", "configuration_reference"]
 
 class ConfigError(QftrackError):
     """A configuration file or value is invalid."""
@@ -54,7 +48,6 @@ class PipelineConfig:
 
     odometry: str = "kiss"  # kiss | wheel | truth
     detector: str = "qftr"  # qftr | truth
-    association: str = "jpda"  # jpda | gnn
     rules: str = ""  # rule file; "" = the default rule base shipped with the package
     mask_people: bool = True  # leave the previous frame's leg detections out of registration
     match_radius: float = 0.5  # m, CLEAR MOT match radius of the metrics
@@ -65,7 +58,7 @@ class PipelineConfig:
     # leg the rules missed in this frame); 0 = off. Segment classes in segments.csv and the
     # detection figures stay the rules' own.
     aid_radius: float = 0.5
-    aid_min_pnew: float = 0.3
+    aid_min_pnew: float = 0.3  # the average P_new a track-aided leg needs (see aid_radius)
     aid_score: float = 0.5  # the score (class confidence) such a leg carries
     # the people mask: beams within ``mask_radius`` m of the legs detected in the previous frame
     mask_radius: float = 0.35
@@ -79,8 +72,6 @@ class PipelineConfig:
             raise ConfigError(f"pipeline.odometry must be kiss, wheel or truth, not {self.odometry!r}")
         if self.detector not in ("qftr", "truth"):
             raise ConfigError(f"pipeline.detector must be qftr or truth, not {self.detector!r}")
-        if self.association not in ("jpda", "gnn"):
-            raise ConfigError(f"pipeline.association must be jpda or gnn, not {self.association!r}")
         if not (self.match_radius > 0 and math.isfinite(self.match_radius)):
             raise ConfigError(f"pipeline.match_radius must be a positive number, not {self.match_radius!r}")
         if not (self.mask_radius > 0 and math.isfinite(self.mask_radius)):
@@ -90,11 +81,6 @@ class PipelineConfig:
             if not (math.isfinite(v) and v >= 0) or (name != "aid_radius" and v > 1):
                 raise ConfigError(f"pipeline.{name} must be a number in "
                                   f"{'[0, inf)' if name == 'aid_radius' else '[0, 1]'}, not {v!r}")
-
-
-def _section_defaults(key: str) -> dict[str, Any]:
-    """Defaults the pipeline puts under a package table (the table's own keys win)."""
-    return dict(PIPELINE_TRACKER_DEFAULTS) if key == "tracker" else {}
 
 
 def _package_configs() -> dict[str, type]:
@@ -118,7 +104,7 @@ class Config:
     def __post_init__(self) -> None:
         for key, cls in _package_configs().items():
             if key not in self.sections:
-                self.sections[key] = cls(**_section_defaults(key))
+                self.sections[key] = cls()
 
     def __getattr__(self, name: str) -> Any:
         sections = self.__dict__.get("sections", {})
@@ -193,7 +179,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
         if not isinstance(data.get(key, {}), dict):
             raise ConfigError(f"{source}: {key} must be a table ([{key}]), not {data[key]!r}")
     pipeline = _build(PipelineConfig, data.get("pipeline", {}), f"{source}: [pipeline]")
-    sections = {key: _build(cls, {**_section_defaults(key), **data.get(key, {})}, f"{source}: [{key}]")
+    sections = {key: _build(cls, data.get(key, {}), f"{source}: [{key}]")
                 for key, cls in known.items()}
     return Config(pipeline=pipeline, sections=sections)
 
@@ -242,3 +228,78 @@ def dump_config(config: Config) -> str:
     for key, section in config.sections.items():
         _dump_table(key, section, lines)
     return "\n".join(lines)
+
+
+_TYPE_ONLY = re.compile(r"^(float|int|bool|str)( or None)?$")
+_ENTRY = re.compile(r"^([a-z_][a-z0-9_]*(?:, [a-z_][a-z0-9_]*)*)(?:\s+:\s+(.*))?$")
+
+
+def _docstring_entries(cls: type, names: set[str]) -> dict[str, str]:
+    """Field descriptions from a numpydoc-like class docstring: a line naming fields (``a, b``
+    or ``a : type``), then its indented description."""
+    out: dict[str, str] = {}
+    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
+    for i, line in enumerate(lines):
+        m = _ENTRY.match(line)
+        if not m or not set(m.group(1).split(", ")) <= names:
+            continue
+        text = [m.group(2)] if m.group(2) and not _TYPE_ONLY.match(m.group(2)) else []
+        for more in lines[i + 1:]:
+            if more and not more[0].isspace():
+                break
+            text.append(more.strip())
+        for name in m.group(1).split(", "):
+            out[name] = " ".join(t for t in text if t)
+    return out
+
+
+def _field_comments(cls: type) -> dict[str, str]:
+    """Field descriptions from comments: the ones just above a field and the one after it."""
+    source = inspect.getsource(cls).splitlines()
+    out: dict[str, str] = {}
+    for node in ast.parse(textwrap.dedent("\n".join(source))).body[0].body:
+        if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
+            continue
+        k, above = node.lineno - 1, []
+        while k > 0 and source[k - 1].strip().startswith("#"):
+            k -= 1
+            above.insert(0, source[k].strip().lstrip("#").strip())
+        after = source[node.lineno - 1].split("  # ", 1)[1:]
+        out[node.target.id] = " ".join(above + after)
+    return out
+
+
+def _section(title: str, cls: type) -> list[str]:
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    names = {f.name for f in fields}
+    doc = {**_field_comments(cls), **{k: v for k, v in _docstring_entries(cls, names).items() if v}}
+    default = cls()
+    summary = inspect.cleandoc(cls.__doc__ or "").split("\n\n")[0].replace("\n", " ")
+    lines = [f"## [{title}] — `{cls.__module__}.{cls.__qualname__}`", "", summary, "",
+             "| key | default | meaning |", "|---|---|---|"]
+    for f in fields:
+        text = doc.get(f.name) or next((f"see `{k}`" for k, v in doc.items()
+                                        if f"``{f.name}``" in v), "")
+        text = text.replace("|", "\\|")
+        lines.append(f"| `{f.name}` | `{_toml_value(getattr(default, f.name))}` | {text} |")
+    return lines + [""]
+
+
+def configuration_reference() -> str:
+    """``docs/configuration.md``: every key of every table of the TOML configuration, with its
+    default and meaning, from the config classes themselves."""
+    lines = ["# Configuration reference", "",
+             "Every key `qftrack track --config FILE` reads, table by table, with its default. "
+             "Every table and key is optional; a run's `config.toml` records all of them. "
+             "Generated from the config classes (`python -m tracker.app.settings > "
+             "docs/configuration.md`; a test fails when this file is out of date).", ""]
+    lines += _section("pipeline", PipelineConfig)
+    for key, cls in _package_configs().items():
+        lines += _section(key, cls)
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover - (the module's own classes, not __main__'s)
+    from tracker.app.settings import configuration_reference as reference
+
+    print(reference(), end="")
