@@ -138,3 +138,21 @@ def test_no_worker_survives_the_main_process(long_runs, tmp_path, sig):
         assert all(r["status"] == "ok" for r in rows)
         for p in out.glob("*/poses.csv"):
             assert p.read_text().endswith("\n")
+
+
+def test_runs_sent_to_a_dask_cluster_give_the_local_rows(runs, tmp_path):
+    from dask.distributed import LocalCluster
+
+    args = ["--detector", "truth", "--odometry", "truth", "--quiet"]
+    assert main(["track", *runs[:2], "--out", str(tmp_path / "local"), *args]) == 0
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        assert main(["track", *runs[:2], "--out", str(tmp_path / "dask"),
+                     "--scheduler", cluster.scheduler_address, *args]) == 0
+    local = {r["folder"]: r for r in _summary(tmp_path / "local")}
+    dask = {r["folder"]: r for r in _summary(tmp_path / "dask")}
+    assert local.keys() == dask.keys() == {"office", "hall"}
+    for k in local:
+        assert (local[k]["mota"], local[k]["frames"]) == (dask[k]["mota"], dask[k]["frames"])
+        assert (tmp_path / "dask" / k / "tracks.csv").read_text() == \
+            (tmp_path / "local" / k / "tracks.csv").read_text()
