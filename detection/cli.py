@@ -16,12 +16,12 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from detection.rules import load_classifier
+from detection.qftr import load_classifier
 from detection.segments_csv import SEGMENT_COLUMNS as CSV_COLUMNS
 from detection.segments_csv import csv_header, segment_lines, segment_text, segment_values
 
 # The names after "pose_source" are re-exported for callers not yet moved to
-# detection.segments_csv / detection.rules (the library must not import this module).
+# detection.segments_csv / detection.qftr (the library must not import this module).
 __all__ = ["register", "cmd_detect", "pose_source", "CSV_COLUMNS", "load_classifier",
            "segment_rows", "segment_lines", "segment_text", "segment_values", "csv_header"]
 

@@ -18,12 +18,11 @@ For segment S_m with points s_1..s_n (robot frame, in scan order):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from detection import _kernels
+from detection._scan_kernel import features
 from detection.segmentation import Segments
 
 __all__ = ["SegmentFeatures", "segment_features"]
@@ -44,8 +43,7 @@ class SegmentFeatures:
 
 
 def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, wraps: bool,
-                     leg_radius: tuple[float, float] = (0.03, 0.10),
-                     engine: str = "numpy") -> SegmentFeatures:
+                     leg_radius: tuple[float, float] = (0.03, 0.10)) -> SegmentFeatures:
     """nPoints, width, gap (paper §3), centroid and leg centre of every segment.
 
     Parameters
@@ -60,44 +58,9 @@ def segment_features(segments: Segments, xy: np.ndarray, ranges: np.ndarray, *, 
         The scan covers the full circle (the last segment neighbours the first).
     leg_radius
         (min, max) radius of a leg for the leg-centre estimate (m).
-    engine
-        ``"numba"``: gap and the centroid sums in one compiled pass
-        (:func:`detection._kernels.feature_sums`, numpy's summation order: the same values);
-        ``"numpy"`` (the reference) or ``"auto"``.
     """
-    M = len(segments)
-    if M == 0:
-        z = np.zeros(0)
-        return SegmentFeatures(np.zeros(0, np.int64), z, z, np.zeros((0, 2)), np.zeros((0, 2)))
-    first, last = segments.first_beam, segments.last_beam
-    p_first, p_last = xy[first], xy[last]
-    width = np.hypot(*(p_first - p_last).T)
-    if _kernels.resolve_engine(engine) == "numba":
-        gap, sums = _kernels.feature_sums(xy, ranges, first, last, segments.beams,
-                                          segments.offsets, wraps)
-        return _finish(segments, width, gap, sums, leg_radius)
-    r_first, r_last = ranges[first], ranges[last]
-    if wraps:
-        left = np.abs(r_first - np.roll(r_last, 1))
-        right = np.abs(r_last - np.roll(r_first, -1))
-    else:
-        left = np.full(M, np.nan)
-        right = np.full(M, np.nan)
-        left[1:] = np.abs(r_first[1:] - r_last[:-1])
-        right[:-1] = np.abs(r_last[:-1] - r_first[1:])
-    gap = np.fmax(left, right)
-    gap = np.where(np.isnan(gap), 0.0, gap)
-    pts = xy[segments.beams]
-    sums = np.add.reduceat(pts, segments.offsets[:-1], axis=0)
-    return _finish(segments, width, gap, sums, leg_radius)
-
-
-def _finish(segments: Segments, width: np.ndarray, gap: np.ndarray, sums: np.ndarray,
-            leg_radius: tuple[float, float]) -> SegmentFeatures:
-    """Centroid and leg centre from the coordinate sums."""
-    centroid = sums / segments.n_points[:, None]
-    rho = np.clip(width / 2.0, leg_radius[0], leg_radius[1])
-    norm = np.hypot(centroid[:, 0], centroid[:, 1])
-    unit = centroid / np.where(norm > 0, norm, 1.0)[:, None]
-    leg_centre = centroid + (math.pi / 4.0) * rho[:, None] * unit
-    return SegmentFeatures(segments.n_points.copy(), width, gap, centroid, leg_centre)
+    width, gap, centroid, leg = features(
+        np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(ranges, np.float64),
+        segments.first_beam, segments.last_beam, segments.beams, segments.offsets, bool(wraps),
+        float(leg_radius[0]), float(leg_radius[1]))
+    return SegmentFeatures(segments.n_points.copy(), width, gap, centroid, leg)

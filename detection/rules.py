@@ -42,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from detection.errors import DetectionError, RuleFileError
-from detection.qftr import MP, SLOPE, SP, QFTRClassifier, Rule, RuleArrays
+from detection.errors import RuleFileError
+from detection.qftr.model import MP, SLOPE, SP, Rule, RuleArrays
 
 __all__ = [
     "FORMAT_VERSION",
@@ -55,7 +55,6 @@ __all__ = [
     "rules_to_dict",
     "default_rules_path",
     "handmade_rules_path",
-    "load_classifier",
     "describe_rule",
     "describe_rules",
 ]
@@ -325,25 +324,6 @@ def default_rules_path() -> Path:
     (``detection/data/default_rules.json``) once it is shipped, else the hand-made one."""
     learned = _DATA / "default_rules.json"
     return learned if learned.is_file() else handmade_rules_path()
-
-
-def load_classifier(rules: str | os.PathLike[str] | None,
-                    config: Any) -> tuple[QFTRClassifier | None, str | None]:
-    """(classifier or None, rule file used or None) for a :class:`DetectionConfig`.
-
-    ``rules`` None = the shipped default (:func:`default_rules_path`); ``"none"`` = no
-    classifier. The rule base must be made for the config's lags and windows (a
-    :class:`DetectionError` names the file and the field otherwise)."""
-    if rules is not None and str(rules).lower() == "none":
-        return None, None
-    path = Path(rules) if rules is not None else default_rules_path()
-    base = load_rules(path)
-    for name in ("lags", "windows"):
-        have, want = getattr(base, name), getattr(config, name)
-        if int(have) != int(want):
-            raise DetectionError(f"{path}: field {name!r}: the rule base expects {have}, the "
-                                 f"detection config has {want}")
-    return QFTRClassifier(base), str(path)
 
 
 # ------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detection import _kernels
+from detection._scan_kernel import segment
 from detection.errors import DetectionError
 
 __all__ = ["Segments", "segment_scan", "segment_beam_range", "segments_from_ranges"]
@@ -72,7 +72,7 @@ def _empty(n: int) -> Segments:
 
 
 def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
-                 jump_threshold: float, engine: str = "numpy") -> Segments:
+                 jump_threshold: float) -> Segments:
     """Split a scan into segments at range jumps and invalid beams (paper §3).
 
     Parameters
@@ -85,54 +85,21 @@ def segment_scan(ranges: np.ndarray, valid: np.ndarray, *, wraps: bool,
         The beams cover the full circle: beam ``n - 1`` neighbours beam ``0``.
     jump_threshold : float
         A new segment starts where ``|r[i+1] - r[i]|`` exceeds this (m).
-    engine : str
-        ``"numpy"`` (vectorized, the reference), ``"numba"`` (one compiled pass,
-        :func:`detection._kernels.segment`; the same segments) or ``"auto"``.
 
     Returns
     -------
     Segments
         In scan order; a wrapping segment (if any) is the last one.
     """
-    r = np.asarray(ranges, dtype=np.float64)
-    v = np.asarray(valid, dtype=bool)
+    r = np.ascontiguousarray(ranges, dtype=np.float64)
+    v = np.ascontiguousarray(valid, dtype=bool)
     if r.ndim != 1 or v.shape != r.shape:
         raise DetectionError(f"segment_scan: field 'ranges' has shape {r.shape}, "
                              f"field 'valid' {v.shape}: need two equal 1-D arrays")
     if not (np.isfinite(jump_threshold) and jump_threshold > 0):
         raise DetectionError(f"segment_scan: field 'jump_threshold' must be > 0, got {jump_threshold!r}")
-    n = r.shape[0]
-    if _kernels.resolve_engine(engine) == "numba":
-        status, first, last, n_points, beams, offsets = _kernels.segment(r, v, wraps, jump_threshold)
-        if status:
-            raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a "
-                                 "non-finite range")
-        return Segments(first, last, n_points, beams, offsets, n)
-    if n == 0 or not v.any():
-        return _empty(n)
-    rv = np.where(v, r, 0.0)
-    if not np.isfinite(rv).all():
-        raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a non-finite range")
-    # link[i]: beams i and i+1 are in the same segment (i = 0..n-2)
-    link = v[:-1] & v[1:] & (np.abs(rv[1:] - rv[:-1]) <= jump_threshold)
-    wrap_link = bool(wraps and n > 1 and v[-1] and v[0] and abs(rv[0] - rv[-1]) <= jump_threshold)
-    if wrap_link and link.all():  # one closed ring of beams: a single segment
-        beams = np.arange(n, dtype=np.int64)
-        return Segments(np.array([0]), np.array([n - 1]), np.array([n]), beams,
-                        np.array([0, n]), n)
-    # run starts: valid beams not linked to their predecessor
-    start = v.copy()
-    start[1:] &= ~link
-    end = v.copy()
-    end[:-1] &= ~link
-    first = np.flatnonzero(start).astype(np.int64)
-    last = np.flatnonzero(end).astype(np.int64)
-    if wrap_link:  # join the run ending at n-1 with the run starting at 0 (K >= 2 runs)
-        first = np.concatenate([first[1:-1], first[-1:]])
-        last = np.concatenate([last[1:-1], last[:1]])
-    n_points = np.where(last >= first, last - first + 1, last + n - first + 1).astype(np.int64)
-    offsets = np.zeros(len(first) + 1, np.int64)
-    np.cumsum(n_points, out=offsets[1:])
-    owner_start = np.repeat(first - offsets[:-1], n_points)
-    beams = (owner_start + np.arange(offsets[-1], dtype=np.int64)) % n
-    return Segments(first, last, n_points, beams, offsets, n)
+    status, first, last, n_points, beams, offsets = segment(r, v, bool(wraps), float(jump_threshold))
+    if status:
+        raise DetectionError("segment_scan: field 'ranges': a beam marked valid has a "
+                             "non-finite range")
+    return Segments(first, last, n_points, beams, offsets, r.shape[0])

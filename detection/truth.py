@@ -27,7 +27,8 @@ from detection.segmentation import Segments
 __all__ = ["segment_true_class", "segment_true_classes", "truth_legs_robot"]
 
 _TIE_ORDER = (CLASS_CODES["mp"], CLASS_CODES["sp"], CLASS_CODES["so"])
-_NAMES = {v: k for k, v in CLASS_CODES.items()}
+_NAMES: dict[int, str | None] = {v: k for k, v in CLASS_CODES.items()}
+_NAMES[-1] = None  # no labelled beam
 
 
 def segment_true_class(beam_class: np.ndarray) -> str | None:
@@ -53,13 +54,11 @@ def _majority(beam_class: np.ndarray, segments: Segments) -> list[str | None]:
         raise DetectionError(f"field 'beam_class': codes outside {sorted(CLASS_CODES.values())} "
                              f"and {NO_RETURN}")
     owner = segments.owner()
-    counts = np.zeros((M, 3), np.int64)
-    np.add.at(counts, (owner[known], codes[known]), 1)
+    counts = np.bincount(3 * owner[known] + codes[known], minlength=3 * M).reshape(M, 3)
     order = np.array(_TIE_ORDER)
     ranked = counts[:, order]  # columns in tie order: argmax takes the first maximum
-    best = order[np.argmax(ranked, axis=1)]
-    has = counts.sum(axis=1) > 0
-    return [_NAMES[int(b)] if h else None for b, h in zip(best, has)]
+    best = np.where(counts.any(axis=1), order[np.argmax(ranked, axis=1)], -1)
+    return list(map(_NAMES.get, best.tolist()))
 
 
 def truth_legs_robot(frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -139,7 +139,7 @@ def _learn(args: argparse.Namespace) -> int:
     from detection.rules import save_rules
     from learning.examples import load_many
     from learning.ga import QFTRLearner
-    from tracker import __version__
+    from importlib.metadata import version
 
     cfg = _learning_config(args)
     ex = load_many(args.examples)
@@ -156,7 +156,7 @@ def _learn(args: argparse.Namespace) -> int:
             ex, callback=lambda entry: bar.update(1))
     base = learner.rules_
     base.provenance.update({"command": "qftrack " + shlex.join(sys.argv[1:]),
-                            "seed": args.seed, "version": f"qftrack {__version__}",
+                            "seed": args.seed, "version": f"qftrack {version('qftrack')}",
                             "examples": [str(p) for p in args.examples],
                             "example_sets": _example_provenance(args.examples)})
     path = save_rules(args.out, base)

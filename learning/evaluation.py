@@ -8,15 +8,11 @@ example-set rows.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from detection.patterns import SegmentBatch
 from detection.qftr import RuleArrays
-
-if TYPE_CHECKING:
-    from detection.qftr import PreparedBatch
 
 __all__ = ["RuleStats", "cheap_cover", "dof_rows", "rule_stats", "token_competition",
            "fitness", "evaluate_population", "classify", "soundness", "decide", "best_threshold", "errors", "fitness_pop"]
@@ -53,12 +49,11 @@ def cheap_cover(rules: RuleArrays, batch: SegmentBatch) -> np.ndarray:
     return ok
 
 
-def dof_rows(rules: RuleArrays, batch: "SegmentBatch | PreparedBatch") -> np.ndarray:
+def dof_rows(rules: RuleArrays, batch: SegmentBatch) -> np.ndarray:
     """(R, n) DOF of every rule on every row (:func:`detection.qftr.dof_matrix`, Eq. 10–14).
 
     ``dof_matrix`` evaluates the cheap propositions first and the quantified temporal one
-    only where they are non-zero; pass a :func:`detection.qftr.prepare_batch` result so the
-    sorted pattern values are built once per example set.
+    only where they are non-zero.
     """
     from detection.qftr import dof_matrix
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Sequence
+from importlib.metadata import version
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -253,8 +254,9 @@ def load_examples(path: str | Path) -> ExampleSet:
     if pnew.ndim != 4:
         raise LearningError(f"{path}: field 'pnew': expected 4 axes (n, W+1, Λ, H), got {pnew.shape}")
     try:
-        batch = SegmentBatch(d["gap"].astype(np.float64), d["n_points"].astype(np.int64),
-                             d["width"].astype(np.float64), pnew)
+        batch = SegmentBatch.from_padded(d["gap"].astype(np.float64),
+                                         d["n_points"].astype(np.int64),
+                                         d["width"].astype(np.float64), pnew)
         return ExampleSet(batch, d["cls"].astype(np.int64), d["run"].astype(np.int64),
                           d["frame"].astype(np.int64), d["stamp"].astype(np.float64),
                           d["average_pnew"].astype(np.float64), d["t_pnew"].astype(np.int64),
@@ -375,7 +377,7 @@ def _candidate_rows(det: Any) -> list[int]:
 def build_examples(sources: Iterable[Source | str], *, detection_config: Any = None,
                    odometry: str = "auto", w0: int = 0, max_frames: int | None = None,
                    stride: int = 1, min_points: int = 3, full_lags: bool = True,
-                   engine: str = "auto", progress: Any = None) -> ExampleSet:
+                   progress: Any = None) -> ExampleSet:
     """Run the detector over labelled runs and collect the example set (Eq. 15–18).
 
     Every candidate segment whose true class is ``mp``/``sp`` becomes an example, every
@@ -398,8 +400,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     summary values (Eq. 16–18) are defined over all λ = 1..Λ, so a segment seen before the
     run has Λ frames of history has no complete example; there Eq. 16–17's maximum over t'
     would run over fewer lags than the rules are learned for. ``full_lags=False`` keeps rows
-    with at least one lag (the sets of earlier sessions); the provenance records the choice. ``engine`` is the detector's grid/P_new engine (``auto``, ``numba``,
-    ``numpy``; same results).
+    with at least one lag (the sets of earlier sessions); the provenance records the choice.
     """
     if stride < 1:
         raise LearningError(f"stride must be at least 1, got {stride}")
@@ -411,7 +412,7 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
     described: list[dict[str, Any]] = []
     skipped = 0
     for r, src in enumerate(parse_source(s) if isinstance(s, str) else s for s in sources):
-        detector = PeopleDetector(config, engine=engine)
+        detector = PeopleDetector(config)
         pose_of = _pose_source(odometry)
         n_frames = 0
         run = _open_source(src)
@@ -440,15 +441,15 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
                 if not keep:
                     continue
                 sub = det.batch.take(np.asarray(keep))
-                lag_ok = ~np.all(np.isnan(sub.pnew), axis=(1, 3))  # (n, Λ) at any window
+                # (n, Λ): a value at any window of any point
+                lag_ok = np.logical_or.reduceat(~np.isnan(sub.values).all(axis=1),
+                                                sub.offsets[:-1], axis=0)
                 has_lag = lag_ok.all(axis=1) if full_lags else lag_ok.any(axis=1)
                 skipped += int(np.count_nonzero(~has_lag))
                 if not has_lag.any():
                     continue
                 sub = sub.take(has_lag)
-                batches.append(SegmentBatch(np.asarray(sub.gap, float),
-                                            np.asarray(sub.n_points, np.int64),
-                                            np.asarray(sub.width, float), np.asarray(sub.pnew, float)))
+                batches.append(sub)
                 m = len(sub)
                 cols["cls"].extend(np.asarray(codes)[has_lag].tolist())
                 cols["run"].extend([r] * m)
@@ -471,12 +472,11 @@ def build_examples(sources: Iterable[Source | str], *, detection_config: Any = N
         cfg = _dc.asdict(config)
     except TypeError:
         cfg = repr(config)
-    from tracker import __version__
     prov = {"version": FORMAT_VERSION, "sources": described, "w0": w0,
             "windows": batch.windows, "lags": batch.lags, "detection": cfg,
             "odometry": odometry, "skipped_no_lag": skipped, "min_points": min_points,
             "full_lags": full_lags,
-            "created_by": f"qftrack {__version__}"}
+            "created_by": f"qftrack {version('qftrack')}"}
     return ExampleSet(batch, cls, np.asarray(cols["run"], np.int64),
                       np.asarray(cols["frame"], np.int64), np.asarray(cols["stamp"], float),
                       avg, tp, qs, prov)

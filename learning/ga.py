@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from detection.qftr import RuleArrays, prepare_batch
+from detection.qftr import RuleArrays
 from learning.chromosome import domains_for, seed_rules, to_rules
 from learning.config import METHODS, LearningConfig, Method, parse_method
 from learning.errors import LearningError
@@ -80,12 +80,11 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
     """Run the GA of Fig. 7 on ``train``; remember the best population per inference."""
     t0 = time.perf_counter()
     ex_cls = train.cls
-    pb = prepare_batch(train.batch)
     n_rows = len(train)
     dom = domains_for(train, config)
     # examples population (§5.1): one triangle-seeded rule per example, evaluated once
     EG, EC = seed_rules(train, config, dom)
-    ED = dof_rows(to_rules(EG, EC), pb)
+    ED = dof_rows(to_rules(EG, EC), train.batch)
     evaluations = EG.shape[0] * n_rows
     # initial population: pop_maxSize random picks
     pick = rng.choice(EG.shape[0], size=min(config.population, EG.shape[0]), replace=False)
@@ -121,7 +120,7 @@ def run_ga(train: ExampleSet, selection: str, config: LearningConfig,
                        iteration=it, max_iterations=config.max_iterations, nu=config.nu,
                        rng=rng)
         # evaluation with the former population (§5.4): only the offspring are new
-        OD = dof_rows(to_rules(OG, OC), pb)
+        OD = dof_rows(to_rules(OG, OC), train.batch)
         evaluations += OG.shape[0] * n_rows
         G2, C2, D2 = np.vstack([G, OG]), np.concatenate([C, OC]), np.vstack([D, OD])
         _, fit2, _ = evaluate_population(D2, C2, ex_cls)

@@ -1,4 +1,5 @@
-"""World occupancy grids: inverse sensor model vs a reference loop, window, ring, resets."""
+"""World occupancy grids: the compiled inverse sensor model against the cell-by-cell oracle,
+the ring of past grids, the window, the bookkeeping that lets P_new skip work, resets."""
 
 from __future__ import annotations
 
@@ -8,84 +9,83 @@ import numpy as np
 import pytest
 
 from detection import DetectionConfig, DetectionError
-from detection.grid import TRAVERSAL_ANGLES, OccupancyGrids, beam_exit, logit, sigmoid
+from detection.grid import OccupancyGrids, logit, sigmoid
+from recordings.model import transform_points
+
+from .oracles import reference_update
 
 
-def reference_update(logodds, origin, n, cfg, origins, hits, weak=None):
-    """Per beam, walk the samples k = 0..⌈(r − free_margin)/c⌉ − 1 from the centre of the
-    origin cell along the direction bin (4096 bins) of the line from that centre to the hit
-    (r its length): cell offset
-    floor(0.5 + k·(cos, sin)), stopping where the walk would leave the window (one sample
-    early, as documented); crossed cells (not the beam's own hit cell) are free, the hit
-    cell occupied (weakly for a weak beam); each cell changes once per scan, hits win,
-    strong hits over weak ones; clamp."""
-    c = cfg.cell_size
-    bins = TRAVERSAL_ANGLES
-    free, occ, occ_weak = set(), set(), set()
-    weak = [False] * len(hits) if weak is None else weak
-    for (ox, oy), (hx, hy), wk in zip(origins, hits, weak):
-        hit = (math.floor(hx / c) - origin[0], math.floor(hy / c) - origin[1])
-        if 0 <= hit[0] < n and 0 <= hit[1] < n:
-            (occ_weak if wk else occ).add(hit)
-        oi, oj = math.floor(ox / c) - origin[0], math.floor(oy / c) - origin[1]
-        if not (0 <= oi < n and 0 <= oj < n):
-            continue
-        cx, cy = (math.floor(ox / c) + 0.5) * c, (math.floor(oy / c) + 0.5) * c  # cell centre
-        r = float(np.hypot(hx - cx, hy - cy))
-        a = int(np.rint(math.atan2(hy - cy, hx - cx) * (bins / (2 * math.pi)))) % bins
-        ang = (2 * math.pi / bins) * a
-        ca, sa = math.cos(ang), math.sin(ang)
-        limit = float(beam_exit(np.array([oi]), np.array([oj]), np.array([ca]), np.array([sa]), n)[0])
-        count = int(min(math.ceil(max(r - cfg.free_margin, 0) / c), limit))
-        for k in range(count):
-            cell = (oi + math.floor(0.5 + k * ca), oj + math.floor(0.5 + k * sa))
-            assert 0 <= cell[0] < n and 0 <= cell[1] < n  # the walk never leaves the window
-            if cell != hit:
-                free.add(cell)
-    out = logodds.astype(np.float64).copy()
-    for cell in free - occ - occ_weak:
-        out[cell] = max(out[cell] + logit(cfg.p_free), logit(cfg.p_min))
-    for cell in occ_weak - occ:
-        out[cell] = min(out[cell] + logit(cfg.p_occ_isolated), logit(cfg.p_max))
-    for cell in occ:
-        out[cell] = min(out[cell] + logit(cfg.p_occ), logit(cfg.p_max))
+def _random_scan(rng, n=90):
+    """Robot-frame end points around the robot and the laser's position (one laser)."""
+    ang = rng.uniform(-math.pi, math.pi, n)
+    r = rng.uniform(0.3, 4.0, n)
+    points = np.column_stack((r * np.cos(ang), r * np.sin(ang)))
+    return points, np.tile(rng.uniform(-0.1, 0.1, 2), (n, 1))
+
+
+def _in_window(grid: np.ndarray, grid_origin, origin) -> np.ndarray:
+    """A grid stored with window origin ``grid_origin``, seen in the window at ``origin``
+    (cells that were outside it unknown: 0)."""
+    n = grid.shape[0]
+    di, dj = origin[0] - grid_origin[0], origin[1] - grid_origin[1]
+    out = np.zeros_like(grid)
+    src_i, src_j = slice(max(di, 0), n + min(di, 0)), slice(max(dj, 0), n + min(dj, 0))
+    dst_i, dst_j = slice(max(-di, 0), n + min(-di, 0)), slice(max(-dj, 0), n + min(-dj, 0))
+    if abs(di) < n and abs(dj) < n:
+        out[dst_i, dst_j] = grid[src_i, src_j]
     return out
 
 
-def _random_scan(rng, pose, n=90):
-    ang = rng.uniform(-math.pi, math.pi, n)
-    r = rng.uniform(0.3, 4.0, n)
-    x, y, th = pose
-    hits = np.column_stack((x + r * np.cos(ang + th), y + r * np.sin(ang + th)))
-    origins = np.tile([x, y], (n, 1))
-    return origins, hits
-
-
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("seed", range(4))
-def test_update_matches_reference(seed, engine):
+def test_update_and_ring_match_the_oracle_while_the_window_moves(seed):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, lags=3,
-                          p_occ=0.9, p_occ_isolated=0.7)
-    g = OccupancyGrids(cfg, engine=engine)
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=0.3, lags=3, p_occ=0.9,
+                          p_occ_isolated=0.7)
+    g = OccupancyGrids(cfg)
     pose = (0.0, 0.0, 0.0)
-    expected = None
-    mismatched = touched = 0
-    for k in range(5):
-        pose = (pose[0] + rng.normal(0, 0.05), pose[1] + rng.normal(0, 0.05), pose[2] + rng.normal(0, 0.2))
-        origins, hits = _random_scan(rng, pose)
-        weak = rng.random(len(hits)) < 0.3
-        before = None if k == 0 else g.logodds(0).astype(np.float64)
-        g.update(pose, origins, hits, weak)
-        prev = np.zeros((g.n_cells,) * 2) if before is None else before
-        expected = reference_update(prev, g.origin, g.n_cells, cfg, origins, hits, weak)
-        got = g.logodds(0).astype(np.float64)
-        diff = ~np.isclose(got, expected, atol=1e-5)
-        mismatched += int(diff.sum())
-        touched += int((expected != prev).sum())
-        assert diff.sum() == 0
-    assert touched > 500
+    history = []  # the oracle's grid of every update, in the current window
+    touched = shifts = 0
+    for k in range(12):
+        pose = (pose[0] + rng.normal(0.1, 0.05), pose[1] + rng.normal(0, 0.05),
+                pose[2] + rng.normal(0, 0.2))
+        points, lasers = _random_scan(rng)
+        weak = rng.random(len(points)) < 0.3
+        old_origin = g.origin
+        g.update(pose, points, lasers, weak)
+        if k and g.origin != old_origin:  # the window moved: cells leaving it are forgotten
+            shifts += 1
+            history = [_in_window(h, old_origin, g.origin) for h in history]
+        before = history[-1] if history else np.zeros((g.n_cells,) * 2)
+        expected = reference_update(before, g.origin, g.n_cells, cfg,
+                                    transform_points(pose, lasers), transform_points(pose, points),
+                                    weak)
+        np.testing.assert_allclose(g.logodds(0), expected, atol=1e-5, rtol=0)
+        touched += int((expected != before).sum())
+        history.append(expected)
+        # every stored grid is the grid of its frame
+        for lag in range(1, g.available_lags + 1):
+            np.testing.assert_allclose(g.logodds(lag), history[-1 - lag], atol=1e-5, rtol=0)
+    assert touched > 500 and shifts >= 2
     assert g.available_lags == 3
+
+
+def test_stamps_and_saturation_bits_describe_the_grids():
+    rng = np.random.default_rng(4)
+    cfg = DetectionConfig(grid_size=5.0, recenter_distance=0.4, lags=4)
+    g = OccupancyGrids(cfg)
+    pose = (0.0, 0.0, 0.0)
+    for k in range(25):
+        pose = (pose[0] + 0.06, pose[1] + rng.normal(0, 0.02), pose[2] + rng.normal(0, 0.05))
+        g.update(pose, *_random_scan(rng, 120))
+        newest = g.logodds(0)
+        stamps = g.stamps.reshape(g.n_cells, g.n_cells)
+        for lag in range(1, g.available_lags + 1):  # equal wherever unchanged since that grid
+            same = g.logodds(lag) == newest
+            assert same[stamps <= g.grid_id - lag].all()
+        bits = np.unpackbits(g.marks.saturated, bitorder="little")[:g.n_cells ** 2]
+        l_min = np.float32(logit(cfg.p_min))
+        assert np.array_equal(bits.astype(bool), newest.reshape(-1) == l_min)
+    assert (g.stamps > 0).any()
 
 
 def test_probabilities_are_clamped_and_static_cells_saturate():
@@ -93,7 +93,7 @@ def test_probabilities_are_clamped_and_static_cells_saturate():
     g = OccupancyGrids(cfg)
     hits = np.array([[1.02, 0.02]])
     for _ in range(20):
-        g.update((0.0, 0.0, 0.0), np.zeros((1, 2)), hits)
+        g.update((0.0, 0.0, 0.0), hits, np.zeros((1, 2)))
     p = g.probability()
     assert p.max() == pytest.approx(cfg.p_max, abs=1e-6)
     assert p.min() == pytest.approx(cfg.p_min, abs=1e-6)
@@ -109,10 +109,9 @@ def test_ring_keeps_last_lags_and_window_follows_robot():
     mark = None
     for k in range(40):  # drive 8 m along x: the window must follow, memory fixed
         x = 0.2 * k
-        origins, hits = np.array([[x, 0.0]]), np.array([[x + 0.5, 0.3]])
-        g.update((x, 0.0, 0.0), origins, hits)
+        g.update((x, 0.0, 0.0), np.array([[0.5, 0.3]]), np.zeros((1, 2)))
         if k == 35:
-            mark = hits.copy()
+            mark = np.array([[x + 0.5, 0.3]])
         assert abs(x - (g.extent()[0] + g.extent()[1]) / 2) <= 0.5 + 0.05
     assert g.ring.nbytes == 5 * 80 * 80 * 4
     # the hit of 4 frames ago is still in the grid 4 lags back, shifted with the window
@@ -127,26 +126,52 @@ def test_pose_jump_resets_instead_of_smearing():
     cfg = DetectionConfig(grid_size=10.0, recenter_distance=2.0)
     g = OccupancyGrids(cfg)
     for k in range(5):
-        assert not g.update((0.0, 0.0, 0.0), np.zeros((1, 2)), np.array([[1.0, 1.0]]))
+        assert not g.update((0.0, 0.0, 0.0), np.array([[1.0, 1.0]]), np.zeros((1, 2)))
     assert g.available_lags == 4
-    assert g.update((3.0, 0.0, 0.0), np.tile([3.0, 0.0], (1, 1)), np.array([[4.0, 1.0]]))
+    assert g.update((3.0, 0.0, 0.0), np.array([[1.0, 1.0]]), np.zeros((1, 2)))
     assert g.available_lags == 0
     assert g.occupancy_at([[1.0, 1.0]])[0] == pytest.approx(0.5)  # old world forgotten
-    assert g.update((3.0, 0.0, 2.0), np.tile([3.0, 0.0], (1, 1)), np.array([[4.0, 1.0]]))
+    assert g.update((3.0, 0.0, 2.0), np.array([[1.0, 1.0]]), np.zeros((1, 2)))
+
+
+def test_scan_probability_is_the_last_scan_alone():
+    rng = np.random.default_rng(2)
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0)
+    g = OccupancyGrids(cfg)
+    pose = (0.3, -0.2, 0.4)
+    for _ in range(3):
+        points, lasers = _random_scan(rng, 40)
+        weak = rng.random(40) < 0.3
+        g.update(pose, points, lasers, weak)
+    # the oracle's steps on an empty grid: one step per cell, unclamped
+    wide = DetectionConfig(grid_size=6.0, recenter_distance=1.0, p_min=1e-9, p_max=1 - 1e-9)
+    steps = reference_update(np.zeros((g.n_cells,) * 2), g.origin, g.n_cells, wide,
+                             transform_points(pose, lasers), transform_points(pose, points), weak)
+    want = np.full(steps.shape, 0.5)
+    want[np.isclose(steps, logit(cfg.p_free))] = cfg.p_free
+    want[np.isclose(steps, logit(cfg.p_occ_isolated))] = cfg.p_occ_isolated
+    want[np.isclose(steps, logit(cfg.p_occ))] = cfg.p_occ
+    np.testing.assert_array_equal(g.scan_probability(), want)
+    assert (want == cfg.p_free).sum() > 100 and (want == cfg.p_occ).sum() > 10
 
 
 def test_bad_input():
     g = OccupancyGrids(DetectionConfig(grid_size=4.0, recenter_distance=0.5))
     with pytest.raises(DetectionError, match="field 'pose'"):
-        g.update((math.nan, 0, 0), np.zeros((1, 2)), np.ones((1, 2)))
-    with pytest.raises(DetectionError, match="field 'hits'"):
-        g.update((0, 0, 0), np.zeros((2, 2)), np.ones((1, 2)))
+        g.update((math.nan, 0, 0), np.ones((1, 2)), np.zeros((1, 2)))
+    with pytest.raises(DetectionError, match="field 'points'"):
+        g.update((0, 0, 0), np.ones((1, 2)), np.zeros((2, 2)))
     with pytest.raises(DetectionError, match="no scan"):
         g.logodds(0)
+    with pytest.raises(DetectionError, match="not finite"):
+        g.update((0, 0, 0), np.array([[1.0, math.inf]]), np.zeros((1, 2)))
+    with pytest.raises(DetectionError, match="not finite"):
+        g.update((0, 0, 0), np.ones((1, 2)), np.array([[math.nan, 0.0]]))
+    g.reset()
     g.update((0, 0, 0), np.zeros((0, 2)), np.zeros((0, 2)))  # a scan with no valid beam
     assert (g.probability() == 0.5).all()
     with pytest.raises(DetectionError, match="field 'weak'"):
-        g.update((0, 0, 0), np.zeros((2, 2)), np.ones((2, 2)), np.ones(3, bool))
+        g.update((0, 0, 0), np.ones((2, 2)), np.zeros((2, 2)), np.ones(3, bool))
     with pytest.raises(DetectionError, match="field 'logodds'"):
         g.push_logodds(np.zeros((3, 3)))
     with pytest.raises(DetectionError, match="recenter_distance"):

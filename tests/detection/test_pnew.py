@@ -1,30 +1,19 @@
-"""P_new (paper Eq. 1–3, 16–17): direct loops over cells vs the max-filter code."""
+"""P_new (paper Eq. 1–3, 16–17): the compiled patterns against Eq. 2's window minimum, on
+random grids and along simulated runs (the reused maxima and the skipped reads of unchanged
+cells must give Eq. 2 every frame, through window shifts and resets)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from detection import DetectionConfig, DetectionError
+from detection import DetectionConfig, DetectionError, PeopleDetector
 from detection.grid import OccupancyGrids, logit
-from detection.pnew import pnew_at_cells, pnew_grid, pnew_summary, segment_patterns
+from detection.pnew import candidates, pnew_at_cells, pnew_grid, pnew_summary
+from recordings.model import transform_points
+from recordings.simulate import simulate
 
-
-def eq1(p_now, p_ref, i, j):
-    """Eq. 1: P_new^{ij}(t, t') = P_occ^{ij}(t) · (1 − P_occ^{ij}(t'))."""
-    return p_now[i, j] * (1.0 - p_ref[i, j])
-
-
-def eq2(p_now, p_ref, i, j, w, outside=0.5):
-    """Eq. 2: the minimum over the (2w+1)² window of P_occ^{ij}(t)·(1 − P_occ^{i+k,j+l}(t'))
-    (cells outside the grid unknown, P = 0.5)."""
-    best = np.inf
-    for k in range(-w, w + 1):
-        for l in range(-w, w + 1):
-            a, b = i + k, j + l
-            q = p_ref[a, b] if 0 <= a < p_ref.shape[0] and 0 <= b < p_ref.shape[1] else outside
-            best = min(best, p_now[i, j] * (1.0 - q))
-    return best
+from .oracles import eq2
 
 
 @pytest.mark.parametrize("w", [0, 1, 3])
@@ -35,77 +24,117 @@ def test_pnew_grid_matches_eq2_loops(w):
     for i in range(17):
         for j in range(13):
             assert fast[i, j] == pytest.approx(eq2(p_now, p_ref, i, j, w), abs=1e-12)
-            if w == 0:
-                assert fast[i, j] == pytest.approx(eq1(p_now, p_ref, i, j), abs=1e-12)
+            if w == 0:  # Eq. 1
+                assert fast[i, j] == pytest.approx(p_now[i, j] * (1.0 - p_ref[i, j]), abs=1e-12)
 
 
-def _random_grids(seed, lags=4, pushes=6, grid_size=2.0, engine="auto"):
+def _random_grids(seed, lags=4, pushes=6, windows=3):
     rng = np.random.default_rng(seed)
-    cfg = DetectionConfig(grid_size=grid_size, recenter_distance=0.5, lags=lags)
-    g = OccupancyGrids(cfg, engine=engine)
+    cfg = DetectionConfig(grid_size=2.0, recenter_distance=0.5, lags=lags, windows=windows,
+                          default_window=1)
+    g = OccupancyGrids(cfg)
     for _ in range(pushes):
         g.push_logodds(rng.uniform(logit(cfg.p_min), logit(cfg.p_max), (g.n_cells, g.n_cells)))
     return g, rng
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("seed", range(3))
-def test_pnew_at_cells_matches_eq2_on_random_grids(seed, engine):
-    g, rng = _random_grids(seed, engine=engine)
+def test_pnew_at_cells_matches_eq2_on_random_grids(seed):
+    g, rng = _random_grids(seed)
     W = 3
     cells = rng.integers(W, g.n_cells - W, size=(25, 2))
-    fast = pnew_at_cells(g, cells, W)
+    cells[3] = cells[0]  # a cell asked for twice
+    fast = pnew_at_cells(g, cells)
     assert fast.shape == (25, W + 1, g.lags)
     p_now = g.probability(0)
     for lag in range(1, g.lags + 1):
         p_ref = g.probability(lag)
         for n, (i, j) in enumerate(cells):
             for w in range(W + 1):
-                assert fast[n, w, lag - 1] == pytest.approx(eq2(p_now, p_ref, i, j, w), abs=1e-6)
+                assert fast[n, w, lag - 1] == pytest.approx(eq2(p_now, p_ref, i, j, w), rel=1e-9)
+    np.testing.assert_array_equal(fast[3], fast[0])
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
-def test_missing_lags_are_nan_and_cells_near_border_rejected(engine):
-    g, rng = _random_grids(0, lags=5, pushes=3, engine=engine)
-    out = pnew_at_cells(g, np.array([[10, 10]]), 2)
+def test_missing_lags_are_nan_and_cells_near_border_rejected():
+    g, rng = _random_grids(0, lags=5, pushes=3, windows=2)
+    out = pnew_at_cells(g, np.array([[10, 10]]))
     assert np.isfinite(out[:, :, :2]).all() and np.isnan(out[:, :, 2:]).all()
     with pytest.raises(DetectionError, match="border"):
-        pnew_at_cells(g, np.array([[1, 10]]), 2)
+        pnew_at_cells(g, np.array([[1, 10]]))
     with pytest.raises(DetectionError, match="border"):
-        pnew_at_cells(g, np.array([[10, g.n_cells + 3]]), 2)
+        pnew_at_cells(g, np.array([[10, g.n_cells + 3]]))
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
-def test_segment_patterns_eq3_and_summaries_eq16_17(engine):
-    g, rng = _random_grids(7, engine=engine)
-    W = 4
+@pytest.mark.parametrize("scenario, grid_size", [("office", 8.0), ("hall", 30.0)])
+def test_patterns_along_a_run_are_eq2_of_its_grids(scenario, grid_size):
+    cfg = DetectionConfig(grid_size=grid_size, recenter_distance=1.0, lags=6)
+    det = PeopleDetector(cfg)
+    frames = list(simulate(scenario, seed=4, duration=5.0))
+    checked = shifts = 0
+    origin = None
+    for k, f in enumerate(frames):
+        pose = tuple(f.truth.robot_pose)
+        if k == 30:  # a pose jump: the grids (and every kept maximum) start over
+            pose = (pose[0] + 5.0, pose[1], pose[2])
+        d = det.detect(f, pose)
+        g = det.grids
+        shifts += origin is not None and g.origin != origin
+        origin = g.origin
+        if k % 3 or not len(d.batch):
+            continue
+        scan = f.merged()
+        beams = np.concatenate([d.segmentation.beams_of(m) for m in d.candidate_index])
+        cells = g.local_cells(transform_points(pose, scan.xy[beams]))
+        p_now = g.probability(0)
+        for lag in range(1, cfg.lags + 1):
+            got = d.batch.values[:, :, lag - 1]
+            if lag > g.available_lags:
+                assert np.isnan(got).all()
+                continue
+            p_ref = g.probability(lag)
+            for w in range(cfg.windows + 1):
+                want = pnew_grid(p_now, p_ref, w)[cells[:, 0], cells[:, 1]]
+                np.testing.assert_allclose(got[:, w], want, rtol=1e-9, atol=1e-15)
+        checked += 1
+    assert checked >= 10
+    assert scenario == "hall" or shifts >= 1
+
+
+def test_summaries_eq16_17():
+    rng = np.random.default_rng(7)
     n_points = np.array([3, 1, 6])
-    cells = rng.integers(W, g.n_cells - W, size=(n_points.sum(), 2))
-    cells[1] = cells[0]  # two points in one cell share its value (Eq. 3)
-    P = segment_patterns(g, cells, n_points, W)
-    assert P.shape == (3, W + 1, g.lags, 6)
-    p_now = g.probability(0)
+    values = rng.random((10, 5, 4))
+    values[:, :, 3] = np.nan  # a lag without a grid yet
+    values[0:3, 2, 1] = values[0:3, 2, 0]  # a tie: the smallest lag wins
+    w0 = 2
+    avg, lag = pnew_summary(values, n_points, w0)
     start = np.concatenate([[0], np.cumsum(n_points)[:-1]])
     for m in range(3):
-        for h in range(6):
-            if h >= n_points[m]:
-                assert np.isnan(P[m, :, :, h]).all()
-                continue
-            i, j = cells[start[m] + h]
-            for lag in range(1, g.lags + 1):
-                for w in range(W + 1):
-                    assert P[m, w, lag - 1, h] == pytest.approx(
-                        eq2(p_now, g.probability(lag), i, j, w), abs=1e-6)
-    assert P[0, :, :, 0] == pytest.approx(P[0, :, :, 1])
-    w0 = 3
-    avg, lag = pnew_summary(P, n_points, w0)
-    for m in range(3):
-        sums = [sum(P[m, w0, l, h] for h in range(n_points[m])) for l in range(g.lags)]
-        assert avg[m] == pytest.approx(max(sums) / n_points[m])  # Eq. 16
+        sums = [sum(values[start[m] + h, w0, l] for h in range(n_points[m])) for l in range(3)]
+        assert avg[m] == pytest.approx(max(sums) / n_points[m], rel=1e-12)  # Eq. 16
         assert lag[m] == int(np.argmax(sums)) + 1  # Eq. 17, λ in 1..Λ
-
-
-def test_summary_without_lags_is_nan():
-    P = np.full((2, 5, 10, 3), np.nan)
-    avg, lag = pnew_summary(P, np.array([3, 2]), 3)
+    avg, lag = pnew_summary(np.full((5, 5, 10), np.nan), np.array([3, 2]), 3)
     assert np.isnan(avg).all() and np.isnan(lag).all()
+
+
+def test_candidates_are_the_size_prefilter_inside_the_window():
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0, candidate_max_width=0.5,
+                          candidate_min_points=2, candidate_max_points=30)
+    det = PeopleDetector(cfg)
+    for f in simulate("office", seed=2, duration=1.0):
+        pose = tuple(f.truth.robot_pose)
+        d = det.detect(f, pose)
+    g, scan, segs = det.grids, f.merged(), d.segmentation
+    widths = np.array([s.width for s in d.segments])
+    cand, cells = candidates(g, scan.xy, segs, widths, pose, cfg)
+    want, want_cells = [], []
+    for m in range(len(segs)):
+        c = g.local_cells(transform_points(pose, scan.xy[segs.beams_of(m)]))
+        ok = (g.inside(c, margin=cfg.windows).all() and widths[m] <= 0.5
+              and 2 <= segs.n_points[m] <= 30)
+        want.append(ok)
+        if ok:
+            want_cells.append(c)
+    assert cand.tolist() == want and 0 < sum(want) < len(want)
+    np.testing.assert_array_equal(cells, np.concatenate(want_cells))
+    assert [s.is_candidate for s in d.segments] == want

@@ -1,4 +1,5 @@
-"""The QFTR model: memberships, quantifiers, Eq. 11–14, vectorized vs reference, Eq. 25–26."""
+"""The QFTR model: memberships, quantifiers, Eq. 11–14 and 25–26, the compiled DOF and
+inference against the plain loops of ``oracles.py`` (tolerance 1e-9: the same operations)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from detection.patterns import SegmentBatch
-from detection.qftr import (MP, SO, SP, QFTRClassifier, Rule, RuleArrays, dof_matrix,
-                            dof_reference, filtered_signal, infer, infer_reference,
-                            prepare_batch, proportional, rule_dof, temporal_dof, trapezoid,
-                            update_dof_matrix)
+from detection.qftr import (MP, SO, SP, QFTRClassifier, Rule, RuleArrays, dof_matrix, infer,
+                            proportional, trapezoid)
+
+from .oracles import dof_reference, filtered_signal, infer_reference, rule_dof, temporal_dof
 
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -63,7 +64,7 @@ def random_batch(rng: np.random.Generator, n: int, windows: int, lags: int, H: i
     width = rng.uniform(0, 0.5, n)
     if quantum is not None:
         gap, width = np.round(gap / quantum) * quantum, np.round(width / quantum) * quantum
-    return SegmentBatch(gap=gap, n_points=npts, width=width, pnew=P)
+    return SegmentBatch.from_padded(gap, npts, width, P)
 
 
 def _case(seed: int, quantized: bool):
@@ -139,11 +140,11 @@ def test_worked_example_section_4_1() -> None:
                 window=0, f_s=HIGH, q_s=MOST_OF, q_tau=PART_OF, f_tau=LAST_INSTANTS)
     pattern = EXAMPLE[None, :, :]  # (w, λ, h)
     assert rule_dof(rule, 0.3, 5, 0.30, pattern) == pytest.approx(5 / 14, abs=1e-12)
-    batch = SegmentBatch(np.array([0.3]), np.array([5]), np.array([0.30]), pattern[None])
+    batch = SegmentBatch.from_padded(np.array([0.3]), np.array([5]), np.array([0.30]), pattern[None])
     rules = RuleArrays.from_rules([rule])
     assert dof_matrix(rules, batch)[0, 0] == pytest.approx(5 / 14, abs=1e-12)
     # width 0.2 (fully "about 0.1–0.25"): the temporal proposition decides
-    batch2 = SegmentBatch(np.array([0.3]), np.array([5]), np.array([0.2]), pattern[None])
+    batch2 = SegmentBatch.from_padded(np.array([0.3]), np.array([5]), np.array([0.2]), pattern[None])
     assert dof_matrix(rules, batch2)[0, 0] == pytest.approx(5 / 14, abs=1e-12)
 
 
@@ -157,8 +158,8 @@ def test_missing_lags_are_outside_the_support() -> None:
     rules = RuleArrays.from_rules([rule, Rule(**{**rule.__dict__, "q_tau": 1.0}),
                                    Rule(**{**rule.__dict__, "q_tau": 0.5})])
     allnan = np.full((1, 1, 5, 5), np.nan)
-    batch = SegmentBatch(np.array([0.3, 0.3]), np.array([5, 5]), np.array([0.1, 0.1]),
-                         np.concatenate([P[None, None], allnan]))
+    batch = SegmentBatch.from_padded(np.array([0.3, 0.3]), np.array([5, 5]), np.array([0.1, 0.1]),
+                                     np.concatenate([P[None, None], allnan]))
     dof = dof_matrix(rules, batch)
     # one lag: ∃ = 0.5, ∀ = max(0.5, 0) = 0.5, proportional 0.5/1 with q 0.5 → 1, capped at
     # nothing (cheap = 1); no lag at all (first frame): 0 for every quantifier
@@ -167,41 +168,34 @@ def test_missing_lags_are_outside_the_support() -> None:
     np.testing.assert_allclose(dof, dof_reference(rules, batch))
 
 
-# ------------------------------------------------------------------ vectorized == reference
+# ------------------------------------------------------------------ compiled == reference
 
-try:
-    import numba  # noqa: F401
-    BACKENDS = ["numpy", "numba"]
-except ImportError:  # pragma: no cover
-    BACKENDS = ["numpy"]
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 @SETTINGS
 @given(seed=st.integers(0, 2**32 - 1), quantized=st.booleans())
-def test_dof_matrix_agrees_with_reference(backend: str, seed: int, quantized: bool) -> None:
+def test_dof_matrix_agrees_with_reference(seed: int, quantized: bool) -> None:
     rules, batch = _case(seed, quantized)
-    fast = dof_matrix(rules, batch, backend=backend)
+    fast = dof_matrix(rules, batch)
     ref = dof_reference(rules, batch)
     assert fast.shape == (len(rules), len(batch))
     np.testing.assert_allclose(fast, ref, atol=1e-9, rtol=0)
     assert np.all((fast >= 0) & (fast <= 1))
 
 
-def test_backends_agree_on_a_large_population() -> None:
+def test_a_large_population_and_the_classifier_agree_with_reference() -> None:
     rng = np.random.default_rng(11)
     rules = random_rules(rng, 60, 5, 10)
     rules.gap[::2] = (-1, 0, 2, 3)
     batch = random_batch(rng, 150, 5, 10, 16)
-    results = [dof_matrix(rules, prepare_batch(batch), backend=b) for b in BACKENDS]
-    assert np.mean(results[0] > 0) > 0.05  # the temporal part is exercised
-    for r in results[1:]:
-        np.testing.assert_allclose(r, results[0], atol=1e-12, rtol=0)
-    with pytest.raises(ValueError, match="backend must be"):
-        dof_matrix(rules, batch, backend="gpu")
-    bad = SegmentBatch(batch.gap, batch.n_points + 100, batch.width, batch.pnew)
-    with pytest.raises(ValueError, match="n_points out of range"):
-        dof_matrix(rules, bad)
+    fast = dof_matrix(rules, batch)
+    ref = dof_reference(rules, batch)
+    assert np.mean(ref > 0) > 0.05  # the temporal part is exercised
+    np.testing.assert_allclose(fast, ref, atol=1e-9, rtol=0)
+    for weights, aggregation in (("W", "A"), ("N", "M")):
+        got = QFTRClassifier(rules, weights=weights, aggregation=aggregation).classify(batch)
+        cls, best, psi = infer_reference(ref, rules, weights, aggregation)
+        assert got.cls.tolist() == cls.tolist()
+        np.testing.assert_allclose(got.dof, best, atol=1e-9)
+        np.testing.assert_allclose(got.psi, psi, atol=1e-9)
 
 
 @SETTINGS
@@ -221,11 +215,6 @@ def test_infer_agrees_with_reference(seed: int, weights: str, aggregation: str,
     ref = infer_reference(dof, rules, weights, aggregation)
     for a, b in zip(fast, ref):
         np.testing.assert_allclose(a, b, atol=1e-12)
-    # the compiled and the vectorized inference agree bit for bit
-    for t in (0.0, 0.3):
-        for a, b in zip(infer(dof, rules, weights, aggregation, t, backend="numpy"),
-                        infer(dof, rules, weights, aggregation, t, backend="numba")):
-            assert np.array_equal(a, b)
     # with an inference threshold (ψ values themselves are thresholds: ties at the edge)
     t = float(rng.choice([0.0, 0.25, 0.5, rng.random()]))
     fast_t = infer(dof, rules, weights, aggregation, min_psi=t)
@@ -248,7 +237,7 @@ def test_raising_pnew_never_lowers_dof_of_increasing_shoulder(seed: int) -> None
     rules.f_s[:, 2:] = np.maximum(rules.f_s[:, 2:], 1.0)  # μ_Fs non-decreasing on [0, 1]
     rules.f_s[:, 1] = np.minimum(rules.f_s[:, 1], rules.f_s[:, 2])
     rules.f_s[:, 0] = np.minimum(rules.f_s[:, 0], rules.f_s[:, 1])
-    raised = np.minimum(batch.pnew + rng.random(batch.pnew.shape) * rng.choice([0.05, 0.5]), 1.0)
+    raised = np.minimum(batch.values + rng.random(batch.values.shape) * rng.choice([0.05, 0.5]), 1.0)
     higher = SegmentBatch(batch.gap, batch.n_points, batch.width, raised)
     assert np.all(dof_matrix(rules, higher) >= dof_matrix(rules, batch) - 1e-12)
 
@@ -274,26 +263,17 @@ def test_existential_at_least_universal(seed: int) -> None:
 
 # ------------------------------------------------------------------ rows, caches, classifier
 
-def test_rows_and_cached_rows() -> None:
+def test_rows() -> None:
     rng = np.random.default_rng(5)
     rules = random_rules(rng, 30, 5, 10)
     rules.gap[:] = (-1, 0, 2, 3)
     batch = random_batch(rng, 40, 5, 10, 12)
-    prepared = prepare_batch(batch)
-    full = dof_matrix(rules, prepared)
-    np.testing.assert_allclose(full, dof_matrix(rules, batch))
+    full = dof_matrix(rules, batch)
     rows = np.array([3, 7, 29])
-    np.testing.assert_allclose(dof_matrix(rules, prepared, rows=rows), full[rows])
-    stale = np.zeros(30, dtype=bool)
-    stale[[1, 2, 20]] = True
-    cached = full.copy()
-    cached[stale] = -1.0  # recomputed
-    cached[5] = 0.123  # kept as given
-    new = update_dof_matrix(rules, prepared, cached, stale)
-    np.testing.assert_allclose(new[stale], full[stale])
-    assert np.all(new[5] == 0.123)
-    with pytest.raises(ValueError, match="cached DOF matrix has shape"):
-        update_dof_matrix(rules, prepared, cached[:3], stale)
+    np.testing.assert_allclose(dof_matrix(rules, batch, rows=rows), full[rows])
+    mask = np.zeros(30, bool)
+    mask[[1, 2, 20]] = True
+    np.testing.assert_allclose(dof_matrix(rules, batch, rows=mask), full[mask])
 
 
 def test_window_out_of_range_is_an_error() -> None:
@@ -405,8 +385,7 @@ def test_rule_arrays_problems() -> None:
 
 
 def test_narrow_f_s_edges_stay_exact() -> None:
-    # edges of width 1e-7: the prefix-sum formula would amplify rounding by 1e7, so the numpy
-    # backend evaluates those pairs point by point
+    # edges of width 1e-7 with pattern values inside them
     rng = np.random.default_rng(8)
     rules = random_rules(rng, 20, 3, 6)
     rules.gap[:] = (-1, 0, 2, 3)
@@ -415,11 +394,9 @@ def test_narrow_f_s_edges_stay_exact() -> None:
     b = rng.uniform(0.2, 0.8, 20)
     rules.f_s[:] = np.stack([b - 1e-7, b, b + 0.1, b + 0.1 + 1e-7], axis=1)
     batch = random_batch(rng, 30, 3, 6, 10)
-    P = batch.pnew.copy()
+    P = batch.values.copy()
     hit = rng.random(P.shape) < 0.3  # values inside the narrow edges
     P = np.where(hit & np.isfinite(P), b[rng.integers(0, 20, P.shape)] - 5e-8, P)
     batch = SegmentBatch(batch.gap, batch.n_points, batch.width, P)
-    ref = dof_reference(rules, batch)
-    for backend in BACKENDS:
-        np.testing.assert_allclose(dof_matrix(rules, prepare_batch(batch), backend=backend), ref,
-                                   atol=1e-9, rtol=0)
+    np.testing.assert_allclose(dof_matrix(rules, batch), dof_reference(rules, batch),
+                               atol=1e-9, rtol=0)

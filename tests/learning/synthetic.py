@@ -33,7 +33,7 @@ def synthetic_examples(n_mp: int = 60, n_sp: int = 40, n_so: int = 80, *, seed: 
         base = level[i] * lag_gain[None, :, None] * (1 - 0.1 * np.arange(windows))[:, None, None]
         vals = np.clip(base + rng.normal(0, 0.08, (windows, lags, k)), 0, 1)
         pnew[i, :, :, :k] = vals
-    batch = SegmentBatch(gap, n_points, width, pnew)
+    batch = SegmentBatch.from_padded(gap, n_points, width, pnew)
     order = rng.permutation(n)
     frame = np.sort(rng.integers(0, frames, n))[np.argsort(order)]
     avg, tp, qs = summary_values(pnew, n_points, cls, 3)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from detection.qftr import RuleArrays, infer, infer_reference
+from detection.qftr import RuleArrays, infer
+from tests.detection.oracles import infer_reference
 from learning.evaluation import (classify, errors, evaluate_population, fitness_pop,
                                  rule_stats, token_competition)
 

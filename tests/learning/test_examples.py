@@ -69,7 +69,7 @@ def test_folds_are_contiguous_time_blocks():
 def test_bad_input(tmp_path):
     ex = synthetic_examples(5, 5, 5, seed=5)
     other = ExampleSet(SegmentBatch(ex.batch.gap, ex.batch.n_points, ex.batch.width,
-                                    ex.batch.pnew[:, :, :6]), ex.cls, ex.run, ex.frame,
+                                    ex.batch.values[:, :, :6]), ex.cls, ex.run, ex.frame,
                        ex.stamp, ex.average_pnew, ex.t_pnew, ex.q_s, ex.provenance)
     with pytest.raises(LearningError, match="different lag/window settings"):
         ExampleSet.concatenate([ex, other], ["a.npz", "b.npz"])
