@@ -1,11 +1,13 @@
-"""The end-to-end pipeline: speed against KISS-ICP, tracking quality, memory on a long run (issue 8).
+"""The one-process pipeline: speed against KISS-ICP alone, quality on fixed seeds, memory on a long
+run, A/B against another source tree, and ``--jobs`` over runs (issue 17).
 
     nice python benchmarks/bench_pipeline.py [--seeds 7,8] [--duration 60] [--speed-duration 30]
-        [--long-duration 3600] [--long-frames 6000] [--skip speed,quality,memory]
+        [--long-duration 3600] [--long-frames 6000] [--skip speed,quality,memory,jobs]
+        [--against PATH_OR_REV [--runs 3]] [--jobs 2 --job-runs 4]
 
 Prints, measured in one run:
 
-1. **Speed** — the whole pipeline (:func:`tracker.pipeline.run_pipeline`: KISS odometry with
+1. **Speed** — the whole pipeline (:func:`tracker.app.pipeline.run_pipeline`: KISS odometry with
    people masked, detection with the default QFTR rules, JPDA / GNN tracking, CSV outputs
    written and flushed every frame) on a 720-beam simulated ``hall`` run, and KISS-ICP alone
    (``kiss_icp.kiss_icp.KissICP.register_frame`` with the project's ``KISSConfig``, see
@@ -13,20 +15,23 @@ Prints, measured in one run:
    empty timestamps) on the same scans, **interleaved frame by frame** (KISS-ICP alone registers
    frame k just before the pipeline gets frame k), so that both see the same machine load.
    Frames are simulated before timing. Wall-clock medians / totals and process CPU time are
-   printed with the ratio throughput(pipeline) / throughput(KISS-ICP) (target ≥ 0.5). The
-   pipeline is timed on a run without truth (what ``qftrack track`` does on a real bag) and
-   with truth (the streaming evaluator adds the CLEAR-MOT bookkeeping).
+   printed with the ratio throughput(pipeline) / throughput(KISS-ICP) (target ≥ 0.5).
 2. **Quality** — MOTA, IDF1, state accuracy (and leg precision / recall, %correct, ID switches)
    on simulated ``hall`` runs with seeds other than the shipped sample's (2026), for
    odometry ``kiss`` / ``truth`` × detector ``qftr`` (default rules) / ``truth`` (oracle) ×
    association ``jpda`` / ``gnn``; per seed and the mean over seeds (goal: MOTA ≥ 0.7 with
    ``kiss`` + ``qftr``).
 3. **Memory** — RSS (``/proc/self/status`` VmRSS) sampled every 100 frames while the pipeline
-   streams a long simulated ``hall`` run (``--long-duration`` s of simulated time, of which the
-   first ``--long-frames`` frames are processed; 0 = all), with the RSS after 10 % and after
-   100 % of the processed frames (once without the streaming evaluator, as on a run without
-   truth, and once with it), the least-squares slope (MB per 1000 frames) over the second
-   half, and the growth that slope extrapolates to over a one-hour run (36 000 frames).
+   streams a long simulated ``hall`` run, the least-squares slope over the second half and the
+   growth it extrapolates to over a one-hour run (36 000 frames).
+4. **A/B** (``--against PATH_OR_REV``: a folder holding a source tree, or a git revision
+   unpacked with ``git archive``) — this tree's and the other tree's one-process pipeline,
+   each in its own Python process (``PYTHONPATH`` = that tree), alternated run by run after a
+   warm-up run each, on the same recorded run (hall seed 3, 30 s, no truth, kiss + qftr +
+   JPDA): wall and CPU ms per frame, and the ratio this / other.
+5. **Jobs** — ``qftrack track`` of ``--job-runs`` recordings (hall, 60 s each, kiss + qftr +
+   JPDA) with ``--jobs`` processes against one process (:func:`tracker.app.batch.track_many`),
+   alternated: wall seconds and the ratio (target ≤ 0.65 for 2 jobs over 4 runs on 2 cores).
 """
 
 from __future__ import annotations
@@ -139,17 +144,13 @@ def rss_kinds_mb() -> tuple[float, float, float]:
     return out["heap"], out["anon"], out["file"]
 
 
-def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda",
-                mask_lag: int = 1, workers: int = 1):
-    """The config of a benchmark run; ``mask_lag = 2`` with the mask radius ``qftrack track
-    --workers 3`` uses (what ``workers = 3`` needs)."""
-    from tracker.settings import MASK_RADIUS_LAG_2, Config
+def make_config(odometry: str = "kiss", detector: str = "qftr", association: str = "jpda"):
+    """The config of a benchmark run."""
+    from tracker.app.settings import Config
 
     cfg = Config()
-    cfg.pipeline = dataclasses.replace(cfg.pipeline, odometry=odometry, detector=detector,
-                                       association=association, mask_lag=mask_lag, workers=workers)
-    if mask_lag == 2:
-        cfg.pipeline = dataclasses.replace(cfg.pipeline, mask_radius=MASK_RADIUS_LAG_2)
+    cfg.pipeline = dataclasses.replace(cfg.pipeline, odometry=odometry, detector=detector)
+    cfg.sections["tracker"] = dataclasses.replace(cfg.tracker, association=association)
     return cfg
 
 
@@ -164,7 +165,7 @@ def pipeline_once(frames: list, info: Any, path: str, cfg: Any, work: Path, name
                   before_frame: Callable[[Any], None] | None = None,
                   on_frame: Callable[[Any], None] | None = None,
                   max_frames: int | None = None) -> tuple[Any, FrameList]:
-    from tracker.pipeline import run_pipeline
+    from tracker.app.pipeline import run_pipeline
 
     run = FrameList(frames, info, path, before_frame)
     out = work / name
@@ -175,7 +176,7 @@ def pipeline_once(frames: list, info: Any, path: str, cfg: Any, work: Path, name
 
 # -- 1. speed --------------------------------------------------------------------------------
 
-def bench_speed(seed: int, duration: float, work: Path, repeats: int = 2) -> None:
+def bench_speed(seed: int, duration: float, work: Path) -> None:
     from kiss_icp.kiss_icp import KissICP
 
     from odometry import OdometryConfig
@@ -201,12 +202,9 @@ def bench_speed(seed: int, duration: float, work: Path, repeats: int = 2) -> Non
     pipeline_once(bare[:20], dataclasses.replace(info, has_truth=False), path, make_config(), work, "warm")
 
     rows = []
-    worker_cpu: dict[int, float] = {}
-    for label, association, with_truth, workers in (("pipeline jpda, no truth", "jpda", False, 1),
-                                                    ("pipeline gnn, no truth", "gnn", False, 1),
-                                                    ("pipeline jpda + evaluator", "jpda", True, 1),
-                                                    ("jpda, workers 2 (main CPU)*", "jpda", False, 2),
-                                                    ("jpda, workers 3 (main CPU)*", "jpda", False, 3)):
+    for label, association, with_truth in (("pipeline jpda, no truth", "jpda", False),
+                                           ("pipeline gnn, no truth", "gnn", False),
+                                           ("pipeline jpda + evaluator", "jpda", True)):
         kiss = KissICP(kc)
         kw: list[float] = []
         kcpu: list[float] = []
@@ -218,14 +216,9 @@ def bench_speed(seed: int, duration: float, work: Path, repeats: int = 2) -> Non
             kcpu.append(time.process_time() - c)
 
         run_info = info if with_truth else dataclasses.replace(info, has_truth=False)
-        cfg = make_config(association=association, workers=workers, mask_lag=2 if workers == 3 else 1)
-        children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        summary, run = pipeline_once(frames if with_truth else bare, run_info, path, cfg, work, "speed",
+        summary, run = pipeline_once(frames if with_truth else bare, run_info, path,
+                                     make_config(association=association), work, "speed",
                                      before_frame=register)
-        if workers > 1:  # the worker processes, reaped at the end of the run
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            worker_cpu[workers] = 1000 * ((after.ru_utime + after.ru_stime) -
-                                          (children.ru_utime + children.ru_stime)) / len(frames)
         n = len(run.wall)
         assert n == len(kw) == len(frames), (n, len(kw))
         pw, pc = sum(run.wall), sum(run.cpu)
@@ -240,258 +233,20 @@ def bench_speed(seed: int, duration: float, work: Path, repeats: int = 2) -> Non
               f"{r[7]:7.2f} |             {r[8]:6.3f} {r[9]:6.3f} {r[10]:6.3f}")
     print("  ratio = throughput(pipeline) / throughput(KISS-ICP alone) = time(KISS) / time(pipeline);"
           " target >= 0.5")
-    print(f"  * workers 2: the tracking process ran {worker_cpu[2]:.2f} CPU ms per frame beside the main "
-          "process; workers 3 (mask_lag 2, mask radius 0.5 m): the odometry and tracking processes "
-          f"together {worker_cpu[3]:.2f} CPU ms per frame. Their wall columns are not fair (the other "
-          "processes run during KISS-ICP's next frame); the cpu ratio is the ratio with a free core "
-          "per process as long as no other process needs more CPU per frame than the main one")
     print("  (rows without truth: frames without their ground truth, as from a real bag; with truth the "
           "detector also labels each segment's true class and the evaluator scores the frame)")
-    bench_two_processes(bare, info, path, clouds, kc, work, repeats)
-    bench_breakdown(bare, clouds, kc)
 
 
-def kiss_pass(frames: list, clouds: dict, kc: Any, threads: int) -> float:
-    """Wall seconds of KISS-ICP alone registering every frame (a fresh map)."""
-    from kiss_icp.kiss_icp import KissICP
-
-    kc = kc.model_copy(deep=True) if hasattr(kc, "model_copy") else kc
-    kc.registration.max_num_threads = threads
-    kiss = KissICP(kc)
-    empty = np.zeros(0, dtype=np.float64)
-    t = time.perf_counter()
-    for f in frames:
-        kiss.register_frame(clouds[f.index], empty)
-    return time.perf_counter() - t
-
-
-def bench_two_processes(frames: list, info: Any, path: str, clouds: dict, kc: Any, work: Path,
-                        repeats: int = 2) -> None:
-    """End to end, not interleaved: ``pipeline.workers`` 1, 2 and 3 (the tracking stage in a
-    second process runs while the next frame is detected, with 3 the odometry in a third one
-    registers the next frame meanwhile, so interleaving KISS-ICP frame by frame would hide
-    their work under KISS-ICP's time). KISS-ICP alone runs right before and right after
-    each pipeline run (mean of the two), with 1 thread (the project's KISSConfig) and with 2
-    (the same two cores the 2-process pipeline may use)."""
-    run_info = dataclasses.replace(info, has_truth=False)
-    print(f"  end to end, not interleaved (jpda, no truth; KISS-ICP alone before and after each run):")
-    print(f"  {'':28s} {'pipe fr/s':>9s} | {'KISS 1 thr':>10s} {'ratio':>6s} | {'KISS 2 thr':>10s} {'ratio':>6s}"
-          f" | CPU ms/frame: {'main':>5s} {'all':>5s} {'KISS':>5s} -> CPU ratio on 2 free cores")
-    n = len(frames)
-    ratios: dict[int, list[float]] = {1: [], 2: [], 3: []}
-    cpu_ratios: dict[int, list[float]] = {1: [], 2: [], 3: []}
-
-    def cpu_now() -> tuple[float, float]:
-        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return 0.0, kids.ru_utime + kids.ru_stime
-
-    for workers in (1, 2, 3) * repeats:
-        c = time.process_time()
-        k1 = [kiss_pass(frames, clouds, kc, 1)]
-        kcpu = time.process_time() - c
-        k2 = [kiss_pass(frames, clouds, kc, 2)]
-        cfg = make_config(workers=workers, mask_lag=2 if workers == 3 else 1)
-        kids0 = cpu_now()[1]
-        summary, run = pipeline_once(frames, run_info, path, cfg, work, "speed2")
-        kids1 = cpu_now()[1]
-        c = time.process_time()
-        k1.append(kiss_pass(frames, clouds, kc, 1))
-        kcpu = 1000 * (kcpu + time.process_time() - c) / (2 * n)
-        k2.append(kiss_pass(frames, clouds, kc, 2))
-        pw, w1, w2 = summary.seconds, statistics.mean(k1), statistics.mean(k2)
-        ratios[workers].append(w1 / pw)
-        # CPU of the run per frame: this process while it handles the frames (not the
-        # Pipeline's construction: the rule file), and the worker processes (reaped at the
-        # end); on 2 free cores the run needs at least max(main, all / 2) per frame
-        main_ms = 1000 * sum(run.cpu) / n
-        all_ms = main_ms + 1000 * (kids1 - kids0) / n
-        cr = kcpu / max(main_ms, all_ms / min(2, workers))
-        cpu_ratios[workers].append(cr)
-        print(f"  {'pipeline, workers = ' + str(workers):28s} {n / pw:9.1f} | {n / w1:10.1f} {w1 / pw:6.3f} | "
-              f"{n / w2:10.1f} {w2 / pw:6.3f} | {'':13s} {main_ms:5.2f} {all_ms:5.2f} {kcpu:5.2f} -> {cr:.3f}"
-              f"   (load {os.getloadavg()[0]:.1f})", flush=True)
-    for workers, rs in ratios.items():
-        print(f"  workers = {workers}: ratio vs KISS-ICP 1 thread over {len(rs)} runs: "
-              + ", ".join(f"{r:.3f}" for r in rs) + f"; median {statistics.median(rs):.3f} -> target 0.5 "
-              + ("met" if statistics.median(rs) >= 0.5 else "NOT met")
-              + f"; CPU ratio on 2 free cores: median {statistics.median(cpu_ratios[workers]):.3f}")
-
-
-def bench_breakdown(frames: list, clouds: dict, kc: Any) -> None:
-    """CPU time per frame of each stage of :meth:`tracker.pipeline.Pipeline.step` (jpda, no
-    outputs), next to KISS-ICP alone, interleaved frame by frame; then the outputs of each
-    frame written by the text writer and by the ``csv.writer`` rows of before (interleaved),
-    and :meth:`~tracker.pipeline.Pipeline.front` alone (the main process with workers 2)."""
-    from kiss_icp.kiss_icp import KissICP
-
-    from tracker.pipeline import Pipeline, _Outputs
-
-    pipe = Pipeline(make_config())
-    cpu: dict[str, float] = {"odometry (LaserOdometry.register)": 0.0,
-                             "detection (PeopleDetector.detect)": 0.0,
-                             "tracking (MultiTargetTracker.step)": 0.0}
-
-    def timed(name: str, fn: Callable) -> Callable:
-        def wrapper(*a: Any, **k: Any) -> Any:
-            c = time.process_time()
-            try:
-                return fn(*a, **k)
-            finally:
-                cpu[name] += time.process_time() - c
-        return wrapper
-
-    names = list(cpu)
-    pipe.odometry.register = timed(names[0], pipe.odometry.register)
-    pipe.detector.detect = timed(names[1], pipe.detector.detect)
-    pipe.tracker.step = timed(names[2], pipe.tracker.step)
-    kiss = KissICP(kc)
-    empty = np.zeros(0)
-    total = kiss_cpu = front = 0.0
-    writers = {"text (now)": 0.0, "csv.writer rows (before)": 0.0}
-    with tempfile.TemporaryDirectory(prefix="bench_outputs_") as tmp:
-        outputs = _Outputs(Path(tmp))
-        olds = [open(Path(tmp) / f"old_{k}.csv", "w", newline="") for k in range(3)]
-        old_writers = [csv.writer(o) for o in olds]
-        try:
-            for f in frames:
-                c = time.process_time()
-                kiss.register_frame(clouds[f.index], empty)
-                kiss_cpu += time.process_time() - c
-                c = time.process_time()
-                r = pipe.step(f)
-                total += time.process_time() - c
-                c = time.process_time()
-                outputs.write(r)
-                writers["text (now)"] += time.process_time() - c
-                c = time.process_time()
-                for w, o, rows in zip(old_writers, olds, _old_rows(r)):
-                    w.writerows(rows)
-                    o.flush()
-                writers["csv.writer rows (before)"] += time.process_time() - c
-        finally:
-            outputs.close()
-            for o in olds:
-                o.close()
-    # what the main process does with workers = 2: odometry, detection, people mask, legs and
-    # the message to the tracking process (pickled as the pipe does), interleaved: the legs
-    # as objects then packed (before) and packed straight from the segment values (now)
-    import pickle
-
-    from detection.cli import segment_values
-    from detection.detector import _Records
-
-    pipe, packed = Pipeline(make_config()), Pipeline(make_config())
-    front_obj = 0.0
-    seg = {"records, tuples (before)": 0.0, "SegmentColumns + legs (before)": 0.0,
-           "SegmentPacket + leg centres (now)": 0.0}
-    for f in frames:
-        c = time.process_time()
-        _main_message(pipe.front(f))
-        front_obj += time.process_time() - c
-        c = time.process_time()
-        g = packed.front(f, pack=True)
-        _main_message(g)
-        front += time.process_time() - c
-        raw = g.detections.__dict__.get("_segments")
-        if isinstance(raw, _Records):  # a frame's segments for the tracking process, both ways
-            c = time.process_time()
-            pickle.dumps(segment_values(g.detections), protocol=pickle.HIGHEST_PROTOCOL)
-            seg["records, tuples (before)"] += time.process_time() - c
-            c = time.process_time()
-            cols = raw.columns()
-            legs = cols.legs()
-            np.array([(m[0], m[1]) for m in legs], dtype=np.float64).reshape(-1, 2)
-            pickle.dumps((cols, legs), protocol=pickle.HIGHEST_PROTOCOL)
-            seg["SegmentColumns + legs (before)"] += time.process_time() - c
-            c = time.process_time()
-            packet = raw.packet()
-            packet.leg_xy()
-            pickle.dumps((packet, None), protocol=pickle.HIGHEST_PROTOCOL)
-            seg["SegmentPacket + leg centres (now)"] += time.process_time() - c
-    n = len(frames)
-    print(f"  breakdown of Pipeline.step (jpda, CPU ms per frame, no outputs), {n} frames:")
-    for k, v in cpu.items():
-        print(f"    {k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x KISS-ICP alone)")
-    rest = total - sum(cpu.values())
-    print(f"    {'rest (people mask, measurements)':38s} {1000 * rest / n:7.2f}")
-    print(f"    {'Pipeline.step total':38s} {1000 * total / n:7.2f}  ({total / kiss_cpu:5.2f} x); "
-          f"KISS-ICP alone {1000 * kiss_cpu / n:.2f} ms -> step-only ratio {kiss_cpu / total:.3f}")
-    print(f"    {'workers 2 main: front(pack) + message':38s} {1000 * front / n:7.2f}  ({front / kiss_cpu:5.2f} x; "
-          f"a separate pass, not interleaved with KISS-ICP)")
-    print(f"    {'  before: legs as objects, then packed':38s} {1000 * front_obj / n:7.2f}  "
-          f"({front_obj / kiss_cpu:5.2f} x; interleaved with the line above)")
-    for k, v in seg.items():
-        print(f"    {'  segments, pickled: ' + k:38s} {1000 * v / n:7.3f}  (interleaved)")
-    for k, v in writers.items():
-        print(f"    {'outputs, ' + k:38s} {1000 * v / n:7.2f}  ({v / kiss_cpu:5.2f} x)")
-
-
-_WRITER: list = []  # a _TrackingWorker's writing half with its ring (no process)
-
-
-def _main_message(f: Any) -> bytes | None:
-    """What :meth:`tracker.pipeline._TrackingWorker.submit` does with a frame without reply
-    in the main process: a packed frame written into the shared ring (``_put_packet``, when
-    the tree has one; the ring then marked read, as the tracking process would), else the
-    message pickled as ``multiprocessing``'s pipe does (the main process's share of the
-    messaging)."""
-    import pickle
-
-    from detection.cli import segment_values
-    from tracker import pipeline as pl
-    from tracker.pipeline import _pack_legs, _pose_line
-
-    if hasattr(pl, "_Ring") and pl._RING_OK and type(f.values) is pl.SegmentPacket:
-        if not _WRITER:
-            w = pl._TrackingWorker.__new__(pl._TrackingWorker)
-            w._ring = pl._Ring(pl._TrackingWorker.ring_size)
-            _WRITER.append(w)
-        w = _WRITER[0]
-        if w._put_packet(f, True):
-            w._ring.words[1] = w._ring.written  # (read: room for the next one)
-            return None
-    fr = f.frame
-    if f.values is not None:  # Pipeline.detect(pack=True)
-        legs, values, pool = f.packed, f.values, None
-    else:
-        legs, pool, values = _pack_legs(f.measurements), _pack_legs(f.aid_pool), segment_values(f.detections)
-    return pickle.dumps(("frame", (fr.index, fr.stamp, f.pose[:2], "gap" in fr.flags,
-                                   _pose_line(fr, f.pose, f.pose_flags), values, legs, pool, False)),
-                        protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def _old_rows(r: Any) -> tuple[list, Iterator[list], Iterator[list]]:
-    """The poses, segments and tracks rows of one frame as the pipeline wrote them through
-    ``csv.writer`` before the text writer (timed for the before / after of the outputs)."""
-    from detection.cli import segment_rows
-    from tracker.pipeline import _fixed, _fmt
-
-    fr = r.frame
-
-    def tracks() -> Iterator[list]:
-        for t in r.tracks:
-            legs = ";".join(str(getattr(m.segment, "index", "")) for m in t.legs
-                            if getattr(m.segment, "index", None) is not None)
-            P = t.covariance
-            yield [fr.index, f"{fr.stamp:.6f}", t.id, _fixed(t.x), _fixed(t.y), _fixed(t.vx),
-                   _fixed(t.vy), _fmt(float(P[0, 0])), _fmt(float(P[0, 1])), _fmt(float(P[1, 1])),
-                   "moving" if t.moving else "static", _fmt(t.p_moving), _fmt(bool(t.confirmed)),
-                   t.status, legs]
-    poses = [[fr.index, f"{fr.stamp:.6f}", f"{r.pose[0]:.6f}", f"{r.pose[1]:.6f}", f"{r.pose[2]:.6f}",
-              ";".join(dict.fromkeys(r.pose_flags + fr.flags))]]
-    return poses, segment_rows(r.detections) if r.detections is not None else iter(()), tracks()
+QUALITY_KEYS = ("mota", "idf1", "state_accuracy", "motp_m", "id_switches", "false_positives",
+                "misses", "precision", "recall", "percent_correct")
 
 
 # -- 2. quality ------------------------------------------------------------------------------
 
-QUALITY_KEYS = ("mota", "idf1", "state_accuracy", "motp_m", "id_switches", "precision", "recall",
-                "percent_correct", "false_positives", "misses")
-
 # the oracle detector takes the true legs through the fixed first-frame alignment, so its
 # figures do not depend on the odometry: run it once, with truth odometry
 COMBOS = [(o, "qftr", a) for o in ("kiss", "truth") for a in ("jpda", "gnn")] + \
-    [("truth", "truth", a) for a in ("jpda", "gnn")] + [("kiss", "qftr", "jpda", 2)]
-# the last: mask_lag 2, mask radius 0.5 m (what workers = 3 computes, here in one process)
+    [("truth", "truth", a) for a in ("jpda", "gnn")]
 
 
 def bench_quality(seeds: list[int], duration: float, work: Path) -> None:
@@ -517,9 +272,6 @@ def bench_quality(seeds: list[int], duration: float, work: Path) -> None:
         ms = results[combo]
         mean = {k: float(np.mean([m[k] for m in ms])) for k in (*QUALITY_KEYS, "fps")}
         print(_quality_row("mean", combo, mean))
-    k2 = [m["mota"] for m in results[("kiss", "qftr", "jpda", 2)]]
-    print(f"  workers 3 configuration (mask_lag 2, mask radius 0.5 m): mean MOTA {np.mean(k2):.3f} -> "
-          f"{'met' if np.mean(k2) >= 0.7 else 'NOT met'}")
     kq = [m["mota"] for m in results[("kiss", "qftr", "jpda")]]
     print(f"  goal MOTA >= 0.7 with kiss odometry + default rules (JPDA): mean {np.mean(kq):.3f} -> "
           f"{'met' if np.mean(kq) >= 0.7 else 'NOT met'}")
@@ -532,7 +284,7 @@ def _quality_row(seed: str, combo: tuple[str, str, str], m: dict[str, Any]) -> s
         det = f"{'-':>6s} {'-':>6s} {'-':>6s}"
     else:
         det = f"{f(m['precision'])} {f(m['recall'])} {f(m['percent_correct'], 6, 1)}"
-    assoc = combo[2] + ("/lag2" if len(combo) > 3 and combo[3] == 2 else "")
+    assoc = combo[2]
     return (f"  {seed:>4s} {combo[0]:8s} {combo[1]:8s} {assoc:5s} | {f(m['mota'])} {f(m['idf1'])} "
             f"{f(m['state_accuracy'])} {f(m['motp_m'])} {f(m['id_switches'], 5, 0)} "
             f"{f(m['false_positives'], 6, 0)} {f(m['misses'], 6, 0)} | {det} | {f(m['fps'], 5, 1)}")
@@ -558,7 +310,7 @@ class _NoTruth:
 def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_truth: bool,
                  odometry_set: str = "") -> None:
     from recordings.simulate import simulate
-    from tracker.pipeline import run_pipeline
+    from tracker.app.pipeline import run_pipeline
 
     t = time.perf_counter()
     run = simulate("hall", seed=seed, duration=duration)
@@ -627,13 +379,120 @@ def bench_memory(seed: int, duration: float, max_frames: int, work: Path, with_t
           f"{hour:+.1f} MB): {'yes' if flat else 'NO'}")
 
 
+# -- 4. A/B against another tree -------------------------------------------------------------
+
+#: one timed run of a tree's one-process pipeline (this tree's API or the one before issue 17)
+_ONE = r"""
+import os, sys, time
+tree = os.environ["QFTRACK_TREE"]
+import detection
+assert detection.__file__.startswith(tree), detection.__file__
+from recordings import open_run
+try:
+    from tracker.app.pipeline import run_pipeline
+    from tracker.app.settings import Config
+except ImportError:  # (a tree before issue 17)
+    from tracker.pipeline import run_pipeline
+    from tracker.settings import Config
+with open_run(sys.argv[1]) as run:
+    c = time.process_time()
+    s = run_pipeline(run, sys.argv[2], Config(), overwrite=True, max_frames=int(sys.argv[3]))
+    cpu = time.process_time() - c
+print(f"RESULT {s.frames} {1000 * s.seconds / s.frames:.4f} {1000 * cpu / s.frames:.4f}")
+"""
+
+
+def unpack(rev: str) -> Path:
+    """The tree of ``rev``: a folder holding a source tree as it is, or the git revision
+    unpacked into a folder of its own under the temporary folder (kept: numba's caches)."""
+    if (Path(rev) / "tracker").is_dir():
+        return Path(rev).resolve()
+    root = Path(__file__).resolve().parents[1]
+    sha = subprocess.run(["git", "-C", str(root), "rev-parse", rev], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    folder = Path(tempfile.gettempdir()) / f"qftrack_tree_{sha[:12]}"
+    if not (folder / "tracker").is_dir():
+        folder.mkdir(exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(root), "archive", sha], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
+def _tree_run(tree: Path, run: Path, out: Path, frames: int) -> tuple[float, float]:
+    env = dict(os.environ, PYTHONPATH=str(tree), QFTRACK_TREE=str(tree))
+    r = subprocess.run([sys.executable, "-c", _ONE, str(run), str(out), str(frames)], env=env,
+                       cwd=tempfile.gettempdir(), capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"{tree}: the run failed:\n{r.stderr[-2000:]}")
+    line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
+    return float(line.split()[2]), float(line.split()[3])
+
+
+def bench_against(rev: str, runs: int, work: Path, this: str | None = None) -> None:
+    from recordings import write_run
+
+    trees = {"this": Path(this).resolve() if this else Path(__file__).resolve().parents[1],
+             "other": unpack(rev)}
+    run = work / "ab.npz"
+    frames, _, _ = simulated(3, 30.0)
+    write_run(run, [dataclasses.replace(f, truth=None) for f in frames])
+    print(f"== 4. A/B: this tree ({trees['this']}) against {rev} ({trees['other']}): hall seed 3, "
+          f"{len(frames)} frames of 720 beams, no truth, kiss + qftr + jpda, one process each; "
+          f"{runs} runs each, alternated, after a warm-up run of each")
+    for tree in trees.values():
+        _tree_run(tree, run, work / "ab", 20)  # compile and cache the kernels
+    got: dict[str, list[tuple[float, float]]] = {"this": [], "other": []}
+    for k in range(runs):
+        for name in (("this", "other") if k % 2 == 0 else ("other", "this")):
+            got[name].append(_tree_run(trees[name], run, work / "ab", len(frames)))
+            print(f"  {name:5s} run {k + 1}: {got[name][-1][0]:.3f} wall ms, {got[name][-1][1]:.3f} "
+                  f"CPU ms per frame (load {os.getloadavg()[0]:.1f})", flush=True)
+    med = {n: [statistics.median(r[j] for r in rs) for j in (0, 1)] for n, rs in got.items()}
+    print(f"  median per frame: this {med['this'][0]:.3f} wall / {med['this'][1]:.3f} CPU ms, other "
+          f"{med['other'][0]:.3f} / {med['other'][1]:.3f} ms -> ratio this / other: wall "
+          f"{med['this'][0] / med['other'][0]:.3f}, CPU {med['this'][1] / med['other'][1]:.3f} "
+          "(bar: wall <= 1.15)")
+
+
+# -- 5. jobs ---------------------------------------------------------------------------------
+
+def bench_jobs(jobs: int, n_runs: int, work: Path, repeats: int = 1) -> None:
+    from recordings import write_run
+    from tracker.app.batch import track_many
+
+    runs = []
+    for k in range(n_runs):
+        runs.append(work / f"job{k}.npz")
+        write_run(runs[-1], simulate_frames(10 + k, 60.0))
+    print(f"== 5. jobs: qftrack track of {n_runs} runs (hall seeds 10-{9 + n_runs}, 60 s, with truth, "
+          f"kiss + qftr + jpda), --jobs {jobs} against --jobs 1, alternated, {repeats} time(s) each "
+          f"({os.cpu_count()} cores)")
+    times: dict[int, list[float]] = {1: [], jobs: []}
+    for k in range(repeats):
+        for j in ((1, jobs) if k % 2 == 0 else (jobs, 1)):
+            out = work / f"jobs{j}"
+            shutil.rmtree(out, ignore_errors=True)
+            t = time.perf_counter()
+            rows = track_many(runs, out, make_config(), jobs=j)
+            times[j].append(time.perf_counter() - t)
+            assert all(r["status"] == "ok" for r in rows), rows
+            print(f"  --jobs {j}: {times[j][-1]:.1f} s (load {os.getloadavg()[0]:.1f})", flush=True)
+    one, many = statistics.median(times[1]), statistics.median(times[jobs])
+    print(f"  median: --jobs 1 {one:.1f} s, --jobs {jobs} {many:.1f} s -> ratio {many / one:.3f} "
+          "(bar: <= 0.65 for 2 jobs over 4 runs)")
+
+
+def simulate_frames(seed: int, duration: float) -> list:
+    return simulated(seed, duration)[0]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="7,8", help="hall seeds of the quality runs (not 2026, and not 1-6, on which the pipeline's tracker defaults were tuned)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per quality run")
     ap.add_argument("--speed-seed", type=int, default=3)
     ap.add_argument("--speed-duration", type=float, default=30.0)
-    ap.add_argument("--repeats", type=int, default=2, help="end-to-end runs of each workers setting")
     ap.add_argument("--long-seed", type=int, default=4)
     ap.add_argument("--long-duration", type=float, default=3600.0)
     ap.add_argument("--long-frames", type=int, default=6000, help="frames of the long run processed (0 = all)")
@@ -641,24 +500,36 @@ def main() -> None:
                     help="memory run with the streaming evaluator (yes), without (no) or both")
     ap.add_argument("--memory-odometry", default="", help="odometry settings of the memory run, "
                     "e.g. map_reserve_voxels=0 (the defaults otherwise)")
-    ap.add_argument("--skip", default="", help="comma list of speed, quality, memory")
+    ap.add_argument("--skip", default="", help="comma list of speed, quality, memory, jobs")
+    ap.add_argument("--against", metavar="PATH_OR_REV",
+                    help="also time this tree's pipeline against another tree's (section 4)")
+    ap.add_argument("--runs", type=int, default=3, help="A/B runs of each tree")
+    ap.add_argument("--this", metavar="PATH", help="the tree measured against --against (default: "
+                    "the one holding this script)")
+    ap.add_argument("--jobs", type=int, default=2, help="processes of section 5")
+    ap.add_argument("--job-runs", type=int, default=4, help="recordings of section 5")
+    ap.add_argument("--job-repeats", type=int, default=1, help="timings of each --jobs value")
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
         work = Path(tmp)
         if "speed" not in skip:
-            bench_speed(args.speed_seed, args.speed_duration, work, args.repeats)
+            bench_speed(args.speed_seed, args.speed_duration, work)
         if "quality" not in skip:
             bench_quality([int(s) for s in args.seeds.split(",")], args.duration, work)
+        if args.against:
+            bench_against(args.against, args.runs, work, args.this)
+        if "jobs" not in skip:
+            bench_jobs(args.jobs, args.job_runs, work, args.job_repeats)
         if "memory" not in skip:
-            if skip >= {"speed", "quality"} and args.memory_truth != "both":
+            if skip >= {"speed", "quality", "jobs"} and args.memory_truth != "both":
                 bench_memory(args.long_seed, args.long_duration, args.long_frames, work,
                              args.memory_truth == "yes", args.memory_odometry)
             else:  # a fresh process each, so that the RSS is not that of the sections before
                 for truth in (("no", "yes") if args.memory_truth == "both" else (args.memory_truth,)):
                     sys.stdout.flush()
-                    subprocess.run([sys.executable, __file__, "--skip", "speed,quality",
+                    subprocess.run([sys.executable, __file__, "--skip", "speed,quality,jobs",
                                     "--memory-truth", truth, "--long-seed", str(args.long_seed),
                                     "--long-duration", str(args.long_duration),
                                     "--long-frames", str(args.long_frames),

@@ -12,13 +12,13 @@ MOTA >= Stone Soup's; speed >= 10x.
 Tracking cost (issue 7, goal 2): CPU milliseconds per ``MultiTargetTracker.step`` (best of
 ``--cost-repeats``) on the oracle legs of hall seed ``--cost-seed`` and on the very inputs the
 end-to-end pipeline gives the tracker (hall seed 3, 30 s, KISS-ICP poses, QFTR detections;
-recorded through ``tracker.pipeline.Pipeline``). With ``--baseline REV`` the ``tracker``
+recorded through ``tracker.app.pipeline.Pipeline``). With ``--baseline REV`` the ``tracker``
 package of git revision REV (e.g. 541b41a, before the speed work) is exported to a temporary
 folder and timed on the same inputs, with the same configuration, in a subprocess of the
 same run: before / after / ratio.
 
 Truth persons evaluated per frame: those with a visible leg within the last second
-(``tracker.oracle.RecentTruth``); the figures with "visible now" truth are printed too, and
+(``tracker.app.oracle.RecentTruth``); the figures with "visible now" truth are printed too, and
 beside every MOTA a second figure (not the bar): the persons with a visible leg in the frame
 as truth and every other person as *don't care* (MOTChallenge-style ignore: not a miss, and a
 track on one is neither a match nor a false positive; ``TrackingEvaluator.add_frame(...,
@@ -34,8 +34,13 @@ and from the votes alone.
 Per run and summed, the default JPDA tracker's misses and false positives counted per cause
 (:func:`error_budget`).
 
+The tracker runs with ``TrackerConfig``'s defaults (since issue 17 the pipeline's tuned values:
+``clutter_density`` 0.002, ``max_misses`` 3); ``--set KEY=VALUE`` (repeatable) changes one for
+every qftrack row, e.g. ``--set clutter_density=0.01 --set max_misses=5`` for the values the
+oracle rows had before.
+
     nice python benchmarks/bench_tracker.py [--seeds 1 2 3] [--stonesoup-frames 100]
-        [--stonesoup-accel 1.5] [--baseline 541b41a] [--no-cost]
+        [--stonesoup-accel 1.5] [--baseline 541b41a] [--no-cost] [--set KEY=VALUE]
 """
 
 from __future__ import annotations
@@ -56,9 +61,18 @@ import numpy as np
 from recordings.simulate import simulate
 from tracker import MultiTargetTracker, Track, TrackerConfig
 from tracker.legs import person_candidates
-from tracker.metrics import TrackingEvaluator
-from tracker.oracle import RecentTruth, truth_legs, truth_persons
+from tracker.app.metrics import TrackingEvaluator
+from tracker.app.oracle import RecentTruth, truth_legs, truth_persons
 from tracker.visibility import ScanView
+
+
+#: TrackerConfig fields every qftrack row gets (``--set``)
+OVERRIDES: dict = {}
+
+
+def config(**kw) -> TrackerConfig:
+    """The TrackerConfig of a qftrack row: its own settings over ``--set``'s."""
+    return TrackerConfig(**{**OVERRIDES, **kw})
 
 
 def oracle_run(scenario: str, seed: int, duration: float):
@@ -271,7 +285,7 @@ def cost_inputs(seed: int) -> dict[str, dict]:
         config=TrackerConfig().to_dict())}
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_pipeline import make_config
-    from tracker.pipeline import Pipeline
+    from tracker.app.pipeline import Pipeline
 
     pipe = Pipeline(make_config())
     rec = []
@@ -401,15 +415,22 @@ def main() -> int:
     ap.add_argument("--cost-repeats", type=int, default=3)
     ap.add_argument("--baseline", default=None, metavar="REV",
                     help="git revision whose tracker package is timed on the same inputs")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a TrackerConfig field for every qftrack row (repeatable)")
     ap.add_argument("--time-only", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.set:  # every qftrack row's config gets these values unless it sets them itself
+        types = {f.name: f.type for f in dataclasses.fields(TrackerConfig)}
+        conv = {"float": float, "int": int, "bool": lambda v: v.lower() in ("1", "true"), "str": str}
+        OVERRIDES.update({k: conv[types[k]](v) for k, v in (item.split("=", 1) for item in args.set)})
+        print(f"TrackerConfig changed for every qftrack row: {OVERRIDES}")
     if args.time_only:  # the baseline subprocess: time pickled inputs, print the result
         with open(args.time_only, "rb") as fh:
             print(pickle.dumps(time_steps(pickle.load(fh), args.cost_repeats)).hex())
         return 0
     if not args.no_cost:
         bench_cost(args.cost_seed, args.cost_repeats, args.baseline)
-    cfg = TrackerConfig()
+    cfg = config()
     totals: dict[str, list] = {}
     budgets: dict[str, int] = {}
     for seed in args.seeds:
@@ -422,7 +443,7 @@ def main() -> int:
             for level, leg in (("", cfg.leg_association), (" legs", True), (" candidates", False)):
                 if level and leg == cfg.leg_association:
                     continue  # the default already
-                c = TrackerConfig(association=assoc, leg_association=leg)
+                c = config(association=assoc, leg_association=leg)
                 out, fps = run_qftrack(frames, legs, c, sensors)
                 rows[f"qftrack {assoc}{level}"] = (evaluate(out, truth, frames), fps)
                 if assoc == "jpda" and not level:
@@ -444,7 +465,7 @@ def main() -> int:
                 dataclasses.replace(cfg, accel_sigma=args.stonesoup_accel)
             out_s, fps_s = run_stonesoup(frames[:n], cands, cfg_s)
             rows["qftrack jpda side by side"] = (evaluate(out_q, truth[:n], frames[:n]), fps_q)
-            c_cand = TrackerConfig(leg_association=not cfg.leg_association)
+            c_cand = config(leg_association=not cfg.leg_association)
             out_c, fps_c = run_qftrack(frames[:n], legs[:n], c_cand, _head(sensors, n))
             out_n, fps_n = run_qftrack(frames[:n], legs[:n], cfg, _head(sensors, n), use_scan=False)
             rows["qftrack jpda, no scan, side by side"] = (evaluate(out_n, truth[:n], frames[:n]),
@@ -483,11 +504,11 @@ def main() -> int:
         print(f"office seed {seed}: {len(frames)} frames, "
               f"{len({p.id for t in truth for p in t})} persons")
         for name, c in (("qftrack jpda, votes + IMM", cfg),
-                        ("qftrack jpda, IMM only", TrackerConfig(vote_weight=0.0,
+                        ("qftrack jpda, IMM only", config(vote_weight=0.0,
                                                                  mode_vote_accuracy=0.5)),
-                        ("qftrack jpda, votes in IMM only", TrackerConfig(vote_weight=0.0)),
-                        ("qftrack jpda, votes not in IMM", TrackerConfig(mode_vote_accuracy=0.5)),
-                        ("qftrack jpda, votes only", TrackerConfig(imm_weight=0.0))):
+                        ("qftrack jpda, votes in IMM only", config(vote_weight=0.0)),
+                        ("qftrack jpda, votes not in IMM", config(mode_vote_accuracy=0.5)),
+                        ("qftrack jpda, votes only", config(imm_weight=0.0))):
             out, fps = run_qftrack(frames, legs, c, sensors)
             print(fmt(name, evaluate(out, truth), fps))
     if "stonesoup jpda side by side" in totals:

@@ -65,6 +65,21 @@ def track_one(job: tuple[str, str], config: Config, run_options: dict[str, Any],
             **{k: m.get(k, "") for k in ("mota", "idf1", "precision", "recall")}}
 
 
+def _warm_up(config: Config) -> None:
+    """Run the pipeline over a few frames of the shipped sample in this process, so that the
+    local workers, forked after it, find every module imported and every compiled kernel
+    loaded (≈ 3.5 s a process otherwise)."""
+    import tempfile
+
+    from recordings import open_run
+    from tracker.app.pipeline import run_pipeline, sample_run_path
+
+    if not sample_run_path().is_file():
+        return
+    with tempfile.TemporaryDirectory() as tmp, open_run(sample_run_path()) as run:
+        run_pipeline(run, tmp, config, overwrite=True, max_frames=5)
+
+
 def _finished(out: Path) -> set[str]:
     """The folders ``summary.csv`` records as done whose outputs are still there."""
     path = out / "summary.csv"
@@ -107,6 +122,8 @@ def track_many(runs: Sequence[str | Path], out_dir: str | Path, config: Config, 
             if on_row is not None:
                 on_row(row)
 
+        if jobs > 1 and scheduler is None and len(jobs_) > 1:
+            _warm_up(config)
         run_tasks(track_one, jobs_, finished, args=(config, run_options or {}, max_frames),
                   workers=jobs, scheduler=scheduler, error=PipelineError)
     return rows
