@@ -117,7 +117,12 @@ def add_scan(flat, marks, token, grid_id, origin, pose, points, lasers, weak,
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
     n_ang = k.cos.shape[0]
     scale = n_ang / (2.0 * math.pi)
-    cells = np.empty(16, np.int64)
+    cbs = np.empty(nb)
+    sbs = np.empty(nb)
+    counts = np.zeros(nb, np.int64)
+    ois = np.zeros(nb, np.int64)
+    ojs = np.zeros(nb, np.int64)
+    kmax = 0
     for b in range(nb):
         lx, ly = lasers[b, 0], lasers[b, 1]
         oci = np.floor((x + co * lx - si * ly) / k.cell_size)
@@ -135,9 +140,18 @@ def add_scan(flat, marks, token, grid_id, origin, pose, points, lasers, weak,
         kj = (N - oj - 0.5) / sb if sb > 0 else ((oj + 0.5) / -sb if sb < 0 else math.inf)
         inside = max(np.ceil(min(ki, kj)) - 1.0, 0.0)
         want = np.ceil(max(math.hypot(dx, dy) - k.free_margin, 0.0) / k.cell_size)
-        count = np.int64(min(want, inside, float(k.samples)))
-        for s0 in range(0, count, 16):  # 16 cells at a time, their indices in a branch-free loop
-            n = min(16, count - s0)
+        counts[b] = np.int64(min(want, inside, float(k.samples)))
+        cbs[b], sbs[b], ois[b], ojs[b] = cb, sb, oi, oj
+        kmax = max(kmax, counts[b])
+    # the crossed cells in bands of 16 samples across all the beams (neighbouring beams share
+    # cache lines); a band's cell indices first, in a loop without branches
+    cells = np.empty(16, np.int64)
+    for s0 in range(0, kmax, 16):
+        for b in range(nb):
+            n = min(16, counts[b] - s0)
+            if n <= 0:
+                continue
+            cb, sb, oi, oj = cbs[b], sbs[b], ois[b], ojs[b]
             for t in range(n):
                 cells[t] = ((oi + np.int64(np.floor(0.5 + (s0 + t) * cb))) * N
                             + oj + np.int64(np.floor(0.5 + (s0 + t) * sb)))

@@ -1,6 +1,6 @@
 """Compiled candidate selection and P_new of :mod:`detection.pnew` (paper Eq. 1–3).
 
-* :func:`candidate_cells` — the coarse size prefilter and the grid cells of the points;
+* :func:`candidate_cells` — the coarse size prefilter and the grid cells of the candidates;
 * :func:`pnew_at` — Eq. 2 by the max-filter identity ``min_{k,l} P(t)(1 − P(t')) =
   P(t)(1 − max_{k,l} P(t'))`` for every cell, window and lag: nested maxima of the log-odds
   over the squares of half-size w = 0..W, then the sigmoid; a past grid is read only at the
@@ -35,7 +35,7 @@ class CandidateLimits(NamedTuple):
 
 @numba.njit(cache=True, nogil=True)
 def candidate_cells(xy, beams, offsets, width, pose, origin, k):  # pragma: no cover - compiled
-    """(candidate mask (M,), local cell (P, 2) of every point).
+    """(candidate mask (M,), local cells (P, 2) of the candidates' points).
 
     Segment m (beams ``beams[offsets[m]:offsets[m + 1]]`` of the robot-frame points ``xy``)
     is a candidate when every point's cell (world point ``(x + c·px − s·py, y + s·px + c·py)``
@@ -57,7 +57,13 @@ def candidate_cells(xy, beams, offsets, width, pose, origin, k):  # pragma: no c
             ok = ok and k.margin <= ci < N - k.margin and k.margin <= cj < N - k.margin
         n = offsets[m + 1] - offsets[m]
         cand[m] = ok and width[m] <= k.max_width and k.min_points <= n <= k.max_points
-    return cand, cells
+    q = 0
+    for m in range(M):  # the candidates' points' cells, in order
+        if cand[m]:
+            for p in range(offsets[m], offsets[m + 1]):
+                cells[q] = cells[p]
+                q += 1
+    return cand, cells[:q]
 
 
 class MaximaCache(NamedTuple):
@@ -100,16 +106,18 @@ def _maxima(flat, base, N, i, j, W, stamp, ids, n_ids, newest_id, same, out):  #
         oldest = min(oldest, ids[q])
     same[:] = -np.inf
     out[:n_ids] = -np.inf
-    for di in range(-W, W + 1):
-        for dj in range(-W, W + 1):
-            d = max(abs(di), abs(dj))
-            c = (i + di) * N + j + dj
-            v = np.float64(flat[base[0] + c])
+    newest = np.uint64(base[0])
+    for r in range(2 * W + 1):
+        row = (i - W + r) * N + j - W
+        for t in range(2 * W + 1):
+            d = max(abs(r - W), abs(t - W))
+            c = np.uint64(row + t)  # (inside the window: unsigned, no wraparound checks)
+            v = np.float64(flat[newest + c])
             if n_ids == 1 or stamp[c] <= oldest:  # the same in every asked-for grid
                 same[d] = max(same[d], v)
                 continue
             for q in range(n_ids):  # the newest value unless the cell changed since grid q
-                pv = np.float64(flat[base[q] + c]) if stamp[c] > ids[q] else v
+                pv = np.float64(flat[np.uint64(base[q]) + c]) if stamp[c] > ids[q] else v
                 out[q, d] = max(out[q, d], pv)
     for q in range(n_ids):
         m = -np.inf
@@ -136,6 +144,7 @@ def pnew_at(ring, slots, stamp, grid_id, cells, cache, out):  # pragma: no cover
     base = np.empty(A + 1, np.int64)
     m = np.empty((A + 1, W + 1))
     same = np.empty(W + 1)
+    lag_slot = (grid_id - 1 - np.arange(A)) % S  # where the entries keep grid λ frames back
     for p in range(cells.shape[0]):
         i, j = cells[p, 0], cells[p, 1]
         f = i * N + j
@@ -163,10 +172,9 @@ def pnew_at(ring, slots, stamp, grid_id, cells, cache, out):  # pragma: no cover
                     cache.vals[e, ids[q] % S, w] = 1.0 - 1.0 / (1.0 + math.exp(-m[q, w]))
             cache.oldest[e], cache.newest[e] = grid_id - A, grid_id
         p_now = 1.0 / (1.0 + math.exp(-np.float64(flat[slots[0] * N * N + f])))
-        for a in range(A):
-            g = (grid_id - a - 1) % S
-            for w in range(W + 1):
-                out[p, w, a] = p_now * cache.vals[e, g, w]
+        for w in range(W + 1):
+            for a in range(A):
+                out[p, w, a] = p_now * cache.vals[e, lag_slot[a], w]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -51,11 +51,10 @@ def candidates(grids: OccupancyGrids, xy: np.ndarray, segments: Segments, width:
                                     float(c.candidate_max_width), int(c.candidate_min_points),
                                     int(c.candidate_max_points))
     x, y, th = pose
-    cand, cells = kernel.candidate_cells(
+    return kernel.candidate_cells(
         np.ascontiguousarray(xy, np.float64), segments.beams, segments.offsets,
         np.ascontiguousarray(width, np.float64), (float(x), float(y), math.cos(th), math.sin(th)),
         (int(grids.origin[0]), int(grids.origin[1])), limits)
-    return cand, cells[np.repeat(cand, segments.n_points)]
 
 
 def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray) -> np.ndarray:
