@@ -3,6 +3,8 @@
 * :func:`reference_update` — the inverse sensor model of :class:`detection.grid.OccupancyGrids`
   (DESIGN §4), cell by cell;
 * :func:`eq2` — P_new of paper Eq. 2 at one cell, the minimum over the window;
+* :func:`numpy_update`, :func:`numpy_pnew` — the same two in plain vectorized numpy (the
+  baselines the compiled kernels are timed against in ``benchmarks/bench_detection.py``);
 * :func:`rule_dof`, :func:`filtered_signal`, :func:`temporal_dof` — the DOF of one rule on one
   segment (Eq. 10–14, DESIGN §5 and its missing-lag decision); :func:`dof_reference` the
   matrix; :func:`infer_reference` rule base inference (Eq. 25–26).
@@ -70,6 +72,59 @@ def reference_update(logodds: np.ndarray, origin: tuple[int, int], n: int, cfg: 
         out[cell] = min(out[cell] + logit(cfg.p_occ_isolated), logit(cfg.p_max))
     for cell in occ:
         out[cell] = min(out[cell] + logit(cfg.p_occ), logit(cfg.p_max))
+    return out
+
+
+def numpy_update(logodds: np.ndarray, origin: tuple[int, int], cfg: DetectionConfig,
+                 origins: np.ndarray, hits: np.ndarray, weak: np.ndarray) -> np.ndarray:
+    """:func:`reference_update` vectorized over the beams and their samples (float32 steps,
+    as the grid stores them)."""
+    n, c = logodds.shape[0], cfg.cell_size
+    hit = np.floor(hits / c).astype(np.int64) - origin
+    o_cell = np.floor(origins / c)
+    o = o_cell.astype(np.int64) - origin
+    d = hits - (o_cell + 0.5) * c
+    a = np.rint(np.arctan2(d[:, 1], d[:, 0]) * (DIRECTIONS / (2 * math.pi))).astype(np.int64) % DIRECTIONS
+    ang = (2 * math.pi / DIRECTIONS) * a
+    ca, sa = np.cos(ang), np.sin(ang)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ki = np.where(ca > 0, (n - o[:, 0] - 0.5) / ca, np.where(ca < 0, (o[:, 0] + 0.5) / -ca, np.inf))
+        kj = np.where(sa > 0, (n - o[:, 1] - 0.5) / sa, np.where(sa < 0, (o[:, 1] + 0.5) / -sa, np.inf))
+    inside = np.maximum(np.ceil(np.minimum(ki, kj)) - 1.0, 0.0)
+    want = np.ceil(np.maximum(np.hypot(d[:, 0], d[:, 1]) - cfg.free_margin, 0.0) / c)
+    o_in = ((o >= 0) & (o < n)).all(axis=1)
+    counts = np.where(o_in, np.minimum(want, inside), 0).astype(np.int64)
+    k = np.arange(int(counts.max()) if len(counts) else 0)
+    take = k[None, :] < counts[:, None]
+    fi = (o[:, 0, None] + np.floor(0.5 + k[None, :] * ca[:, None]).astype(np.int64))[take]
+    fj = (o[:, 1, None] + np.floor(0.5 + k[None, :] * sa[:, None]).astype(np.int64))[take]
+    h_in = ((hit >= 0) & (hit < n)).all(axis=1)
+    strong, weak_hit = hit[h_in & ~weak], hit[h_in & weak]
+    out = logodds.astype(np.float32).reshape(-1).copy()
+    flat = lambda ij: ij[:, 0] * n + ij[:, 1]  # noqa: E731
+    occ, occ_weak, free = flat(strong), flat(weak_hit), fi * n + fj
+    before, before_weak = out[occ], out[occ_weak]
+    # each crossed cell once (repeated indices write one value), then hits win, strong over weak
+    out[free] = np.maximum(out[free] + np.float32(logit(cfg.p_free)), np.float32(logit(cfg.p_min)))
+    l_max = np.float32(logit(cfg.p_max))
+    out[occ_weak] = np.minimum(before_weak + np.float32(logit(cfg.p_occ_isolated)), l_max)
+    out[occ] = np.minimum(before + np.float32(logit(cfg.p_occ)), l_max)
+    return out.reshape(n, n)
+
+
+def numpy_pnew(ring: np.ndarray, slots: np.ndarray, cells: np.ndarray, W: int) -> np.ndarray:
+    """(n, W + 1, A) P_new (Eq. 2 by the max-filter identity) at local ``cells`` from the
+    log-odds grids ``ring[slots]`` (``slots[0]`` the newest, ``slots[λ]`` λ frames back)."""
+    d = np.arange(-W, W + 1)
+    rows = cells[:, 0, None, None] + d[None, :, None]
+    cols = cells[:, 1, None, None] + d[None, None, :]
+    squares = ring[slots[1:, None, None, None], rows[None], cols[None]].astype(np.float64)
+    cheb = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :])
+    p_now = 1.0 / (1.0 + np.exp(-ring[slots[0], cells[:, 0], cells[:, 1]].astype(np.float64)))
+    out = np.empty((cells.shape[0], W + 1, slots.shape[0] - 1))
+    for w in range(W + 1):
+        m = np.where(cheb <= w, squares, -np.inf).max(axis=(2, 3))  # (A, n)
+        out[:, w, :] = (p_now[None, :] * (1.0 - 1.0 / (1.0 + np.exp(-m)))).T
     return out
 
 

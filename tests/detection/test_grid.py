@@ -12,7 +12,7 @@ from detection import DetectionConfig, DetectionError
 from detection.grid import OccupancyGrids, logit, sigmoid
 from recordings.model import transform_points
 
-from .oracles import reference_update
+from .oracles import numpy_update, reference_update
 
 
 def _random_scan(rng, n=90):
@@ -182,3 +182,20 @@ def test_bad_input():
 
 def test_sigmoid_inverts_logit():
     assert sigmoid(np.array([logit(0.3)]))[0] == pytest.approx(0.3)
+
+
+def test_the_numpy_baseline_of_the_benchmark_is_the_oracle():
+    rng = np.random.default_rng(9)
+    cfg = DetectionConfig(grid_size=6.0, recenter_distance=1.0)
+    g = OccupancyGrids(cfg)
+    pose = (0.2, -0.1, 0.3)
+    for _ in range(3):
+        points, lasers = _random_scan(rng, 60)
+        weak = rng.random(60) < 0.3
+        before = g.logodds(0).copy() if g.grid_id else np.zeros((g.n_cells,) * 2, np.float32)
+        g.update(pose, points, lasers, weak)
+        args = (g.origin, cfg, transform_points(pose, lasers), transform_points(pose, points), weak)
+        fast = numpy_update(before, *args)
+        np.testing.assert_allclose(fast, reference_update(before, args[0], g.n_cells, *args[1:]),
+                                   atol=1e-5, rtol=0)
+        np.testing.assert_allclose(fast, g.logodds(0), atol=1e-6, rtol=0)

@@ -13,7 +13,7 @@ from detection.pnew import candidates, pnew_at_cells, pnew_grid, pnew_summary
 from recordings.model import transform_points
 from recordings.simulate import simulate
 
-from .oracles import eq2
+from .oracles import eq2, numpy_pnew
 
 
 @pytest.mark.parametrize("w", [0, 1, 3])
@@ -53,6 +53,8 @@ def test_pnew_at_cells_matches_eq2_on_random_grids(seed):
             for w in range(W + 1):
                 assert fast[n, w, lag - 1] == pytest.approx(eq2(p_now, p_ref, i, j, w), rel=1e-9)
     np.testing.assert_array_equal(fast[3], fast[0])
+    # the numpy baseline of the benchmark gives the same numbers
+    np.testing.assert_allclose(numpy_pnew(g.ring, g.slots(), cells, W), fast, rtol=1e-12)
 
 
 def test_missing_lags_are_nan_and_cells_near_border_rejected():
