@@ -11,12 +11,11 @@ from detection.detector import Detections, PeopleDetector, Segment
 from detection.errors import DetectionError
 from detection.patterns import SegmentBatch
 from detection.qftr import load_classifier
-from detection.segments_csv import (SEGMENT_COLUMNS, csv_header, segment_lines, segment_text,
-                                    segment_values)
+from detection.segments_csv import SEGMENT_COLUMNS, csv_header, segment_lines
 from detection.truth import segment_true_class, segment_true_classes
 
 __all__ = [
     "DetectionConfig", "DetectionError", "Detections", "PeopleDetector", "SEGMENT_COLUMNS",
-    "Segment", "SegmentBatch", "csv_header", "load_classifier", "segment_lines", "segment_text",
-    "segment_true_class", "segment_true_classes", "segment_values",
+    "Segment", "SegmentBatch", "csv_header", "load_classifier", "segment_lines",
+    "segment_true_class", "segment_true_classes",
 ]

@@ -14,16 +14,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
-from detection.qftr import load_classifier
-from detection.segments_csv import SEGMENT_COLUMNS as CSV_COLUMNS
-from detection.segments_csv import csv_header, segment_lines, segment_text, segment_values
-
-# The names after "pose_source" are re-exported for callers not yet moved to
-# detection.segments_csv / detection.qftr (the library must not import this module).
-__all__ = ["register", "cmd_detect", "pose_source", "CSV_COLUMNS", "load_classifier",
-           "segment_rows", "segment_lines", "segment_text", "segment_values", "csv_header"]
+__all__ = ["register", "cmd_detect", "pose_source"]
 
 
 def register(sub: Any) -> None:
@@ -63,17 +56,9 @@ def pose_source(mode: str, source: str | None = None) -> Callable[[Any], tuple[f
     return registered
 
 
-def segment_rows(det: Any) -> Iterator[list[str]]:
-    """The ``segments.csv`` rows (:data:`CSV_COLUMNS`) of one frame's :class:`Detections`
-    as lists of fields (kept for old callers; :func:`segment_lines` gives the text)."""
-    for line in segment_lines(det).splitlines():
-        yield line.split(",")
-
-
 def cmd_detect(args: argparse.Namespace) -> int:
-    from detection.config import DetectionConfig
-    from detection.detector import PeopleDetector
-    from detection.errors import DetectionError
+    from detection import (SEGMENT_COLUMNS, DetectionConfig, DetectionError, PeopleDetector,
+                           csv_header, load_classifier, segment_lines)
     from recordings import open_run
 
     config = DetectionConfig.from_toml(args.config) if args.config else DetectionConfig()
@@ -88,12 +73,12 @@ def cmd_detect(args: argparse.Namespace) -> int:
     poses = pose_source(args.odometry, str(args.run))
     detector = PeopleDetector(config, classifier)
     meta = {"run": str(args.run), "odometry": args.odometry, "rules": rules_used,
-            "config": config.to_dict(), "columns": list(CSV_COLUMNS)}
+            "config": config.to_dict(), "columns": list(SEGMENT_COLUMNS)}
     (out / "detect.json").write_text(json.dumps(meta, indent=2) + "\n")
     n_frames = n_segments = 0
     plotted = False
     with open_run(args.run) as run, open(csv_path, "w", newline="") as fh:
-        fh.write(csv_header(CSV_COLUMNS))
+        fh.write(csv_header(SEGMENT_COLUMNS))
         frames = run
         if not args.no_progress and sys.stderr.isatty():
             from tqdm import tqdm
