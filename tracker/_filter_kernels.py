@@ -3,7 +3,7 @@
 :func:`pda_many` is the probabilistic data association update of many Gaussians in loops:
 the Kalman posterior of every measurement (Joseph form), their mixture with the prior reduced
 to its first two moments, the log-likelihoods (the equations of
-:func:`tracker.motion.pda_update`). :func:`spd_certain` decides, for a stack of covariances,
+:func:`tracker.motion_batch.update_pda_many`). :func:`spd_certain` decides, for a stack of covariances,
 where the answer of a Cholesky test is certain (the covariance repair asks LAPACK only about
 the rest). :func:`ray_fractions` looks up the beams nearest to the rays through many points
 and counts those that pass beyond / stop short of them (:func:`tracker.visibility.

@@ -9,12 +9,11 @@ The state is ``x = (x, y, vx, vy)`` in the world frame and the measurement a pos
   model and a near-constant-position model (velocity forgotten, position random walk);
   the probability of the CV mode says how likely the person is walking.
 
-Both offer :meth:`update` (one measurement, filterpy's own update: GNN) and
-:meth:`update_pda` (a set of measurements with association probabilities: the
-JPDA/PDA update, Bar-Shalom & Li: the Gaussian mixture of the "missed" and the
-per-measurement posteriors reduced to its first two moments). filterpy 2.0 wants column
-vectors: every ``z`` goes in as ``z.reshape(-1, 1)``. :mod:`tracker.motion_batch` does the
-same steps for all the tracks of a frame at once.
+They hold the filterpy objects of one track; :mod:`tracker.motion_batch` predicts and
+updates every track of a frame at once (the JPDA/PDA update, Bar-Shalom & Li: the Gaussian
+mixture of the "missed" and the per-measurement posteriors reduced to its first two moments,
+by :func:`tracker._filter_kernels.pda_many`) and hands each filterpy object its results.
+filterpy 2.0 wants column vectors: every ``x`` is kept as ``(4, 1)``.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ from filterpy.kalman import IMMEstimator, KalmanFilter
 
 from tracker._filter_kernels import pda_many, spd_certain
 
-__all__ = ["H", "cv_model", "static_model", "pda_update", "pda_update_batch", "repair_covariance",
+__all__ = ["H", "cv_model", "static_model", "repair_covariance",
            "repair_covariances", "repair_motions", "CVMotion", "IMMMotion", "make_motion"]
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
@@ -124,41 +123,6 @@ def repair_covariances(Ps: np.ndarray, min_eigenvalue: float = 1e-9) -> tuple[np
     return out, changed
 
 
-def pda_update(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
-               beta0: float, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Probabilistic data association update of one Gaussian (JPDA step of DESIGN §7).
-
-    Parameters
-    ----------
-    x : (4,) prior mean; P : (4, 4) prior covariance.
-    zs : (m, 2) measurements; Rs : (m, 2, 2) their covariances.
-    beta0 : probability that none of them is the target's; betas : (m,) the others.
-
-    Returns
-    -------
-    x_post (4,), P_post (4, 4), and the log-likelihoods ``log N(z_j; H x, H P Hᵀ + R_j)``
-    (m,). The posterior is the mixture ``β₀·N(x, P) + Σ β_j N(x_j, P_j)`` (x_j, P_j the
-    Kalman posterior of measurement j, Joseph form) reduced to its mean and covariance.
-    """
-    if len(zs) == 0:
-        return x.copy(), P.copy(), np.empty(0)
-    xs, Ps, loglik = pda_update_batch(x[None], P[None], zs, Rs, beta0, betas)
-    return xs[0], Ps[0], loglik[0]
-
-
-def pda_update_batch(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
-                     beta0: float, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`pda_update` of K Gaussians at once (e.g. the modes of one IMM) with the same
-    measurements and association probabilities: x (K, 4), P (K, 4, 4) → x_post (K, 4),
-    P_post (K, 4, 4), loglik (K, m)."""
-    K, m = len(x), len(zs)
-    if m == 0:
-        return x.copy(), P.copy(), np.empty((K, 0))
-    w = np.concatenate(([beta0], betas))
-    return _pda(x, P, np.broadcast_to(zs, (K, m, 2)), np.broadcast_to(Rs, (K, m, 2, 2)),
-                np.broadcast_to(w / w.sum(), (K, m + 1)))
-
-
 def _pda(x: np.ndarray, P: np.ndarray, zs: np.ndarray, Rs: np.ndarray,
          w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PDA update of N Gaussians x (N, 4), P (N, 4, 4), each with its own measurements
@@ -212,27 +176,10 @@ class CVMotion:
     def p_cv(self) -> float:
         return float("nan")
 
-    def predict(self, dt: float, repair: bool = True) -> None:
+    def predict(self, dt: float) -> None:
+        """filterpy's predict (no covariance repair: :func:`repair_motions`)."""
         F, Q = cv_model(dt, self.accel_sigma)
         self.kf.predict(F=F, Q=Q)
-        if repair:
-            self._repair()
-
-    def update(self, z: np.ndarray, R: np.ndarray, repair: bool = True) -> None:
-        self.kf.update(np.asarray(z, dtype=np.float64).reshape(-1, 1), R=R)
-        if repair:
-            self._repair()
-
-    def update_pda(self, zs: np.ndarray, Rs: np.ndarray, beta0: float, betas: np.ndarray,
-                   loglik_combined: np.ndarray | None = None, repair: bool = True) -> None:
-        x, P, _ = pda_update(self.x, self.kf.P, zs, Rs, beta0, betas)
-        self.kf.x = x.reshape(-1, 1)
-        self.kf.P = P
-        if repair:
-            self._repair()
-
-    def _repair(self) -> None:
-        repair_motions([self])
 
     def covariances(self) -> list[np.ndarray]:
         """The covariances the repair watches (the filter's)."""
@@ -278,65 +225,6 @@ class IMMMotion:
     @property
     def p_cv(self) -> float:
         return float(self.imm.mu[0])
-
-    def predict(self, dt: float, repair: bool = True) -> None:
-        """IMM prediction; after an unobserved frame the modes do not switch (a coasting
-        track keeps walking at its speed instead of drifting towards the static mode).
-        With ``repair=False`` the caller repairs the covariances (:func:`repair_motions`)."""
-        self.imm.M = self._transition(dt) if self.observed else _EYE2
-        self.imm._compute_mixing_probabilities()  # filterpy caches cbar/omega from M
-        self.cv.F, self.cv.Q = cv_model(dt, self.accel_sigma)
-        self.static.F, self.static.Q = static_model(dt, self.static_sigma)
-        self.imm.predict()
-        if repair:
-            self._repair()
-
-    def update(self, z: np.ndarray, R: np.ndarray, repair: bool = True) -> None:
-        for f in (self.cv, self.static):
-            f.R = R
-        self.imm.update(np.asarray(z, dtype=np.float64).reshape(-1, 1))
-        self.observed = True
-        if repair:
-            self._repair()
-
-    def update_pda(self, zs: np.ndarray, Rs: np.ndarray, beta0: float, betas: np.ndarray,
-                   loglik_combined: np.ndarray | None = None, repair: bool = True) -> None:
-        """JPDA update of every mode with the same association probabilities (IMM-JPDA).
-
-        The mode likelihood is ``Λ_r = β₀ + Σ_j β_j N_r(z_j) / N(z_j)``, with ``N_r`` the
-        likelihood under mode r and ``N`` under the combined prediction the β's came from:
-        with one sure measurement it is the plain IMM likelihood, with none it is flat.
-        """
-        cv, st = self.cv, self.static
-        if len(zs):
-            if loglik_combined is None:
-                _, _, loglik_combined = pda_update(self.x, self.imm.P, zs, Rs, beta0, betas)
-            xs, Ps, loglik = pda_update_batch(np.stack((cv.x[:, 0], st.x[:, 0])),
-                                              np.stack((cv.P, st.P)), zs, Rs, beta0, betas)
-            cv.x, st.x = xs[0].reshape(-1, 1), xs[1].reshape(-1, 1)
-            cv.P, st.P = Ps[0], Ps[1]
-            with np.errstate(divide="ignore"):
-                terms = np.concatenate((np.full((2, 1), math.log(beta0) if beta0 > 0 else -np.inf),
-                                        np.log(betas)[None] + loglik - loglik_combined[None]),
-                                       axis=1)
-            top = terms.max(axis=1)
-            finite = np.isfinite(top)
-            safe = np.where(finite, top, 0.0)
-            logL = np.where(finite, safe + np.log(np.exp(terms - safe[:, None]).sum(axis=1)), 0.0)
-            mu = self.imm.cbar * np.exp(logL - logL.max())
-        else:  # no measurement: the likelihood is flat (β₀ = 1), the modes only mix
-            mu = self.imm.cbar.copy()
-        self.imm.mu = mu / mu.sum()
-        self.imm._compute_mixing_probabilities()
-        self.imm._compute_state_estimate()
-        self.imm.x_post = self.imm.x.copy()
-        self.imm.P_post = self.imm.P.copy()
-        self.observed = beta0 < 0.5
-        if repair:
-            self._repair()
-
-    def _repair(self) -> None:
-        repair_motions([self])
 
     def covariances(self) -> list[np.ndarray]:
         """The covariances the repair watches: each mode's and the combined one."""

@@ -20,8 +20,12 @@ __all__ = ["predict_many", "update_pda_many", "miss_update_many", "blend_velocit
 
 def update_pda_many(motions: Sequence["CVMotion | IMMMotion"], zs: np.ndarray, Rs: np.ndarray,
                     beta0: np.ndarray, betas: np.ndarray, loglik_combined: np.ndarray) -> None:
-    """The JPDA update (:meth:`IMMMotion.update_pda` / :meth:`CVMotion.update_pda`) of many
-    tracks in one vectorised pass, without the covariance repair (call :func:`repair_motions`).
+    """The JPDA update of many tracks in one vectorised pass, without the covariance repair
+    (call :func:`tracker.motion.repair_motions`). Each mode of a track takes the PDA
+    posterior of its measurements; an IMM's mode likelihood is ``Λ_r = β₀ + Σ_j β_j
+    N_r(z_j) / N(z_j)`` (``N_r`` under mode r, ``N`` under the combined prediction the β's came
+    from: with one sure measurement the plain IMM likelihood, with none flat), then filterpy's
+    mixing probabilities and combined estimate.
 
     Parameters
     ----------
@@ -125,13 +129,14 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     probabilities ``ω_ij = M_ij μ_i / c̄_j``, mixed means and covariances), each mode's
     :meth:`filterpy.kalman.KalmanFilter.predict` (``x = F x``, ``P = α² F P Fᵀ + Q``, the
     priors saved) and the combined estimate are computed for all tracks at once (the same
-    products, stacked); the filterpy objects get the results: the numbers of
-    :meth:`IMMMotion.predict` to rounding. The tracks share the noise levels (one tracker's).
+    products, stacked); the filterpy objects get the results: the numbers of filterpy's own
+    ``IMMEstimator.predict`` to rounding (an unobserved track keeps its modes: M = I). The
+    tracks share the noise levels (one tracker's).
     """
     imms = [m for m in motions if isinstance(m, IMMMotion)]
     for m in motions:
         if not isinstance(m, IMMMotion):
-            m.predict(dt, repair=False)
+            m.predict(dt)
     if not imms:
         return
     a0 = imms[0]

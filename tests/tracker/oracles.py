@@ -149,3 +149,61 @@ def miss_likelihood(view, points, p_detect, margin, half_width, n_rays=5):
         ell[k] = 1 - pd[k] * free / len(offsets)
         hid[k] = hidden / len(offsets)
     return ell, hid
+
+
+def predict(m, dt: float) -> None:
+    """One track's prediction by filterpy itself (an IMM after a frame without a likely
+    measurement keeps its modes: M = I), then the covariance repair."""
+    from tracker.motion import CVMotion, cv_model, repair_motions, static_model
+
+    if isinstance(m, CVMotion):
+        m.predict(dt)
+    else:
+        m.imm.M = m._transition(dt) if m.observed else np.eye(2)
+        m.imm._compute_mixing_probabilities()  # filterpy caches cbar / omega from M
+        m.cv.F, m.cv.Q = cv_model(dt, m.accel_sigma)
+        m.static.F, m.static.Q = static_model(dt, m.static_sigma)
+        m.imm.predict()
+    repair_motions([m])
+
+
+def update(m, z: np.ndarray, R: np.ndarray) -> None:
+    """One measurement by filterpy's own update."""
+    from tracker.motion import CVMotion
+
+    z = np.asarray(z, dtype=float).reshape(-1, 1)
+    if isinstance(m, CVMotion):
+        m.kf.update(z, R=R)
+    else:
+        m.cv.R = m.static.R = R
+        m.imm.update(z)
+        m.observed = True
+
+
+def update_pda(m, zs, Rs, beta0: float, betas, loglik_combined=None) -> None:
+    """One track's JPDA update from the equations: every mode's PDA posterior (:func:`pda`),
+    the IMM mode likelihood ``Λ_r = β₀ + Σ_j β_j N_r(z_j) / N(z_j)``, then filterpy's mixing
+    probabilities and combined estimate; the covariance repair."""
+    from tracker.motion import CVMotion, repair_motions
+
+    w = np.concatenate(([beta0], betas))[None] / (beta0 + np.sum(betas))
+    if isinstance(m, CVMotion):
+        if len(zs):
+            x, P, _ = pda(m.kf.x[:, 0][None], m.kf.P[None], zs[None], Rs[None], w)
+            m.kf.x, m.kf.P = x[0].reshape(-1, 1), P[0]
+        repair_motions([m])
+        return
+    mu = m.imm.cbar.copy()
+    if len(zs):
+        if loglik_combined is None:
+            loglik_combined = pda(m.x[None], m.imm.P[None], zs[None], Rs[None], w)[2][0]
+        for r, f in enumerate((m.cv, m.static)):
+            x, P, ll = pda(f.x[:, 0][None], f.P[None], zs[None], Rs[None], w)
+            f.x, f.P = x[0].reshape(-1, 1), P[0]
+            mu[r] *= beta0 + np.sum(np.asarray(betas) * np.exp(ll[0] - loglik_combined))
+    m.imm.mu = mu / mu.sum()
+    m.imm._compute_mixing_probabilities()
+    m.imm._compute_state_estimate()
+    m.imm.x_post, m.imm.P_post = m.imm.x.copy(), m.imm.P.copy()
+    m.observed = beta0 < 0.5
+    repair_motions([m])

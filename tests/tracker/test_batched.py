@@ -1,8 +1,8 @@
-"""The vectorised paths of the tracker against the plain per-track ones they replace.
+"""The vectorised paths of the tracker against plain per-track ones.
 
-``predict_many`` / ``update_pda_many`` / ``repair_motions`` must give the numbers of
-``IMMMotion.predict`` / ``IMMMotion.update_pda`` / ``repair_covariance`` track by track
-(those follow filterpy's ``IMMEstimator`` and the PDA equations directly), and the JPDA
+``predict_many`` / ``update_pda_many`` / ``repair_motions`` must give, track by track, the
+numbers of filterpy's own ``IMMEstimator`` predict, of the PDA equations
+(:mod:`tests.tracker.oracles`) and of ``repair_covariance``, and the JPDA
 shortcuts (isolated tracks in closed form, two-track clusters in closed form, private
 candidates folded out of the programme) the brute-force enumeration of joint events.
 """
@@ -31,8 +31,8 @@ def _motions(rng: np.random.Generator, n: int, kind: str) -> list:
         m = (IMMMotion(z, R, 1.5, 0.05, 0.1, 1.0, p_cv=float(rng.uniform(0.1, 0.9)))
              if kind == "imm" else CVMotion(z, R, 1.5, 1.0))
         for _ in range(int(rng.integers(0, 4))):  # some history: different modes and covariances
-            m.predict(0.1)
-            m.update(z + rng.normal(0, 0.1, 2), R)
+            oracles.predict(m, 0.1)
+            oracles.update(m, z + rng.normal(0, 0.1, 2), R)
         if kind == "imm":
             m.observed = bool(rng.random() < 0.7)
         out.append(m)
@@ -57,7 +57,7 @@ def test_predict_and_pda_update_of_many_tracks_equal_one_by_one(kind, seed):
     predict_many(batch, dt)
     repair_motions(batch)
     for m in single:
-        m.predict(dt)
+        oracles.predict(m, dt)
     for a, b in zip(batch, single):
         for u, v in zip(_state(a), _state(b)):
             np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-12)
@@ -71,14 +71,14 @@ def test_predict_and_pda_update_of_many_tracks_equal_one_by_one(kind, seed):
     for t, m in enumerate(single):
         k = int(rng.integers(0, m_max + 1))
         if k == 0:
-            m.update_pda(np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
+            oracles.update_pda(m, np.empty((0, 2)), np.empty((0, 2, 2)), 1.0, np.empty(0))
             continue
         z = m.x[:2] + rng.normal(0, 0.3, (k, 2))
         R = np.array([np.eye(2) * rng.choice([0.01, 0.06]) for _ in range(k)])
         p = rng.dirichlet(np.ones(k + 1))
         combined = rng.normal(-1.0, 0.5, k)
         zs[t, :k], Rs[t, :k], betas[t, :k], beta0[t], ll[t, :k] = z, R, p[1:], p[0], combined
-        m.update_pda(z, R, float(p[0]), p[1:], combined)
+        oracles.update_pda(m, z, R, float(p[0]), p[1:], combined)
     update_pda_many(batch, zs, Rs, beta0, betas, ll)
     repair_motions(batch)
     for a, b in zip(batch, single):

@@ -11,14 +11,16 @@ from tracker import LegMeasurement, MultiTargetTracker, TrackerConfig, TrackerEr
 from tracker.motion import CVMotion, IMMMotion
 from tracker.motion_batch import blend_velocity_many
 
+from . import oracles
+
 
 def _motions(rng):
     R = np.eye(2) * 0.01
     cv = CVMotion(rng.normal(size=2), R, 1.5, 1.0)
     imm = IMMMotion(rng.normal(size=2), R, 1.5, 0.05, 0.1, 1.0, p_cv=0.7)
     for m in (cv, imm):
-        m.predict(0.1)
-        m.update(rng.normal(size=2), R)
+        oracles.predict(m, 0.1)
+        oracles.update(m, rng.normal(size=2), R)
     return cv, imm
 
 

@@ -9,7 +9,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tracker import LegMeasurement, MultiTargetTracker, TrackerConfig
-from tracker.motion import CVMotion, IMMMotion, cv_model, pda_update, repair_covariance
+from tracker._filter_kernels import pda_many
+from tracker.motion import CVMotion, IMMMotion, cv_model, repair_covariance
+
+from . import oracles
+
+
+def pda_update(x, P, zs, Rs, b0, b):
+    """The compiled PDA update of one Gaussian."""
+    w = np.concatenate(([b0], b))
+    xs, Ps, ll = pda_many(x[None], P[None], zs[None], Rs[None], (w / w.sum())[None])
+    return xs[0], Ps[0], ll[0]
 
 
 def is_spd(P: np.ndarray) -> bool:
@@ -72,8 +82,8 @@ def test_imm_mode_probability_separates_walking_from_standing():
     rng = np.random.default_rng(1)
     for k in range(1, 30):
         for m, pos in ((walk, [0.1 * k, 0.0]), (stand, [0.0, 0.0])):
-            m.predict(0.1)
-            m.update(np.array(pos) + rng.normal(0, 0.03, 2), R)
+            oracles.predict(m, 0.1)
+            oracles.update(m, np.array(pos) + rng.normal(0, 0.03, 2), R)
     assert walk.p_cv > 0.9
     assert stand.p_cv < 0.2
     assert walk.x[2] == pytest.approx(1.0, abs=0.15)

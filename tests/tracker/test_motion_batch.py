@@ -24,14 +24,12 @@ def _filters_state(m: IMMMotion) -> list[np.ndarray]:
 def test_stacked_predict_equals_filterpy_predict(seed):
     rng = np.random.default_rng(seed)
     batch = _motions(rng, int(rng.integers(1, 9)), "imm")
-    for m in batch:
-        m.observed = True  # (IMMMotion.predict keeps the modes of an unobserved track too)
     ref = copy.deepcopy(batch)
     dt = float(rng.choice([0.05, 0.1, 0.3]))
     for _ in range(3):  # several steps: the written-back arrays feed the next one
         predict_many(batch, dt)
         for m in ref:
-            m.predict(dt, repair=False)
+            oracles.predict(m, dt)
     for a, b in zip(batch, ref):
         for u, v in zip(_filters_state(a), _filters_state(b)):
             np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-12)
