@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from detection import _grid_kernel as kernel
-from detection._pnew_kernel import MaximaCache, maxima_cache
+from detection._pnew_kernel import maxima_cache
 from detection.config import DetectionConfig
 from detection.errors import DetectionError
 

@@ -75,7 +75,7 @@ def pnew_at_cells(grids: OccupancyGrids, cells: np.ndarray) -> np.ndarray:
     """
     cells = np.ascontiguousarray(cells, dtype=np.int64).reshape(-1, 2)
     W = grids.config.windows
-    if not grids.inside(cells, margin=W).all():
+    if len(cells) and (cells.min() < W or cells.max() >= grids.n_cells - W):
         raise DetectionError(f"pnew_at_cells: field 'cells': a cell lies within {W} cells of "
                              f"the grid window's border or outside it")
     if 2 * cells.shape[0] > grids.maxima.cell.shape[0]:

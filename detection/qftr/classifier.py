@@ -58,7 +58,7 @@ class QFTRClassifier:
         self.min_psi = check_min_psi(self.min_psi if self.min_psi is not None else t)
         check_method(self.weights, self.aggregation)
         # the kernels' arguments, made once (the rules are not changed in place)
-        self._kernel_rules = kernel_rules(arrays)
+        self._kernel_rules: dict[int, Any] = {}  # lags -> the rules' kernel view
         self._delta = np.ascontiguousarray(np.ones(len(arrays)) if self.weights == "N"
                                            else arrays.confidence, np.float64)
         self._codes = np.ascontiguousarray(arrays.cls, np.int64)
@@ -66,7 +66,12 @@ class QFTRClassifier:
 
     def dof_matrix(self, batch: SegmentBatch) -> np.ndarray:
         """(R, n) DOF of every rule on every segment of ``batch``."""
-        return dof_matrix(self._kernel_rules, batch, slope=float(self.slope))  # type: ignore[arg-type]
+        return dof_matrix(self._rules_for(batch.lags), batch, slope=float(self.slope))
+
+    def _rules_for(self, lags: int) -> Any:
+        if lags not in self._kernel_rules:
+            self._kernel_rules[lags] = kernel_rules(self.rule_arrays, lags)
+        return self._kernel_rules[lags]
 
     def classify(self, batch: SegmentBatch) -> Classification:
         """Classify every segment of ``batch``: :func:`detection.qftr.infer` of
@@ -77,7 +82,8 @@ class QFTRClassifier:
         n = len(batch)
         cls, best, psi = np.zeros(n, np.int64), np.zeros(n), np.zeros((n, 3))
         if n and len(self._codes):
-            start, rule, dof = dof_pairs(segments_view(batch), self._kernel_rules, self.slope)
+            start, rule, dof = dof_pairs(segments_view(batch), self._rules_for(batch.lags),
+                                         self.slope)
             infer_pairs(start, rule, dof, self._delta, self._codes, self.aggregation == "A",
                         self.min_psi, cls, best, psi)
         return Classification(cls=cls, dof=best, psi=psi)

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from detection.patterns import SegmentBatch
-from detection.qftr.model import SLOPE, RuleArrays
+from detection.qftr.model import SLOPE, RuleArrays, trapezoid
 
 __all__ = ["dof_matrix", "dof_pairs", "kernel_rules", "prepare", "segments_view"]
 
@@ -58,6 +58,7 @@ class _Rules(NamedTuple):
     q_s: np.ndarray  # (R,)
     q_tau: np.ndarray  # (R,)
     f_tau: np.ndarray  # (R, 4)
+    mu_tau: np.ndarray  # (R, Λ): μ_Fτ(λ) of every rule at λ = 1..Λ
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -114,17 +115,13 @@ def _support(x, a, b, c, d):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, error_model="numpy")
 def prepare(b, r):  # pragma: no cover - compiled
-    """(μ_Fτ(λ) of every rule (R, Λ), and per segment the rules whose cheap propositions can
-    hold: rules ``pairs[start[i]:start[i + 1]]`` of segment i, in rule order).
+    """Per segment, the rules whose cheap propositions can hold: rules
+    ``pairs[start[i]:start[i + 1]]`` of segment i, in rule order; returns (start, pairs).
 
     Most pairs fail (DESIGN §6 speed notes); the width is the most selective of the three:
     per rule, the segments whose width is in its support are a run of the segments sorted by
     width, and only those are tested on gap and nPoints."""
-    n, R, L = b.gap.shape[0], r.window.shape[0], b.values.shape[2]
-    mu_tau = np.empty((R, L))
-    for k in range(R):
-        for j in range(L):
-            mu_tau[k, j] = _mu(j + 1.0, r.f_tau[k, 0], r.f_tau[k, 1], r.f_tau[k, 2], r.f_tau[k, 3])
+    n, R = b.gap.shape[0], r.window.shape[0]
     order = np.argsort(b.width, kind="mergesort")
     width, gap = b.width[order], b.gap[order]
     npts = b.n_points[order].astype(np.float64)
@@ -154,7 +151,7 @@ def prepare(b, r):  # pragma: no cover - compiled
     for q in range(m):
         pairs[fill[seg[q]]] = rule[q]
         fill[seg[q]] += 1
-    return mu_tau, start, pairs
+    return start, pairs
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -167,7 +164,8 @@ def dof_pairs(b, r, slope):  # pragma: no cover - compiled
     F_s's [a, d] sums to 0 without a loop. The existential quantifier (Eq. 13) stops once its
     maximum reaches the cheap minimum, skips lags whose μ_Fτ cannot raise it, and stops a
     row's sum once FS is surely 1."""
-    mu_tau, start, pairs = prepare(b, r)
+    start, pairs = prepare(b, r)
+    mu_tau = r.mu_tau
     dof = np.zeros(pairs.shape[0])
     W1, L = b.values.shape[1], b.values.shape[2]
     finite = np.empty((W1, L), np.int8)  # -1 not looked at yet, 0 a value is NaN, 1 all finite
@@ -245,11 +243,14 @@ def segments_view(batch: SegmentBatch) -> _Segments:
                      np.ascontiguousarray(batch.values, f64), batch.offsets)
 
 
-def kernel_rules(rules: RuleArrays) -> _Rules:
-    """The kernel's view of ``rules`` (contiguous copies where needed; keep it while the rules
-    do not change)."""
-    return _Rules(*(np.ascontiguousarray(getattr(rules, name), np.int64 if name == "window"
-                                         else np.float64) for name in _Rules._fields))
+def kernel_rules(rules: RuleArrays, lags: int) -> _Rules:
+    """The kernel's view of ``rules`` for patterns of ``lags`` lags (contiguous copies where
+    needed; keep it while the rules do not change)."""
+    fields = [np.ascontiguousarray(getattr(rules, name), np.int64 if name == "window"
+                                   else np.float64) for name in _Rules._fields[:-1]]
+    lag_axis = np.arange(1, lags + 1, dtype=np.float64)
+    mu_tau = trapezoid(lag_axis[None, :], *(rules.f_tau[:, k, None] for k in range(4)))
+    return _Rules(*fields, np.ascontiguousarray(mu_tau.reshape(len(rules), lags)))
 
 
 def dof_matrix(rules: RuleArrays | _Rules, batch: SegmentBatch, *,
@@ -260,7 +261,8 @@ def dof_matrix(rules: RuleArrays | _Rules, batch: SegmentBatch, *,
     Parameters
     ----------
     rules : RuleArrays
-        R rules (or their :func:`kernel_rules`, made once for many calls).
+        R rules (or their :func:`kernel_rules` for the batch's lags, made once for many
+        calls).
     batch : SegmentBatch
         n segments.
     rows : indices or boolean mask, optional
@@ -276,7 +278,10 @@ def dof_matrix(rules: RuleArrays | _Rules, batch: SegmentBatch, *,
         rules = rules.take(rows)  # type: ignore[union-attr]
     _check(rules, batch)
     if isinstance(rules, RuleArrays):
-        rules = kernel_rules(rules)
+        rules = kernel_rules(rules, batch.lags)
+    elif rules.mu_tau.shape[1] != batch.lags:
+        raise ValueError(f"rules prepared for {rules.mu_tau.shape[1]} lags, the batch has "
+                         f"{batch.lags}")
     R, n = rules.window.shape[0], len(batch)
     out = np.zeros((R, n))
     if R and n:
