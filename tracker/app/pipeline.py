@@ -214,8 +214,12 @@ class Pipeline:
         if not len(scan):
             return None
         legs = transform_points(invert_pose(predicted), self._legs)  # a few legs, not ≈ 700 beams
-        d2 = ((scan.xy[:, None, :] - legs[None, :, :]) ** 2).sum(axis=2)  # NaN (no return): out
-        mask = (d2 <= self.config.pipeline.mask_radius ** 2).any(axis=1) & scan.valid
+        x, y = scan.xy[:, 0].copy(), scan.xy[:, 1].copy()
+        r2 = self.config.pipeline.mask_radius ** 2
+        mask = np.zeros(len(x), dtype=bool)
+        for lx, ly in legs:  # NaN (no return) is never inside
+            mask |= (x - lx) ** 2 + (y - ly) ** 2 <= r2
+        mask &= scan.valid
         return mask if mask.any() else None
 
 
