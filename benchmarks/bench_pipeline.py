@@ -37,7 +37,6 @@ Prints, measured in one run:
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import math
 import os
