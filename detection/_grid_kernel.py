@@ -1,8 +1,9 @@
 """Compiled inverse sensor model of :class:`detection.grid.OccupancyGrids` (DESIGN §4).
 
-One walk per beam over a precomputed traversal of its direction (:func:`traversal`), once per
-cell per scan: strong hits, then weak hits, then the crossed cells, in that order of
-precedence, each log-odds clamped to ``[l_min, l_max]``. Two pieces of bookkeeping make it
+One walk per beam over the traversal of its direction (:func:`traversal`), once per cell per
+scan: strong hits, then weak hits, then the crossed cells, in that order of precedence, each
+log-odds clamped to ``[l_min, l_max]``; the beams are walked together, 16 samples of each at a
+time (neighbouring beams cross neighbouring cells). Two pieces of bookkeeping make it
 cheap and let the P_new kernel and the ring skip work:
 
 * ``saturated``, a bit per cell of the newest grid, set where the cell is at ``l_min``: a
