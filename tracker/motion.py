@@ -243,7 +243,7 @@ def repair_motions(motions: Sequence[CVMotion | IMMMotion]) -> None:
     if not motions:
         return
     mats = [m.covariances() for m in motions]
-    stack = np.array([P for ms in mats for P in ms])  # (np.stack: slower)
+    stack = np.array([P for ms in mats for P in ms])
     if stack.dtype == np.float64 and (spd_certain(stack) == 1).all():
         changed = None  # every matrix certain to pass the test: none changes (the usual case)
     else:

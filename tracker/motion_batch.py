@@ -160,7 +160,6 @@ def predict_many(motions: Sequence["CVMotion | IMMMotion"], dt: float) -> None:
     Xc_prior, Pp_prior = Xc.copy(), Pp.copy()
     xc = x[..., None]
     xc_prior, Pc_prior = xc.copy(), Pc.copy()
-    # (zip over the stacks: the same row views as indexing them, made faster)
     for m, M_k, cbar_k, omega_k, x_k, P_k, xp_k, Pp_k, xc_k, Pc_k, xcp_k, Pcp_k in zip(
             imms, M, cbar, omega, Xc, Pp, Xc_prior, Pp_prior, xc, Pc, xc_prior, Pc_prior):
         imm, cv, st = m.imm, m.cv, m.static
@@ -229,30 +228,23 @@ def _imm_estimates(imms: Sequence[IMMMotion], Xn: np.ndarray, Pn: np.ndarray,
     """filterpy's ``IMMEstimator._compute_mixing_probabilities`` and
     ``_compute_state_estimate`` (then ``x_post`` / ``P_post``) of many IMMs whose modes' x and
     P are rows ``rows`` (CV) and ``rows + 1`` (static) of ``Xn`` (K, 4) / ``Pn`` (K, 4, 4):
-    the same operations element by element (``c̄ = μ·M`` by ``np.dot`` per track, ``ω_ij =
-    M_ij μ_i / c̄_j``, ``x = 0 + x_1 μ_1 + x_2 μ_2``, ``P = 0 + Σ μ_r (y_r y_rᵀ + P_r)``),
-    stacked."""
+    ``c̄ = μ M``, ``ω_ij = M_ij μ_i / c̄_j``, ``x = Σ μ_r x_r``, ``P = Σ μ_r (y_r y_rᵀ + P_r)``
+    with ``y_r = x_r − x``, stacked."""
     mu = np.array([m.imm.mu for m in imms])  # (T, 2)
     M = np.array([m.imm.M for m in imms])
-    cbar = np.array([np.dot(m.imm.mu, m.imm.M) for m in imms])  # as filterpy (np.dot)
-    omega = (M * mu[:, :, None]) / cbar[:, None, :]
+    cbar = np.einsum("ti,tij->tj", mu, M)
+    omega = M * mu[:, :, None] / cbar[:, None, :]
     X = Xn[rows[:, None] + np.arange(2)]  # (T, 2, 4)
     P = Pn[rows[:, None] + np.arange(2)]  # (T, 2, 4, 4)
-    x = np.zeros((len(imms), 4))
-    for r in range(2):
-        x += X[:, r] * mu[:, r, None]
-    Pc = np.zeros((len(imms), 4, 4))
-    for r in range(2):
-        y = X[:, r] - x
-        Pc += mu[:, r, None, None] * (y[:, :, None] * y[:, None, :] + P[:, r])
+    x = np.einsum("tr,tri->ti", mu, X)
+    y = X - x[:, None]
+    Pc = np.einsum("tr,trij->tij", mu, P) + np.einsum("tr,tri,trj->tij", mu, y, y)
     xc = x[..., None]
-    xc_post, Pc_post = xc.copy(), Pc.copy()
-    for m, cbar_k, omega_k, xc_k, Pc_k, xcp_k, Pcp_k in zip(imms, cbar, omega, xc, Pc, xc_post,
-                                                             Pc_post):
+    for m, cbar_k, omega_k, xc_k, Pc_k in zip(imms, cbar, omega, xc, Pc):
         imm = m.imm
         imm.cbar, imm.omega = cbar_k, omega_k
         imm.x, imm.P = xc_k, Pc_k
-        imm.x_post, imm.P_post = xcp_k, Pcp_k
+        imm.x_post, imm.P_post = xc_k.copy(), Pc_k.copy()
 
 
 def blend_velocity_many(motions: Sequence[CVMotion | IMMMotion], v: np.ndarray,
