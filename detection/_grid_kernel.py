@@ -9,11 +9,12 @@ cheap and let the P_new kernel and the ring skip work:
 * ``saturated``, a bit per cell of the newest grid, set where the cell is at ``l_min``: a
   crossing beam cannot change it (``max(l_min + l_free, l_min) = l_min``), so the walk reads
   the bitmap (N²/8 bytes, cache-resident) instead of the grid;
-* ``stamp``, per cell, the id of the last grid in which it changed, and ``tiles``, the same
-  per tile of ``TILE × TILE`` cells: a stored grid with id g equals the newest grid on every
-  cell (tile) whose stamp is ``<= g``. P_new reads a past grid only at the cells that changed
-  since (:mod:`detection._pnew_kernel`); a new ring slot copies only the tiles changed since
-  the grid it held (:func:`copy_tiles`).
+* ``stamp``, per cell, the id of the last grid in which it changed: a stored grid with id g
+  equals the newest grid at every cell whose stamp is ``<= g``, so P_new reads a past grid
+  only at the cells that changed since (:mod:`detection._pnew_kernel`);
+* ``log``, every changed cell in order (a ring buffer; ``log_end[0]`` counts the entries
+  written): a new ring slot copies from the newest grid only the cells the updates since the
+  grid it held changed (:func:`copy_logged`).
 """
 
 from __future__ import annotations
@@ -24,9 +25,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["TILE", "GridConstants", "GridMarks", "traversal", "add_scan", "copy_tiles", "saturated"]
+__all__ = ["GridConstants", "GridMarks", "traversal", "add_scan", "copy_logged", "saturated"]
 
-TILE = 16  # cells per side of a tile of the change stamps
 DIRECTIONS = 4096  # direction bins of the beam traversals (0.088° each)
 
 
@@ -59,14 +59,17 @@ class GridMarks(NamedTuple):
     mark: np.ndarray  # (N·N,) uint8: the token (1..255) of the last scan that changed a cell
     saturated: np.ndarray  # (⌈N·N / 8⌉,) uint8 bitmap: cell c of the newest grid at l_min
     stamp: np.ndarray  # (N·N,) int32: the id of the last grid in which a cell changed
-    tiles: np.ndarray  # (T·T,) int32: the same per tile, T = ⌈N / TILE⌉
+    log: np.ndarray  # (C,) int64, C a power of two: the changed cells, entry e at e & (C − 1)
+    log_end: np.ndarray  # (1,) int64: the entries written
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _change(flat, stamp, tiles, c, i, j, v, T, grid_id):  # pragma: no cover - compiled
+def _change(flat, stamp, log, log_end, c, v, grid_id):  # pragma: no cover - compiled
     flat[c] = v
     stamp[c] = grid_id
-    tiles[(i // TILE) * T + j // TILE] = grid_id
+    e = log_end[0]
+    log[e & (log.shape[0] - 1)] = c
+    log_end[0] = e + 1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -86,12 +89,11 @@ def add_scan(flat, marks, token, grid_id, origin, pose, points, lasers, weak,
     ``0..⌈(r − free_margin)/cell_size⌉ − 1``, stopping before the traversal leaves the window.
     """
     N = k.n_cells
-    T = (N + TILE - 1) // TILE
     x, y, co, si = pose
     l_free = np.float32(k.l_free)
     l_min = np.float32(k.l_min)
     l_max = np.float32(k.l_max)
-    mark, sat, stamp, tiles = marks
+    mark, sat, stamp, log, log_end = marks
     nb = points.shape[0]
     hits = np.empty((nb, 2))  # the world end points (recordings.model.transform_points)
     for b in range(nb):
@@ -114,7 +116,7 @@ def add_scan(flat, marks, token, grid_id, origin, pose, points, lasers, weak,
                 mark[c] = token
                 v = min(flat[c] + step, l_max)
                 if v != flat[c]:
-                    _change(flat, stamp, tiles, c, i, j, v, T, grid_id)
+                    _change(flat, stamp, log, log_end, c, v, grid_id)
                     sat[c >> 3] &= np.uint8(255 - (1 << (c & 7)))
     n_ang = k.cos.shape[0]
     scale = n_ang / (2.0 * math.pi)
@@ -165,23 +167,20 @@ def add_scan(flat, marks, token, grid_id, origin, pose, points, lasers, weak,
                 mark[c] = token
                 v = max(flat[c] + l_free, l_min)
                 if v != flat[c]:
-                    i = cells[t] // N
-                    _change(flat, stamp, tiles, c, i, cells[t] - i * N, v, T, grid_id)
+                    _change(flat, stamp, log, log_end, c, v, grid_id)
                     if v == l_min:
                         sat[c >> np.uint64(3)] |= np.uint8(1 << (c & np.uint64(7)))
     return True
 
 
 @numba.njit(cache=True, nogil=True)
-def copy_tiles(dst, src, tiles, since):  # pragma: no cover - compiled
-    """Copy into the (N, N) grid ``dst`` the tiles of ``src`` whose stamp is above ``since``."""
-    N = src.shape[0]
-    T = (N + TILE - 1) // TILE
-    for ti in range(T):
-        for tj in range(T):
-            if tiles[ti * T + tj] > since:
-                dst[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE] = \
-                    src[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+def copy_logged(dst, src, log, start, end):  # pragma: no cover - compiled
+    """Copy into the flat grid ``dst`` the cells of ``src`` named by the log entries
+    ``start..end − 1``."""
+    mask = log.shape[0] - 1
+    for e in range(start, end):
+        c = log[e & mask]
+        dst[c] = src[c]
 
 
 @numba.njit(cache=True, nogil=True)

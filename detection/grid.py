@@ -21,9 +21,9 @@ A pose jump larger than ``max_translation`` / ``max_rotation`` between consecuti
 resets the grids (the world would otherwise smear): :meth:`OccupancyGrids.update` returns
 ``True`` and the detector flags the frame ``"grid_reset"``.
 
-Per cell (and per tile of 16 × 16 cells) the grids keep the id of the last grid that changed
-it (:attr:`OccupancyGrids.stamps`): P_new reads a past grid only at the cells that changed
-since, and a new ring slot copies only the tiles changed since the grid it held.
+Per cell the grids keep the id of the last grid that changed it (:attr:`OccupancyGrids.stamps`):
+P_new reads a past grid only at the cells that changed since; and a log of the changed cells:
+a new ring slot copies only the cells changed since the grid it held.
 """
 
 from __future__ import annotations
@@ -71,9 +71,11 @@ class OccupancyGrids:
             logit(c.p_occ), logit(c.p_occ_isolated), logit(c.p_min), logit(c.p_max))
         self._ring = np.zeros((self.lags + 1, N, N), np.float32)
         self._shift = np.zeros((N, N), np.float32)  # scratch of the window shifts
-        T = -(-N // kernel.TILE)
         self.marks = kernel.GridMarks(np.zeros(N * N, np.uint8), np.zeros(-(-N * N // 8), np.uint8),
-                                      np.zeros(N * N, np.int32), np.zeros(T * T, np.int32))
+                                      np.zeros(N * N, np.int32), np.zeros(1 << 17, np.int64),
+                                      np.zeros(1, np.int64))
+        # the log's entry count before the update of grid id g, at [g % (Λ + 1)]
+        self._log_starts = np.zeros(self.lags + 1, np.int64)
         self._token = 0
         self.maxima = maxima_cache(N, self.lags + 1, c.windows, 4096)
         self.reset()
@@ -84,7 +86,7 @@ class OccupancyGrids:
         self._ring.fill(0.0)
         self.marks.saturated.fill(0)
         self.marks.stamp.fill(0)  # ids restart at 1; every stored grid is the empty grid 0
-        self.marks.tiles.fill(0)
+        self._log_from = 1  # the updates from this grid id on are logged (window unchanged)
         self.forget_maxima()
         self._slot = 0
         self._count = 0  # grids stored since the last reset (current included)
@@ -248,14 +250,21 @@ class OccupancyGrids:
 
     def _new_slot(self) -> None:
         """Make the next ring slot a copy of the newest grid (the grid the update writes):
-        only the tiles changed since the grid the slot held (id ``count − Λ``; 0, the empty
-        grid, while the ring fills)."""
+        only the cells the updates since the grid the slot held (id ``count − Λ``; 0, the
+        empty grid, while the ring fills) changed, when the log holds them all."""
+        S = self.lags + 1
         if self._count:
-            new = (self._slot + 1) % (self.lags + 1)
-            kernel.copy_tiles(self._ring[new], self._ring[self._slot], self.marks.tiles,
-                              max(self._count - self.lags, 0))
+            new = (self._slot + 1) % S
+            first = max(self._count - self.lags, 0) + 1  # the first update since that grid
+            start, end = int(self._log_starts[first % S]), int(self.marks.log_end[0])
+            if first >= self._log_from and end - start <= self.marks.log.shape[0]:
+                kernel.copy_logged(self._ring[new].reshape(-1), self._ring[self._slot].reshape(-1),
+                                   self.marks.log, start, end)
+            else:
+                self._ring[new] = self._ring[self._slot]
             self._slot = new
         self._count += 1
+        self._log_starts[self._count % S] = self.marks.log_end[0]
 
     def _recenter(self, x: float, y: float) -> None:
         n = self.n_cells
@@ -271,10 +280,10 @@ class OccupancyGrids:
             return
         di, dj = ci - i0, cj - j0
         stamp = self.marks.stamp.reshape(n, n)
+        self._log_from = self._count + 1  # the log's cells are those of the old window
         if abs(di) >= n or abs(dj) >= n:
             self._ring.fill(0.0)
             stamp.fill(0)  # every stored grid is the same (unknown) grid
-            self.marks.tiles.fill(0)
         else:
             src = (slice(max(di, 0), n + min(di, 0)), slice(max(dj, 0), n + min(dj, 0)))
             dst = (slice(max(-di, 0), n + min(-di, 0)), slice(max(-dj, 0), n + min(-dj, 0)))
@@ -288,19 +297,10 @@ class OccupancyGrids:
             moved = np.zeros_like(stamp)
             moved[dst] = stamp[src]
             stamp[...] = moved
-            self._stamp_tiles()
         kernel.saturated(self._ring[self._slot].reshape(-1), self.constants.l_min,
                          self.marks.saturated)
         self.forget_maxima()
         self.origin = (ci, cj)
-
-    def _stamp_tiles(self) -> None:
-        """The tile stamps from the cell stamps: the largest of each tile's cells."""
-        t, n = kernel.TILE, self.n_cells
-        T = -(-n // t)
-        cells = np.zeros((T * t, T * t), np.int32)
-        cells[:n, :n] = self.marks.stamp.reshape(n, n)
-        self.marks.tiles[:] = cells.reshape(T, t, T, t).max(axis=(1, 3)).reshape(-1)
 
     def push_logodds(self, logodds: np.ndarray) -> None:
         """Store a whole log-odds grid (N × N, current window) as the newest frame's grid.
@@ -314,7 +314,7 @@ class OccupancyGrids:
         self._new_slot()
         self._ring[self._slot] = np.clip(g, self.constants.l_min, self.constants.l_max)
         self.marks.stamp.fill(self._count)  # the pushed grid may differ anywhere
-        self.marks.tiles.fill(self._count)
+        self._log_from = self._count + 1
         self.forget_maxima()
         kernel.saturated(self._ring[self._slot].reshape(-1), self.constants.l_min,
                          self.marks.saturated)
