@@ -43,11 +43,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.detection.
 
 
 def auc(pos: list[float], neg: list[float]) -> float:
-    """Mann–Whitney ROC AUC (ties count one half)."""
+    """Mann–Whitney ROC AUC (ties count one half; values equal to 12 decimals are ties, so
+    that the figure does not depend on the order in which a segment's P_new was summed)."""
     from scipy.stats import rankdata
     if not pos or not neg:
         return float("nan")
-    r = rankdata(np.concatenate([pos, neg]))
+    r = rankdata(np.round(np.concatenate([pos, neg]), 12))
     n1 = len(pos)
     return float((r[:n1].sum() - n1 * (n1 + 1) / 2) / (n1 * len(neg)))
 
