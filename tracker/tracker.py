@@ -153,7 +153,7 @@ class MultiTargetTracker:
         if not self._tracks:
             return
         self._vote_prior(a.votes_moving, a.votes_static)
-        self._update_pda(a.zs, a.Rs, a.b0, a.b, a.ll)
+        update_pda_many([t.motion for t in self._tracks], a.zs, a.Rs, a.b0, a.b, a.ll)  # one model
         repair_motions([t.motion for t in self._tracks])
         hit = 1.0 - a.b0 >= c.hit_probability
         if a.walk_with_group:
@@ -169,7 +169,7 @@ class MultiTargetTracker:
     def _group_velocity(self, hit: np.ndarray) -> None:
         """A missed track walks with its group: its velocity moves ``group_velocity_blend``
         of the way to the mean velocity of the confirmed tracks detected in this frame
-        within ``group_radius`` (m) of it (:func:`tracker.motion.blend_velocity_many`;
+        within ``group_radius`` (m) of it (:func:`tracker.motion_batch.blend_velocity_many`;
         radius 0: off)."""
         c = self.config
         if c.group_radius <= 0 or hit.all():
@@ -213,19 +213,6 @@ class MultiTargetTracker:
         new /= (walk + cbar[:, 1])[:, None]
         for mo, row in zip(imms, new):
             mo.imm.cbar = row
-
-    def _update_pda(self, zs: np.ndarray, Rs: np.ndarray, b0: np.ndarray, b: np.ndarray,
-                    ll: np.ndarray) -> None:
-        """PDA update of every track (row t of each array), batched per motion-model type."""
-        groups: dict[type, list[int]] = {}
-        for t, track in enumerate(self._tracks):
-            groups.setdefault(type(track.motion), []).append(t)
-        if len(groups) == 1:  # one motion model for all (the usual case): no row selection
-            update_pda_many([t.motion for t in self._tracks], zs, Rs, b0, b, ll)
-            return
-        for members in groups.values():
-            update_pda_many([self._tracks[t].motion for t in members], zs[members],
-                            Rs[members], b0[members], b[members], ll[members])
 
     def _sample_set(self) -> np.ndarray:
         if self._samples is None:
