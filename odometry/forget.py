@@ -30,6 +30,7 @@ __all__ = ["HitClock", "voxel_keys", "rebuild_map", "KEY_BITS"]
 
 KEY_BITS = 21  # bits per axis of a packed key: cells -2**20 .. 2**20 - 1 (±104 km at 0.1 m)
 _OFFSET = 1 << (KEY_BITS - 1)
+_PACK = np.array([1 << (2 * KEY_BITS), 1 << KEY_BITS, 1], np.int64)
 
 
 def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
@@ -55,26 +56,29 @@ def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
     if cells.size and not (cells.min() >= -_OFFSET and cells.max() < _OFFSET):  # (NaN fails too)
         raise OdometryError(f"map forgetting: field 'points': a point is not finite or lies more "
                             f"than {_OFFSET} voxels ({_OFFSET * voxel_size:.0f} m) from the map origin")
-    c = cells.astype(np.int64)
-    c += _OFFSET
-    return (c[:, 0] << (2 * KEY_BITS)) | (c[:, 1] << KEY_BITS) | c[:, 2]
+    cells += _OFFSET
+    return cells.astype(np.int64) @ _PACK  # x·2**42 + y·2**21 + z: the three 21-bit fields
 
 
 class HitClock:
     """When each voxel was last hit, kept for the voxels hit in the last ``after`` s.
 
-    :meth:`hit` only stores the frame's points with the clock (the clock must not decrease
-    between calls); :meth:`recent` (called every ``interval`` s) folds them in all at once —
-    for each voxel (:func:`voxel_keys`) the latest clock it was hit at — and drops the
-    voxels last hit before ``now - after``. Their number is :attr:`expired`: 0 means that
-    the map, whose voxels all came through :meth:`hit`, has nothing to forget either.
+    :meth:`hit` only copies the frame's points into a buffer, with the clock (it must not
+    decrease between calls); :meth:`recent` (called every ``interval`` s) folds them in all at
+    once — for each voxel (:func:`voxel_keys`) the latest clock it was hit at — and drops the
+    voxels last hit before ``now - after``. Their number is :attr:`expired`: 0 means that the
+    map, whose voxels all came through :meth:`hit`, has nothing to forget either.
     """
 
     def __init__(self, voxel_size: float) -> None:
         self.voxel_size = float(voxel_size)
         self._keys = np.empty(0, np.int64)  # sorted unique voxels hit ...
         self._last = np.empty(0, np.float64)  # ... last at these clocks (s)
-        self._pending: list[tuple[np.ndarray, float]] = []  # (points, clock) since the last fold
+        # the points hit since the last fold (one buffer, grown by doubling: the frames' points
+        # are not left scattered between KISS-ICP's voxels on the heap), frame by frame
+        self._points = np.empty((4096, 3))
+        self._ends: list[int] = [0]
+        self._clocks: list[float] = []
         self._clock = -np.inf
         self.expired = 0  # voxels dropped from the log by the last :meth:`recent`
 
@@ -87,18 +91,23 @@ class HitClock:
             raise OdometryError(f"map forgetting: field 'points': expected (n, 3) points, got "
                                 f"{np.shape(points)}")
         self._clock = clock
-        if len(points):
-            self._pending.append((points, clock))
+        start, end = self._ends[-1], self._ends[-1] + len(points)
+        if end > len(self._points):
+            grown = np.empty((max(end, 2 * len(self._points)), 3))
+            grown[:start] = self._points[:start]
+            self._points = grown
+        self._points[start:end] = points
+        self._ends.append(end)
+        self._clocks.append(clock)
 
     def recent(self, now: float, after: float) -> np.ndarray:
         """Sorted keys (:func:`voxel_keys`) of the voxels hit at a clock ``>= now - after``
         (``after`` the same at every call: a voxel dropped stays out until it is hit again)."""
-        if self._pending:
-            points = np.concatenate([p for p, _ in self._pending])
-            hits = np.repeat([c for _, c in self._pending], [len(p) for p, _ in self._pending])
-            keys = np.concatenate((self._keys, voxel_keys(points, self.voxel_size)))
-            self._pending = []
-            clock = np.concatenate((self._last, hits))
+        if self._clocks:
+            n = self._ends[-1]
+            keys = np.concatenate((self._keys, voxel_keys(self._points[:n], self.voxel_size)))
+            clock = np.concatenate((self._last, np.repeat(self._clocks, np.diff(self._ends))))
+            self._ends, self._clocks = [0], []
             order = np.argsort(keys)
             keys, clock = keys[order], clock[order]
             first = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1])))

@@ -97,6 +97,8 @@ class Pose2D(NamedTuple):
     @classmethod
     def from_se3(cls, T: np.ndarray) -> "Pose2D":
         """From KISS-ICP's 4×4 SE(3) pose (its yaw; z, roll and pitch are dropped)."""
+        if isinstance(T, np.ndarray) and T.shape == (4, 4):
+            return cls(float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0])))
         return cls.from_matrix(np.asarray(T).reshape(4, 4))
 
 
