@@ -63,14 +63,21 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[T], finished: Callable[[T,
         _run_pool(fn, tasks, finished, args, workers, initializer, initargs)
 
 
-def _worker(conn: Any, parent: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+def _worker(conn: Any, others: list, parent: int, initializer: Callable[..., None] | None,
+            initargs: tuple) -> None:
     """A pool process: ``(fn, task, args)`` in, ``(True, result)`` or ``(False, exception)``
-    out, until ``None``."""
+    out, until ``None`` or the end of the pipe. ``others``: the parent's ends of the pipes
+    (inherited: closed, so that the end of the parent's side is seen)."""
+    for c in others:
+        c.close()
     die_with_parent(parent)
     if initializer is not None:
         initializer(*initargs)
     while True:
-        job = conn.recv()
+        try:
+            job = conn.recv()
+        except EOFError:  # the parent closed the pool
+            return
         if job is None:
             return
         fn, task, args = job
@@ -90,8 +97,8 @@ def _run_pool(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any]
     procs, conns = [], []
     for _ in range(min(workers, len(tasks))):
         mine, theirs = ctx.Pipe()
-        p = ctx.Process(target=_worker, args=(theirs, os.getpid(), initializer, initargs),
-                        daemon=True, name="qftrack-worker")
+        p = ctx.Process(target=_worker, args=(theirs, [*conns, mine], os.getpid(), initializer,
+                                              initargs), daemon=True, name="qftrack-worker")
         p.start()
         theirs.close()
         procs.append(p)
@@ -115,12 +122,16 @@ def _run_pool(fn: Callable[..., Any], tasks: list, finished: Callable[[Any, Any]
                 finished(tasks[k], value)
         for c in conns:
             c.send(None)
-    finally:  # after an interruption the running tasks get SIGTERM (their clean exit)
+    finally:
+        # the idle workers end at the end of their pipe (SIGTERM may reach one of their other
+        # threads and leave the main one blocked in recv); after an interruption the running
+        # tasks get SIGTERM (their clean exit)
+        for c in conns:
+            c.close()
         for p in procs:
-            if p.is_alive() and p.exitcode is None:
-                p.join(timeout=0 if todo or busy else 10)
-                if p.is_alive():
-                    p.terminate()
+            p.join(timeout=0 if todo or busy else 10)
+            if p.is_alive():
+                p.terminate()
         for p in procs:
             p.join()
 
