@@ -53,7 +53,7 @@ class TrackState:
             flags.append("occluded")
         status = "tentative" if not self.confirmed else ("coasting" if self.misses else "confirmed")
         px, py, vx, vy = x.tolist()  # (the floats of float(x[i]))
-        return Track._of(id=self.id, stamp=self.stamp, x=px, y=py, vx=vx, vy=vy,
+        return Track(id=self.id, stamp=self.stamp, x=px, y=py, vx=vx, vy=vy,
                          covariance=P.copy(), moving=self.p_moving >= 0.5,
                          p_moving=float(self.p_moving), confirmed=self.confirmed, status=status,
                          legs=self.legs, mode_probability=self.motion.p_cv, hits=self.hits,

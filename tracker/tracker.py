@@ -91,17 +91,7 @@ class MultiTargetTracker:
         if not math.isfinite(stamp):
             raise TrackerError(f"tracker: field 'stamp': {stamp!r} is not finite")
         legs = []
-        isfinite = math.isfinite
         for i, m in enumerate(measurements):
-            # the common case in one test: a LegMeasurement of plain finite floats, a known
-            # class and a non-negative score (anything else takes the checks below)
-            if type(m) is LegMeasurement:
-                x, y, s = m.x, m.y, m.score
-                if (type(x) is float and type(y) is float and type(s) is float
-                        and isfinite(x) and isfinite(y) and isfinite(s) and s >= 0
-                        and (m.cls == "mp" or m.cls == "sp" or m.cls is None)):
-                    legs.append(m)
-                    continue
             if not isinstance(m, LegMeasurement):
                 raise TrackerError(f"tracker: stamp {stamp}: measurement {i}: "
                                    f"{type(m).__name__} is not a LegMeasurement")

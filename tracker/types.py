@@ -109,15 +109,6 @@ class Track:
     age: int = 0
     flags: tuple[str, ...] = ()
 
-    @classmethod
-    def _of(cls, **fields: Any) -> "Track":
-        """``Track(**fields)`` with every field given, without the frozen dataclass's
-        ``__init__`` (17 guarded ``object.__setattr__`` calls, ~3 µs: the tracker makes one
-        snapshot per live track per frame); the same attributes, the same object."""
-        t = object.__new__(cls)
-        t.__dict__.update(fields)
-        return t
-
     @property
     def position(self) -> tuple[float, float]:
         return (self.x, self.y)
