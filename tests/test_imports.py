@@ -1,4 +1,5 @@
-"""The house's import directions (issue 17), read from the source with ``ast``.
+"""The house's layout (issue 17), read from the source with ``ast``: import directions, module
+sizes and the removed speed machinery.
 
 recordings ← odometry ← detection ← learning; the tracking core (``tracker/`` outside
 ``tracker/app/``) imports none of them; the application (``tracker/app/``) sees everything.
@@ -167,3 +168,13 @@ def test_cycle_finder_finds_a_cycle(monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "_graph", lambda package: fake)
     with pytest.raises(AssertionError, match="import cycle"):
         test_no_import_cycle("recordings")
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_modules_stay_small_and_free_of_the_removed_machinery(module):
+    """No product module over 700 lines; none of issue 17's removed machinery comes back."""
+    text = MODULES[module].read_text()
+    lines = text.count("\n")
+    assert lines <= 700, f"{module}: {lines} lines"
+    for word in ("SCHED_BATCH", "mmap", "prefetch", "fma", "py_hypot"):
+        assert word not in text, f"{module} mentions {word}"
