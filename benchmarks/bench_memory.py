@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_odometry import bench_real, parse_settings  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.bench_odometry import bench_real, parse_settings  # noqa: E402
 
 DEFAULT_SETTINGS = "no-forget:map_forget_after=0;prune:map_prune_interval=100"
 
